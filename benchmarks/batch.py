@@ -31,9 +31,9 @@ CELLS = {"ur5_cell.toml": 3, "intersecting_cell.toml": 3, "spec_example.xml": 3,
 
 def _programs(folder: Path) -> list[str]:
     """A few legal route programs on the spec example (written by the router)."""
-    from planner.cell import load_cell
-    from planner.program import emit_program
-    from planner.routing import RouteOptions, plan_route
+    from planner.rules.validation import load_cell
+    from planner.routing.program import emit_program
+    from planner.routing.router import RouteOptions, plan_route
 
     cell = load_cell(folder / "spec_example.xml")
     names = []
@@ -72,7 +72,7 @@ def make_jobs(folder: Path, n: int, seed: int = 0) -> Path:
 
 
 def _strip(path: Path) -> list[str]:
-    from planner.batch import TIMING_FIELDS
+    from planner.batch.engine import TIMING_FIELDS
 
     out = []
     for line in path.read_text().splitlines():
@@ -93,7 +93,7 @@ def _steady(stamps: list[float]) -> float | None:
 
 
 def run(quick: bool) -> dict:
-    from planner.batch import run_batch
+    from planner.batch.engine import run_batch
 
     n = 150 if quick else 1000
     workers = min(os.cpu_count() or 1, 4)

@@ -10,11 +10,11 @@ from pathlib import Path
 
 import numpy as np
 
-from planner import legality
-from planner.cell import load_cell
-from planner.checker import check_program
-from planner.program import format_location
-from planner.routing import RouteOptions, plan_route
+from planner.rules import legality
+from planner.rules.validation import load_cell
+from planner.rules.checker import check_program
+from planner.routing.program import format_location
+from planner.routing.router import RouteOptions, plan_route
 
 from .harness import best_time
 

@@ -3,9 +3,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner import geometry as geo
-from planner import legality
-from planner.generate import random_workspace_set
+from planner.model import geometry as geo
+from planner.rules import legality
+from planner.model.random_sets import random_workspace_set
 
 from .harness import best_time
 

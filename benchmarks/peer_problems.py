@@ -5,7 +5,7 @@ boxes only (fastpathplanning's ``SafeSet(L, U)``; Drake's ``HPolyhedron.MakeBox(
 take any polytope, but we give it the same boxes). So a problem here is:
 
 * a set of ``n`` overlapping **axis-aligned** boxes from our own generator
-  (``planner.generate.random_workspace_set`` with ``axis_aligned=True``, ``link_prob=0``: no
+  (``planner.model.random_sets.random_workspace_set`` with ``axis_aligned=True``, ``link_prob=0``: no
   exit -> entry paths, so the only way between boxes is through their intersections — exactly
   the peers' problem), kept as a ``WorkspaceSet`` so that our router gets the very same boxes
   (``RouteOptions(max_workspaces=None)``: the controller's 16-workspace limit relaxed);
@@ -21,7 +21,7 @@ Layout defaults (``INTERSECT_PROB``, ``SPACING_MM``) give one big component at e
 
 ``path_violations`` is the legality check of any solver's polyline (ours and the peers'):
 every segment must stay inside the union of the boxes — decided exactly by
-``planner.legality.segments_inside`` (the controller checker's own test: slab clipping, boxes
+``planner.rules.legality.segments_inside`` (the controller checker's own test: slab clipping, boxes
 grown by ``WorkspaceSet.surface_eps``, 1e-6 of the box's largest size) — and the polyline must
 start at the start and end at the goal within ``END_TOL_MM``. No peer library is needed here.
 """
@@ -32,9 +32,9 @@ from dataclasses import dataclass
 import networkx as nx
 import numpy as np
 
-from planner.generate import random_point_inside, random_workspace_set
-from planner.legality import segments_inside
-from planner.workspace import WorkspaceSet
+from planner.model.random_sets import random_point_inside, random_workspace_set
+from planner.rules.legality import segments_inside
+from planner.model.workspace import WorkspaceSet
 
 __all__ = ["PeerProblem", "make_problem", "problems", "overlap_graph", "path_violations",
            "polyline_length", "MIN_OVERLAP_MM", "END_TOL_MM", "INTERSECT_PROB", "SPACING_MM"]
@@ -138,7 +138,7 @@ def path_violations(problem: PeerProblem, points) -> list[str]:
 
     Legal: finite, at least two corners, first corner at the start and last at the goal
     (within ``END_TOL_MM``), and every segment inside the union of the boxes (exact test,
-    ``planner.legality.segments_inside``)."""
+    ``planner.rules.legality.segments_inside``)."""
     P = np.asarray(points, dtype=float)
     if P.ndim != 2 or P.shape[1] != 3 or len(P) < 2:
         return [f"not a polyline of 3-d points (shape {P.shape})"]

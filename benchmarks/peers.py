@@ -9,7 +9,7 @@ start and goal in different boxes of one connected component; 8, 16, 64, 256, 1,
 
 Solvers, and what their times are:
 
-* **ours**: ``planner.routing`` with ``RouteOptions(k=K, max_workspaces=None,
+* **ours**: ``planner.routing.router`` with ``RouteOptions(k=K, max_workspaces=None,
   orientation="keep")``. *build* = ``route_graph`` on a fresh copy of the set (intersection
   test, representative crossing points, point graph); *query* = ``plan_route`` on the built
   graph (A* search, ``k`` alternatives, conic refinement of the crossing points with Clarabel,
@@ -55,9 +55,9 @@ from pathlib import Path
 
 import numpy as np
 
-from planner.plot import save_figure
-from planner.routing import RouteOptions, plan_route, route_graph
-from planner.workspace import WorkspaceSet
+from planner.plot.figures import save_figure
+from planner.routing.router import RouteOptions, plan_route, route_graph
+from planner.model.workspace import WorkspaceSet
 
 from . import peer_problems as pp
 
@@ -472,7 +472,7 @@ def main(argv=None) -> int:
     out["peer_quick"] = args.quick
     out["peer_total_s"] = round(time.perf_counter() - t0, 1)
     _print_table(out)
-    from planner.atomic import atomic_write_text
+    from planner.io.atomic import atomic_write_text
 
     path = Path(args.out)
     try:

@@ -25,10 +25,10 @@ import networkx as nx
 import numpy as np
 
 from graphs import search as gsearch
-from planner import geometry as geo
-from planner import routing
-from planner.generate import random_point_inside, random_workspace_set
-from planner.workspace import WorkspaceSet
+from planner.model import geometry as geo
+from planner.routing import router as routing
+from planner.model.random_sets import random_point_inside, random_workspace_set
+from planner.model.workspace import WorkspaceSet
 
 from .harness import best_time
 

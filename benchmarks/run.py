@@ -51,7 +51,7 @@ def main(argv=None) -> int:
     for k, v in results.items():
         if k != "machine":
             print(f"{k:<{width}}  {v}")
-    from planner.atomic import atomic_write_text
+    from planner.io.atomic import atomic_write_text
 
     # Keep the figures other runs wrote (make bench-peers adds its peer_* keys to this file).
     try:

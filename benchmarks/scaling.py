@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from planner.plot import save_figure
+from planner.plot.figures import save_figure
 
 from .routes import measure
 

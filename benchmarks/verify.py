@@ -22,13 +22,13 @@ from pathlib import Path
 
 import numpy as np
 
-from planner import kinematics as kin
-from planner import routing
-from planner.cell import load_cell
-from planner.errors import WspcError
-from planner.collision import clearance
-from planner.program import emit_program
-from planner.verify import make_context, start_joints, verify_leg
+from planner.robot import kinematics as kin
+from planner.routing import router as routing
+from planner.rules.validation import load_cell
+from planner.model.errors import WspcError
+from planner.robot.collision import clearance
+from planner.routing.program import emit_program
+from planner.robot.context import make_context, start_joints, verify_leg
 
 from .harness import best_time
 
@@ -45,7 +45,7 @@ def naive_verify(ctx, pose_from, pose_to, q_start, *, q_end: bool = False):
     fine = kin.KinematicsOptions(eef_step_mm=1.0, eef_step_deg=1.0)
     _, P, R = kin.segment_samples(pose_from, pose_to, ctx.robot.convention, fine)
     conv = ctx.robot.convention
-    from planner import geometry as geo
+    from planner.model import geometry as geo
 
     ypr = geo.euler_from_rotation(R, conv)
     q_prev = np.asarray(q_start, dtype=float)
@@ -81,7 +81,7 @@ def _legs(ctx, rng, n_random: int):
 
 def _route_legs(ctx):
     """The moves of the verified routes between every ordered pair of workspace centres."""
-    from planner.verified_route import plan_verified_route
+    from planner.robot.verified_route import plan_verified_route
 
     legs = []
     for s, g in _centre_pairs(ctx.cell.workspaces):
@@ -122,7 +122,7 @@ def _unchecked_route_legs(ctx):
 
 
 def _end_to_end(cell_path, ctx, pairs, naive: bool):
-    from planner.verified_route import plan_verified_route
+    from planner.robot.verified_route import plan_verified_route
 
     ts = []
     refused = 0
@@ -169,7 +169,7 @@ def run(quick: bool) -> dict:
                               for c, pa, pb, q0 in legs], repeat=5)
     for c, pa, pb, q0 in legs:
         s, P, R = kin.segment_samples(pa, pb, c.robot.convention, c.options.kinematics)
-        from planner import geometry as geo
+        from planner.model import geometry as geo
 
         ypr = geo.euler_from_rotation(R, c.robot.convention)
         step = 4 if quick else 1  # the cold baseline is slow: every 4th sample in quick mode

@@ -3,7 +3,7 @@
 docs/example_cell.png   the example cell (configs/ur5_cell.toml): workspaces, points, paths,
                         obstacles and the UR5 at its start pose.
 docs/example_route.png  the same cell with the planned route from workspace 1 to workspace 3
-                        (only once planner.routing exists; skipped with a note otherwise).
+                        (only once planner.routing.router exists; skipped with a note otherwise).
 """
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from planner import plot  # noqa: E402
-from planner.cell import load_cell  # noqa: E402
+from planner.model.cell import load_cell  # noqa: E402
 
 CELL = ROOT / "configs" / "ur5_cell.toml"
 
@@ -28,12 +28,12 @@ def route_1_to_3(cell):
     held in the orientation it has at the robot's start pose, and the joints (deg) at its start
     (None without the verifier). None if routing is not there."""
     try:
-        from planner.routing import plan_route
+        from planner.routing.router import plan_route
     except ImportError:
         return None
     import numpy as np
 
-    from planner.kinematics import load_robot, tcp_pose
+    from planner.robot.kinematics import load_robot, tcp_pose
 
     robot = load_robot(cell.robot, cell.convention)
     ypr = tcp_pose(robot, cell.robot.start_joints)[3:]
@@ -43,7 +43,7 @@ def route_1_to_3(cell):
     route = plan_route(cell, start, goal)
     q0 = None
     try:  # draw the arm where the route starts (IK), if the verifier is there
-        from planner.verify import make_context, start_joints
+        from planner.robot.context import make_context, start_joints
 
         q0 = start_joints(make_context(cell), route.moves[0].start)
     except ImportError:
@@ -58,7 +58,7 @@ def main() -> int:
     print(f"wrote {out.relative_to(ROOT)}")
     planned = route_1_to_3(cell)
     if planned is None:
-        print("planner.routing is not available yet: docs/example_route.png not made")
+        print("planner.routing.router is not available yet: docs/example_route.png not made")
         return 0
     route, q0 = planned
     title = ("route " + " \u2192 ".join(map(str, route.workspaces))

@@ -34,8 +34,8 @@ from pathlib import Path
 import numpy as np
 from IPython.display import display
 
-from planner import plot
-from planner.cell import load_cell
+from planner.plot import figures as plot
+from planner.rules.validation import load_cell
 
 
 def repo_root(start: Path = Path.cwd()) -> Path:
@@ -66,7 +66,7 @@ print("obstacles:", ", ".join(f"{s.name} ({s.kind})" for s in cell.obstacles))
 # its joint frames at its start pose, the cross is the TCP.
 
 # %%
-from planner.kinematics import load_robot, tcp_pose
+from planner.robot.kinematics import load_robot, tcp_pose
 
 robot = load_robot(cell.robot, cell.convention)
 q_start = np.asarray(cell.robot.start_joints, dtype=float)
@@ -93,7 +93,7 @@ display(plot.plot_cell_views(cell, robot=robot, title="configs/ur5_cell.toml"))
 # `DiGraph` built by `graphs.build.workspace_graph`.
 
 # %%
-from planner.routing import workspace_route_graph
+from planner.routing.router import workspace_route_graph
 
 G = workspace_route_graph(wset)
 print(sorted(G.edges(data="kind")))
@@ -109,7 +109,7 @@ display(plot.plot_workspace_graph(G, wset=wset))
 # (orange, dashed), crossings through an intersection (purple).
 
 # %%
-from planner.routing import plan_route
+from planner.routing.router import plan_route
 
 start = np.r_[wset.centre(1), ypr]
 goal = np.r_[wset.centre(3), ypr]
@@ -126,7 +126,7 @@ display(plot.plot_cell_views(cell, route=route, robot=robot))
 # construction:
 
 # %%
-from planner.program import emit_program
+from planner.routing.program import emit_program
 
 program = emit_program(route, cell_name="configs/ur5_cell.toml")
 print(program)
@@ -142,8 +142,8 @@ print(program)
 # Dotted lines mark the end of each move, the shading its kind.
 
 # %%
-from planner.verified_route import plan_verified_route
-from planner.verify import make_context
+from planner.robot.verified_route import plan_verified_route
+from planner.robot.context import make_context
 
 ctx = make_context(cell)  # robot model + FCL scene, built once per cell
 verified = plan_verified_route(cell, start, goal, ctx=ctx)  # what `wspc route` runs on a cell with a robot
@@ -163,13 +163,13 @@ display(plot.plot_cell(cell, route=route, q=prof.joints_deg[0], robot=robot,
 # ## Try your own
 #
 # Workspaces are frozen dataclasses: make a changed copy with `dataclasses.replace`, put it in
-# the set with `wset.with_workspace(...)`, check the set (`planner.validation.validate` lists
+# the set with `wset.with_workspace(...)`, check the set (`planner.rules.validation.validate` lists
 # every broken rule), and re-plan. Here workspace 3 is lifted by 40 mm and turned 10° further;
 # its entry and exit points move with it (they are given in its own frame). Change the numbers
 # and run the cell again.
 
 # %%
-from planner.validation import validate
+from planner.rules.validation import validate
 
 w3 = wset[3]
 x, y, z, yaw, pitch, roll = w3.origin

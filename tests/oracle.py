@@ -1,6 +1,6 @@
 """An independent dense-sampling oracle for straight-move legality, written from the spec alone.
 
-It does not import planner.geometry or planner.legality: its own rotation (explicit matrix
+It does not import planner.model.geometry or planner.rules.legality: its own rotation (explicit matrix
 products from yaw, pitch, roll), its own point-in-cuboid, its own tolerance half-sphere.
 
 Straight move p0 -> p1 is legal (rule 13) when every point of it is inside some box, or it

@@ -7,7 +7,7 @@ an exit point of i with ``ws_num=j`` and an entry point of j with ``ws_num=i`` (
 
 Every strategy returns a ``RandomCell``: the ``WorkspaceSet`` the planner reads, and the same
 cell as plain data (``params``, ``links``) from which ``oracle_data()`` builds the inputs of the
-independent oracle (tests/oracle.py) without going through planner.geometry.
+independent oracle (tests/oracle.py) without going through planner.model.geometry.
 
 Shapes the strategies deliberately produce:
 
@@ -25,7 +25,7 @@ import numpy as np
 from hypothesis import strategies as st
 
 from oracle import Box
-from planner.workspace import LinkPoint, Workspace, WorkspaceSet
+from planner.model.workspace import LinkPoint, Workspace, WorkspaceSet
 
 __all__ = ["RandomCell", "cells", "workspace_sets", "surface_points", "angles", "sizes",
            "CONVENTIONS"]
@@ -61,7 +61,7 @@ class RandomCell:
 
     def oracle_data(self):
         """(boxes, olinks) for ``oracle.oracle_straight_legal`` — built with the oracle's own
-        rotation, independently of planner.geometry."""
+        rotation, independently of planner.model.geometry."""
         boxes = [Box(o, d, self.convention) for o, d, _ in self.params]
         pos = {n: i for i, n in enumerate(self.numbers)}
         olinks = []

@@ -14,11 +14,12 @@ from pathlib import Path
 
 import pytest
 
-from planner import atomic
-from planner.atomic import atomic_write_text
-from planner.controller_xml import parse_xml, to_xml_string, write_xml
-from planner.errors import WspcError
-from planner.workspace import Workspace, WorkspaceSet
+from planner.io import atomic
+from planner.io.atomic import atomic_write_text
+from planner.io.workspace_xml import to_xml_string, write_xml
+from planner.rules.validation import parse_xml
+from planner.model.errors import WspcError
+from planner.model.workspace import Workspace, WorkspaceSet
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 OLD = b"old good content \xe2\x9c\x93\r\nline 2\n"

@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planner import batch
-from planner.batch import CRASH_ENV, TIMING_FIELDS, read_done, read_jobs, run_batch
+from planner.batch import engine as batch
+from planner.batch.engine import CRASH_ENV, TIMING_FIELDS, read_done, read_jobs, run_batch
 from planner.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -29,9 +29,9 @@ BROKEN = "Program\n Moves ROBOT #{1,2,3}\nEnd Program\n"
 def folder(tmp_path_factory):
     """The bundled cells, a few legal route programs (written by the router), an illegal and a
     broken one."""
-    from planner.cell import load_cell
-    from planner.program import emit_program
-    from planner.routing import RouteOptions, plan_route
+    from planner.rules.validation import load_cell
+    from planner.routing.program import emit_program
+    from planner.routing.router import RouteOptions, plan_route
 
     d = tmp_path_factory.mktemp("batch")
     for name in CELLS + ("spec_example.xml", "intersecting.xml"):

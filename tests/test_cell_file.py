@@ -4,9 +4,11 @@ from pathlib import Path
 
 import pytest
 
-from planner.cell import Cell, Pose, Shape, load_cell
-from planner.cell_file import read_cell
-from planner.errors import WspcError
+from planner.model.cell import Cell, Pose, Shape
+
+from planner.rules.validation import load_cell
+from planner.rules.validation import read_cell
+from planner.model.errors import WspcError
 from xml_helpers import line_of, linked_pair, set_xml, ws_xml
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"

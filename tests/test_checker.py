@@ -4,9 +4,9 @@ import importlib.util
 import numpy as np
 import pytest
 
-from planner.cell import Cell
-from planner.checker import check_program
-from planner.errors import WspcError
+from planner.model.cell import Cell
+from planner.rules.checker import check_program
+from planner.model.errors import WspcError
 from wspc_fixtures import PATHS, SPEC_XML, FakeArm, spec_set
 
 
@@ -146,13 +146,15 @@ def test_ten_thousand_moves(cell):
     assert not r.legal and r.first_refused.line == 9001
 
 
-@pytest.mark.skipif(importlib.util.find_spec("planner.kinematics") is None, reason="no kinematics")
+@pytest.mark.skipif(importlib.util.find_spec("planner.robot.kinematics") is None, reason="no kinematics")
 def test_real_ur5_cell_joints():
     from pathlib import Path
 
-    from planner.cell import load_cell
+    from planner.rules.validation import load_cell
     root = Path(__file__).resolve().parents[1]
     cell = load_cell(root / "configs" / "ur5_cell.toml")
-    r = check_program(cell, prog("Move A1 5"), start_joints=cell.robot.start_joints)
+    from planner import check_program as check_with_robot
+
+    r = check_with_robot(cell, prog("Move A1 5"), start_joints=cell.robot.start_joints)
     assert r.first_refused is None or "rule 14" not in r.first_refused.reason
     assert r.assumptions and "start joints" in r.assumptions[0]

@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 
-from planner.cell import Cell, Pose, RobotSpec, Shape
-from planner.collision import CollisionOptions, check_leg, clearance, clearance_details, make_scene
-from planner.kinematics import load_robot, tcp_pose
-from planner.workspace import WorkspaceSet
+from planner.model.cell import Cell, Pose, RobotSpec, Shape
+from planner.robot.collision import CollisionOptions, check_leg, clearance, clearance_details, make_scene
+from planner.robot.kinematics import load_robot, tcp_pose
+from planner.model.workspace import WorkspaceSet
 
 Q0 = np.array([0, -90, 90, -90, -90, 0.0])
 

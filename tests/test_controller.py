@@ -4,7 +4,7 @@ import itertools
 import numpy as np
 import pytest
 
-from planner.controller import Controller, Motion, arc_from_points, arc_inside
+from planner.rules.controller import Controller, Motion, arc_from_points, arc_inside
 from wspc_fixtures import (CENTRES, PATHS, SPEC_XML, FakeArm, crossing_set, intersecting_set,
                            pose, spec_set)
 

@@ -5,10 +5,11 @@ from pathlib import Path
 import pytest
 from hypothesis import given, strategies as st
 
-from planner.controller_xml import (format_number, parse_xml, read_xml, to_xml_string,
-                                    write_xml)
-from planner.errors import WspcError
-from planner.workspace import LinkPoint, Workspace, WorkspaceSet
+from planner.io.workspace_xml import format_number, to_xml_string, write_xml
+
+from planner.rules.validation import parse_xml, read_xml
+from planner.model.errors import WspcError
+from planner.model.workspace import LinkPoint, Workspace, WorkspaceSet
 from xml_helpers import SPEC_XML, line_of, linked_pair, set_xml, ws_xml
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"

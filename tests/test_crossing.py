@@ -1,10 +1,10 @@
-"""planner.crossing: the SOCP for the shortest polyline through boxes, against brute force."""
+"""planner.routing.crossing: the SOCP for the shortest polyline through boxes, against brute force."""
 import numpy as np
 import pytest
 from scipy.optimize import minimize
 from scipy.spatial.transform import Rotation
 
-from planner.crossing import box_halfspaces, shortest_polyline
+from planner.routing.crossing import box_halfspaces, shortest_polyline
 
 
 def _box(rng, rotated=True):

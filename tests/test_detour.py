@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 
-from planner.cell import Cell, Pose, RobotSpec, Shape
-from planner.detour import DetourOptions, plan_detour
-from planner.verify import make_context, start_joints, verify_leg
-from planner.workspace import Workspace, WorkspaceSet
+from planner.model.cell import Cell, Pose, RobotSpec, Shape
+from planner.robot.detour import DetourOptions, plan_detour
+from planner.robot.context import make_context, start_joints, verify_leg
+from planner.model.workspace import Workspace, WorkspaceSet
 
 
 @pytest.fixture(scope="module")
@@ -37,7 +37,7 @@ def test_detour_found_inside_box_and_verified(ctx):
         again = verify_leg(ctx, W[i], W[i + 1], q)
         assert leg.ok and again.ok
         assert again.min_clearance_mm >= ctx.options.collision.margin_mm
-        from planner.kinematics import tcp_positions
+        from planner.robot.kinematics import tcp_positions
         assert ws.contains(tcp_positions(ctx.robot, again.q_path)).all()
         q = again.q_end
 

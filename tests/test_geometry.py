@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from hypothesis import given, strategies as st
 
-from planner import geometry as geo
+from planner.model import geometry as geo
 
 
 def Rx(a):

@@ -5,8 +5,8 @@ import time
 import numpy as np
 import pytest
 
-from planner.controller_xml import parse_xml, read_xml
-from planner.errors import WspcError
+from planner.rules.validation import parse_xml, read_xml
+from planner.model.errors import WspcError
 from xml_helpers import SPEC_XML, line_of, linked_pair, set_xml, ws_xml
 
 BILLION_LAUGHS = """<?xml version="1.0"?>

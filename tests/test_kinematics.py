@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 
-from planner import geometry as geo
-from planner.cell import Pose, RobotSpec
-from planner.errors import WspcError
-from planner.kinematics import (KinematicsOptions, ik_along_segment, load_robot, manipulability,
+from planner.model import geometry as geo
+from planner.model.cell import Pose, RobotSpec
+from planner.model.errors import WspcError
+from planner.robot.kinematics import (KinematicsOptions, ik_along_segment, load_robot, manipulability,
                                 solve_ik, tcp_pose, tcp_positions, tcp_transform, ur5_urdf_path)
 
 

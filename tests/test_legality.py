@@ -4,8 +4,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from oracle import Box, oracle_straight_legal
-from planner.legality import KIND_TRANSFER, straight_verdicts
-from planner.workspace import LinkPoint, Workspace, WorkspaceSet
+from planner.rules.legality import KIND_TRANSFER, straight_verdicts
+from planner.model.workspace import LinkPoint, Workspace, WorkspaceSet
 
 
 def _cell(params, links=(), convention="zyx"):
@@ -148,7 +148,7 @@ def test_transfer_outside_tolerance_refused():
 
 
 def test_oracle_rotation_matches_both_conventions():
-    from planner.geometry import rotation_from_euler
+    from planner.model.geometry import rotation_from_euler
     from oracle import rotation
     rng = np.random.default_rng(3)
     for _ in range(50):

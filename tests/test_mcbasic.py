@@ -4,8 +4,8 @@ import time
 import numpy as np
 import pytest
 
-from planner import mcbasic as mb
-from planner.errors import WspcError
+from planner.io import mcbasic as mb
+from planner.model.errors import WspcError
 
 
 def code_of(text):

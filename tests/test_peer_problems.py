@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from benchmarks import peer_problems as pp
-from planner.routing import RouteOptions, plan_route
-from planner.workspace import Workspace, WorkspaceSet
+from planner.routing.router import RouteOptions, plan_route
+from planner.model.workspace import Workspace, WorkspaceSet
 
 
 def _boxes_set(lo, hi) -> WorkspaceSet:

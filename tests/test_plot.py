@@ -1,4 +1,4 @@
-"""planner.plot: the figures hold the artists they should, and files are written atomically."""
+"""planner.plot.figures: the figures hold the artists they should, and files are written atomically."""
 import os
 from pathlib import Path
 from types import SimpleNamespace
@@ -13,10 +13,10 @@ import pytest
 from matplotlib.figure import Figure
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-from planner import plot
-from planner.cell import Cell, Pose, Shape
-from planner.errors import WspcError
-from planner.workspace import LinkPoint, Workspace, WorkspaceSet
+from planner.plot import figures as plot
+from planner.model.cell import Cell, Pose, Shape
+from planner.model.errors import WspcError
+from planner.model.workspace import LinkPoint, Workspace, WorkspaceSet
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -79,7 +79,7 @@ def test_box_vertices_are_the_workspace_corners(wset):
     fig, ax = plot.new_axes3d()
     pts = plot.draw_workspaces(ax, wset, numbers=[3], labels=False)[0].wspc_vertices
     i = wset.position_of(3)
-    from planner.geometry import box_corners
+    from planner.model.geometry import box_corners
     np.testing.assert_allclose(np.sort(pts, axis=0),
                                np.sort(box_corners(wset.origins[i], wset.rotations[i], wset.dims[i]), axis=0))
 
@@ -259,10 +259,10 @@ def test_plot_cell_views_two_panels(cell):
 
 def test_route_profiles_on_the_example_cell():
     """Integration with the real verifier: the README route 1 -> 3 of configs/ur5_cell.toml."""
-    routing = pytest.importorskip("planner.routing")
-    verify = pytest.importorskip("planner.verify")
-    from planner.cell import load_cell
-    from planner.kinematics import tcp_pose
+    routing = pytest.importorskip("planner.routing.router")
+    verify = pytest.importorskip("planner.robot.context")
+    from planner.rules.validation import load_cell
+    from planner.robot.kinematics import tcp_pose
 
     cell = load_cell(ROOT / "configs" / "ur5_cell.toml")
     ctx = verify.make_context(cell)

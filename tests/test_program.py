@@ -1,12 +1,12 @@
-"""planner.program: the MC-Basic text of a route, exactly; the checker accepts it."""
+"""planner.routing.program: the MC-Basic text of a route, exactly; the checker accepts it."""
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from planner.program import emit_program, format_location
-from planner.route import Move, Route
-from planner.routing import RouteOptions, plan_route
+from planner.routing.program import emit_program, format_location
+from planner.routing.route import Move, Route
+from planner.routing.router import RouteOptions, plan_route
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -58,13 +58,13 @@ def test_velocity_and_robot_name():
 
 
 def _check(cell_or_set, text, start):
-    checker = pytest.importorskip("planner.checker")
+    checker = pytest.importorskip("planner.rules.checker")
     return checker.check_program(cell_or_set, text, start_pose=start)
 
 
 @pytest.mark.parametrize("a,b", [(1, 3), (3, 2), (2, 1), (1, 1)])
 def test_checker_accepts_spec_programs(a, b):
-    from planner.controller_xml import parse_xml
+    from planner.rules.validation import parse_xml
 
     ws = parse_xml(ROOT / "configs" / "spec_example.xml")
     s = np.r_[ws.centre(a), 0, 180, 0]
@@ -75,8 +75,8 @@ def test_checker_accepts_spec_programs(a, b):
 
 
 def test_checker_accepts_random_programs():
-    from planner.generate import random_point_inside, random_workspace_set
-    from planner.routing import NoRoute
+    from planner.model.random_sets import random_point_inside, random_workspace_set
+    from planner.routing.router import NoRoute
 
     checked = 0
     for seed in range(12):
@@ -96,7 +96,7 @@ def test_checker_accepts_random_programs():
 
 
 def test_checker_accepts_intersecting_cell():
-    from planner.cell import load_cell
+    from planner.rules.validation import load_cell
 
     cell = load_cell(ROOT / "configs" / "intersecting.xml")
     ws = cell.workspaces

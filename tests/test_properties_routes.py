@@ -24,11 +24,11 @@ from hypothesis import event, given, note, settings
 from hypothesis import strategies as st
 
 from oracle import oracle_straight_legal
-from planner.checker import check_program
-from planner.errors import CODES, WspcError
-from planner.legality import straight_verdicts
-from planner.program import emit_program
-from planner.routing import NoRoute, RouteOptions, plan_route
+from planner.rules.checker import check_program
+from planner.model.errors import CODES, WspcError
+from planner.rules.legality import straight_verdicts
+from planner.routing.program import emit_program
+from planner.routing.router import NoRoute, RouteOptions, plan_route
 from strategies import angles, cells
 
 ROUND = 0.5e-3 * math.sqrt(3.0)  # the program writes 3 decimals

@@ -2,13 +2,13 @@
 from pathlib import Path
 
 from planner.cli import COMMANDS, build_parser
-from planner.errors import error_table_markdown
+from planner.model.errors import error_table_markdown
 
 README = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
 
 
 def test_error_table_is_the_codes_table():
-    assert error_table_markdown() in README, "regenerate the table: python -m planner.errors"
+    assert error_table_markdown() in README, "regenerate the table: python -m planner.model.errors"
 
 
 def test_every_cli_command_is_documented_and_registered():

@@ -4,13 +4,13 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from planner import geometry as geo
-from planner.cell import Cell, Pose, RobotSpec, Shape
-from planner.collision import UR5_LINK_CAPSULES
-from planner.errors import WspcError
-from planner.recovery import plan_recovery, recovery_program
-from planner.verify import make_context
-from planner.workspace import Workspace, WorkspaceSet
+from planner.model import geometry as geo
+from planner.model.cell import Cell, Pose, RobotSpec, Shape
+from planner.robot.collision import UR5_LINK_CAPSULES
+from planner.model.errors import WspcError
+from planner.robot.recovery import plan_recovery, recovery_program
+from planner.robot.context import make_context
+from planner.model.workspace import Workspace, WorkspaceSet
 
 TCP_Z = 100.0
 
@@ -130,12 +130,14 @@ def test_cli_recover(tmp_path, capsys):
 def test_recovery_program_is_accepted_by_the_checker(ctx, cell):
     """The emitted program (single-axis moves, each waited for) replays as legal under rule 14,
     and the checker's TCP after the last move is inside the workspace the plan aimed for."""
-    from planner.checker import check_program
+    from planner.rules.checker import check_program
 
     q0 = np.array([0.0, -60.0, 60.0, -90.0, -90.0, 0.0])
     plan = plan_recovery(ctx, cell.workspaces, q0)
     text = recovery_program(cell.robot_name, plan.moves)
-    result = check_program(cell, text, start_joints=q0)
+    from planner import check_program as check_with_robot
+
+    result = check_with_robot(cell, text, start_joints=q0)
     assert result.legal, result.first_refused
     assert result.motions_checked == len(plan.moves)
     assert plan.workspace in cell.workspaces.containing(result.final_pose[:3])

@@ -13,11 +13,11 @@ import pytest
 from hypothesis import event, given, note, settings
 from hypothesis import strategies as st
 
-from planner.cell import Cell
-from planner.checker import CheckResult, check_program
+from planner.model.cell import Cell
+from planner.rules.checker import CheckResult, check_program
 from planner.cli import main
-from planner.errors import CODES, WspcError
-from planner.mcbasic import parse_location
+from planner.model.errors import CODES, WspcError
+from planner.io.mcbasic import parse_location
 from wspc_fixtures import PATHS, SPEC_XML, spec_set
 
 CELL = Cell(spec_set())

@@ -24,12 +24,13 @@ import pytest
 from hypothesis import event, given, note, settings
 from hypothesis import strategies as st
 
-from planner.cell import Cell
-from planner.cell_file import load_cell
+from planner.model.cell import Cell
+from planner.rules.validation import load_cell
 from planner.cli import main
-from planner.controller_xml import parse_xml, to_xml_string, write_xml
-from planner.errors import CODES, WspcError
-from planner.workspace import WorkspaceSet
+from planner.io.workspace_xml import to_xml_string, write_xml
+from planner.rules.validation import parse_xml
+from planner.model.errors import CODES, WspcError
+from planner.model.workspace import WorkspaceSet
 from strategies import cells
 from xml_helpers import SPEC_XML, linked_pair, set_xml, ws_xml
 

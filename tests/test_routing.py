@@ -1,4 +1,4 @@
-"""planner.routing: shortest legal routes, on the spec's example and on random sets."""
+"""planner.routing.router: shortest legal routes, on the spec's example and on random sets."""
 import math
 from pathlib import Path
 
@@ -8,13 +8,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner import legality
-from planner.errors import WspcError
-from planner.generate import random_point_inside, random_workspace_set
-from planner.route import Move
-from planner.routing import (NoRoute, RouteOptions, _query, plan_route, plan_routes,
+from planner.rules import legality
+from planner.model.errors import WspcError
+from planner.model.random_sets import random_point_inside, random_workspace_set
+from planner.routing.route import Move
+from planner.routing.router import (NoRoute, RouteOptions, _query, plan_route, plan_routes,
                              route_graph)
-from planner.workspace import Workspace, WorkspaceSet
+from planner.model.workspace import Workspace, WorkspaceSet
 
 ROOT = Path(__file__).resolve().parents[1]
 DOWN = (0.0, 180.0, 0.0)
@@ -25,7 +25,7 @@ except ImportError:  # pragma: no cover
     oracle = None
 
 
-# -- an independent dense-sampling check, from the spec alone (no planner.geometry) ----------
+# -- an independent dense-sampling check, from the spec alone (no planner.model.geometry) ----------
 
 def _rz(a):
     c, s = math.cos(math.radians(a)), math.sin(math.radians(a))
@@ -112,7 +112,7 @@ def assert_route_ok(wset, route, start, goal, active=None):
 
 @pytest.fixture(scope="module")
 def spec():
-    from planner.controller_xml import parse_xml
+    from planner.rules.validation import parse_xml
 
     return parse_xml(ROOT / "configs" / "spec_example.xml")
 
@@ -196,7 +196,7 @@ def test_orientation_keep_and_interpolate(spec):
 
 @pytest.fixture(scope="module")
 def inter():
-    from planner.controller_xml import parse_xml
+    from planner.rules.validation import parse_xml
 
     return parse_xml(ROOT / "configs" / "intersecting.xml")
 
@@ -365,7 +365,7 @@ def test_random_sets_found_when_reachable_and_legal(seed, n, axis_aligned):
 
 
 def test_generated_sets_are_valid():
-    from planner.validation import validate
+    from planner.rules.validation import validate
 
     for seed in range(5):
         ws = random_workspace_set(np.random.default_rng(seed), 40, link_prob=0.5)

@@ -1,10 +1,10 @@
 """validation: one test per rule of the spec; each checks the code, the message and the line."""
 import pytest
 
-from planner.controller_xml import parse_xml, read_xml
-from planner.errors import WspcError
-from planner.validation import check, validate
-from planner.workspace import LinkPoint, Workspace, WorkspaceSet
+from planner.rules.validation import parse_xml, read_xml
+from planner.model.errors import WspcError
+from planner.rules.validation import check, validate
+from planner.model.workspace import LinkPoint, Workspace, WorkspaceSet
 from xml_helpers import line_of, linked_pair, set_xml, ws_xml
 
 

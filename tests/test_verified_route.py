@@ -6,16 +6,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planner import legality
-from planner.cell import Pose, Shape, load_cell
-from planner.checker import check_program
-from planner.errors import WspcError
-from planner.kinematics import tcp_pose
-from planner.program import emit_program
-from planner.route import NoRoute
-from planner.verified_route import plan_verified_route
-from planner.verify import make_context
-from planner.workspace import Workspace, WorkspaceSet
+from planner.rules import legality
+from planner.model.cell import Pose, Shape
+from planner.rules.validation import load_cell
+from planner.rules.checker import check_program
+from planner.model.errors import WspcError
+from planner.robot.kinematics import tcp_pose
+from planner.routing.program import emit_program
+from planner.routing.route import NoRoute
+from planner.robot.verified_route import plan_verified_route
+from planner.robot.context import make_context
+from planner.model.workspace import Workspace, WorkspaceSet
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 DOWN = (0.0, 180.0, 0.0)
@@ -82,7 +83,7 @@ def test_blocked_inside_move_gets_a_detour_inside_the_workspace():
     a = np.r_[w.to_world(2, (50, 8, 50)), DOWN]
     b = np.r_[w.to_world(2, (50, 112, 50)), DOWN]
     # The straight move goes through the block ...
-    from planner.verify import start_joints, verify_leg
+    from planner.robot.context import start_joints, verify_leg
     assert not verify_leg(ctx, a, b, start_joints(ctx, a)).ok
     # ... the verified route goes round it, inside workspace 2.
     vr = plan_verified_route(cell, a, b, ctx=ctx)

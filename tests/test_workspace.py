@@ -4,8 +4,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planner.controller_xml import parse_xml
-from planner.workspace import LinkPoint, Workspace, WorkspaceSet
+from planner.rules.validation import parse_xml
+from planner.model.workspace import LinkPoint, Workspace, WorkspaceSet
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
@@ -99,7 +99,7 @@ def test_empty_set_arrays():
 
 
 def test_intersecting_pairs_equal_all_pairs_sat_on_random_sets():
-    from planner import geometry as geo
+    from planner.model import geometry as geo
 
     rng = np.random.default_rng(11)
     for _ in range(20):

@@ -1,7 +1,7 @@
 """Small cells and a fake robot model for the controller, checker and CLI tests."""
 import numpy as np
 
-from planner.workspace import LinkPoint, Workspace, WorkspaceSet
+from planner.model.workspace import LinkPoint, Workspace, WorkspaceSet
 
 
 def lp(kind, ws, x, y, z):

@@ -10,7 +10,7 @@ import importlib
 import os
 import sys
 
-from ..errors import WspcError
+from planner.model.errors import WspcError
 
 EXIT_OK, EXIT_ILLEGAL, EXIT_BAD_INPUT, EXIT_NO_ROUTE, EXIT_INTERNAL = 0, 1, 2, 3, 4
 

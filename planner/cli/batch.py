@@ -1,6 +1,6 @@
 """``wspc batch JOBS.jsonl --out RESULTS.jsonl [--engine local|ray] [--address ADDR] [--workers N]``
 
-Runs many validate / check / route jobs (one JSON object per line; see ``planner.batch`` and
+Runs many validate / check / route jobs (one JSON object per line; see ``planner.batch.engine`` and
 README "Batch jobs") and appends one result per line to ``--out``. A rerun with the same
 ``--out`` runs only the jobs without a result. A progress bar goes to stderr when it is a
 terminal; the summary (counts by status, the slowest jobs, jobs/s) to stdout, as JSON with
@@ -40,13 +40,13 @@ def add_parser(sub):
 
 
 def run(args) -> int:
-    from ..batch import run_batch
-    from ..errors import WspcError
+    from planner.batch.engine import run_batch
+    from planner.model.errors import Code, WspcError
 
     if args.address and args.engine != "ray":
-        raise WspcError(703, "--address needs --engine ray")
+        raise WspcError(Code.BATCH_ENGINE, "--address needs --engine ray")
     if args.retries < 0:
-        raise WspcError(703, f"--retries must be >= 0, got {args.retries}")
+        raise WspcError(Code.BATCH_ENGINE, f"--retries must be >= 0, got {args.retries}")
     summary = run_batch(args.jobs, args.out, engine=args.engine, address=args.address,
                         workers=args.workers, retries=args.retries, limit=args.limit,
                         progress=sys.stderr)

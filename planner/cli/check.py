@@ -1,10 +1,10 @@
 """``wspc check CELL PROGRAM.prg [--start LOC | --joints a1,...,a6] [--json]``
 
-Replays the program through the controller emulation (``planner.checker``). Exit 0 when every
+Replays the program through the controller emulation (``planner.rules.checker``). Exit 0 when every
 motion is legal (a one-line summary), 1 at the first refused motion (``line N: <command>:
 <reason>``), 2 for bad input (a coded error). Without ``--start`` / ``--joints`` the TCP is
 assumed at the first motion's absolute location, and the assumption is printed.
-``--joints`` needs the cell's robot model (``planner.kinematics``, imported only then).
+``--joints`` needs the cell's robot model (``planner.robot.kinematics``, imported only then).
 """
 from __future__ import annotations
 
@@ -29,9 +29,10 @@ def add_parser(sub) -> argparse.ArgumentParser:
 
 
 def run(args) -> int:
-    from ..cell import load_cell
-    from ..checker import check_program, parse_joints
-    from ..mcbasic import parse_location, read_program
+    from planner.rules.validation import load_cell
+    from planner import check_program
+    from planner.rules.checker import parse_joints
+    from planner.io.mcbasic import parse_location, read_program
 
     cell = load_cell(args.cell)
     start = parse_location(args.start) if args.start is not None else None

@@ -12,7 +12,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ..errors import WspcError
+from planner.model.errors import Code, WspcError
 from . import EXIT_OK
 
 __all__ = ["add_parser", "run", "EXPORTERS"]
@@ -32,7 +32,7 @@ def _json(G, cell) -> str:
 
 #: format -> (render(G, cell) -> str | bytes, is_binary). The hook for more formats (png).
 def _png(G, cell) -> bytes:
-    from ..plot import figure_bytes, plot_workspace_graph
+    from planner.plot.figures import figure_bytes, plot_workspace_graph
 
     return figure_bytes(plot_workspace_graph(G, wset=cell.workspaces))
 
@@ -51,7 +51,7 @@ def add_parser(sub):
 
 
 def _graph(cell, level: str):
-    from ..routing import RouteOptions, route_graph, workspace_route_graph
+    from planner.routing.router import RouteOptions, route_graph, workspace_route_graph
 
     if level == "workspace":
         return workspace_route_graph(cell.workspaces)
@@ -65,12 +65,12 @@ def _graph(cell, level: str):
 
 
 def run(args) -> int:
-    from ..atomic import atomic_write_bytes, atomic_write_text
-    from ..cell import load_cell
+    from planner.io.atomic import atomic_write_bytes, atomic_write_text
+    from planner.rules.validation import load_cell
 
     cell = load_cell(args.cell)
     if args.format == "png" and args.level != "workspace":
-        raise WspcError(504, "--format png draws the workspace graph (--level workspace); "
+        raise WspcError(Code.BAD_ROUTE_OPTION, "--format png draws the workspace graph (--level workspace); "
                              "export the point graph as dot or json")
     render, binary = EXPORTERS[args.format]
     out = render(_graph(cell, args.level), cell)
@@ -78,7 +78,7 @@ def run(args) -> int:
         (atomic_write_bytes if binary else atomic_write_text)(args.output, out)
     elif binary:
         if sys.stdout.isatty():
-            raise WspcError(504, "--format png writes binary data: give -o FILE.png")
+            raise WspcError(Code.BAD_ROUTE_OPTION, "--format png writes binary data: give -o FILE.png")
         sys.stdout.buffer.write(out)
     else:
         sys.stdout.write(out)

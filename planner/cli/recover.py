@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import json
 
-from ..atomic import atomic_write_text
-from ..errors import WspcError
+from planner.io.atomic import atomic_write_text
+from planner.model.errors import Code, WspcError
 from . import EXIT_OK, parse_workspace_numbers
 
 __all__ = ["add_parser", "run"]
@@ -30,13 +30,13 @@ def add_parser(sub):
 
 def run(args) -> int:
     try:
-        from ..cell import load_cell
+        from planner.rules.validation import load_cell
         cell = load_cell(args.cell)
     except ImportError as exc:  # pragma: no cover - the cell reader is a separate module
-        raise WspcError(301, f"the cell reader is not available: {exc}") from None
-    from ..checker import parse_joints
-    from ..recovery import plan_recovery, recovery_program
-    from ..verify import make_context
+        raise WspcError(Code.CELL_MALFORMED, f"the cell reader is not available: {exc}") from None
+    from planner.rules.checker import parse_joints
+    from planner.robot.recovery import plan_recovery, recovery_program
+    from planner.robot.context import make_context
 
     ctx = make_context(cell)
     q = parse_joints(args.joints, ctx.robot.nq)

@@ -21,13 +21,13 @@ import sys
 
 import numpy as np
 
-from ..errors import WspcError
+from planner.model.errors import Code, WspcError
 from . import EXIT_BAD_INPUT, EXIT_NO_ROUTE, EXIT_OK, parse_workspace_numbers
 
 __all__ = ["add_parser", "run", "DEFAULT_ORIENTATION"]
 
 #: Orientation (yaw, pitch, roll) for --from-ws when no start pose gives one: tool down.
-DEFAULT_ORIENTATION = (0.0, 180.0, 0.0)
+from planner.model.conventions import DEFAULT_ORIENTATION  # noqa: E402
 
 
 def add_parser(sub):
@@ -63,7 +63,7 @@ def add_parser(sub):
 
 
 def _parse_location(text: str, what: str) -> np.ndarray:
-    from ..mcbasic import parse_location
+    from planner.io.mcbasic import parse_location
 
     try:
         return np.asarray(parse_location(text), dtype=float)
@@ -73,7 +73,7 @@ def _parse_location(text: str, what: str) -> np.ndarray:
 
 def _centre(wset, n: int, what: str) -> np.ndarray:
     if n not in wset:
-        raise WspcError(503, f"--{what} {n}: no such workspace (the set has {list(wset.numbers)})")
+        raise WspcError(Code.UNKNOWN_WORKSPACE, f"--{what} {n}: no such workspace (the set has {list(wset.numbers)})")
     return np.asarray(wset.centre(n), dtype=float)
 
 
@@ -87,7 +87,7 @@ def _poses(args, wset, start_from_joints=None):
     elif start_from_joints is not None:
         start = np.asarray(start_from_joints, dtype=float)
     else:
-        raise WspcError(504, "give the start: --start \"#{...}\", --from-ws N, or --joints")
+        raise WspcError(Code.BAD_ROUTE_OPTION, "give the start: --start \"#{...}\", --from-ws N, or --joints")
     if args.goal is not None:
         goal = _parse_location(args.goal, "goal")
     else:
@@ -99,10 +99,10 @@ def _verified(args, cell, options):
     """The route with the robot checks (``verified_route``); the start may come from joints."""
     from dataclasses import replace as dc_replace
 
-    from ..checker import parse_joints
-    from ..kinematics import tcp_pose
-    from ..verified_route import plan_verified_route
-    from ..verify import VerifyOptions, make_context
+    from planner.rules.checker import parse_joints
+    from planner.robot.kinematics import tcp_pose
+    from planner.robot.verified_route import plan_verified_route
+    from planner.robot.context import VerifyOptions, make_context
 
     vopts = VerifyOptions()
     if args.margin is not None:
@@ -117,7 +117,7 @@ def _verified(args, cell, options):
     start, goal = _poses(args, cell.workspaces, at)
     if q0 is not None:
         if np.linalg.norm(at[:3] - start[:3]) > 0.5:
-            raise WspcError(504, f"--joints put the TCP at {np.round(at[:3], 3).tolist()}, "
+            raise WspcError(Code.BAD_ROUTE_OPTION, f"--joints put the TCP at {np.round(at[:3], 3).tolist()}, "
                                  f"{np.linalg.norm(at[:3] - start[:3]):.1f} mm from the start")
     return plan_verified_route(cell, start, goal, options, ctx=ctx, q_start=q0), start, goal
 
@@ -138,20 +138,20 @@ def run(args) -> int:
 
 
 def _run(args) -> int:
-    from ..cell import load_cell
-    from ..program import emit_program, write_program
-    from ..routing import NoRoute, RouteOptions, plan_route
+    from planner.rules.validation import load_cell
+    from planner.routing.program import emit_program, write_program
+    from planner.routing.router import NoRoute, RouteOptions, plan_route
 
     cell = load_cell(args.cell)
     wset = cell.workspaces
     if args.velocity is not None and not (np.isfinite(args.velocity) and args.velocity > 0):
-        raise WspcError(504, f"--velocity must be a positive number, got {args.velocity}")
+        raise WspcError(Code.BAD_ROUTE_OPTION, f"--velocity must be a positive number, got {args.velocity}")
     if args.margin is not None and not (np.isfinite(args.margin) and args.margin >= 0):
-        raise WspcError(504, f"--margin must be a number of mm >= 0, got {args.margin}")
+        raise WspcError(Code.BAD_ROUTE_OPTION, f"--margin must be a number of mm >= 0, got {args.margin}")
     options = RouteOptions(k=args.k, orientation=args.orientation, active=parse_workspace_numbers(args.active, "--active", 504))
     robot_checks = cell.robot is not None and not args.tcp_only
     if not robot_checks and (args.joints or args.margin is not None or args.joint_path):
-        raise WspcError(412, "--joints, --margin and --joint-path need the robot checks: a cell "
+        raise WspcError(Code.NO_ROBOT_MODEL, "--joints, --margin and --joint-path need the robot checks: a cell "
                              "with a robot, without --tcp-only")
     verified = None
     try:
@@ -172,7 +172,7 @@ def _run(args) -> int:
     if args.output:
         write_program(args.output, program)
     if args.plot:
-        from ..plot import plot_cell, save_figure
+        from planner.plot.figures import plot_cell, save_figure
 
         save_figure(plot_cell(cell, route, q=None if verified is None else verified.q_start),
                     args.plot)

@@ -11,11 +11,11 @@ import sys
 
 import numpy as np
 
-from ..cell import Cell
-from ..cell_file import read_cell
-from ..controller_xml import format_number
-from ..errors import WspcError
-from ..workspace import MAX_WORKSPACES
+from planner.model.cell import Cell
+from planner.rules.validation import read_cell
+from planner.io.workspace_xml import format_number
+from planner.model.errors import WspcError
+from planner.model.workspace import MAX_WORKSPACES
 from . import EXIT_BAD_INPUT, EXIT_OK
 
 __all__ = ["add_parser", "run", "summary", "summary_text"]

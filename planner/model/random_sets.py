@@ -15,8 +15,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from . import geometry as geo
-from .workspace import LinkPoint, Workspace, WorkspaceSet
+from planner.model import geometry as geo
+from planner.model.workspace import LinkPoint, Workspace, WorkspaceSet
 
 __all__ = ["random_workspace_set", "random_point_on_surface", "random_point_inside"]
 

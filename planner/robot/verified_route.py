@@ -22,14 +22,14 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from . import legality
-from .cell import Cell
-from .collision import clearance_details
-from .detour import DetourOptions, plan_detour
-from .errors import WspcError
-from .route import Move, NoRoute, Route
-from .routing import DECIMALS, RouteInternalError, RouteOptions, plan_route
-from .verify import (LegReport, RobotContext, VerifyOptions, make_context, start_joints,
+from planner.rules import legality
+from planner.model.cell import Cell
+from planner.robot.collision import clearance_details
+from planner.robot.detour import DetourOptions, plan_detour
+from planner.model.errors import Code, WspcError
+from planner.routing.route import Move, NoRoute, Route
+from planner.routing.router import DECIMALS, RouteInternalError, RouteOptions, plan_route
+from planner.robot.context import (LegReport, RobotContext, VerifyOptions, make_context, start_joints,
                      verify_leg)
 
 __all__ = ["VerifiedRoute", "plan_verified_route"]
@@ -152,7 +152,7 @@ def plan_verified_route(cell: Cell, start, goal, options: RouteOptions = RouteOp
         q0 = np.asarray(q_start, dtype=float)
         d, obstacle, body = clearance_details(ctx.scene, ctx.robot, q0)
         if d < ctx.options.collision.margin_mm:
-            raise WspcError(603, f"at the start joints {np.round(q0, 3).tolist()} {body} is "
+            raise WspcError(Code.START_IN_COLLISION, f"at the start joints {np.round(q0, 3).tolist()} {body} is "
                                  f"{d:.1f} mm from {obstacle} (margin "
                                  f"{ctx.options.collision.margin_mm:g} mm)")
     vetoed: dict = {}

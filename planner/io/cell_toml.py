@@ -51,11 +51,10 @@ import re
 import tomllib
 from pathlib import Path
 
-from . import geometry as geo
-from .cell import DEFAULT_ROBOT_NAME, Cell, Pose, RobotSpec, Shape
-from .controller_xml import DEFAULT_MAX_BYTES, read_limited_text, read_xml
-from .errors import WspcError
-from .workspace import MAX_WORKSPACES
+from planner.model import geometry as geo
+from planner.model.cell import DEFAULT_ROBOT_NAME, Cell, Pose, RobotSpec, Shape
+from planner.io.workspace_xml import DEFAULT_MAX_BYTES, read_limited_text, read_workspace_xml
+from planner.model.errors import Code, WspcError
 
 __all__ = ["load_cell", "read_cell", "SHAPE_SIZES", "UR5_JOINTS"]
 
@@ -121,7 +120,7 @@ def _where(table: str, index: int | None) -> str:
 def _check_keys(ctx: _Ctx, d: dict, allowed: set[str], table: str, index: int | None) -> None:
     for k in d:
         if k not in allowed:
-            raise ctx.err(302, f"{_where(table, index) if table else 'top level'}: unknown key "
+            raise ctx.err(Code.CELL_UNKNOWN_KEY, f"{_where(table, index) if table else 'top level'}: unknown key "
                                f"{k!r} (allowed: {', '.join(sorted(allowed))})",
                           table, k, index or 0)
 
@@ -144,35 +143,35 @@ def _numbers(ctx, value, n, what, table, key, index, code=303, positive=False):
 def _string(ctx, d, key, table, index, default=None, required=False):
     if key not in d:
         if required:
-            raise ctx.err(304, f"{_where(table, index if table != 'cell' else None)}: missing "
+            raise ctx.err(Code.CELL_MISSING_KEY, f"{_where(table, index if table != 'cell' else None)}: missing "
                                f"key {key!r}", table, None, index or 0)
         return default
     v = d[key]
     if not isinstance(v, str):
         what = f"{table}.{key}" if index is None else f"{_where(table, index)} {key}"
-        raise ctx.err(303, f"{what}: expected a string, got {v!r}", table, key, index or 0)
+        raise ctx.err(Code.CELL_BAD_VALUE, f"{what}: expected a string, got {v!r}", table, key, index or 0)
     return v
 
 
 def _table(ctx, data, key, table_name, index=None):
     v = data.get(key, {})
     if not isinstance(v, dict):
-        raise ctx.err(303, f"{key!r} must be a table ([{key}]), got {type(v).__name__}",
+        raise ctx.err(Code.CELL_BAD_VALUE, f"{key!r} must be a table ([{key}]), got {type(v).__name__}",
                       "", key)
     return v
 
 
 def _shape(ctx: _Ctx, d, table: str, index: int) -> Shape:
     if not isinstance(d, dict):
-        raise ctx.err(303, f"{_where(table, index)} must be a table", table, None, index)
+        raise ctx.err(Code.CELL_BAD_VALUE, f"{_where(table, index)} must be a table", table, None, index)
     _check_keys(ctx, d, _KEYS["shape"], table, index)
     where = _where(table, index)
     kind = _string(ctx, d, "shape", table, index, required=True)
     if kind not in SHAPE_SIZES:
-        raise ctx.err(306, f"{where}: unknown shape {kind!r} (expected one of "
+        raise ctx.err(Code.BAD_OBSTACLE, f"{where}: unknown shape {kind!r} (expected one of "
                            f"{', '.join(SHAPE_SIZES)})", table, "shape", index)
     if "size" not in d:
-        raise ctx.err(304, f"{where}: missing key 'size'", table, None, index)
+        raise ctx.err(Code.CELL_MISSING_KEY, f"{where}: missing key 'size'", table, None, index)
     size = _numbers(ctx, d["size"], SHAPE_SIZES[kind], f"{where} size of a {kind}", table,
                     "size", index, code=306, positive=True)
     pose = Pose()
@@ -186,13 +185,13 @@ def _robot(ctx: _Ctx, r: dict, base_dir: Path) -> RobotSpec:
     _check_keys(ctx, r, _KEYS["robot"], "robot", None)
     name = _string(ctx, r, "name", "robot", None, default=DEFAULT_ROBOT_NAME)
     if not _ROBOT_NAME.fullmatch(name):
-        raise ctx.err(303, f"robot.name {name!r} is not a valid MC-Basic name (letters, digits, "
+        raise ctx.err(Code.CELL_BAD_VALUE, f"robot.name {name!r} is not a valid MC-Basic name (letters, digits, "
                            "underscore, not starting with a digit)", "robot", "name")
     urdf = _string(ctx, r, "urdf", "robot", None, default="")
     urdf_path = str((base_dir / urdf).resolve()) if urdf else None
     tool_frame = _string(ctx, r, "tool_frame", "robot", None, default="tool0")
     if not tool_frame:
-        raise ctx.err(303, "robot.tool_frame must not be empty", "robot", "tool_frame")
+        raise ctx.err(Code.CELL_BAD_VALUE, "robot.tool_frame must not be empty", "robot", "tool_frame")
     base = Pose(*_numbers(ctx, r["base"], 6, "robot.base", "robot", "base", 0)) \
         if "base" in r else Pose()
     tcp = Pose(*_numbers(ctx, r["tcp"], 6, "robot.tcp", "robot", "tcp", 0)) \
@@ -206,17 +205,17 @@ def _robot(ctx: _Ctx, r: dict, base_dir: Path) -> RobotSpec:
     if "capsules" in r:
         caps = r["capsules"]
         if not isinstance(caps, list):
-            raise ctx.err(303, "robot.capsules must be an array of tables ([[robot.capsules]])",
+            raise ctx.err(Code.CELL_BAD_VALUE, "robot.capsules must be an array of tables ([[robot.capsules]])",
                           "robot", "capsules")
         out = []
         for i, c in enumerate(caps):
             t = "robot.capsules"
             if not isinstance(c, dict):
-                raise ctx.err(303, f"{_where(t, i)} must be a table", t, None, i)
+                raise ctx.err(Code.CELL_BAD_VALUE, f"{_where(t, i)} must be a table", t, None, i)
             _check_keys(ctx, c, _KEYS[t], t, i)
             for k in ("link", "radius", "a", "b"):
                 if k not in c:
-                    raise ctx.err(304, f"{_where(t, i)}: missing key {k!r}", t, None, i)
+                    raise ctx.err(Code.CELL_MISSING_KEY, f"{_where(t, i)}: missing key {k!r}", t, None, i)
             link = _string(ctx, c, "link", t, i)
             radius = _numbers(ctx, [c["radius"]] if not isinstance(c["radius"], list)
                               else c["radius"], 1, f"{_where(t, i)} radius", t, "radius", i,
@@ -228,41 +227,42 @@ def _robot(ctx: _Ctx, r: dict, base_dir: Path) -> RobotSpec:
     return RobotSpec(name, urdf_path, tool_frame, base, tcp, capsules, start)
 
 
-def read_cell(path, *, max_workspaces: int = MAX_WORKSPACES,
-              max_bytes: int = DEFAULT_MAX_BYTES) -> tuple[Cell, list]:
-    """The cell and every rule violation of its workspace set (see ``controller_xml.read_xml``).
+def read_cell_file(path, *, max_bytes: int = DEFAULT_MAX_BYTES) -> tuple[Cell, str, dict]:
+    """Read a cell file (TOML, format above) or a bare workspace-set XML, **not** validated:
+    ``(cell, xml_name, lines)``. ``planner.rules.validation.read_cell`` / ``load_cell`` add the
+    workspace-set rules (2xx).
 
-    Errors in the cell file itself, and 1xx errors of the XML, raise ``WspcError`` at once.
+    Errors in the cell file itself (3xx), and 1xx errors of the XML, raise ``WspcError`` at once.
     """
     path = Path(path)
     if path.suffix.lower() == ".xml":
-        wset, errors = read_xml(path, max_workspaces=max_workspaces, max_bytes=max_bytes)
-        return Cell(wset, DEFAULT_ROBOT_NAME, None, (), (), str(path), path.stem), errors
+        wset, lines = read_workspace_xml(path, max_bytes=max_bytes)
+        return Cell(wset, DEFAULT_ROBOT_NAME, None, (), (), str(path), path.stem), str(path), lines
     text = read_limited_text(path, max_bytes, "cell file")
     ctx = _Ctx(path, text)
     try:
         data = tomllib.loads(text)
     except RecursionError:
-        raise WspcError(301, "not valid TOML: nesting too deep", file=str(path)) from None
+        raise WspcError(Code.CELL_MALFORMED, "not valid TOML: nesting too deep", file=str(path)) from None
     except tomllib.TOMLDecodeError as exc:
         m = re.search(r"at line (\d+)", str(exc))
-        raise WspcError(301, f"not valid TOML: {exc}", file=str(path),
+        raise WspcError(Code.CELL_MALFORMED, f"not valid TOML: {exc}", file=str(path),
                         line=int(m.group(1)) if m else None) from None
     _check_keys(ctx, data, _KEYS[""], "", None)
     if "cell" not in data:
-        raise WspcError(304, "missing table [cell] (with at least workspaces = \"....xml\")",
+        raise WspcError(Code.CELL_MISSING_KEY, "missing table [cell] (with at least workspaces = \"....xml\")",
                         file=str(path), line=None)
     cell = _table(ctx, data, "cell", "cell")
     _check_keys(ctx, cell, _KEYS["cell"], "cell", None)
     name = _string(ctx, cell, "name", "cell", None, default=path.stem)
     euler = _string(ctx, cell, "euler", "cell", None, default=geo.DEFAULT_CONVENTION)
     if euler not in geo.EULER_CONVENTIONS:
-        raise ctx.err(305, f"cell.euler {euler!r} is not a supported Euler convention "
+        raise ctx.err(Code.BAD_EULER_CONVENTION, f"cell.euler {euler!r} is not a supported Euler convention "
                            f"(expected one of {', '.join(sorted(geo.EULER_CONVENTIONS))})",
                       "cell", "euler")
     ws_file = _string(ctx, cell, "workspaces", "cell", None, required=True)
     if not ws_file:
-        raise ctx.err(303, "cell.workspaces must name the workspace-set XML file", "cell",
+        raise ctx.err(Code.CELL_BAD_VALUE, "cell.workspaces must name the workspace-set XML file", "cell",
                       "workspaces")
     robot_table = _table(ctx, data, "robot", "robot")
     robot = _robot(ctx, robot_table, path.parent)
@@ -270,23 +270,9 @@ def read_cell(path, *, max_workspaces: int = MAX_WORKSPACES,
     for key in ("tool", "obstacles"):
         lst = data.get(key, [])
         if not isinstance(lst, list):
-            raise ctx.err(303, f"{key!r} must be an array of tables ([[{key}]])", "", key)
+            raise ctx.err(Code.CELL_BAD_VALUE, f"{key!r} must be an array of tables ([[{key}]])", "", key)
         shapes[key] = tuple(_shape(ctx, d, key, i) for i, d in enumerate(lst))
-    wset, errors = read_xml(path.parent / ws_file, convention=euler,
-                            max_workspaces=max_workspaces, max_bytes=max_bytes)
-    return Cell(wset, robot.name, robot, shapes["tool"], shapes["obstacles"], str(path), name), errors
-
-
-def load_cell(path, *, max_workspaces: int = MAX_WORKSPACES,
-              max_bytes: int = DEFAULT_MAX_BYTES) -> Cell:
-    """Read a cell file (TOML, format above) or a bare workspace-set XML.
-
-    Raises
-    ------
-    WspcError
-        the first problem: E1xx reading, E2xx a rule of the workspace set, E3xx the cell file.
-    """
-    cell, errors = read_cell(path, max_workspaces=max_workspaces, max_bytes=max_bytes)
-    if errors:
-        raise errors[0]
-    return cell
+    xml_path = path.parent / ws_file
+    wset, lines = read_workspace_xml(xml_path, convention=euler, max_bytes=max_bytes)
+    return (Cell(wset, robot.name, robot, shapes["tool"], shapes["obstacles"], str(path), name),
+            str(xml_path), lines)

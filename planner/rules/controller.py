@@ -1,7 +1,7 @@
 """An emulation of the controller's WorkSpace rules and its ``WSPC_*`` functions, per robot.
 
 A :class:`Controller` holds robots by name (rule 15: each robot has its own workspace set). Per
-robot it keeps the loaded :class:`~planner.workspace.WorkspaceSet`, the enabled (powered) flag,
+robot it keeps the loaded :class:`~planner.model.workspace.WorkspaceSet`, the enabled (powered) flag,
 which workspaces are active, the conveyor-tracking flag, and the current TCP pose (6,)
 (x, y, z mm; yaw, pitch, roll deg) and joints (deg) when they are known.
 
@@ -34,7 +34,7 @@ Decisions (the spec is silent on these; they are the README's "controller rules"
 
   - nothing is checked when no workspace is active, or during conveyor tracking (rule 6):
     every motion is legal with kind ``"unchecked"``;
-  - MOVES / MOVESKD: exact, by ``planner.legality`` — inside the union of active workspaces,
+  - MOVES / MOVESKD: exact, by ``planner.rules.legality`` — inside the union of active workspaces,
     or an exit->entry transfer (rules 11, 13);
   - MOVE (joint-interpolated) to a location or a joint vector: refused (rule 7);
   - single-axis ``Move A<n> <value>`` (rule 14): legal when the TCP starts outside every
@@ -67,10 +67,10 @@ from typing import Protocol
 
 import numpy as np
 
-from . import geometry as geo
-from . import legality as leg
-from .errors import WspcError
-from .workspace import Link, WorkspaceSet
+from planner.model import geometry as geo
+from planner.rules import legality as leg
+from planner.model.errors import Code, WspcError
+from planner.model.workspace import Link, WorkspaceSet
 
 __all__ = [
     "Controller",
@@ -100,7 +100,7 @@ class Kinematics(Protocol):
 
 @dataclass(frozen=True)
 class ModuleKinematics:
-    """Adapter from ``planner.kinematics`` (functions of a loaded robot) to :class:`Kinematics`."""
+    """Adapter from ``planner.robot.kinematics`` (functions of a loaded robot) to :class:`Kinematics`."""
 
     robot: object
     module: object
@@ -391,7 +391,7 @@ class Controller:
     def _need(self, robot) -> RobotState:
         st = self.robot(robot)
         if st is None:
-            raise WspcError(403, f"no robot {robot!r} (have {[r.name for r in self.robots.values()]})")
+            raise WspcError(Code.PROGRAM_UNKNOWN_ROBOT, f"no robot {robot!r} (have {[r.name for r in self.robots.values()]})")
         return st
 
     def set_pose(self, robot, pose) -> None:
@@ -436,7 +436,7 @@ class Controller:
         if st.enabled:
             return 410
         try:
-            from .controller_xml import parse_xml as _parse  # lazy: written in parallel
+            from planner.rules.validation import parse_xml as _parse
             wset = _parse(xml, text=text, convention=st.convention)
         except WspcError as err:
             return err.code

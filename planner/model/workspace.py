@@ -6,8 +6,8 @@ exit points are given in O's frame (rule 9). How (yaw, pitch, roll) become a rot
 set's ``convention`` (see ``geometry.EULER_CONVENTIONS``), a cell setting.
 
 These objects hold data and answer geometric questions; the rules of the spec that a set must
-satisfy are checked by ``planner.validation``, the controller's run-time rules by
-``planner.legality`` and ``planner.controller``.
+satisfy are checked by ``planner.rules.validation``, the controller's run-time rules by
+``planner.rules.legality`` and ``planner.rules.controller``.
 """
 from __future__ import annotations
 
@@ -17,11 +17,11 @@ from typing import Iterator, Literal
 
 import numpy as np
 
-from . import geometry as geo
+from planner.model import geometry as geo
 
 __all__ = ["LinkPoint", "Workspace", "WorkspaceSet", "Link", "MAX_WORKSPACES"]
 
-MAX_WORKSPACES = 16  # rule 1
+from planner.model.conventions import MAX_WORKSPACES  # noqa: E402  (rule 1; re-exported)
 PointKind = Literal["entry", "exit"]
 
 
@@ -88,7 +88,7 @@ class WorkspaceSet:
     """The workspaces of one robot, frozen. Geometry arrays are computed once and cached.
 
     Constructing a set does not validate it (so that a broken set can be reported rule by rule):
-    use ``planner.validation.validate`` or ``planner.controller_xml.parse_xml``.
+    use ``planner.rules.validation.validate`` or ``planner.rules.validation.parse_xml``.
     """
 
     workspaces: tuple[Workspace, ...]

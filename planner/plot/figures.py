@@ -24,8 +24,8 @@ from matplotlib.patches import FancyArrowPatch, Patch
 from mpl_toolkits.mplot3d import proj3d
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-from . import geometry as geo
-from .atomic import atomic_write_bytes
+from planner.model import geometry as geo
+from planner.io.atomic import atomic_write_bytes
 
 __all__ = [
     "COLOURS",
@@ -270,7 +270,7 @@ def draw_points(ax, wset, tolerance: bool = True, link_labels: bool = False):
 
 # -- obstacles -------------------------------------------------------------------------------------
 def _shape_polys(shape, convention: str) -> tuple[list[np.ndarray], np.ndarray]:
-    """Polygons (world mm) approximating one ``planner.cell.Shape``, and their vertices."""
+    """Polygons (world mm) approximating one ``planner.model.cell.Shape``, and their vertices."""
     pose = shape.pose
     o = np.array([pose.x, pose.y, pose.z], dtype=float)
     R = geo.rotation_from_euler((pose.yaw, pose.pitch, pose.roll), convention)
@@ -326,49 +326,19 @@ def draw_obstacles(ax, cell, alpha: float = 0.22):
 # -- robot -------------------------------------------------------------------------------------------
 def robot_joint_points(robot, q_deg) -> np.ndarray | None:
     """World positions (k, 3) mm of the robot base, its joint frames, the tool flange and the
-    TCP, in chain order; None when no kinematics is available.
-
-    Uses ``planner.kinematics.joint_positions`` when that module provides it; otherwise reads
-    the Pinocchio model carried by ``robot`` (``robot.model`` / ``robot.data``, ``robot.base`` the
-    world <- root placement, ``robot.frame_id`` the tool frame) and adds
-    ``planner.kinematics.tcp_pose``.
-    """
-    try:
-        from . import kinematics as kin  # lazy: pinocchio is heavy and the module may be absent
-    except ImportError:
+    TCP, in chain order (``planner.robot.kinematics.joint_positions``); None without a robot."""
+    if robot is None:
         return None
-    q_deg = np.asarray(q_deg, dtype=float)
-    if hasattr(kin, "joint_positions"):
-        return np.asarray(kin.joint_positions(robot, q_deg), dtype=float).reshape(-1, 3)
-    model = getattr(robot, "model", None)
-    if model is None:
-        return None
-    import pinocchio as pin
+    from planner.robot import kinematics as kin  # lazy: pinocchio is heavy
 
-    data = getattr(robot, "data", None) or model.createData()
-    q = np.radians(q_deg)
-    if q.shape != (model.nq,):
-        raise ValueError(f"q_deg: expected ({model.nq},) degrees, got shape {q.shape}")
-    pin.forwardKinematics(model, data, q)
-    base = getattr(robot, "base", None) or pin.SE3.Identity()
-    pts = [np.asarray(base.translation)]
-    pts += [np.asarray((base * data.oMi[j]).translation) for j in range(1, model.njoints)]
-    fid = getattr(robot, "frame_id", None)
-    if fid is not None:
-        pts.append(np.asarray((base * pin.updateFramePlacement(model, data, fid)).translation))
-    pts = np.array(pts) * 1000.0  # Pinocchio metres -> mm
-    if hasattr(kin, "tcp_pose"):
-        pts = np.vstack([pts, np.asarray(kin.tcp_pose(robot, q_deg), dtype=float)[:3]])
-    # Coincident frames (UR wrist joints share origins along the chain) add nothing to a stick.
-    keep = np.r_[True, np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-6]
-    return pts[keep]
+    return np.asarray(kin.joint_positions(robot, np.asarray(q_deg, dtype=float)), float).reshape(-1, 3)
 
 
 def draw_robot(ax, robot, q_deg, label: str = "robot"):
     """The robot as a stick figure through its joint frames (Pinocchio), TCP marked.
 
-    robot : the object returned by ``planner.kinematics.load_robot``; q_deg : (6,) degrees.
-    Returns the list of added artists, empty when ``planner.kinematics`` is not available.
+    robot : the object returned by ``planner.robot.kinematics.load_robot``; q_deg : (6,) degrees.
+    Returns the list of added artists, empty when ``planner.robot.kinematics`` is not available.
     """
     try:
         pts = robot_joint_points(robot, q_deg)
@@ -391,7 +361,7 @@ def draw_route(ax, route, markers: bool = True):
     crossing purple), with start (gold star) and goal (magenta diamond) markers.
 
     route : anything with ``.moves``, each with ``.kind``, ``.start`` (6,) and ``.end`` (6,)
-    in mm / degrees (``planner.route.Route``). Returns the list of added line artists.
+    in mm / degrees (``planner.routing.route.Route``). Returns the list of added line artists.
     """
     out = []
     moves = list(route.moves)
@@ -448,7 +418,7 @@ def _load_robot_for(cell):
     if cell.robot is None:
         return None
     try:
-        from .kinematics import load_robot
+        from planner.robot.kinematics import load_robot
     except ImportError:
         return None
     try:
@@ -464,16 +434,16 @@ def plot_cell(cell, route=None, q=None, *, robot=None, show_robot: bool = True,
     """The whole cell in one 3D picture: workspaces with numbers, entry/exit points with their
     tolerance half-spheres, exit->entry arrows, obstacles, the robot and an optional route.
 
-    cell : ``planner.cell.Cell`` (or a bare ``WorkspaceSet``). route : optional Route.
+    cell : ``planner.model.cell.Cell`` (or a bare ``WorkspaceSet``). route : optional Route.
     q : (6,) degrees for the robot; default the cell's ``robot.start_joints``. robot : an already
     loaded kinematic robot (saves loading it again). ax : draw into this 3D Axes (made with
     ``new_axes3d`` or ``projection="3d"``) instead of a new figure. Returns the Figure (never
     shown).
     """
-    from .workspace import WorkspaceSet
+    from planner.model.workspace import WorkspaceSet
 
     if isinstance(cell, WorkspaceSet):
-        from .cell import Cell
+        from planner.model.cell import Cell
 
         cell = Cell(workspaces=cell)
     wset = cell.workspaces
@@ -521,7 +491,7 @@ def plot_cell_views(cell, route=None, q=None, *, robot=None, title: str | None =
     the small features (points, tolerance half-spheres, route corners) are readable."""
     from dataclasses import replace
 
-    from .workspace import WorkspaceSet
+    from planner.model.workspace import WorkspaceSet
 
     fig = Figure(figsize=figsize, layout="constrained")
     left = fig.add_subplot(1, 2, 1, projection="3d")
@@ -611,14 +581,16 @@ class RouteProfiles:
 
 
 def route_profiles(ctx, route, q_start=None) -> RouteProfiles:
-    """Follow every move of ``route`` with ``planner.verify.verify_leg`` (each warm-started from
+    """Follow every move of ``route`` with ``planner.robot.context.verify_leg`` (each warm-started from
     the previous one's last joints) and sample clearance and joints along it.
 
-    ctx : ``planner.verify.RobotContext`` (``make_context(cell)``); route : Route;
+    ctx : ``planner.robot.context.RobotContext`` (``make_context(cell)``); route : Route;
     q_start : (n,) degrees at the route's start, default solved by IK near the robot's start
     joints (``verify.start_joints``).
     """
-    from . import collision, kinematics, verify  # lazy: FCL and Pinocchio are heavy
+    from planner.robot import collision  # lazy: FCL and Pinocchio are heavy
+    from planner.robot import kinematics
+    from planner.robot import context as verify
 
     moves = list(route.moves)
     n = ctx.robot.nq

@@ -9,7 +9,7 @@ from __future__ import annotations
 import os
 import re
 
-from .errors import WspcError
+from planner.model.errors import Code, WspcError
 
 __all__ = ["DEFAULT_MAX_BYTES", "BINARY_CHARS", "read_limited_text", "check_text"]
 
@@ -31,7 +31,7 @@ def read_limited_text(path, max_bytes: int = DEFAULT_MAX_BYTES, what: str = "fil
     try:
         size = os.stat(path).st_size
     except OSError as exc:
-        raise WspcError(100, f"cannot read {what} {name}: {exc.strerror or exc}", file=name) from None
+        raise WspcError(Code.FILE_UNREADABLE, f"cannot read {what} {name}: {exc.strerror or exc}", file=name) from None
     if size > max_bytes:
         raise WspcError(too_large_code, f"{what} {name} is {size} bytes, more than the limit of "
                                         f"{max_bytes}", file=name)
@@ -39,7 +39,7 @@ def read_limited_text(path, max_bytes: int = DEFAULT_MAX_BYTES, what: str = "fil
         with open(path, "rb") as fh:
             data = fh.read(max_bytes + 1)
     except OSError as exc:
-        raise WspcError(100, f"cannot read {what} {name}: {exc.strerror or exc}", file=name) from None
+        raise WspcError(Code.FILE_UNREADABLE, f"cannot read {what} {name}: {exc.strerror or exc}", file=name) from None
     if len(data) > max_bytes:
         raise WspcError(too_large_code, f"{what} {name} is larger than the limit of {max_bytes} "
                                         "bytes", file=name)
@@ -47,7 +47,7 @@ def read_limited_text(path, max_bytes: int = DEFAULT_MAX_BYTES, what: str = "fil
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
         line = data[:exc.start].count(b"\n") + 1
-        raise WspcError(102, f"not UTF-8 text: byte 0x{data[exc.start]:02x} at offset {exc.start}",
+        raise WspcError(Code.NOT_TEXT, f"not UTF-8 text: byte 0x{data[exc.start]:02x} at offset {exc.start}",
                         file=name, line=line) from None
     check_text(text, name)
     return text
@@ -58,5 +58,5 @@ def check_text(text: str, name: str | None) -> None:
     m = BINARY_CHARS.search(text)
     if m:
         line = text.count("\n", 0, m.start()) + 1
-        raise WspcError(102, f"binary data: control character U+{ord(m.group()):04X} "
+        raise WspcError(Code.NOT_TEXT, f"binary data: control character U+{ord(m.group()):04X} "
                              f"at offset {m.start()}", file=name, line=line)

@@ -10,9 +10,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
-from .workspace import WorkspaceSet
+from planner.model.workspace import WorkspaceSet
 
-__all__ = ["Pose", "Shape", "RobotSpec", "Cell", "DEFAULT_ROBOT_NAME", "load_cell"]
+__all__ = ["Pose", "Shape", "RobotSpec", "Cell", "DEFAULT_ROBOT_NAME"]
 
 DEFAULT_ROBOT_NAME = "ROBOT"
 ShapeKind = Literal["box", "sphere", "cylinder", "capsule"]
@@ -79,10 +79,3 @@ class Cell:
     @property
     def convention(self) -> str:
         return self.workspaces.convention
-
-
-def load_cell(path) -> Cell:
-    """Read a cell file (TOML) or a bare workspace-set XML. Raises ``WspcError``."""
-    from .cell_file import load_cell as _load  # the TOML reader, kept apart from the model
-
-    return _load(path)

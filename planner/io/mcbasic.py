@@ -56,8 +56,8 @@ from typing import Iterator
 
 import numpy as np
 
-from .errors import WspcError
-from .textfile import read_limited_text
+from planner.model.errors import Code, WspcError
+from planner.io.textfile import read_limited_text
 
 __all__ = [
     "parse_location",
@@ -114,17 +114,17 @@ def _number(text: str, line: int | None, what: str) -> float:
     if _NUM_RE.match(t):
         v = float(t)
         if not math.isfinite(v):
-            raise WspcError(406, f"{what}: {t!r} is too large to be a number", line=line)
+            raise WspcError(Code.LOCATION_NOT_FINITE, f"{what}: {t!r} is too large to be a number", line=line)
         return v
     if _NONFINITE_RE.match(t):
-        raise WspcError(406, f"{what}: {t!r} is not a finite number", line=line)
-    raise WspcError(405, f"{what}: {t!r} is not a number", line=line)
+        raise WspcError(Code.LOCATION_NOT_FINITE, f"{what}: {t!r} is not a finite number", line=line)
+    raise WspcError(Code.BAD_LOCATION, f"{what}: {t!r} is not a number", line=line)
 
 
 def _vector(body: str, line: int | None, what: str) -> np.ndarray:
     parts = body.split(",")
     if parts == [""] or any(not p.strip() for p in parts):
-        raise WspcError(405, f"{what}: empty value in {{{body}}}", line=line)
+        raise WspcError(Code.BAD_LOCATION, f"{what}: empty value in {{{body}}}", line=line)
     return np.array([_number(p, line, what) for p in parts], dtype=float)
 
 
@@ -135,19 +135,19 @@ def parse_location(text: str, *, line: int | None = None) -> np.ndarray:
     Raises E405 for anything but six numbers (5 or 7 values, words, empty), E406 for NaN/inf.
     """
     if not isinstance(text, str):
-        raise WspcError(405, f"a location must be text like #{{x,y,z,yaw,pitch,roll}}, got {type(text).__name__}")
+        raise WspcError(Code.BAD_LOCATION, f"a location must be text like #{{x,y,z,yaw,pitch,roll}}, got {type(text).__name__}")
     t = text.strip()
     if t.startswith("#"):
         t = t[1:].strip()
         if not t.startswith("{"):
-            raise WspcError(405, f"location {text!r}: expected '{{' after '#'", line=line)
+            raise WspcError(Code.BAD_LOCATION, f"location {text!r}: expected '{{' after '#'", line=line)
     if t.startswith("{") or t.endswith("}"):
         if not (t.startswith("{") and t.endswith("}")):
-            raise WspcError(405, f"location {text!r}: unbalanced braces", line=line)
+            raise WspcError(Code.BAD_LOCATION, f"location {text!r}: unbalanced braces", line=line)
         t = t[1:-1]
     v = _vector(t, line, "location")
     if v.shape != (6,):
-        raise WspcError(405, f"location {text.strip()!r} has {v.size} values; expected 6: "
+        raise WspcError(Code.BAD_LOCATION, f"location {text.strip()!r} has {v.size} values; expected 6: "
                         "#{x, y, z, yaw, pitch, roll}", line=line)
     return v
 
@@ -184,11 +184,11 @@ def tokenize_line(text: str, line: int) -> list[Token]:
         if m is None:
             ch = text[pos]
             if ch == '"':
-                raise WspcError(401, f"unterminated string at column {pos + 1}", line=line)
+                raise WspcError(Code.PROGRAM_SYNTAX, f"unterminated string at column {pos + 1}", line=line)
             if ch in "#{}":
-                raise WspcError(405 if ch != "}" else 401,
+                raise WspcError(Code.BAD_LOCATION if ch != "}" else 401,
                                 f"unbalanced or nested braces at column {pos + 1}", line=line)
-            raise WspcError(401, f"unexpected character {ch!r} at column {pos + 1}", line=line)
+            raise WspcError(Code.PROGRAM_SYNTAX, f"unexpected character {ch!r} at column {pos + 1}", line=line)
         kind = m.lastgroup
         if kind in ("locbody", "vecbody"):  # lastgroup names the innermost group
             kind = "LOC" if kind == "locbody" else "VEC"
@@ -319,7 +319,7 @@ class _Line:
     def next(self, what: str) -> Token:
         t = self.peek()
         if t is None:
-            raise WspcError(401, f"expected {what} at the end of the line", line=self.line)
+            raise WspcError(Code.PROGRAM_SYNTAX, f"expected {what} at the end of the line", line=self.line)
         self.i += 1
         return t
 
@@ -329,18 +329,18 @@ class _Line:
     def expect_op(self, op: str) -> None:
         t = self.next(f"'{op}'")
         if t.kind != "OP" or t.value != op:
-            raise WspcError(401, f"expected '{op}', found {t.value!r} at column {t.col + 1}",
+            raise WspcError(Code.PROGRAM_SYNTAX, f"expected '{op}', found {t.value!r} at column {t.col + 1}",
                             line=self.line)
 
     def end(self) -> None:
         t = self.peek()
         if t is not None:
-            raise WspcError(401, f"unexpected {t.value!r} at column {t.col + 1}", line=self.line)
+            raise WspcError(Code.PROGRAM_SYNTAX, f"unexpected {t.value!r} at column {t.col + 1}", line=self.line)
 
     def ident(self, what: str) -> str:
         t = self.next(what)
         if t.kind != "ID":
-            raise WspcError(401, f"expected {what}, found {t.value!r} at column {t.col + 1}",
+            raise WspcError(Code.PROGRAM_SYNTAX, f"expected {what}, found {t.value!r} at column {t.col + 1}",
                             line=self.line)
         return t.value
 
@@ -354,8 +354,8 @@ def _value(c: _Line, what: str) -> Value:
         if u.kind == "NUM":
             return ("num", _number(t.value + u.value, line, what))
         if u.kind == "ID" and _NONFINITE_RE.match(u.value):
-            raise WspcError(406, f"{what}: {u.value!r} is not a finite number", line=line)
-        raise WspcError(401, f"expected a number after {t.value!r}", line=line)
+            raise WspcError(Code.LOCATION_NOT_FINITE, f"{what}: {u.value!r} is not a finite number", line=line)
+        raise WspcError(Code.PROGRAM_SYNTAX, f"expected a number after {t.value!r}", line=line)
     if t.kind == "NUM":
         return ("num", _number(t.value, line, what))
     if t.kind == "STR":
@@ -369,18 +369,18 @@ def _value(c: _Line, what: str) -> Value:
         if t.value.upper().startswith("WSPC_") and nxt is not None and nxt.value == "(":
             return ("call", _call_args(c, t.value, line))
         if _NONFINITE_RE.match(t.value):
-            raise WspcError(406, f"{what}: {t.value!r} is not a finite number", line=line)
+            raise WspcError(Code.LOCATION_NOT_FINITE, f"{what}: {t.value!r} is not a finite number", line=line)
         head, _, tail = t.value.rpartition(".")
         if head and tail.lower() == "elementid":
             return ("elementid", head)
         return ("var", t.value)
-    raise WspcError(401, f"expected {what}, found {t.value!r} at column {t.col + 1}", line=line)
+    raise WspcError(Code.PROGRAM_SYNTAX, f"expected {what}, found {t.value!r} at column {t.col + 1}", line=line)
 
 
 def _call_args(c: _Line, name: str, line: int) -> tuple[str, tuple]:
     fn = name.upper()
     if fn not in WSPC_FUNCTIONS:
-        raise WspcError(402, f"unknown WSPC function {name} (known: {', '.join(WSPC_FUNCTIONS)})",
+        raise WspcError(Code.PROGRAM_UNKNOWN_STATEMENT, f"unknown WSPC function {name} (known: {', '.join(WSPC_FUNCTIONS)})",
                         line=line)
     c.expect_op("(")
     args: list[Value] = []
@@ -391,23 +391,23 @@ def _call_args(c: _Line, name: str, line: int) -> tuple[str, tuple]:
             if t.kind == "OP" and t.value == ")":
                 break
             if not (t.kind == "OP" and t.value == ","):
-                raise WspcError(401, f"expected ',' or ')' in {fn}(...), found {t.value!r}", line=line)
+                raise WspcError(Code.PROGRAM_SYNTAX, f"expected ',' or ')' in {fn}(...), found {t.value!r}", line=line)
     else:
         c.next("')'")
     nargs, ws_args = WSPC_FUNCTIONS[fn]
     if len(args) != nargs:
-        raise WspcError(401, f"{fn} takes {nargs} argument(s), got {len(args)}", line=line)
+        raise WspcError(Code.PROGRAM_SYNTAX, f"{fn} takes {nargs} argument(s), got {len(args)}", line=line)
     for j in ws_args:
         kind, v = args[j]
         if kind == "num" and (v != int(v) or not 1 <= v <= MAX_WORKSPACE_NUMBER):
-            raise WspcError(404, f"{fn}: workspace number {v:g} is out of range 1..{MAX_WORKSPACE_NUMBER}",
+            raise WspcError(Code.PROGRAM_BAD_WORKSPACE, f"{fn}: workspace number {v:g} is out of range 1..{MAX_WORKSPACE_NUMBER}",
                             line=line)
         if kind not in ("num", "var"):
-            raise WspcError(401, f"{fn}: a workspace number must be a number or a variable", line=line)
+            raise WspcError(Code.PROGRAM_SYNTAX, f"{fn}: a workspace number must be a number or a variable", line=line)
     if fn in ("WSPC_FIND_ENTRY", "WSPC_FIND_EXIT") and args[3][0] != "var":
-        raise WspcError(401, f"{fn}: the fourth argument must be a location variable", line=line)
+        raise WspcError(Code.PROGRAM_SYNTAX, f"{fn}: the fourth argument must be a location variable", line=line)
     if fn == "WSPC_PARSE_XML" and args[1][0] not in ("str", "var"):
-        raise WspcError(401, f"{fn}: the second argument must be a file name string", line=line)
+        raise WspcError(Code.PROGRAM_SYNTAX, f"{fn}: the second argument must be a file name string", line=line)
     return fn, tuple(args)
 
 
@@ -419,12 +419,12 @@ def _options(c: _Line) -> tuple[dict, tuple[str, ...]]:
         c.expect_op("=")
         v = _value(c, f"the value of {name}")
         if v[0] == "call":
-            raise WspcError(401, f"a WSPC call cannot be the value of {name}", line=c.line)
+            raise WspcError(Code.PROGRAM_SYNTAX, f"a WSPC call cannot be the value of {name}", line=c.line)
         key = name.lower()
         if key in opts:
-            raise WspcError(401, f"property {name} is given twice", line=c.line)
+            raise WspcError(Code.PROGRAM_SYNTAX, f"property {name} is given twice", line=c.line)
         if key in ("abs", "absolute") and not (v[0] == "num" and v[1] in (0.0, 1.0)):
-            raise WspcError(401, f"{name} must be 0 or 1", line=c.line)
+            raise WspcError(Code.PROGRAM_SYNTAX, f"{name} must be 0 or 1", line=c.line)
         opts[key] = v
         names.append(name)
     return opts, tuple(names)
@@ -437,13 +437,13 @@ def _motion(c: _Line, word: str, line: int, text: str) -> MotionStmt:
     if kind == "MOVE" and axis_m:
         value = _value(c, "the axis position")
         if value[0] not in ("num", "var"):
-            raise WspcError(401, f"Move {element}: the axis position must be a number", line=line)
+            raise WspcError(Code.PROGRAM_SYNTAX, f"Move {element}: the axis position must be a number", line=line)
         opts, names = _options(c)
         return MotionStmt(line, text, "MOVE_AXIS", element, value, int(axis_m.group(1)), opts, names)
     if kind == "JOG":
         value = _value(c, "the jog velocity")
         if value[0] not in ("num", "var"):
-            raise WspcError(401, "Jog: the velocity must be a number", line=line)
+            raise WspcError(Code.PROGRAM_SYNTAX, "Jog: the velocity must be a number", line=line)
         opts, names = _options(c)
         return MotionStmt(line, text, "JOG", element, value,
                           int(axis_m.group(1)) if axis_m else None, opts, names)
@@ -452,23 +452,23 @@ def _motion(c: _Line, word: str, line: int, text: str) -> MotionStmt:
         has3 = "circlepoint" in opts and "targetpoint" in opts
         hasc = "angle" in opts and "circlecenter" in opts
         if has3 == hasc:
-            raise WspcError(401, "Circle needs CirclePoint = <point> TargetPoint = <point>, or "
+            raise WspcError(Code.PROGRAM_SYNTAX, "Circle needs CirclePoint = <point> TargetPoint = <point>, or "
                             "Angle = <deg> CircleCenter = <point>", line=line)
         for key in ("circlepoint", "targetpoint", "circlecenter"):
             if key in opts and opts[key][0] not in ("loc", "vec", "var"):
-                raise WspcError(401, f"Circle: {key} must be a point", line=line)
+                raise WspcError(Code.PROGRAM_SYNTAX, f"Circle: {key} must be a point", line=line)
         if "angle" in opts and opts["angle"][0] not in ("num", "var"):
-            raise WspcError(401, "Circle: Angle must be a number", line=line)
+            raise WspcError(Code.PROGRAM_SYNTAX, "Circle: Angle must be a number", line=line)
         if "circleplane" in opts and not (opts["circleplane"][0] == "num"
                                           and opts["circleplane"][1] in (0.0, 1.0, 2.0)):
-            raise WspcError(401, "Circle: CirclePlane must be 0 (XY), 1 (XZ) or 2 (YZ)", line=line)
+            raise WspcError(Code.PROGRAM_SYNTAX, "Circle: CirclePlane must be 0 (XY), 1 (XZ) or 2 (YZ)", line=line)
         return MotionStmt(line, text, "CIRCLE", element, None, None, opts, names)
     if axis_m:
-        raise WspcError(401, f"{word.capitalize()} {element}: a single axis moves only with Move "
+        raise WspcError(Code.PROGRAM_SYNTAX, f"{word.capitalize()} {element}: a single axis moves only with Move "
                         f"{element} <value>", line=line)
     target = _value(c, "the target (#{x,y,z,yaw,pitch,roll}, {joints} or a location variable)")
     if target[0] not in ("loc", "vec", "var"):
-        raise WspcError(401, f"{word.capitalize()}: the target must be a location, a joint vector "
+        raise WspcError(Code.PROGRAM_SYNTAX, f"{word.capitalize()}: the target must be a location, a joint vector "
                         "or a location variable", line=line)
     opts, names = _options(c)
     return MotionStmt(line, text, kind, element, target, None, opts, names)
@@ -482,7 +482,7 @@ def _statement(toks: list[Token], line: int, text: str) -> Statement:
         c.next("?")
         return _print(c, line, text)
     if first.kind != "ID":
-        raise WspcError(401, f"a statement cannot start with {first.value!r}", line=line)
+        raise WspcError(Code.PROGRAM_SYNTAX, f"a statement cannot start with {first.value!r}", line=line)
     if word == "rem":
         return NoOp(line, text, "comment")
     if word == "program":
@@ -501,14 +501,14 @@ def _statement(toks: list[Token], line: int, text: str) -> Statement:
         if what.lower() == "while":
             c.end()
             return NoOp(line, text, "wait-end")
-        raise WspcError(402, f"'End {what}' is not supported (control flow, subroutines)", line=line)
+        raise WspcError(Code.PROGRAM_UNKNOWN_STATEMENT, f"'End {what}' is not supported (control flow, subroutines)", line=line)
     if word in ("attach", "detach"):
         c.next(word)
         name = None if c.at_end() else c.ident("an element name")
         c.end()
         if word == "attach":
             if name is None:
-                raise WspcError(401, "Attach needs an element name", line=line)
+                raise WspcError(Code.PROGRAM_SYNTAX, "Attach needs an element name", line=line)
             return Attach(line, text, name)
         return Detach(line, text, name)
     if word in _MOTIONS:
@@ -521,7 +521,7 @@ def _statement(toks: list[Token], line: int, text: str) -> Statement:
         c.next("Call")
         t = c.peek()
         if t is None or t.kind != "ID" or not t.value.upper().startswith("WSPC_"):
-            raise WspcError(402, "only WSPC_* functions can be called", line=line)
+            raise WspcError(Code.PROGRAM_UNKNOWN_STATEMENT, "only WSPC_* functions can be called", line=line)
         v = _value(c, "a WSPC call")
         c.end()
         return WspcCall(line, text, v[1][0], v[1][1])
@@ -529,7 +529,7 @@ def _statement(toks: list[Token], line: int, text: str) -> Statement:
         c.next("Sleep")
         v = _value(c, "the sleep time")
         if v[0] not in ("num", "var"):
-            raise WspcError(401, "Sleep needs a time in ms", line=line)
+            raise WspcError(Code.PROGRAM_SYNTAX, "Sleep needs a time in ms", line=line)
         c.end()
         return NoOp(line, text, "sleep")
     if word == "dim":
@@ -538,7 +538,7 @@ def _statement(toks: list[Token], line: int, text: str) -> Statement:
             c.next("Shared")
         name = c.ident("a variable name")
         if "." in name:
-            raise WspcError(401, f"Dim {name}: a variable name has no '.'", line=line)
+            raise WspcError(Code.PROGRAM_SYNTAX, f"Dim {name}: a variable name has no '.'", line=line)
         t = c.peek()
         if t is not None and t.kind == "ID" and t.value.lower() == "as":
             c.next("As")
@@ -554,11 +554,11 @@ def _statement(toks: list[Token], line: int, text: str) -> Statement:
     if word.upper().startswith("WSPC_"):
         v = _value(c, "a WSPC call")
         if v[0] != "call":
-            raise WspcError(401, f"{first.value}: expected '(' and arguments", line=line)
+            raise WspcError(Code.PROGRAM_SYNTAX, f"{first.value}: expected '(' and arguments", line=line)
         c.end()
         return WspcCall(line, text, v[1][0], v[1][1])
     if word in _CONTROL_FLOW:
-        raise WspcError(402, f"'{first.value}' (control flow) is not supported: the checker replays "
+        raise WspcError(Code.PROGRAM_UNKNOWN_STATEMENT, f"'{first.value}' (control flow) is not supported: the checker replays "
                         "straight-line programs", line=line)
     nxt = c.peek(1)
     if nxt is not None and nxt.kind == "OP" and nxt.value == "=":
@@ -568,11 +568,11 @@ def _statement(toks: list[Token], line: int, text: str) -> Statement:
             element, _, prop = name.rpartition(".")
             v = _value(c, f"the value of {name}")
             if v[0] == "call":
-                raise WspcError(401, f"a WSPC call cannot be assigned to the property {name}", line=line)
+                raise WspcError(Code.PROGRAM_SYNTAX, f"a WSPC call cannot be assigned to the property {name}", line=line)
             c.end()
             return PropertySet(line, text, element, prop, v)
         return _assignment(c, name, line, text)
-    raise WspcError(402, f"unknown statement {first.value!r}", line=line)
+    raise WspcError(Code.PROGRAM_UNKNOWN_STATEMENT, f"unknown statement {first.value!r}", line=line)
 
 
 def _wait_start(c: _Line, line: int, text: str) -> Statement:
@@ -588,7 +588,7 @@ def _wait_start(c: _Line, line: int, text: str) -> Statement:
         if op.kind == "OP" and op.value in (">", "<>"):
             if c.peek(1) is None and _value(c, "0") == ("num", 0.0):
                 return NoOp(line, text, "wait-start")
-    raise WspcError(402, "'While' (control flow) is not supported: the checker replays "
+    raise WspcError(Code.PROGRAM_UNKNOWN_STATEMENT, "'While' (control flow) is not supported: the checker replays "
                     "straight-line programs (only 'While <axis>.IsMoving > 0 ... End While', "
                     "waiting for a motion to end, is understood)", line=line)
 
@@ -622,63 +622,63 @@ def _structure(statements: list[Statement], n_lines: int) -> bool:
             if isinstance(s, NoOp) and s.what == "wait-end":
                 waiting = None
             elif not (isinstance(s, NoOp) and s.what in ("sleep", "comment")):
-                raise WspcError(402, f"only Sleep may stand inside the motion wait of line "
+                raise WspcError(Code.PROGRAM_UNKNOWN_STATEMENT, f"only Sleep may stand inside the motion wait of line "
                                      f"{waiting} (other loops are not supported)", line=s.line)
             continue
         if isinstance(s, NoOp) and s.what == "wait-start":
             waiting = s.line
             continue
         if isinstance(s, NoOp) and s.what == "wait-end":
-            raise WspcError(402, "End While without a motion wait 'While <axis>.IsMoving > 0'",
+            raise WspcError(Code.PROGRAM_UNKNOWN_STATEMENT, "End While without a motion wait 'While <axis>.IsMoving > 0'",
                             line=s.line)
         if isinstance(s, ProgramStart):
             if state != "before":
-                raise WspcError(409, "a second Program block (one Program ... End Program per file)",
+                raise WspcError(Code.PROGRAM_STRUCTURE, "a second Program block (one Program ... End Program per file)",
                                 line=s.line)
             state = "in"
         elif isinstance(s, ProgramEnd):
             if state != "in":
-                raise WspcError(409, "End Program without Program", line=s.line)
+                raise WspcError(Code.PROGRAM_STRUCTURE, "End Program without Program", line=s.line)
             if attached:
                 name, at = next(iter(attached.items()))
-                raise WspcError(409, f"{name} attached at line {at} is not detached before End Program",
+                raise WspcError(Code.PROGRAM_STRUCTURE, f"{name} attached at line {at} is not detached before End Program",
                                 line=s.line)
             state = "after"
         elif isinstance(s, (NoOp, Assign)) and state in ("before", "after"):
             continue  # declarations and comments may sit outside the block
         elif state in ("before", "after"):
-            raise WspcError(409, "a statement outside Program ... End Program", line=s.line)
+            raise WspcError(Code.PROGRAM_STRUCTURE, "a statement outside Program ... End Program", line=s.line)
         elif isinstance(s, Attach):
             key = s.element.lower()
             if key in attached:
-                raise WspcError(409, f"{s.element} is already attached (line {attached[key]})", line=s.line)
+                raise WspcError(Code.PROGRAM_STRUCTURE, f"{s.element} is already attached (line {attached[key]})", line=s.line)
             attached[key] = s.line
         elif isinstance(s, Detach):
             if s.element is None:
                 if not attached:
-                    raise WspcError(409, "Detach with nothing attached", line=s.line)
+                    raise WspcError(Code.PROGRAM_STRUCTURE, "Detach with nothing attached", line=s.line)
                 attached.clear()
             elif attached.pop(s.element.lower(), None) is None:
-                raise WspcError(409, f"Detach {s.element} without Attach", line=s.line)
+                raise WspcError(Code.PROGRAM_STRUCTURE, f"Detach {s.element} without Attach", line=s.line)
     if waiting is not None:
-        raise WspcError(409, f"the While of line {waiting} has no End While", line=n_lines)
+        raise WspcError(Code.PROGRAM_STRUCTURE, f"the While of line {waiting} has no End While", line=n_lines)
     if state == "in":
-        raise WspcError(409, "Program without End Program", line=n_lines)
+        raise WspcError(Code.PROGRAM_STRUCTURE, "Program without End Program", line=n_lines)
     return has_block
 
 
 def parse_program(text: str, source: str | None = None) -> ProgramText:
     """Parse MC-Basic text. Raises ``WspcError`` (4xx) located at its line (and ``source``)."""
     if len(text) > MAX_BYTES:
-        raise WspcError(407, f"the program is larger than {MAX_BYTES // (1024 * 1024)} MiB", file=source)
+        raise WspcError(Code.PROGRAM_TOO_LARGE, f"the program is larger than {MAX_BYTES // (1024 * 1024)} MiB", file=source)
     n_lines = text.count("\n") + 1
     if n_lines > MAX_LINES:
-        raise WspcError(407, f"the program has {n_lines} lines (limit {MAX_LINES})", file=source)
+        raise WspcError(Code.PROGRAM_TOO_LARGE, f"the program has {n_lines} lines (limit {MAX_LINES})", file=source)
     statements: list[Statement] = []
     try:
         for i, raw in enumerate(text.splitlines(), start=1):
             if "\x00" in raw:
-                raise WspcError(102, "the program holds NUL bytes", line=i)
+                raise WspcError(Code.NOT_TEXT, "the program holds NUL bytes", line=i)
             toks = tokenize_line(raw, i)
             if toks:
                 statements.append(_statement(toks, i, raw.strip()))

@@ -18,10 +18,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from . import geometry as geo
-from .collision import clearance
-from .kinematics import solve_ik
-from .verify import LegReport, RobotContext, verify_leg
+from planner.model import geometry as geo
+from planner.robot.collision import clearance
+from planner.robot.kinematics import solve_ik
+from planner.robot.context import LegReport, RobotContext, verify_leg
 
 __all__ = ["DetourOptions", "DetourResult", "plan_detour"]
 

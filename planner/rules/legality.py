@@ -22,8 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import geometry as geo
-from .workspace import WorkspaceSet
+from planner.model import geometry as geo
+from planner.model.workspace import WorkspaceSet
 
 __all__ = [
     "active_mask",

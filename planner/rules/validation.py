@@ -30,9 +30,12 @@ from typing import Mapping
 
 import numpy as np
 
-from . import geometry as geo
-from .errors import WspcError
-from .workspace import MAX_WORKSPACES, LinkPoint, Workspace, WorkspaceSet
+from planner.model import geometry as geo
+from planner.model.errors import WspcError
+from planner.model.workspace import MAX_WORKSPACES, LinkPoint, Workspace, WorkspaceSet
+from planner.io.cell_toml import read_cell_file
+from planner.io.textfile import DEFAULT_MAX_BYTES
+from planner.io.workspace_xml import read_workspace_xml
 
 __all__ = ["validate", "check", "MAX_ABS_COORDINATE"]
 
@@ -210,3 +213,64 @@ def check(wset: WorkspaceSet, *, max_workspaces: int = MAX_WORKSPACES,
     if errs:
         raise errs[0]
     return wset
+
+
+# -- reading and checking together: what WSPC_PARSE_XML does -------------------------------------
+def read_xml(source, *, text: str | None = None, convention: str = geo.DEFAULT_CONVENTION,
+             max_workspaces: int = MAX_WORKSPACES, max_bytes: int = DEFAULT_MAX_BYTES,
+             ) -> tuple[WorkspaceSet, list[WspcError]]:
+    """Read a workspace set and return it with ALL its rule violations (possibly none).
+
+    A file that cannot be read as a workspace set at all (1xx) raises ``WspcError`` at once
+    (``planner.io.workspace_xml.read_workspace_xml``); the spec's set rules (2xx) are returned as
+    a list ordered by line.
+    """
+    wset, lines = read_workspace_xml(source, text=text, convention=convention, max_bytes=max_bytes)
+    errors = validate(wset, max_workspaces=max_workspaces, lines=lines)
+    return wset, [e.with_source(file=str(source)) for e in errors]
+
+
+def parse_xml(source, *, text: str | None = None, convention: str = geo.DEFAULT_CONVENTION,
+              max_workspaces: int = MAX_WORKSPACES, max_bytes: int = DEFAULT_MAX_BYTES,
+              validate: bool = True) -> WorkspaceSet:
+    """``WSPC_PARSE_XML``: read a workspace-set XML file and check every rule of the spec.
+
+    Parameters
+    ----------
+    source : path, or the display name of ``text``
+    text : the XML itself (then ``source`` is only used in messages)
+    convention : how (yaw, pitch, roll) become a rotation ("zyx" or "xyz")
+    max_workspaces : rule 1's limit (16); raise it only for design studies
+    max_bytes : files larger than this are refused before reading (E101)
+    validate : False returns the set even if it breaks a 2xx rule (see ``read_xml``)
+
+    Raises
+    ------
+    WspcError
+        the first problem, with code, file and line.
+    """
+    if not validate:
+        return read_workspace_xml(source, text=text, convention=convention, max_bytes=max_bytes)[0]
+    wset, errors = read_xml(source, text=text, convention=convention,
+                            max_workspaces=max_workspaces, max_bytes=max_bytes)
+    if errors:
+        raise errors[0]
+    return wset
+
+
+def read_cell(path, *, max_workspaces: int = MAX_WORKSPACES, max_bytes: int = DEFAULT_MAX_BYTES):
+    """The cell (TOML, or a bare XML) and every rule violation of its workspace set.
+
+    Errors in the cell file itself, and 1xx errors of the XML, raise ``WspcError`` at once.
+    """
+    cell, xml_name, lines = read_cell_file(path, max_bytes=max_bytes)
+    errors = validate(cell.workspaces, max_workspaces=max_workspaces, lines=lines)
+    return cell, [e.with_source(file=xml_name) for e in errors]
+
+
+def load_cell(path, *, max_workspaces: int = MAX_WORKSPACES, max_bytes: int = DEFAULT_MAX_BYTES):
+    """Read a cell and raise the first rule violation of its workspace set (``WspcError``)."""
+    cell, errors = read_cell(path, max_workspaces=max_workspaces, max_bytes=max_bytes)
+    if errors:
+        raise errors[0]
+    return cell

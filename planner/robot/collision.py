@@ -35,12 +35,12 @@ from dataclasses import dataclass, field
 
 import fcl
 import numpy as np
-import pinocchio as pin
 
-from . import geometry as geo
-from .cell import Cell, Pose, Shape
-from .errors import WspcError
-from .kinematics import RobotModel
+from planner.model import geometry as geo
+from planner.model.cell import Cell, Pose, Shape
+from planner.model.errors import Code, WspcError
+from planner.robot import kinematics as kin
+from planner.robot.kinematics import RobotModel
 
 __all__ = [
     "UR5_LINK_CAPSULES",
@@ -145,7 +145,7 @@ def shape_geometry(shape: Shape) -> tuple[fcl.CollisionGeometry, float]:
     """FCL geometry of a cell shape (mm) and its bounding radius about its centre."""
     size = tuple(float(x) for x in shape.size)
     if not all(math.isfinite(x) and x > 0 for x in size):
-        raise WspcError(306, f"obstacle {shape.name or shape.kind!r}: sizes must be positive, got {size}")
+        raise WspcError(Code.BAD_OBSTACLE, f"obstacle {shape.name or shape.kind!r}: sizes must be positive, got {size}")
     if shape.kind == "box" and len(size) == 3:
         return fcl.Box(*size), 0.5 * math.sqrt(sum(x * x for x in size))
     if shape.kind == "sphere" and len(size) == 1:
@@ -154,7 +154,7 @@ def shape_geometry(shape: Shape) -> tuple[fcl.CollisionGeometry, float]:
         return fcl.Cylinder(size[0], size[1]), math.hypot(size[0], size[1] / 2)
     if shape.kind == "capsule" and len(size) == 2:
         return fcl.Capsule(size[0], size[1]), size[0] + size[1] / 2
-    raise WspcError(306, f"obstacle {shape.name or shape.kind!r}: bad kind/size {shape.kind} {size}")
+    raise WspcError(Code.BAD_OBSTACLE, f"obstacle {shape.name or shape.kind!r}: bad kind/size {shape.kind} {size}")
 
 
 def _pose_Rt(pose: Pose, convention: str) -> tuple[np.ndarray, np.ndarray]:
@@ -192,7 +192,7 @@ def make_scene(cell: Cell, robot: RobotModel) -> Scene:
     bodies: list[Body] = []
     for link, r, a, b in caps:
         if not model.existFrame(link):
-            raise WspcError(602, f"link capsule names link {link!r}, which is not in the robot model")
+            raise WspcError(Code.UNKNOWN_FRAME, f"link capsule names link {link!r}, which is not in the robot model")
         fid = model.getFrameId(link)
         frame = model.frames[fid]
         g, R, t = _capsule_between(a, b, float(r))
@@ -217,22 +217,9 @@ def make_scene(cell: Cell, robot: RobotModel) -> Scene:
                  tuple(sorted({b.frame_id for b in bodies})))
 
 
-def _reach(model: pin.Model, bodies: list[Body]) -> np.ndarray:
+def _reach(model, bodies: list[Body]) -> np.ndarray:
     """r_jb (n_bodies, nq) mm: bound on the distance of body b's points from joint j's axis."""
-    nq = model.nq
-    out = np.zeros((len(bodies), nq))
-    for k, body in enumerate(bodies):
-        j = body.joint
-        acc = body.radius
-        # walk up the chain: body's joint, its parent, ... ; the distance from joint i's origin
-        # grows by the offset of each joint placement passed
-        while j > 0:
-            iq = model.joints[j].idx_q
-            nqj = model.joints[j].nq
-            out[k, iq:iq + nqj] = acc
-            acc += float(np.linalg.norm(model.jointPlacements[j].translation)) * 1e3
-            j = model.parents[j]
-    return out
+    return kin.reach_bounds(model, [b.joint for b in bodies], [b.radius for b in bodies])
 
 
 # -- distances ----------------------------------------------------------------------------------
@@ -250,11 +237,8 @@ def _pair_distance(a: fcl.CollisionObject, b: fcl.CollisionObject) -> float:
 
 def _place(scene: Scene, robot: RobotModel, q_rad: np.ndarray) -> None:
     """Move every body's FCL object to its world placement at q (radians)."""
-    pin.forwardKinematics(robot.model, robot.data, q_rad)
-    placements = {}
-    for fid in scene.frame_ids:
-        M = robot.base * pin.updateFramePlacement(robot.model, robot.data, fid)
-        placements[fid] = (M.rotation, M.translation * 1e3)
+    placements = dict(zip(scene.frame_ids,
+                          kin.frame_transforms(robot, np.degrees(q_rad), scene.frame_ids)))
     for b in scene.bodies:
         R, t = placements[b.frame_id]
         b.obj.setRotation(R @ b.R)

@@ -25,15 +25,16 @@ import pinocchio as pin
 from scipy.linalg import lapack
 from scipy.spatial.transform import Rotation, Slerp
 
-from . import geometry as geo
-from .cell import Pose, RobotSpec
-from .errors import WspcError
+from planner.model import geometry as geo
+from planner.model.cell import Pose, RobotSpec
+from planner.model.errors import Code, WspcError
 
 __all__ = [
     "KinematicsOptions",
     "RobotModel",
     "JointPath",
     "ur5_urdf_path",
+    "joint_positions",
     "load_robot",
     "ik_solutions",
     "tcp_pose",
@@ -146,7 +147,7 @@ def ur5_urdf_path() -> Path:
         p = root / "share" / "example-robot-data" / "robots" / "ur_description" / "urdf" / "ur5_robot.urdf"
         if p.is_file():
             return p
-    raise WspcError(601, "the UR5 URDF of example-robot-data is not installed")
+    raise WspcError(Code.URDF_LOAD, "the UR5 URDF of example-robot-data is not installed")
 
 
 def _se3(pose: Pose, convention: str) -> pin.SE3:
@@ -163,17 +164,17 @@ def load_robot(spec: RobotSpec | None = None, convention: str = geo.DEFAULT_CONV
     spec = spec or RobotSpec()
     path = Path(spec.urdf) if spec.urdf else ur5_urdf_path()
     if not path.is_file():
-        raise WspcError(601, f"robot URDF {str(path)!r} does not exist", file=str(path))
+        raise WspcError(Code.URDF_LOAD, f"robot URDF {str(path)!r} does not exist", file=str(path))
     try:
         model = pin.buildModelFromUrdf(str(path))
     except Exception as exc:  # pinocchio raises ValueError/RuntimeError with urdfdom's text
-        raise WspcError(601, f"robot URDF cannot be loaded: {exc}", file=str(path)) from None
+        raise WspcError(Code.URDF_LOAD, f"robot URDF cannot be loaded: {exc}", file=str(path)) from None
     if model.nq != model.nv or model.nq == 0:
-        raise WspcError(601, f"robot URDF {path.name}: only serial arms of revolute/prismatic "
+        raise WspcError(Code.URDF_LOAD, f"robot URDF {path.name}: only serial arms of revolute/prismatic "
                              f"joints are supported (nq={model.nq}, nv={model.nv})", file=str(path))
     if not model.existFrame(spec.tool_frame):
         names = [f.name for f in model.frames if f.type == pin.FrameType.BODY]
-        raise WspcError(602, f"tool frame {spec.tool_frame!r} is not in the robot model "
+        raise WspcError(Code.UNKNOWN_FRAME, f"tool frame {spec.tool_frame!r} is not in the robot model "
                              f"(body frames: {', '.join(names)})", file=str(path))
     fid = model.getFrameId(spec.tool_frame)
     lo = np.degrees(model.lowerPositionLimit)
@@ -189,9 +190,9 @@ def load_robot(spec: RobotSpec | None = None, convention: str = geo.DEFAULT_CONV
 def _check_q(robot: RobotModel, q_deg) -> np.ndarray:
     q = np.asarray(q_deg, dtype=float)
     if q.shape != (robot.nq,):
-        raise WspcError(408, f"joint vector must have {robot.nq} values, got shape {q.shape}")
+        raise WspcError(Code.BAD_JOINTS, f"joint vector must have {robot.nq} values, got shape {q.shape}")
     if not np.all(np.isfinite(q)):
-        raise WspcError(408, "joint vector holds NaN or infinity")
+        raise WspcError(Code.BAD_JOINTS, "joint vector holds NaN or infinity")
     return q
 
 
@@ -217,11 +218,43 @@ def tcp_positions(robot: RobotModel, Q_deg) -> np.ndarray:
     """TCP positions for many configurations. Q_deg (k, n) degrees -> (k, 3) mm, world."""
     Q = np.radians(np.atleast_2d(np.asarray(Q_deg, dtype=float)))
     if Q.shape[1] != robot.nq:
-        raise WspcError(408, f"joint vectors must have {robot.nq} values, got shape {Q.shape}")
+        raise WspcError(Code.BAD_JOINTS, f"joint vectors must have {robot.nq} values, got shape {Q.shape}")
     out = np.empty((len(Q), 3))
     for i, q in enumerate(Q):
         out[i] = _fk_rad(robot, q).translation
     return out / _MM
+
+
+def joint_positions(robot: RobotModel, q_deg) -> np.ndarray:
+    """World positions (k, 3) mm of the base, every joint frame, the tool flange and the TCP, in
+    chain order; coincident frames (UR wrist joints share origins) are dropped."""
+    q = np.radians(_check_q(robot, q_deg))
+    pin.forwardKinematics(robot.model, robot.data, q)
+    pts = [np.asarray(robot.base.translation)]
+    pts += [np.asarray((robot.base * robot.data.oMi[j]).translation)
+            for j in range(1, robot.model.njoints)]
+    pts.append(np.asarray((robot.base * pin.updateFramePlacement(robot.model, robot.data,
+                                                                  robot.frame_id)).translation))
+    pts = np.array(pts) / _MM
+    pts = np.vstack([pts, tcp_pose(robot, q_deg)[:3]])
+    keep = np.r_[True, np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-6]
+    return pts[keep]
+
+
+def reach_bounds(model, joints, radii) -> np.ndarray:
+    """r_jb (n_bodies, nq) mm: for a body rigidly attached to joint ``joints[b]`` with every point
+    within ``radii[b]`` mm of that joint's origin, a bound on the distance of its points from the
+    axis of each joint up the chain (the Lipschitz constants of the continuous clearance bound).
+    ``model`` is the robot's kinematic model (``RobotModel.model``)."""
+    out = np.zeros((len(joints), model.nq))
+    for k, (j, acc) in enumerate(zip(joints, radii)):
+        # walk up the chain: the distance from joint i's origin grows by each placement passed
+        while j > 0:
+            iq, nqj = model.joints[j].idx_q, model.joints[j].nq
+            out[k, iq:iq + nqj] = acc
+            acc += float(np.linalg.norm(model.jointPlacements[j].translation)) / _MM
+            j = model.parents[j]
+    return out
 
 
 def frame_transforms(robot: RobotModel, q_deg, frame_ids) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -308,9 +341,9 @@ def _as_pose6(pose) -> np.ndarray:
         pose = pose.as_tuple()
     p = np.asarray(pose, dtype=float).reshape(-1)
     if p.shape != (6,):
-        raise WspcError(405, f"a pose is (x, y, z, yaw, pitch, roll), got {p.shape[0]} values")
+        raise WspcError(Code.BAD_LOCATION, f"a pose is (x, y, z, yaw, pitch, roll), got {p.shape[0]} values")
     if not np.all(np.isfinite(p)):
-        raise WspcError(406, "a pose holds NaN or infinity")
+        raise WspcError(Code.LOCATION_NOT_FINITE, "a pose holds NaN or infinity")
     return p
 
 

@@ -37,7 +37,7 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
-from .route import Move, Route
+from planner.routing.route import Move, Route
 
 __all__ = ["emit_program", "format_location", "write_program"]
 
@@ -112,6 +112,6 @@ def emit_program(route: Route, *, robot_name: str | None = None, cell_name: str 
 
 def write_program(path, text: str) -> None:
     """Write a program file atomically (never a half-written file)."""
-    from .atomic import atomic_write_text
+    from planner.io.atomic import atomic_write_text
 
     atomic_write_text(path, text)

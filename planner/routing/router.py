@@ -19,7 +19,7 @@ workspace, or an exit -> linked entry transfer (rule 13.2).
    on the route's pivots (its transfers and crossing points, ``alternative_routes``),
    deduplicated by workspace sequence — Yen's k shortest simple paths drown in detour
    variants on large graphs (minutes at 1,000 workspaces).
-3. **Refine**: the crossing points of each candidate are free corners; ``planner.crossing``
+3. **Refine**: the crossing points of each candidate are free corners; ``planner.routing.crossing``
    solves the little SOCP for the shortest polyline through them (Clarabel). The shortest
    refined candidate wins; a solver failure falls back to the representative points
    (``Route.refined`` False, and ``notes`` says why).
@@ -65,18 +65,17 @@ import numpy as np
 from graphs import build as gbuild
 from graphs import search as gsearch
 
-from . import geometry as geo
-from . import legality
-from .crossing import box_halfspaces, shortest_polyline
-from .errors import WspcError
-from .route import Move, NoRoute, Route
-from .workspace import WorkspaceSet
+from planner.model import geometry as geo
+from planner.rules import legality
+from planner.routing.crossing import box_halfspaces, shortest_polyline
+from planner.model.errors import Code, WspcError
+from planner.routing.route import Move, NoRoute, Route
+from planner.model.workspace import WorkspaceSet
 
 __all__ = ["RouteOptions", "RouteGraph", "plan_route", "plan_routes", "route_graph",
            "NoRoute", "Move", "Route", "RouteInternalError", "workspace_route_graph"]
 
-DECIMALS = 3
-_ROUND_ERR = 0.5 * 10.0 ** -DECIMALS * math.sqrt(3.0)  # max displacement by rounding, mm
+from planner.model.conventions import DECIMALS, ROUND_ERR_MM as _ROUND_ERR  # noqa: E402
 
 
 class RouteInternalError(RuntimeError):
@@ -310,38 +309,38 @@ def _as_pose(p, what: str) -> np.ndarray:
     try:
         a = np.asarray(p, dtype=float).reshape(-1)
     except (TypeError, ValueError):
-        raise WspcError(405, f"{what}: expected 6 numbers x, y, z, yaw, pitch, roll") from None
+        raise WspcError(Code.BAD_LOCATION, f"{what}: expected 6 numbers x, y, z, yaw, pitch, roll") from None
     if a.shape != (6,):
-        raise WspcError(405, f"{what}: expected 6 numbers x, y, z, yaw, pitch, roll, got {a.size}")
+        raise WspcError(Code.BAD_LOCATION, f"{what}: expected 6 numbers x, y, z, yaw, pitch, roll, got {a.size}")
     if not np.all(np.isfinite(a)):
-        raise WspcError(406, f"{what}: the pose holds NaN or infinity")
+        raise WspcError(Code.LOCATION_NOT_FINITE, f"{what}: the pose holds NaN or infinity")
     return a
 
 
 def _check_options(wset: WorkspaceSet, o: RouteOptions) -> None:
     if not isinstance(o.k, int) or o.k < 1:
-        raise WspcError(504, f"k must be an integer >= 1, got {o.k!r}")
+        raise WspcError(Code.BAD_ROUTE_OPTION, f"k must be an integer >= 1, got {o.k!r}")
     if o.orientation not in ("keep", "interpolate"):
-        raise WspcError(504, f"orientation must be 'keep' or 'interpolate', got {o.orientation!r}")
+        raise WspcError(Code.BAD_ROUTE_OPTION, f"orientation must be 'keep' or 'interpolate', got {o.orientation!r}")
     if not isinstance(o.max_reroutes, int) or o.max_reroutes < 0:
-        raise WspcError(504, f"max_reroutes must be an integer >= 0, got {o.max_reroutes!r}")
+        raise WspcError(Code.BAD_ROUTE_OPTION, f"max_reroutes must be an integer >= 0, got {o.max_reroutes!r}")
     if not (isinstance(o.inset_mm, (int, float)) and math.isfinite(o.inset_mm)
             and o.inset_mm > _ROUND_ERR):
-        raise WspcError(504, f"inset_mm must be a number > {_ROUND_ERR:.5f} mm (the rounding "
+        raise WspcError(Code.BAD_ROUTE_OPTION, f"inset_mm must be a number > {_ROUND_ERR:.5f} mm (the rounding "
                              f"error), got {o.inset_mm!r}")
     if o.max_workspaces is not None and len(wset) > o.max_workspaces:
-        raise WspcError(201, f"the set has {len(wset)} workspaces, more than {o.max_workspaces} "
+        raise WspcError(Code.TOO_MANY_WORKSPACES, f"the set has {len(wset)} workspaces, more than {o.max_workspaces} "
                              "(rule 1); relax RouteOptions.max_workspaces for design studies")
     if o.active is not None:
         unknown = sorted(set(int(a) for a in o.active) - set(wset.numbers))
         if unknown:
-            raise WspcError(503, f"active workspaces {unknown} do not exist "
+            raise WspcError(Code.UNKNOWN_WORKSPACE, f"active workspaces {unknown} do not exist "
                                  f"(the set has {list(wset.numbers)})")
     mask = legality.active_mask(wset, o.active)
     if mask.any():
         rmin = float(wset.tolerances[mask].min())
         if o.inset_mm * math.sqrt(3.0) + 2 * _ROUND_ERR >= rmin:
-            raise WspcError(504, f"inset_mm {o.inset_mm} is too large for the smallest tolerance "
+            raise WspcError(Code.BAD_ROUTE_OPTION, f"inset_mm {o.inset_mm} is too large for the smallest tolerance "
                                  f"radius {rmin} mm (needs inset*sqrt(3) + rounding < R)")
 
 
@@ -591,11 +590,11 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
         raise NoRoute("no workspace is active")
     start_ws = _containing(wset, start, rg.active)
     if not start_ws:
-        raise WspcError(501, f"the start {_fmt_pose(start)[:3]} is not inside any active "
+        raise WspcError(Code.START_OUTSIDE, f"the start {_fmt_pose(start)[:3]} is not inside any active "
                              f"workspace (nor at an exit point)")
     exact_goal_ws = _containing(wset, goal, rg.active)
     if not exact_goal_ws:
-        raise WspcError(502, f"the goal {_fmt_pose(goal)[:3]} is not inside any active workspace")
+        raise WspcError(Code.GOAL_OUTSIDE, f"the goal {_fmt_pose(goal)[:3]} is not inside any active workspace")
     notes: list[str] = []
     rounded = np.round(goal, DECIMALS) + 0.0  # what the program will write
     goal_ws = _containing(wset, rounded, rg.active)
@@ -607,7 +606,7 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
         rounded = np.round(nudged, DECIMALS) + 0.0
         goal_ws = _containing(wset, rounded, rg.active)
         if not goal_ws:  # pragma: no cover - the inset exceeds the rounding error
-            raise WspcError(502, f"the goal {_fmt_pose(goal)[:3]} lies on a face of workspace "
+            raise WspcError(Code.GOAL_OUTSIDE, f"the goal {_fmt_pose(goal)[:3]} lies on a face of workspace "
                                  f"{w} and cannot be written with 3 decimals inside it")
         notes.append(f"goal moved {np.linalg.norm(rounded[:3] - goal[:3]):.4f} mm into "
                      f"workspace {w} so that its 3-decimal form is inside")

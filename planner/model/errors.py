@@ -2,13 +2,14 @@
 
 The codes are ours (the controller's own MC error numbers are not public). They are grouped by
 where the bad input came from, and every one is listed, with its meaning, in ``CODES`` — the
-README's error table is generated from it (``python -m planner.errors``), so the two cannot drift.
+README's error table is generated from it (``python -m planner.model.errors``), so the two cannot drift.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import IntEnum
 
-__all__ = ["CODES", "WspcError", "error_table_markdown"]
+__all__ = ["CODES", "Code", "WspcError", "error_table_markdown"]
 
 #: code -> (short name, meaning). Ranges: 1xx reading a file, 2xx workspace-set rules of the spec,
 #: 3xx cell file, 4xx MC-Basic programs and locations, 5xx routing, 6xx robot model and checks,
@@ -70,6 +71,11 @@ CODES: dict[int, tuple[str, str]] = {
     702: ("batch-worker-crash", "the worker running the job died"),
     703: ("batch-engine", "the batch engine cannot start or reach its cluster"),
 }
+
+
+#: The codes by name: ``Code.POINT_OFF_SURFACE == 206``. Raise with the name, so that a reader
+#: sees which rule a ``raise`` stands for; the number is what users see and what stays stable.
+Code = IntEnum("Code", {name.upper().replace("-", "_"): code for code, (name, _) in CODES.items()})
 
 
 @dataclass(eq=False)

@@ -12,12 +12,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .cell import Cell, RobotSpec
-from .collision import CollisionOptions, LegCollision, Scene, check_leg, clearance_details, make_scene
-from .errors import WspcError
-from .kinematics import JointPath, KinematicsOptions, RobotModel, ik_along_segment, ik_solutions, load_robot
+from planner.model.cell import Cell, RobotSpec
+from planner.robot.collision import CollisionOptions, LegCollision, Scene, check_leg, clearance_details, make_scene
+from planner.model.errors import Code, WspcError
+from planner.robot.kinematics import JointPath, KinematicsOptions, RobotModel, ik_along_segment, ik_solutions, load_robot
 
-__all__ = ["VerifyOptions", "RobotContext", "LegReport", "make_context", "verify_leg", "start_joints"]
+__all__ = ["VerifyOptions", "RobotContext", "LegReport", "make_context", "verify_leg", "start_joints",
+           "kinematics_for_cell"]
 
 
 @dataclass(frozen=True)
@@ -88,10 +89,10 @@ def start_joints(ctx: RobotContext, pose6, q_seed=None, what: str = "start") -> 
             return q
         tried.append((d, obstacle, body))
     if not tried:
-        raise WspcError(604, f"the robot cannot reach the {what} "
+        raise WspcError(Code.UNREACHABLE, f"the robot cannot reach the {what} "
                              f"{np.round(np.asarray(pose6, float), 3).tolist()}")
     d, obstacle, body = max(tried, key=lambda t: t[0])
-    raise WspcError(603, f"at the {what} pose {body} is {d:.1f} mm from {obstacle} "
+    raise WspcError(Code.START_IN_COLLISION, f"at the {what} pose {body} is {d:.1f} mm from {obstacle} "
                          f"(and every one of the {len(tried)} IK solutions found collides)")
 
 
@@ -107,3 +108,15 @@ def verify_leg(ctx: RobotContext, pose_from, pose_to, q_start,
     lc: LegCollision = check_leg(ctx.scene, ctx.robot, jp.q, None, options.collision)
     return LegReport(lc.ok, "" if lc.ok else "collision", lc.reason, jp.q, jp.max_joint_step_deg,
                      jp.min_manipulability, lc.min_clearance_mm, lc.guaranteed_mm, lc.where, lc.which)
+
+
+def kinematics_for_cell(cell: Cell):
+    """The cell's robot as the checker's ``Kinematics`` (FK and IK, mm and degrees). E412 without
+    a robot model (a bare workspace XML)."""
+    from planner.robot import kinematics as kin
+    from planner.rules.controller import ModuleKinematics
+
+    if cell.robot is None:
+        raise WspcError(Code.NO_ROBOT_MODEL, "the cell has no robot model (a bare workspace XML): joints cannot "
+                        "be turned into a TCP position")
+    return ModuleKinematics(kin.load_robot(cell.robot, cell.convention), kin)

@@ -28,12 +28,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import geometry as geo
-from .collision import CollisionOptions, check_leg, clearance_details
-from .errors import WspcError
-from .kinematics import KinematicsOptions, solve_ik, tcp_pose, tcp_positions
-from .verify import RobotContext
-from .workspace import WorkspaceSet
+from planner.model import geometry as geo
+from planner.robot.collision import CollisionOptions, check_leg, clearance_details
+from planner.model.errors import Code, WspcError
+from planner.robot.kinematics import KinematicsOptions, solve_ik, tcp_pose, tcp_positions
+from planner.robot.context import RobotContext
+from planner.model.workspace import WorkspaceSet
 
 __all__ = ["RecoveryOptions", "RecoveryPlan", "plan_recovery", "recovery_program"]
 
@@ -141,20 +141,20 @@ def plan_recovery(ctx: RobotContext, wset: WorkspaceSet | None, q_deg, active=No
     robot = ctx.robot
     q0 = np.asarray(q_deg, dtype=float).reshape(-1) if np.ndim(q_deg) else np.array([q_deg], float)
     if q0.shape != (robot.nq,) or not np.all(np.isfinite(q0)):
-        raise WspcError(408, f"joints must be {robot.nq} finite numbers (degrees), got {np.asarray(q_deg).tolist()}")
+        raise WspcError(Code.BAD_JOINTS, f"joints must be {robot.nq} finite numbers (degrees), got {np.asarray(q_deg).tolist()}")
     if np.any(q0 < robot.lower_deg - 1e-9) or np.any(q0 > robot.upper_deg + 1e-9):
-        raise WspcError(408, "joints outside the robot's limits "
+        raise WspcError(Code.BAD_JOINTS, "joints outside the robot's limits "
                              f"[{robot.lower_deg.round(1).tolist()}, {robot.upper_deg.round(1).tolist()}]")
     numbers = tuple(wset.numbers) if active is None else tuple(active)
     for n in numbers:
         if n not in wset:
-            raise WspcError(503, f"workspace {n} does not exist (have {list(wset.numbers)})")
+            raise WspcError(Code.UNKNOWN_WORKSPACE, f"workspace {n} does not exist (have {list(wset.numbers)})")
     if not numbers:
-        raise WspcError(604, "no active workspace to recover into")
+        raise WspcError(Code.UNREACHABLE, "no active workspace to recover into")
     copts = ctx.options.collision
     d, obstacle, body = clearance_details(ctx.scene, robot, q0)
     if d < copts.margin_mm:
-        raise WspcError(603, f"the start configuration is in collision: {body} is {d:.1f} mm from {obstacle}")
+        raise WspcError(Code.START_IN_COLLISION, f"the start configuration is in collision: {body} is {d:.1f} mm from {obstacle}")
     idx = [wset.position_of(n) for n in numbers]
     p0 = tcp_positions(robot, q0[None])[0]
     inside = wset.contains(p0[None])[0][idx]
@@ -186,7 +186,7 @@ def plan_recovery(ctx: RobotContext, wset: WorkspaceSet | None, q_deg, active=No
             path.append(q)
             moves.append((a + 1, float(q_t[a])))
         return RecoveryPlan(tuple(moves), np.stack(path), n, tcp_pose(robot, path[-1]))
-    raise WspcError(604, "no collision-free single-axis recovery into a workspace was found "
+    raise WspcError(Code.UNREACHABLE, "no collision-free single-axis recovery into a workspace was found "
                          f"({tried} reachable collision-free targets tried)")
 
 

@@ -5,7 +5,7 @@ import os
 import tempfile
 from pathlib import Path
 
-from .errors import WspcError
+from planner.model.errors import Code, WspcError
 
 __all__ = ["atomic_write_text", "atomic_write_bytes"]
 
@@ -28,7 +28,7 @@ def atomic_write_bytes(path, data: bytes) -> None:
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
     except OSError as exc:
-        raise WspcError(100, f"cannot write {path}: {exc.strerror or exc}", file=str(path)) from None
+        raise WspcError(Code.FILE_UNREADABLE, f"cannot write {path}: {exc.strerror or exc}", file=str(path)) from None
     try:
         # mkstemp makes the file 0600: give it the mode of the replaced file, or 0666 less the
         # umask for a new one.
@@ -50,5 +50,5 @@ def atomic_write_bytes(path, data: bytes) -> None:
         except OSError:
             pass
         if isinstance(exc, OSError):
-            raise WspcError(100, f"cannot write {path}: {exc.strerror or exc}", file=str(path)) from None
+            raise WspcError(Code.FILE_UNREADABLE, f"cannot write {path}: {exc.strerror or exc}", file=str(path)) from None
         raise

@@ -46,11 +46,11 @@ from xml.parsers import expat
 from defusedxml import DefusedXmlException
 from defusedxml.ElementTree import DefusedXMLParser
 
-from . import geometry as geo
-from .atomic import atomic_write_text
-from .errors import WspcError
-from .textfile import BINARY_CHARS, DEFAULT_MAX_BYTES, check_text, read_limited_text
-from .workspace import MAX_WORKSPACES, LinkPoint, Workspace, WorkspaceSet
+from planner.model import geometry as geo
+from planner.io.atomic import atomic_write_text
+from planner.model.errors import Code, WspcError
+from planner.io.textfile import BINARY_CHARS, DEFAULT_MAX_BYTES, check_text, read_limited_text
+from planner.model.workspace import LinkPoint, Workspace, WorkspaceSet
 
 __all__ = ["parse_xml", "read_xml", "to_xml_string", "write_xml", "read_limited_text",
            "format_number", "DEFAULT_MAX_BYTES"]
@@ -117,7 +117,7 @@ class _Builder:
 def _parse_tree(text: str, name: str) -> tuple[_Node, bytes]:
     m = _ENCODING_DECL.match(text)
     if m and m.group(1).strip().lower().replace("_", "-") not in ("utf-8", "utf8"):
-        raise WspcError(102, f"encoding {m.group(1)!r} declared; only UTF-8 is accepted",
+        raise WspcError(Code.NOT_TEXT, f"encoding {m.group(1)!r} declared; only UTF-8 is accepted",
                         file=name, line=1)
     raw = text.encode("utf-8")
     builder = _Builder()
@@ -129,7 +129,7 @@ def _parse_tree(text: str, name: str) -> tuple[_Node, bytes]:
         root = parser.close()
     except DefusedXmlException as exc:
         line = parser.parser.CurrentLineNumber
-        raise WspcError(104, f"refused for safety: {type(exc).__name__} "
+        raise WspcError(Code.XML_FORBIDDEN, f"refused for safety: {type(exc).__name__} "
                              "(DTDs, entities and external references are not allowed)",
                         file=name, line=line) from None
     except ParseError as exc:
@@ -138,16 +138,16 @@ def _parse_tree(text: str, name: str) -> tuple[_Node, bytes]:
         if exc.code == expat.errors.codes[expat.errors.XML_ERROR_DUPLICATE_ATTRIBUTE]:
             attr = _attr_at(text, *exc.position)
             what = f" {attr!r}" if attr else ""
-            raise WspcError(109, f"attribute{what} given twice on one element "
+            raise WspcError(Code.XML_DUPLICATE_ATTRIBUTE, f"attribute{what} given twice on one element "
                                  f"(column {exc.position[1] + 1})", file=name, line=line) from None
         if exc.code in (expat.errors.codes[expat.errors.XML_ERROR_UNDEFINED_ENTITY],
                         expat.errors.codes[expat.errors.XML_ERROR_EXTERNAL_ENTITY_HANDLING]):
-            raise WspcError(104, f"entity reference refused: {what}", file=name, line=line) from None
+            raise WspcError(Code.XML_FORBIDDEN, f"entity reference refused: {what}", file=name, line=line) from None
         if exc.code == expat.errors.codes[expat.errors.XML_ERROR_NO_ELEMENTS] and not text.strip():
-            raise WspcError(103, "the file is empty", file=name, line=line) from None
-        raise WspcError(103, f"XML not well formed: {exc}", file=name, line=line) from None
+            raise WspcError(Code.XML_MALFORMED, "the file is empty", file=name, line=line) from None
+        raise WspcError(Code.XML_MALFORMED, f"XML not well formed: {exc}", file=name, line=line) from None
     if root is None:  # pragma: no cover - expat reports "no element found" first
-        raise WspcError(103, "no root element", file=name)
+        raise WspcError(Code.XML_MALFORMED, "no root element", file=name)
     return root, raw
 
 
@@ -184,11 +184,11 @@ class _Reader:
         for a in node.attrib:
             if a not in required and a not in optional:
                 allowed = ", ".join(required + tuple(optional)) or "none"
-                raise self.err(108, f"{where}: unknown attribute {a!r} on <{node.tag}> "
+                raise self.err(Code.XML_UNKNOWN_ATTRIBUTE, f"{where}: unknown attribute {a!r} on <{node.tag}> "
                                     f"(allowed: {allowed})", self.attr_line(node, a), ws)
         for a in required:
             if a not in node.attrib:
-                raise self.err(106, f"{where}: <{node.tag}> lacks the required attribute {a!r}",
+                raise self.err(Code.XML_MISSING_ATTRIBUTE, f"{where}: <{node.tag}> lacks the required attribute {a!r}",
                                node.line, ws)
         return {**optional, **node.attrib}
 
@@ -198,32 +198,32 @@ class _Reader:
             return float(s)
         if _NONFINITE.fullmatch(s):
             return float(s)  # reported by validation as E204
-        raise self.err(107, f"{where}: <{node.tag}> {a}={attrs[a]!r} is not a number",
+        raise self.err(Code.XML_BAD_NUMBER, f"{where}: <{node.tag}> {a}={attrs[a]!r} is not a number",
                        self.attr_line(node, a), ws)
 
     def index(self, node: _Node, attrs: dict[str, str], a: str, where: str, ws=None):
         s = attrs[a].strip()
         if _INTEGER.fullmatch(s):
             if len(s) > 18:  # far beyond any index; int() of thousands of digits is refused
-                raise self.err(204, f"{where}: {a}={s[:20]}... is too large", node.line, ws)
+                raise self.err(Code.NOT_FINITE, f"{where}: {a}={s[:20]}... is too large", node.line, ws)
             return int(s)
         return self.number(node, attrs, a, where, ws)  # a float: validation says E202/E215
 
     def no_children(self, node: _Node, where: str, ws=None) -> None:
         if node.children:
             c = node.children[0]
-            raise self.err(105, f"{where}: unknown element <{c.tag}> inside <{node.tag}>",
+            raise self.err(Code.XML_UNKNOWN_ELEMENT, f"{where}: unknown element <{c.tag}> inside <{node.tag}>",
                            c.line, ws)
 
     def workspace_set(self, root: _Node, convention: str) -> WorkspaceSet:
         if root.tag != "workspace_set":
-            raise self.err(111, f"the root element is <{root.tag}>, expected <workspace_set>",
+            raise self.err(Code.XML_BAD_ROOT, f"the root element is <{root.tag}>, expected <workspace_set>",
                            root.line)
         self.check_attrs(root, "workspace_set")
         out = []
         for pos, node in enumerate(root.children):
             if node.tag != "workspace":
-                raise self.err(105, f"unknown element <{node.tag}> in <workspace_set> "
+                raise self.err(Code.XML_UNKNOWN_ELEMENT, f"unknown element <{node.tag}> in <workspace_set> "
                                     "(expected <workspace>)", node.line)
             out.append(self.workspace(pos, node))
         return WorkspaceSet(tuple(out), convention, self.name)
@@ -237,16 +237,16 @@ class _Reader:
         seen: dict[str, _Node] = {}
         for c in node.children:
             if c.tag not in _WS_CHILDREN:
-                raise self.err(105, f"{where}: unknown element <{c.tag}> (expected one of "
+                raise self.err(Code.XML_UNKNOWN_ELEMENT, f"{where}: unknown element <{c.tag}> (expected one of "
                                     f"{', '.join(sorted(_WS_CHILDREN))})", c.line, ws)
             if c.tag in seen:
-                raise self.err(110, f"{where}: <{c.tag}> appears twice (first at line "
+                raise self.err(Code.XML_DUPLICATE_ELEMENT, f"{where}: <{c.tag}> appears twice (first at line "
                                     f"{seen[c.tag].line})", c.line, ws)
             seen[c.tag] = c
             self.lines[(pos, c.tag)] = c.line
         for tag, required in _WS_CHILDREN.items():
             if required and tag not in seen:
-                raise self.err(106, f"{where}: missing <{tag}>", node.line, ws)
+                raise self.err(Code.XML_MISSING_ATTRIBUTE, f"{where}: missing <{tag}>", node.line, ws)
         o = seen["origin"]
         oa = self.check_attrs(o, where, ws)
         self.no_children(o, where, ws)
@@ -268,7 +268,7 @@ class _Reader:
                 self.check_attrs(lst, where, ws)
                 for p in lst.children:
                     if p.tag != "point":
-                        raise self.err(105, f"{where}: unknown element <{p.tag}> in "
+                        raise self.err(Code.XML_UNKNOWN_ELEMENT, f"{where}: unknown element <{p.tag}> in "
                                             f"<{kind}_points> (expected <point>)", p.line, ws)
                     pw = f"{where} {kind} point #{len(pts) + 1}"
                     pa = self.check_attrs(p, pw, ws)
@@ -281,64 +281,35 @@ class _Reader:
                          attrs["name"], node.line)
 
 
-def read_xml(source, *, text: str | None = None, convention: str = geo.DEFAULT_CONVENTION,
-             max_workspaces: int = MAX_WORKSPACES, max_bytes: int = DEFAULT_MAX_BYTES,
-             ) -> tuple[WorkspaceSet, list[WspcError]]:
-    """Read a workspace set and return it with ALL its rule violations (possibly none).
+def read_workspace_xml(source, *, text: str | None = None, convention: str = geo.DEFAULT_CONVENTION,
+                       max_bytes: int = DEFAULT_MAX_BYTES) -> tuple[WorkspaceSet, dict]:
+    """Read a workspace set, **not** validated: ``(set, lines)`` where ``lines`` locates every
+    element for the rule checks of ``planner.rules.validation`` (which owns ``read_xml`` and
+    ``parse_xml``, the reading *and* checking that ``WSPC_PARSE_XML`` does).
 
     A file that cannot be read as a workspace set at all (1xx: missing, too large, not text,
     malformed, forbidden, unknown element or attribute, missing attribute, not a number) raises
-    ``WspcError`` at once; the spec's set rules (2xx) are returned as a list ordered by line.
+    ``WspcError`` at once.
     """
-    from .validation import validate
-
     name = str(source)
     if convention not in geo.EULER_CONVENTIONS:
-        raise WspcError(305, f"unknown Euler convention {convention!r}; expected one of "
+        raise WspcError(Code.BAD_EULER_CONVENTION, f"unknown Euler convention {convention!r}; expected one of "
                              f"{sorted(geo.EULER_CONVENTIONS)}", file=name)
     if text is None:
         text = read_limited_text(source, max_bytes, "workspace file")
     else:
         if len(text) > max_bytes or len(text.encode("utf-8", "surrogatepass")) > max_bytes:
-            raise WspcError(101, f"the XML text is larger than the limit of {max_bytes} bytes",
+            raise WspcError(Code.FILE_TOO_LARGE, f"the XML text is larger than the limit of {max_bytes} bytes",
                             file=name)
         try:
             text.encode("utf-8")
         except UnicodeEncodeError as exc:
-            raise WspcError(102, f"not valid Unicode text (lone surrogate at {exc.start})",
+            raise WspcError(Code.NOT_TEXT, f"not valid Unicode text (lone surrogate at {exc.start})",
                             file=name) from None
         check_text(text, name)
     root, raw = _parse_tree(text, name)
     reader = _Reader(name, raw)
-    wset = reader.workspace_set(root, convention)
-    errors = validate(wset, max_workspaces=max_workspaces, lines=reader.lines)
-    return wset, [e.with_source(file=name) for e in errors]
-
-
-def parse_xml(source, *, text: str | None = None, convention: str = geo.DEFAULT_CONVENTION,
-              max_workspaces: int = MAX_WORKSPACES, max_bytes: int = DEFAULT_MAX_BYTES,
-              validate: bool = True) -> WorkspaceSet:
-    """``WSPC_PARSE_XML``: read a workspace-set XML file and check every rule of the spec.
-
-    Parameters
-    ----------
-    source : path, or the display name of ``text``
-    text : the XML itself (then ``source`` is only used in messages)
-    convention : how (yaw, pitch, roll) become a rotation ("zyx" or "xyz")
-    max_workspaces : rule 1's limit (16); raise it only for design studies
-    max_bytes : files larger than this are refused before reading (E101)
-    validate : False returns the set even if it breaks a 2xx rule (see ``read_xml``)
-
-    Raises
-    ------
-    WspcError
-        the first problem, with code, file and line.
-    """
-    wset, errors = read_xml(source, text=text, convention=convention,
-                            max_workspaces=max_workspaces, max_bytes=max_bytes)
-    if validate and errors:
-        raise errors[0]
-    return wset
+    return reader.workspace_set(root, convention), reader.lines
 
 
 # -- writing ------------------------------------------------------------------------------------
@@ -354,7 +325,7 @@ def format_number(x) -> str:
 
 def _quote(s: str) -> str:
     if BINARY_CHARS.search(s):  # characters XML 1.0 cannot carry
-        raise WspcError(102, f"name {s!r} holds a character XML cannot carry")
+        raise WspcError(Code.NOT_TEXT, f"name {s!r} holds a character XML cannot carry")
     s = (s.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
          .replace('"', "&quot;").replace("\n", "&#10;").replace("\r", "&#13;")
          .replace("\t", "&#9;"))

@@ -48,7 +48,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from .errors import CODES, WspcError
+from planner.model.errors import CODES, Code, WspcError
 
 __all__ = ["Job", "BadLine", "BatchSummary", "JOB_KINDS", "JOB_KEYS", "TIMING_FIELDS",
            "read_jobs", "parse_job", "execute", "read_done", "run_batch", "result_key",
@@ -98,7 +98,7 @@ class BadLine:
 
 
 def _bad(msg: str, line: int) -> WspcError:
-    return WspcError(701, msg, line=line)
+    return WspcError(Code.BATCH_BAD_JOB, msg, line=line)
 
 
 def _typed(v, types) -> bool:
@@ -163,11 +163,11 @@ def read_jobs(path) -> tuple[list[Job], list[BadLine]]:
     try:
         data = path.read_bytes()
     except OSError as exc:
-        raise WspcError(100, f"cannot read the jobs file: {exc.strerror or exc}", file=str(path)) from None
+        raise WspcError(Code.FILE_UNREADABLE, f"cannot read the jobs file: {exc.strerror or exc}", file=str(path)) from None
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise WspcError(102, f"the jobs file is not UTF-8 text ({exc.reason} at byte {exc.start})",
+        raise WspcError(Code.NOT_TEXT, f"the jobs file is not UTF-8 text ({exc.reason} at byte {exc.start})",
                         file=str(path)) from None
     base = path.resolve().parent
     jobs: list[Job] = []
@@ -180,7 +180,7 @@ def read_jobs(path) -> tuple[list[Job], list[BadLine]]:
         try:
             obj = json.loads(s)
         except (ValueError, RecursionError) as exc:
-            bad.append(BadLine(n, WspcError(701, f"not a JSON object: {str(exc)[:120]}",
+            bad.append(BadLine(n, WspcError(Code.BATCH_BAD_JOB, f"not a JSON object: {str(exc)[:120]}",
                                             str(path), n)))
             continue
         d = obj if isinstance(obj, dict) else {}
@@ -188,7 +188,7 @@ def read_jobs(path) -> tuple[list[Job], list[BadLine]]:
         kind = d.get("kind") if isinstance(d.get("kind"), str) else None
         key = (type(jid).__name__, jid) if isinstance(jid, (str, int)) and not isinstance(jid, bool) else None
         if key is not None and key in first:
-            bad.append(BadLine(n, WspcError(701, f"duplicate id {jid!r} (first on line {first[key]})",
+            bad.append(BadLine(n, WspcError(Code.BATCH_BAD_JOB, f"duplicate id {jid!r} (first on line {first[key]})",
                                             str(path), n), None, kind))
             continue
         try:
@@ -234,7 +234,7 @@ class _Entry:
 
     def kinematics(self):
         if self._kin is None:
-            from .checker import kinematics_for_cell
+            from planner.robot.context import kinematics_for_cell
 
             self._kin = kinematics_for_cell(self.cell)
             _STATS["robots"] += 1
@@ -244,7 +244,7 @@ class _Entry:
         if margin not in self._ctx:
             from dataclasses import replace
 
-            from .verify import VerifyOptions, make_context
+            from planner.robot.context import VerifyOptions, make_context
 
             vopts = VerifyOptions()
             if margin is not None:
@@ -282,7 +282,7 @@ def _stamp(path: str):
 
 
 def _entry(path: str) -> _Entry:
-    from .cell_file import read_cell
+    from planner.rules.validation import read_cell
 
     path = os.path.abspath(path)
     e = _CACHE.get(path)
@@ -317,8 +317,8 @@ def _r3(x):
 
 
 def _do_validate(job: Job) -> dict:
-    from .cell_file import read_cell
-    from .workspace import MAX_WORKSPACES
+    from planner.rules.validation import read_cell
+    from planner.model.workspace import MAX_WORKSPACES
 
     limit = job.args.get("max_workspaces", MAX_WORKSPACES)
     if limit == MAX_WORKSPACES:
@@ -336,8 +336,8 @@ def _do_validate(job: Job) -> dict:
 
 
 def _do_check(job: Job) -> dict:
-    from .checker import check_program, parse_joints
-    from .mcbasic import parse_location, read_program
+    from planner.rules.checker import check_program, parse_joints
+    from planner.io.mcbasic import parse_location, read_program
 
     e = _loaded(job.cell)
     a = job.args
@@ -358,7 +358,7 @@ def _do_check(job: Job) -> dict:
 def _location(text: str, what: str):
     import numpy as np
 
-    from .mcbasic import parse_location
+    from planner.io.mcbasic import parse_location
 
     try:
         return np.asarray(parse_location(text), dtype=float)
@@ -370,7 +370,7 @@ def _centre(wset, n: int, what: str):
     import numpy as np
 
     if n not in wset:
-        raise WspcError(503, f"{what} {n}: no such workspace (the set has {list(wset.numbers)})")
+        raise WspcError(Code.UNKNOWN_WORKSPACE, f"{what} {n}: no such workspace (the set has {list(wset.numbers)})")
     return np.asarray(wset.centre(n), dtype=float)
 
 
@@ -378,10 +378,10 @@ def _poses(a: dict, wset, start_text: str | None):
     """Start and goal (6,) as ``wspc route`` makes them from --start/--from-ws/--goal/--to-ws."""
     import numpy as np
 
-    from .cli.route import DEFAULT_ORIENTATION
+    from planner.model.conventions import DEFAULT_ORIENTATION
 
     if start_text is None and "from_ws" not in a:
-        raise WspcError(504, "give the start: \"start\", \"from_ws\" or \"joints\"")
+        raise WspcError(Code.BAD_ROUTE_OPTION, "give the start: \"start\", \"from_ws\" or \"joints\"")
     if start_text is not None:
         start = _location(start_text, "start")
     else:
@@ -403,33 +403,33 @@ def _active(v):
             raise ValueError
         return tuple(v)
     except ValueError:
-        raise WspcError(504, f"active: expected workspace numbers like [1, 2, 3], got {v!r}") from None
+        raise WspcError(Code.BAD_ROUTE_OPTION, f"active: expected workspace numbers like [1, 2, 3], got {v!r}") from None
 
 
 def _do_route(job: Job) -> dict:
     import numpy as np
 
-    from .routing import NoRoute, RouteOptions, plan_route
+    from planner.routing.router import NoRoute, RouteOptions, plan_route
 
     e = _loaded(job.cell)
     cell, a = e.cell, job.args
     velocity, margin = a.get("velocity"), a.get("margin")
     if velocity is not None and not (math.isfinite(velocity) and velocity > 0):
-        raise WspcError(504, f"velocity must be a positive number, got {velocity}")
+        raise WspcError(Code.BAD_ROUTE_OPTION, f"velocity must be a positive number, got {velocity}")
     if margin is not None and not (math.isfinite(margin) and margin >= 0):
-        raise WspcError(504, f"margin must be a number of mm >= 0, got {margin}")
+        raise WspcError(Code.BAD_ROUTE_OPTION, f"margin must be a number of mm >= 0, got {margin}")
     options = RouteOptions(k=a.get("k", 3), orientation=a.get("orientation", "interpolate"),
                            active=_active(a.get("active")))
     robot_checks = cell.robot is not None and not a.get("tcp_only", False)
     if not robot_checks and ("joints" in a or margin is not None):
-        raise WspcError(412, "joints and margin need the robot checks: a cell with a robot, "
+        raise WspcError(Code.NO_ROBOT_MODEL, "joints and margin need the robot checks: a cell with a robot, "
                              "without tcp_only")
     verified = None
     try:
         if robot_checks:
-            from .checker import parse_joints
-            from .kinematics import tcp_pose
-            from .verified_route import plan_verified_route
+            from planner.rules.checker import parse_joints
+            from planner.robot.kinematics import tcp_pose
+            from planner.robot.verified_route import plan_verified_route
 
             ctx = e.context(margin)
             q0, start_text = None, a.get("start")
@@ -442,7 +442,7 @@ def _do_route(job: Job) -> dict:
                 at = tcp_pose(ctx.robot, q0)
                 off = float(np.linalg.norm(at[:3] - start[:3]))
                 if off > 0.5:
-                    raise WspcError(504, f"joints put the TCP at {np.round(at[:3], 3).tolist()}, "
+                    raise WspcError(Code.BAD_ROUTE_OPTION, f"joints put the TCP at {np.round(at[:3], 3).tolist()}, "
                                          f"{off:.1f} mm from the start")
             verified = plan_verified_route(cell, start, goal, options, ctx=ctx, q_start=q0)
             route = verified.route
@@ -457,7 +457,7 @@ def _do_route(job: Job) -> dict:
            "clearance_mm": None if verified is None else _r3(verified.min_clearance_mm),
            "detoured": 0 if verified is None else len(verified.detoured)}
     if a.get("program"):
-        from .program import emit_program
+        from planner.routing.program import emit_program
 
         out["program"] = emit_program(route, robot_name=cell.robot_name, cell_name=job.cell_text,
                                       velocity_cruise=velocity)
@@ -522,7 +522,7 @@ def read_done(path) -> tuple[set, int, list[str]]:
     except FileNotFoundError:
         return set(), 0, []
     except OSError as exc:
-        raise WspcError(100, f"cannot read the results file: {exc.strerror or exc}",
+        raise WspcError(Code.FILE_UNREADABLE, f"cannot read the results file: {exc.strerror or exc}",
                         file=str(path)) from None
     done: set = set()
     warnings: list[str] = []
@@ -562,7 +562,7 @@ class _Writer:
                 self.fh.truncate(keep)  # the torn tail of an interrupted run
                 self.fh.seek(keep)
         except OSError as exc:
-            raise WspcError(100, f"cannot write the results file: {exc.strerror or exc}",
+            raise WspcError(Code.FILE_UNREADABLE, f"cannot write the results file: {exc.strerror or exc}",
                             file=str(path)) from None
 
     def write(self, result: dict) -> None:
@@ -570,7 +570,7 @@ class _Writer:
             self.fh.write((json.dumps(result, allow_nan=False) + "\n").encode("utf-8"))
             self.fh.flush()
         except OSError as exc:  # disk full, ...: the batch stops, what is written stays
-            raise WspcError(100, f"cannot write the results file: {exc.strerror or exc}",
+            raise WspcError(Code.FILE_UNREADABLE, f"cannot write the results file: {exc.strerror or exc}",
                             file=str(self.path)) from None
 
     def close(self) -> None:
@@ -588,7 +588,9 @@ class _Writer:
 def _warm_up() -> None:
     """Import the heavy modules before the first job, so its time is the job's own."""
     try:
-        from . import checker, routing, verified_route  # noqa: F401
+        from planner.rules import checker  # noqa: F401
+        from planner.routing import router as routing
+        from planner.robot import verified_route
     except Exception:  # pragma: no cover - the job itself will report it
         pass
 
@@ -730,12 +732,12 @@ def _probe(address: str, timeout: float = 3.0) -> None:
     try:
         port_n = int(port)
     except ValueError:
-        raise WspcError(703, f"Ray address {address!r}: the port is not a number") from None
+        raise WspcError(Code.BATCH_ENGINE, f"Ray address {address!r}: the port is not a number") from None
     try:
         with socket.create_connection((host.strip("[]"), port_n), timeout=timeout):
             pass
     except OSError as exc:
-        raise WspcError(703, f"cannot reach the Ray cluster at {address!r}: "
+        raise WspcError(Code.BATCH_ENGINE, f"cannot reach the Ray cluster at {address!r}: "
                              f"{exc.strerror or exc}") from None
 
 
@@ -743,7 +745,7 @@ def _ray_module():
     try:
         import ray
     except ImportError:
-        raise WspcError(703, "the ray engine needs Ray: pip install 'wspc-planner[ray]'") from None
+        raise WspcError(Code.BATCH_ENGINE, "the ray engine needs Ray: pip install 'wspc-planner[ray]'") from None
     return ray
 
 
@@ -805,7 +807,7 @@ class _RayEngine:
             except WspcError:
                 raise
             except Exception as exc:
-                raise WspcError(703, f"cannot start or reach Ray"
+                raise WspcError(Code.BATCH_ENGINE, f"cannot start or reach Ray"
                                      f"{f' at {address!r}' if address else ''}: "
                                      f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}") from None
             self.own = True
@@ -813,7 +815,7 @@ class _RayEngine:
         try:
             cpus = int(ray.cluster_resources().get("CPU", 1))
         except Exception as exc:
-            raise WspcError(703, f"the Ray cluster does not answer: {exc}") from None
+            raise WspcError(Code.BATCH_ENGINE, f"the Ray cluster does not answer: {exc}") from None
         self.n = max(1, workers or cpus)
         actor = ray.remote(num_cpus=min(1, cpus / self.n), max_restarts=-1,
                            max_task_retries=retries)(_RayWorker)
@@ -987,11 +989,11 @@ def run_batch(jobs_path, out_path, *, engine: str = "local", address: str | None
     t0 = time.perf_counter()
     jobs_path, out_path = Path(jobs_path), Path(out_path)
     if engine not in ("local", "ray"):
-        raise WspcError(703, f"unknown engine {engine!r} (expected local or ray)")
+        raise WspcError(Code.BATCH_ENGINE, f"unknown engine {engine!r} (expected local or ray)")
     if workers is not None and (workers < 0 or engine == "ray" and workers == 0):
-        raise WspcError(703, f"workers must be >= 1 (or 0 for local: in this process), got {workers}")
+        raise WspcError(Code.BATCH_ENGINE, f"workers must be >= 1 (or 0 for local: in this process), got {workers}")
     if jobs_path.resolve() == out_path.resolve():
-        raise WspcError(100, "the results file must not be the jobs file", file=str(out_path))
+        raise WspcError(Code.FILE_UNREADABLE, "the results file must not be the jobs file", file=str(out_path))
     jobs, bad = read_jobs(jobs_path)
     done, keep, warnings = read_done(out_path)
     todo_bad = [b for b in bad if _job_key(b) not in done]

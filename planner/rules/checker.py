@@ -25,7 +25,7 @@ Decisions (README "Checking a program")
   folder).
 * Replay stops at the first refused motion (the controller would stop the task there).
 * **Speed.** Consecutive straight moves whose start is known are checked in one batched call to
-  ``planner.legality.straight_verdicts`` (numpy over moves x boxes); only a refused move is
+  ``planner.rules.legality.straight_verdicts`` (numpy over moves x boxes); only a refused move is
   re-checked alone to word its reason.
 """
 from __future__ import annotations
@@ -39,14 +39,14 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import legality as leg
-from . import mcbasic as mb
-from .cell import Cell
-from .controller import Controller, Kinematics, ModuleKinematics, Motion, Verdict
-from .errors import WspcError
-from .workspace import WorkspaceSet
+from planner.rules import legality as leg
+from planner.io import mcbasic as mb
+from planner.model.cell import Cell
+from planner.rules.controller import Controller, Motion, Verdict
+from planner.model.errors import Code, WspcError
+from planner.model.workspace import WorkspaceSet
 
-__all__ = ["check_program", "CheckResult", "Refusal", "CallRecord", "kinematics_for_cell",
+__all__ = ["check_program", "CheckResult", "Refusal", "CallRecord",
            "parse_joints"]
 
 _AXIS_RE = re.compile(r"[Aa](\d+)\Z")
@@ -118,24 +118,20 @@ def parse_joints(text, n: int | None = None) -> np.ndarray:
         else:
             q = np.asarray(text, dtype=float).reshape(-1)
     except (TypeError, ValueError):
-        raise WspcError(408, f"joints {text!r}: expected comma-separated numbers in degrees") from None
+        raise WspcError(Code.BAD_JOINTS, f"joints {text!r}: expected comma-separated numbers in degrees") from None
     if not np.all(np.isfinite(q)):
-        raise WspcError(408, f"joints {text!r}: NaN or infinite value")
+        raise WspcError(Code.BAD_JOINTS, f"joints {text!r}: NaN or infinite value")
     if q.size == 0 or (n is not None and q.size != n):
-        raise WspcError(408, f"joints {text!r}: expected {n or 'some'} values, got {q.size}")
+        raise WspcError(Code.BAD_JOINTS, f"joints {text!r}: expected {n or 'some'} values, got {q.size}")
     return q
 
 
-def kinematics_for_cell(cell: Cell) -> Kinematics:
-    """The cell's robot model via ``planner.kinematics`` (imported lazily). E412 without one."""
+def _no_kinematics(cell: Cell) -> WspcError:
     if cell.robot is None:
-        raise WspcError(412, "the cell has no robot model (a bare workspace XML): joints cannot "
-                        "be turned into a TCP position")
-    try:
-        from . import kinematics as kin  # written in parallel; Pinocchio is heavy
-    except ImportError as exc:
-        raise WspcError(412, f"the robot model is not available ({exc})") from None
-    return ModuleKinematics(kin.load_robot(cell.robot, cell.convention), kin)
+        return WspcError(Code.NO_ROBOT_MODEL, "the cell has no robot model (a bare workspace XML): joints cannot "
+                         "be turned into a TCP position")
+    return WspcError(Code.NO_ROBOT_MODEL, "joints need the robot model: pass kinematics= (planner.check_program "
+                     "builds it from the cell's robot)")
 
 
 def _as_program(program) -> mb.ProgramText:
@@ -180,14 +176,14 @@ class _Replay:
         if self.alias is None:
             self.alias = name
             return self.robot
-        raise self.err(403, f"the program names a second robot group {name!r} (it already uses "
+        raise self.err(Code.PROGRAM_UNKNOWN_ROBOT, f"the program names a second robot group {name!r} (it already uses "
                        f"{self.alias!r} for the cell's one robot {self.robot!r})", s)
 
     def bind_id(self, value: float, s: mb.Statement) -> str:
         if self.id_alias is None:
             self.id_alias = value
         elif value != self.id_alias:
-            raise self.err(403, f"element id {value:g} names a second robot (the program already "
+            raise self.err(Code.PROGRAM_UNKNOWN_ROBOT, f"element id {value:g} names a second robot (the program already "
                            f"uses {self.id_alias:g} for {self.robot!r})", s)
         return self.robot
 
@@ -196,36 +192,36 @@ class _Replay:
         if kind == "var":
             got = self.vars.get(val.lower())
             if got is None:
-                raise self.err(401, f"variable {val} is not defined (expected a robot ElementID)", s)
+                raise self.err(Code.PROGRAM_SYNTAX, f"variable {val} is not defined (expected a robot ElementID)", s)
             kind, val = got
         if kind == "elementid":
             return self.bind(val, s)
         if kind == "num":
             return self.bind_id(val, s)
-        raise self.err(401, "the robot argument must be <robot>.ElementID or a number", s)
+        raise self.err(Code.PROGRAM_SYNTAX, "the robot argument must be <robot>.ElementID or a number", s)
 
     def num_arg(self, v: tuple, s: mb.Statement, what: str) -> float:
         kind, val = v
         if kind == "var":
             got = self.vars.get(val.lower())
             if got is None or got[0] != "num":
-                raise self.err(401, f"variable {val} is not a defined number ({what})", s)
+                raise self.err(Code.PROGRAM_SYNTAX, f"variable {val} is not a defined number ({what})", s)
             val = got[1]
         elif kind != "num":
-            raise self.err(401, f"{what} must be a number", s)
+            raise self.err(Code.PROGRAM_SYNTAX, f"{what} must be a number", s)
         return float(val)
 
     def ws_arg(self, v: tuple, s: mb.Statement) -> int:
         n = self.num_arg(v, s, "a workspace number")
         if n != int(n) or not 1 <= n <= mb.MAX_WORKSPACE_NUMBER:
-            raise self.err(404, f"workspace number {n:g} is out of range 1..{mb.MAX_WORKSPACE_NUMBER}", s)
+            raise self.err(Code.PROGRAM_BAD_WORKSPACE, f"workspace number {n:g} is out of range 1..{mb.MAX_WORKSPACE_NUMBER}", s)
         return int(n)
 
     def resolve(self, v: tuple, s: mb.Statement) -> tuple:
         if v[0] == "var":
             got = self.vars.get(v[1].lower())
             if got is None:
-                raise self.err(401, f"variable {v[1]} is not defined", s)
+                raise self.err(Code.PROGRAM_SYNTAX, f"variable {v[1]} is not defined", s)
             return got
         return v
 
@@ -234,12 +230,12 @@ class _Replay:
         if m:
             if self.need_attach and self.robot.lower() not in self.attached \
                     and s.element.lower() not in self.attached:
-                raise self.err(409, f"axis {s.element} is moved but neither it nor "
+                raise self.err(Code.PROGRAM_STRUCTURE, f"axis {s.element} is moved but neither it nor "
                                f"{self.alias or self.robot} is attached", s)
             return
         self.bind(s.element, s)
         if self.need_attach and self.robot.lower() not in self.attached:
-            raise self.err(409, f"{s.element} is moved but not attached (Attach {s.element} first)", s)
+            raise self.err(Code.PROGRAM_STRUCTURE, f"{s.element} is moved but not attached (Attach {s.element} first)", s)
 
     # -- motions ------------------------------------------------------------------------------
     def st(self):
@@ -261,16 +257,16 @@ class _Replay:
             if not absolute:
                 return "a relative joint target is not supported"
             return np.asarray(self.kin.tcp_pose(v[1]), dtype=float)
-        raise self.err(401, f"the target of {s.kind} must be a location", s)
+        raise self.err(Code.PROGRAM_SYNTAX, f"the target of {s.kind} must be a location", s)
 
     def point(self, s: mb.MotionStmt, key: str, base) -> np.ndarray | str:
         v = self.resolve(s.options[key], s)
         if v[0] not in ("loc", "vec"):
-            raise self.err(401, f"{key} must be a point", s)
+            raise self.err(Code.PROGRAM_SYNTAX, f"{key} must be a point", s)
         p = np.asarray(v[1], dtype=float)
         if v[0] == "vec" and key != "circlecenter":
             if p.size < 3:
-                raise self.err(405, f"{key}: a robot's circle point needs x, y, z", s)
+                raise self.err(Code.BAD_LOCATION, f"{key}: a robot's circle point needs x, y, z", s)
             p = np.concatenate([p[:3], base[3:] if base is not None else np.zeros(3)])
         if not s.absolute(self.abs_default):
             if base is None:
@@ -384,7 +380,7 @@ class _Replay:
         if fn == "WSPC_PARSE_XML":
             v = self.resolve(a[1], s)
             if v[0] != "str":
-                raise self.err(401, "WSPC_PARSE_XML needs a file name string", s)
+                raise self.err(Code.PROGRAM_SYNTAX, "WSPC_PARSE_XML needs a file name string", s)
             path = Path(v[1])
             if not path.is_absolute() and (self.base_dir / path).exists():
                 path = self.base_dir / path
@@ -428,7 +424,7 @@ class _Replay:
         elif p in ("abs", "absolute"):
             v = self.num_arg(s.value, s, s.prop)
             if v not in (0.0, 1.0):
-                raise self.err(401, f"{s.prop} must be 0 or 1", s)
+                raise self.err(Code.PROGRAM_SYNTAX, f"{s.prop} must be 0 or 1", s)
             self.abs_default = bool(v)
 
     def run(self) -> Refusal | None:
@@ -492,7 +488,7 @@ def check_program(cell, program, start_pose=None, start_joints=None, kinematics=
 
     start_pose : (6,) mm/deg, optional. start_joints : (n,) deg, optional (needs ``kinematics``
     or a cell with a robot model). kinematics : an object with ``tcp_pose`` and
-    ``tcp_positions`` (see ``planner.controller.Kinematics``); None builds one from the cell only
+    ``tcp_positions`` (see ``planner.rules.controller.Kinematics``); None builds one from the cell only
     when ``start_joints`` is given. Raises ``WspcError`` for bad input (4xx); an illegal
     motion is a result, not an error.
     """
@@ -502,15 +498,15 @@ def check_program(cell, program, start_pose=None, start_joints=None, kinematics=
     if start_joints is not None:
         start_joints = parse_joints(start_joints)
         if kinematics is None:
-            kinematics = kinematics_for_cell(cell)
+            raise _no_kinematics(cell)
     if start_pose is not None:
         if isinstance(start_pose, str):
             start_pose = mb.parse_location(start_pose)
         start_pose = np.asarray(start_pose, dtype=float).reshape(-1)
         if start_pose.shape != (6,):
-            raise WspcError(405, f"the start pose must have 6 values, got {start_pose.size}")
+            raise WspcError(Code.BAD_LOCATION, f"the start pose must have 6 values, got {start_pose.size}")
         if not np.all(np.isfinite(start_pose)):
-            raise WspcError(406, "the start pose holds NaN or infinity")
+            raise WspcError(Code.LOCATION_NOT_FINITE, "the start pose holds NaN or infinity")
     ctrl = Controller(**(controller_options or {}))
     ctrl.add_robot(cell.robot_name, cell.workspaces, active="all", kinematics=kinematics,
                    convention=cell.convention)
