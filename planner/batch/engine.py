@@ -48,6 +48,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
+from planner.io.textfile import split_lines
 from planner.model.errors import CODES, Code, WspcError
 
 __all__ = ["Job", "BadLine", "BatchSummary", "JOB_KINDS", "JOB_KEYS", "TIMING_FIELDS",
@@ -173,7 +174,7 @@ def read_jobs(path) -> tuple[list[Job], list[BadLine]]:
     jobs: list[Job] = []
     bad: list[BadLine] = []
     first: dict = {}
-    for n, raw in enumerate(text.splitlines(), 1):
+    for n, raw in enumerate(split_lines(text), 1):
         s = raw.strip()
         if not s or s.startswith("//"):
             continue

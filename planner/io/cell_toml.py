@@ -53,10 +53,11 @@ from pathlib import Path
 
 from planner.model import geometry as geo
 from planner.model.cell import DEFAULT_ROBOT_NAME, Cell, Pose, RobotSpec, Shape
+from planner.io.textfile import split_lines
 from planner.io.workspace_xml import DEFAULT_MAX_BYTES, read_limited_text, read_workspace_xml
 from planner.model.errors import Code, WspcError
 
-__all__ = ["load_cell", "read_cell", "SHAPE_SIZES", "UR5_JOINTS"]
+__all__ = ["read_cell_file", "SHAPE_SIZES", "UR5_JOINTS"]
 
 #: shape -> number of size values
 SHAPE_SIZES = {"box": 3, "sphere": 1, "cylinder": 2, "capsule": 2}
@@ -77,7 +78,7 @@ class _Ctx:
     def __init__(self, path: Path, text: str) -> None:
         self.path = path
         self.name = str(path)
-        self.lines = text.splitlines()
+        self.lines = split_lines(text)
 
     def line_of(self, table: str, key: str | None = None, index: int = 0) -> int | None:
         """Line of ``key`` in the ``index``-th ``[table]`` / ``[[table]]`` (a best effort: dotted

@@ -57,7 +57,7 @@ from typing import Iterator
 import numpy as np
 
 from planner.model.errors import Code, WspcError
-from planner.io.textfile import read_limited_text
+from planner.io.textfile import read_limited_text, split_lines
 
 __all__ = [
     "parse_location",
@@ -676,7 +676,7 @@ def parse_program(text: str, source: str | None = None) -> ProgramText:
         raise WspcError(Code.PROGRAM_TOO_LARGE, f"the program has {n_lines} lines (limit {MAX_LINES})", file=source)
     statements: list[Statement] = []
     try:
-        for i, raw in enumerate(text.splitlines(), start=1):
+        for i, raw in enumerate(split_lines(text), start=1):
             if "\x00" in raw:
                 raise WspcError(Code.NOT_TEXT, "the program holds NUL bytes", line=i)
             toks = tokenize_line(raw, i)

@@ -60,3 +60,17 @@ def check_text(text: str, name: str | None) -> None:
         line = text.count("\n", 0, m.start()) + 1
         raise WspcError(Code.NOT_TEXT, f"binary data: control character U+{ord(m.group()):04X} "
                              f"at offset {m.start()}", file=name, line=line)
+
+
+_LINE_BREAK = re.compile(r"\r\n|\r|\n")
+
+
+def split_lines(text: str) -> list[str]:
+    """The one line splitter for programs, cell files and job files: ``\\n``, ``\\r\\n`` and ``\\r``
+    end a line, nothing else. (``str.splitlines`` also breaks at U+2028, U+0085, form feed…,
+    which would turn a comment into code and shift every later line number.) A final line break
+    does not start an empty line."""
+    lines = _LINE_BREAK.split(text)
+    if lines and lines[-1] == "":
+        lines.pop()
+    return lines

@@ -52,7 +52,7 @@ from planner.model.errors import Code, WspcError
 from planner.io.textfile import BINARY_CHARS, DEFAULT_MAX_BYTES, check_text, read_limited_text
 from planner.model.workspace import LinkPoint, Workspace, WorkspaceSet
 
-__all__ = ["parse_xml", "read_xml", "to_xml_string", "write_xml", "read_limited_text",
+__all__ = ["read_workspace_xml", "to_xml_string", "write_xml", "read_limited_text",
            "format_number", "DEFAULT_MAX_BYTES"]
 
 

@@ -37,7 +37,7 @@ from planner.io.cell_toml import read_cell_file
 from planner.io.textfile import DEFAULT_MAX_BYTES
 from planner.io.workspace_xml import read_workspace_xml
 
-__all__ = ["validate", "check", "MAX_ABS_COORDINATE"]
+__all__ = ["validate", "check", "MAX_ABS_COORDINATE", "read_xml", "parse_xml", "read_cell", "load_cell"]
 
 #: Larger magnitudes are not coordinates in mm (and would ruin the geometry's precision).
 MAX_ABS_COORDINATE = 1e9

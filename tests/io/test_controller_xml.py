@@ -12,7 +12,7 @@ from planner.model.errors import WspcError
 from planner.model.workspace import LinkPoint, Workspace, WorkspaceSet
 from xml_helpers import SPEC_XML, line_of, linked_pair, set_xml, ws_xml
 
-CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
 
 def test_spec_xml_example_parses_exactly():

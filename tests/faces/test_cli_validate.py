@@ -7,7 +7,7 @@ import pytest
 from planner.cli import main
 from xml_helpers import line_of, set_xml, ws_xml
 
-CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
 
 def run(capsys, *argv):

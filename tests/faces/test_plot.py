@@ -18,7 +18,7 @@ from planner.model.cell import Cell, Pose, Shape
 from planner.model.errors import WspcError
 from planner.model.workspace import LinkPoint, Workspace, WorkspaceSet
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture

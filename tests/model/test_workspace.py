@@ -7,7 +7,7 @@ import pytest
 from planner.rules.validation import parse_xml
 from planner.model.workspace import LinkPoint, Workspace, WorkspaceSet
 
-CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
 
 @pytest.fixture(scope="module")

@@ -6,7 +6,7 @@ import pytest
 
 from planner.cli import main
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SPEC = str(ROOT / "configs" / "spec_example.xml")
 INTER = str(ROOT / "configs" / "intersecting.xml")
 

@@ -151,7 +151,7 @@ def test_real_ur5_cell_joints():
     from pathlib import Path
 
     from planner.rules.validation import load_cell
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     cell = load_cell(root / "configs" / "ur5_cell.toml")
     from planner import check_program as check_with_robot
 

@@ -21,7 +21,7 @@ from planner.rules.validation import parse_xml
 from planner.model.errors import WspcError
 from planner.model.workspace import Workspace, WorkspaceSet
 
-CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 OLD = b"old good content \xe2\x9c\x93\r\nline 2\n"
 WSET = parse_xml(CONFIGS / "spec_example.xml")
 PROGRAM = "Program\n  Attach ROBOT\n" + "  Moves ROBOT #{500, 0, 0, 0, 0, 0}\n" * 200 + \

@@ -18,7 +18,7 @@ from planner.robot.verified_route import plan_verified_route
 from planner.robot.context import make_context
 from planner.model.workspace import Workspace, WorkspaceSet
 
-CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 DOWN = (0.0, 180.0, 0.0)
 
 

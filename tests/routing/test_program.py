@@ -8,7 +8,7 @@ from planner.routing.program import emit_program, format_location
 from planner.routing.route import Move, Route
 from planner.routing.router import RouteOptions, plan_route
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _route():

@@ -4,7 +4,7 @@ from pathlib import Path
 from planner.cli import COMMANDS, build_parser
 from planner.model.errors import error_table_markdown
 
-README = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+README = (Path(__file__).resolve().parents[2] / "README.md").read_text(encoding="utf-8")
 
 
 def test_error_table_is_the_codes_table():
@@ -27,7 +27,7 @@ def test_python_examples_run(monkeypatch):
     """Every ```python block of the README runs as written, from the repo root."""
     import re
 
-    monkeypatch.chdir(Path(__file__).resolve().parents[1])
+    monkeypatch.chdir(Path(__file__).resolve().parents[2])
     blocks = re.findall(r"```python\n(.*?)```", README, re.S)
     assert blocks
     scope: dict = {}

@@ -16,7 +16,7 @@ from planner.routing.router import (NoRoute, RouteOptions, _query, plan_route, p
                              route_graph)
 from planner.model.workspace import Workspace, WorkspaceSet
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 DOWN = (0.0, 180.0, 0.0)
 
 try:

@@ -117,7 +117,7 @@ def test_cli_recover(tmp_path, capsys):
 
     from planner.cli import main
 
-    cfg = Path(__file__).resolve().parents[1] / "configs" / "ur5_cell.toml"
+    cfg = Path(__file__).resolve().parents[2] / "configs" / "ur5_cell.toml"
     out = tmp_path / "rec.prg"
     assert main(["recover", str(cfg), "--joints", "30,-60,-100,0,45,0", "-o", str(out), "--json"]) == 0
     text = out.read_text()

@@ -11,7 +11,7 @@ from planner.rules.validation import read_cell
 from planner.model.errors import WspcError
 from xml_helpers import line_of, linked_pair, set_xml, ws_xml
 
-CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
 GOOD = """\
 [cell]

@@ -17,7 +17,7 @@ from planner.batch import engine as batch
 from planner.batch.engine import CRASH_ENV, TIMING_FIELDS, read_done, read_jobs, run_batch
 from planner.cli import main
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 CELLS = ("spec_example.xml", "intersecting.xml", "ur5_cell.toml", "intersecting_cell.toml",
          "ur5_cell_blocked.toml")
 ILLEGAL = ("Program\n Attach ROBOT\n Moves ROBOT #{500, 0, 0, 0, 0, 0}\n"

@@ -34,7 +34,7 @@ from planner.model.workspace import WorkspaceSet
 from strategies import cells
 from xml_helpers import SPEC_XML, linked_pair, set_xml, ws_xml
 
-CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 SPEC_EXAMPLE = (CONFIGS / "spec_example.xml").read_text(encoding="utf-8")
 UR5_CELL = (CONFIGS / "ur5_cell.toml").read_text(encoding="utf-8")
 #: Time bounds are CPU seconds of this process (time.process_time), so that other jobs on a
