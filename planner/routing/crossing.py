@@ -27,9 +27,10 @@ import scipy.sparse as sp
 
 __all__ = ["box_halfspaces", "shortest_polyline", "PolylineResult"]
 
-#: How far (mm) a solver point may violate its half-spaces and still be accepted. Far below the
-#: inset (default 0.01 mm) that separates a free corner from the real box faces.
-FEASIBILITY_TOL = 1e-6
+#: How far (mm) the solver's half-spaces are moved inwards: far above Clarabel's feasibility
+#: noise (~1e-10 mm at ``tol_feas = 1e-10``), far below the router's inset (0.01 mm) and the
+#: program's resolution (0.001 mm), so the optimum it costs is below anything that is written.
+TIGHTEN_MM = 1e-6
 
 
 def box_halfspaces(o, R, d, inset: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
@@ -104,7 +105,8 @@ def shortest_polyline(points, free, halfspaces, *, max_iter: int = 100) -> Polyl
     for k in np.flatnonzero(free):
         A, bk = halfspaces[k]
         A = np.asarray(A, dtype=float)
-        bk = np.asarray(bk, dtype=float) - A @ shift
+        # Tightened by TIGHTEN_MM of distance (rows of A need not be unit normals).
+        bk = np.asarray(bk, dtype=float) - A @ shift - TIGHTEN_MM * np.linalg.norm(A, axis=1)
         h = len(A)
         rr, cc = np.nonzero(A)
         rows.extend((rr + r).tolist())
@@ -151,23 +153,18 @@ def shortest_polyline(points, free, halfspaces, *, max_iter: int = 100) -> Polyl
     out[free] = x
     out += shift
     for k in np.flatnonzero(free):
+        # The solver saw every half-space tightened by TIGHTEN_MM, so its noise (~1e-10 mm)
+        # cannot take a corner out of the true region. A solved corner is never moved back
+        # towards its starting point (that pull-back once undid the whole optimisation when the
+        # starting points lay on the faces); a corner still outside is a solver failure.
         Ak, bk = np.asarray(halfspaces[k][0], dtype=float), np.asarray(halfspaces[k][1], dtype=float)
-        viol = Ak @ out[k] - bk
-        if np.max(viol) > 0.0:
-            # Interior point meets the constraints to its tolerance only: pull the point towards
-            # the (feasible) starting corner just enough — a convex combination stays feasible.
-            slack0 = Ak @ P0[k] - bk
-            if np.max(slack0) > FEASIBILITY_TOL or np.max(viol) > 1e-3:
-                return PolylineResult(P0.copy(), start_len, False,
-                                      f"fallback: solver point {k} infeasible ({status})")
-            bad = viol > 0.0
-            lam = float(np.max(viol[bad] / (viol[bad] - np.minimum(slack0[bad], 0.0) + 1e-300)))
-            lam = min(1.0, lam * (1.0 + 1e-9) + 1e-12)
-            out[k] = out[k] + lam * (P0[k] - out[k])
+        if np.max(Ak @ out[k] - bk) > 0.0:
+            return PolylineResult(P0.copy(), start_len, False,
+                                  f"fallback: solver point {k} infeasible ({status})")
     length = _length(out)
     if length > start_len:
-        if length <= start_len * (1.0 + 1e-7) + 1e-7:
-            # Interior point stops a hair above the optimum: the start was already optimal.
+        if length <= start_len * (1.0 + 1e-7) + 4.0 * TIGHTEN_MM * int(free.sum()):
+            # A hair above (interior point, the tightened faces): the start was already optimal.
             return PolylineResult(P0.copy(), start_len, True, f"{status} (starting corners optimal)")
         return PolylineResult(P0.copy(), start_len, False,
                               f"fallback: solver result not shorter ({status})")

@@ -123,3 +123,33 @@ def test_no_free_corner_and_infeasible_fallback():
 def test_shape_check():
     with pytest.raises(ValueError):
         shortest_polyline(np.zeros((3, 3)), [True, False], [None] * 3)
+
+
+@pytest.mark.parametrize("corner", [(8, 5, 0), (12, 5, 0), (8, 5, -1), (12, 10, 1)])
+def test_regression_pull_back_with_starting_points_on_the_faces(corner):
+    """Regression (issue 17): the starting corners lie on the region's faces (as the router's
+    alternating projections leave them). The solver's optimum broke a half-space by solver noise
+    and the old pull-back moved the corner all the way back to its start (22.434 mm instead of
+    the optimum 2 * sqrt(10^2 + 5^2) = 22.3607 mm). Region: x in [8, 12], y in [5, 10], z in [-1, 1]."""
+    A, b = box_halfspaces(np.array([8.0, 5.0, -1.0]), np.eye(3), np.array([4.0, 5.0, 2.0]))
+    P = np.array([[0.0, 0.0, 0.0], corner, [20.0, 0.0, 0.0]])
+    assert np.max(A @ P[1] - b) == pytest.approx(0.0, abs=1e-12)  # on a face, not inside
+    res = shortest_polyline(P, np.array([False, True, False]), [None, (A, b), None])
+    assert res.refined, res.status
+    assert np.max(A @ res.points[1] - b) <= 0.0  # inside the true region, no tolerance
+    assert res.length == pytest.approx(2 * np.hypot(10.0, 5.0), abs=1e-5)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_pull_back_rotated_face_starts_match_scipy(seed):
+    """Starting corners at vertices of a rotated box (on three faces): the optimum is the
+    independent SLSQP optimum, and the solved corner is inside the true half-spaces."""
+    rng = np.random.default_rng(200 + seed)
+    o, R, d = _box(rng)
+    A, b = box_halfspaces(o, R, d)
+    vertex = o + R @ (d * rng.integers(0, 2, 3))
+    P = np.array([o + rng.uniform(-150, 150, 3), vertex, o + rng.uniform(-150, 150, 3)])
+    free = np.array([False, True, False])
+    res = shortest_polyline(P, free, [None, (A, b), None])
+    assert np.max(A @ res.points[1] - b) <= 0.0
+    assert res.length == pytest.approx(_scipy_best(P, free, [None, (A, b), None], rng), abs=1e-4)
