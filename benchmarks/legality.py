@@ -1,10 +1,19 @@
-"""Exact batched straight-move legality vs dense 1 mm sampling (vectorised numpy, to be fair)."""
+"""Exact batched straight-move legality vs dense 1 mm sampling (vectorised numpy, to be fair).
+
+``legality_us_per_segment`` is the public ``segments_inside`` (the compiled kernel, loaded
+before timing: its one-off load is ``legality_kernel_load_s``); the numpy reference it replaced
+is timed in the same run (``legality_reference_us_per_segment``) and compared verdict by
+verdict (``legality_kernel_disagreements``). ``legality_small_call_us``: one call with 8
+segments, as the router's re-check makes.
+"""
 from __future__ import annotations
 
 import numpy as np
 
 from planner.model import geometry as geo
-from planner.rules import legality
+import time
+
+from planner.rules import legality, legality_kernel
 from planner.model.random_sets import random_workspace_set
 
 from .harness import best_time
@@ -38,7 +47,19 @@ def run(quick: bool) -> dict:
     wset = random_workspace_set(rng, 16, rotated=True)
     n = 100_000
     p0, p1 = random_segments(wset, rng, n)
+    t_load = time.perf_counter()
+    legality_kernel.warm()
+    t_load = time.perf_counter() - t_load
     t_exact = best_time(lambda: legality.segments_inside(wset, p0, p1), repeat=2 if quick else 5)
+    t_ref = best_time(lambda: legality.segments_inside_reference(wset, p0, p1),
+                      repeat=1 if quick else 3)
+    fast_all = legality.segments_inside(wset, p0, p1)
+    ref_all = legality.segments_inside_reference(wset, p0, p1)
+    reps = 200 if quick else 2000
+    t_small = best_time(lambda: [legality.segments_inside(wset, p0[:8], p1[:8]) for _ in range(reps)],
+                        repeat=3) / reps
+    t_small_ref = best_time(lambda: [legality.segments_inside_reference(wset, p0[:8], p1[:8])
+                                     for _ in range(reps)], repeat=3) / reps
     n_dense = 1_000 if quick else 5_000
     t_dense = best_time(lambda: dense_inside(wset, p0[:n_dense], p1[:n_dense]), repeat=1 if quick else 3)
     exact = legality.segments_inside(wset, p0[:n_dense], p1[:n_dense])
@@ -47,6 +68,12 @@ def run(quick: bool) -> dict:
     us_dense = t_dense / n_dense * 1e6
     return {
         "legality_us_per_segment": round(us_exact, 3),
+        "legality_reference_us_per_segment": round(t_ref / n * 1e6, 3),
+        "legality_kernel_speedup_vs_reference": round(t_ref / t_exact, 1),
+        "legality_kernel_disagreements": int((fast_all != ref_all).sum()),
+        "legality_kernel_load_s": round(t_load, 2),
+        "legality_small_call_us": round(t_small * 1e6, 1),
+        "legality_small_call_reference_us": round(t_small_ref * 1e6, 1),
         "legality_dense_us_per_segment": round(us_dense, 1),
         "legality_speedup_vs_dense": round(us_dense / us_exact, 1),
         "legality_verdicts_compared": n_dense,

@@ -1,8 +1,8 @@
 """Our router against the two published solvers for paths through collections of boxes.
 
 ``python -m benchmarks.peers [--quick]`` (needs the optional extra ``wspc-planner[peers]``:
-``fastpathplanning`` and ``drake``). Writes its keys (``peer_*``) into ``benchmarks/results.json``
-(the other keys are kept) and the plot ``benchmarks/peers.png``.
+``fastpathplanning`` and ``drake``). Writes its keys (``peer_*``) into ``benchmarks/out/results.json``
+(the other keys are kept) and the plot ``benchmarks/out/peers.png``.
 
 Problems: ``benchmarks.peer_problems`` — axis-aligned boxes from our own generator, no links,
 start and goal in different boxes of one connected component; 8, 16, 64, 256, 1,000 boxes.
@@ -62,8 +62,10 @@ from planner.model.workspace import WorkspaceSet
 from . import peer_problems as pp
 
 HERE = Path(__file__).resolve().parent
-RESULTS = HERE / "results.json"
-PNG = HERE / "peers.png"
+#: Outputs go to the untracked benchmarks/out/ (the README table is updated from it by hand).
+OUT = HERE / "out"
+RESULTS = OUT / "results.json"
+PNG = OUT / "peers.png"
 SIZES = (8, 16, 64, 256, 1000)
 K = 3
 GCS_SCALE = 1e-3  # mm -> m for Drake
@@ -427,6 +429,7 @@ def _plot(summary: dict, path: Path, gcs_skip: str | None = None) -> None:
                  fontsize=10)
     fig.tight_layout()
     try:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
         save_figure(fig, path, dpi=100)  # atomic, like every file we write
     finally:
         plt.close(fig)
@@ -475,6 +478,7 @@ def main(argv=None) -> int:
     from planner.io.atomic import atomic_write_text
 
     path = Path(args.out)
+    path.parent.mkdir(parents=True, exist_ok=True)
     try:
         results = json.loads(path.read_text())
     except (OSError, ValueError):

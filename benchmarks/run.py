@@ -36,7 +36,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="smaller sizes, under 45 s")
     ap.add_argument("--only", nargs="*", default=None, help="run only these figure modules")
-    ap.add_argument("--out", default=str(HERE / "results.json"))
+    ap.add_argument("--out", default=str(HERE / "out" / "results.json"),
+                    help="results file (default: the untracked benchmarks/out/)")
     args = ap.parse_args(argv)
     results: dict = {"machine": machine(), "quick": args.quick}
     t0 = time.perf_counter()
@@ -52,6 +53,8 @@ def main(argv=None) -> int:
         if k != "machine":
             print(f"{k:<{width}}  {v}")
     from planner.io.atomic import atomic_write_text
+
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
 
     # Keep the figures other runs wrote (make bench-peers adds its peer_* keys to this file).
     try:

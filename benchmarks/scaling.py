@@ -1,5 +1,5 @@
 """Route search time against set size (16, 64, 256, 1,000 workspaces), with the baseline
-(plain Dijkstra on the unpruned graph), and a log-log plot ``benchmarks/scaling.png``."""
+(plain Dijkstra on the unpruned graph), and a log-log plot ``benchmarks/out/scaling.png``."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -9,7 +9,7 @@ from planner.plot.figures import save_figure
 from .routes import measure
 
 SIZES = (16, 64, 256, 1000)
-PNG = Path(__file__).resolve().parent / "scaling.png"
+PNG = Path(__file__).resolve().parent / "out" / "scaling.png"
 
 
 def _plot(table: dict, path: Path) -> None:
@@ -31,6 +31,7 @@ def _plot(table: dict, path: Path) -> None:
     ax.legend(fontsize=8)
     fig.tight_layout()
     try:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
         save_figure(fig, path, dpi=100)  # atomic, like every file we write
     finally:
         plt.close(fig)

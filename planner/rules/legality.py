@@ -24,10 +24,12 @@ import numpy as np
 
 from planner.model import geometry as geo
 from planner.model.workspace import WorkspaceSet
+from planner.rules import legality_kernel as kernel
 
 __all__ = [
     "active_mask",
     "segments_inside",
+    "segments_inside_reference",
     "transfer_links",
     "straight_verdicts",
     "StraightVerdicts",
@@ -63,7 +65,28 @@ def segments_inside(wset: WorkspaceSet, p0, p1, active=None) -> np.ndarray:
     """Does each straight segment p0[k] -> p1[k] stay inside the union of active workspaces?
 
     p0, p1 : (n, 3) float, mm (extra pose columns are ignored). Returns bool (n,).
+    Runs the compiled kernel (``planner.rules.legality_kernel``); ``segments_inside_reference``
+    is the numpy version it is compared with in the tests (0 differing verdicts).
     """
+    p0, p1 = _as_points(p0, "p0"), _as_points(p1, "p1")
+    mask = active_mask(wset, active)
+    n_act = int(np.count_nonzero(mask))
+    if not n_act:
+        return np.zeros(len(p0), dtype=bool)
+    if kernel.worth_it(len(p0) * n_act) and np.isfinite(p0).all() and np.isfinite(p1).all():
+        if n_act == len(mask):  # all active: the set's own arrays, no copies
+            return kernel.segments_inside_compiled(p0, p1, wset.origins, wset.rotations,
+                                                   wset.dims, wset.surface_eps)
+        return kernel.segments_inside_compiled(p0, p1, wset.origins[mask], wset.rotations[mask],
+                                               wset.dims[mask], wset.surface_eps[mask])
+    # Small work in a process that has not loaded numba yet, or non-finite input (the kernel
+    # assumes finite numbers): the numpy reference, whose verdicts the kernel reproduces.
+    return segments_inside_reference(wset, p0, p1, mask)
+
+
+def segments_inside_reference(wset: WorkspaceSet, p0, p1, active=None) -> np.ndarray:
+    """The numpy version of ``segments_inside`` (slab clipping, interval cover), kept as the
+    reference the compiled kernel is tested against. Same arguments and result."""
     p0, p1 = _as_points(p0, "p0"), _as_points(p1, "p1")
     mask = active_mask(wset, active)
     if not mask.any():

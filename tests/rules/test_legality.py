@@ -1,5 +1,6 @@
 """legality: the exact straight-move check agrees with the independent dense-sampling oracle."""
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -155,3 +156,109 @@ def test_oracle_rotation_matches_both_conventions():
         ypr = rng.uniform(-180, 180, 3)
         for conv in ("zyx", "xyz"):
             assert np.allclose(rotation(*ypr, convention=conv), rotation_from_euler(ypr, conv))
+
+
+# ---------------------------------------------------------------------------------------------
+# The compiled kernel (planner.rules.legality_kernel) against the numpy reference
+# ---------------------------------------------------------------------------------------------
+
+def _kernel_vs_reference(wset, P0, P1):
+    from planner.rules import legality_kernel
+    from planner.rules.legality import segments_inside_reference
+
+    assert legality_kernel.warm(), "numba must import: it is a dependency"
+    fast = legality_kernel.segments_inside_compiled(P0, P1, wset.origins, wset.rotations,
+                                                    wset.dims, wset.surface_eps)
+    ref = segments_inside_reference(wset, P0, P1)
+    return fast, ref
+
+
+def _hard_segments(rng, wset, n):
+    """Segments that make the slab test work: ends inside, on faces, on edges and vertices
+    of the boxes, far outside, zero-length, and axis-parallel in a box's frame."""
+    m = len(wset)
+    i = rng.integers(0, m, size=(n, 2))
+    u = rng.random((n, 2, 3)) * wset.dims[i]
+    snap = rng.random((n, 2, 3)) < 0.3  # a coordinate on a face (0 or d)
+    u = np.where(snap, np.round(rng.random((n, 2, 3))) * wset.dims[i], u)
+    pts = np.einsum("nskj,nsj->nsk", wset.rotations[i], u) + wset.origins[i]
+    far = rng.random((n, 2)) < 0.15
+    pts[far] = rng.uniform(-600, 600, (int(far.sum()), 3))
+    p0, p1 = pts[:, 0].copy(), pts[:, 1].copy()
+    same = rng.random(n) < 0.03
+    p1[same] = p0[same]
+    # Parallel to a local axis of the start box: only one local coordinate changes.
+    par = rng.random(n) < 0.2
+    j = i[par, 0]
+    ax = rng.integers(0, 3, int(par.sum()))
+    step = np.zeros((int(par.sum()), 3))
+    step[np.arange(len(ax)), ax] = rng.uniform(-300, 300, len(ax))
+    p1[par] = p0[par] + np.einsum("nkj,nj->nk", wset.rotations[j], step)
+    return p0, p1
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_legality_kernel_same_verdicts_as_numpy_reference(seed):
+    """0 differing verdicts on random cells (rotated, axis-aligned, thin, 1 to 64 boxes)."""
+    from planner.model.random_sets import random_workspace_set
+
+    rng = np.random.default_rng(seed)
+    n_boxes = [1, 3, 16, 64][seed % 4]
+    wset = random_workspace_set(rng, n_boxes, rotated=seed % 3 != 0, axis_aligned=seed % 3 == 0,
+                                intersect_prob=0.6, size_mm=(2.0, 250.0) if seed % 2 else (60.0, 250.0))
+    P0, P1 = _hard_segments(rng, wset, 4000)
+    fast, ref = _kernel_vs_reference(wset, P0, P1)
+    assert (fast != ref).sum() == 0
+    assert 0 < ref.sum() < len(ref)  # both verdicts present
+
+
+@settings(max_examples=40)
+@given(params=cells(), seed=st.integers(0, 2**31 - 1))
+def test_legality_kernel_agrees_with_oracle_and_reference(params, seed):
+    """Hypothesis cells (touching faces, thin boxes): kernel == reference, and the public
+    entry point (which uses the kernel once loaded) still agrees with the sampling oracle."""
+    wset, boxes, olinks = _cell(params)
+    rng = np.random.default_rng(seed)
+    P0, P1 = _segments(rng, boxes, 40)
+    fast, ref = _kernel_vs_reference(wset, P0, P1)
+    assert np.array_equal(fast, ref)
+    _compare(wset, boxes, olinks, P0, P1)
+
+
+def test_legality_kernel_loads_from_a_read_only_install(tmp_path):
+    """A read-only copy of the package with NUMBA_CACHE_DIR set (what a read-only install
+    does): a fresh process compiles the kernel into that directory, writes nothing into the
+    package, and a second fresh process loads it from the cache instead of compiling. (Without
+    NUMBA_CACHE_DIR, numba itself falls back to its user-wide cache when the package directory
+    is not writable; as root the chmod below does not stop writes, so that branch is numba's.)"""
+    import os
+    import shutil
+    import stat
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    pkg = tmp_path / "ro" / "planner"
+    shutil.copytree(root / "planner", pkg, ignore=shutil.ignore_patterns("__pycache__"))
+    for p in [pkg.parent, *pkg.rglob("*")] + [pkg]:
+        mode = p.stat().st_mode
+        p.chmod(mode & ~(stat.S_IWUSR | stat.S_IWGRP | stat.S_IWOTH))
+    cache = tmp_path / "user-cache"
+    env = {**os.environ, "PYTHONPATH": str(pkg.parent), "NUMBA_CACHE_DIR": str(cache),
+           "NUMBA_DEBUG_CACHE": "1", "PYTHONDONTWRITEBYTECODE": "1"}
+    code = ("import numpy as np; from planner.rules import legality_kernel as k; "
+            "assert k.warm(); print(k.__file__)")
+    try:
+        outs = [subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                               text=True, timeout=300, cwd=tmp_path) for _ in range(2)]
+    finally:
+        for p in [pkg.parent, pkg, *pkg.rglob("*")]:
+            p.chmod(p.stat().st_mode | stat.S_IWUSR)
+    for o in outs:
+        assert o.returncode == 0, o.stderr
+        assert str(pkg) in o.stdout
+    assert not list(pkg.rglob("*.nbi"))  # nothing written into the read-only tree
+    assert list(cache.rglob("*.nbi"))
+    assert "data saved" in outs[0].stdout + outs[0].stderr
+    assert "data loaded" in outs[1].stdout + outs[1].stderr
