@@ -3,6 +3,11 @@
 As in ``networkx.algorithms.shortest_paths``: pure functions of a graph, ``weight`` is an edge
 attribute name or a callable ``(u, v, d) -> float | None`` where ``None`` hides the edge (a veto
 costs nothing to express), and failures raise ``nx.NodeNotFound`` / ``nx.NetworkXNoPath``.
+
+``overlay`` (optional, every function): a second, small ``nx.DiGraph`` whose nodes and edges
+count as part of ``G`` for this call only — a query's start and goal and their edges — so a
+large prepared graph is searched without being changed (no copy, no add-then-remove, safe to
+share between threads). An edge in both graphs uses the overlay's data.
 """
 from __future__ import annotations
 
@@ -30,6 +35,68 @@ def _check_nodes(G, source, target) -> None:
             raise nx.NodeNotFound(f"node {n!r} is not in the graph")
 
 
+def _edge_data(G, overlay, u, v):
+    """The data of edge u -> v in ``overlay`` or ``G``, or None."""
+    if overlay is not None:
+        d = overlay._succ.get(u, {}).get(v)
+        if d is not None:
+            return d
+    return G._succ.get(u, {}).get(v)
+
+
+def _has_node(G, overlay, n) -> bool:
+    return n in G or (overlay is not None and n in overlay)
+
+
+def _astar_union(G, overlay, source, target, weight: Callable, heuristic: Callable | None) -> list:
+    """A* (Dijkstra when ``heuristic`` is None) over the union of ``G`` and ``overlay``; search
+    state in local variables only (the same scheme as ``nx.astar_path``)."""
+    h = heuristic or (lambda u, v: 0.0)
+    push, pop = heapq.heappush, heapq.heappop
+    c = count()
+    queue = [(0.0, next(c), source, 0.0, None)]
+    enqueued: dict = {}
+    explored: dict = {}
+    Gs = G._succ
+    Os = overlay._succ if overlay is not None else {}
+    empty: dict = {}
+    while queue:
+        _, _, cur, dist, parent = pop(queue)
+        if cur == target:
+            path = [cur]
+            node = parent
+            while node is not None:
+                path.append(node)
+                node = explored[node]
+            path.reverse()
+            return path
+        if cur in explored:
+            if explored[cur] is None:
+                continue
+            qcost, _ = enqueued[cur]
+            if qcost < dist:
+                continue
+        explored[cur] = parent
+        over = Os.get(cur, empty)
+        for nbrs, skip in ((over, empty), (Gs.get(cur, empty), over)):
+            for nb, d in nbrs.items():
+                if nb in skip:
+                    continue  # the overlay's edge wins
+                w = weight(cur, nb, d)
+                if w is None:
+                    continue
+                ncost = dist + w
+                if nb in enqueued:
+                    qcost, hh = enqueued[nb]
+                    if qcost <= ncost:
+                        continue
+                else:
+                    hh = h(nb, target)
+                enqueued[nb] = (ncost, hh)
+                push(queue, (ncost + hh, next(c), nb, ncost, cur))
+    raise nx.NetworkXNoPath(f"no route from {source!r} to {target!r}")
+
+
 def _weight_fn(G, weight) -> Callable:
     if callable(weight):
         return weight
@@ -37,7 +104,7 @@ def _weight_fn(G, weight) -> Callable:
 
 
 def shortest_route(G: nx.DiGraph, source: Hashable, target: Hashable, weight="weight",
-                   heuristic: Callable | None = None) -> list:
+                   heuristic: Callable | None = None, *, overlay: nx.DiGraph | None = None) -> list:
     """The nodes of a shortest route from ``source`` to ``target``.
 
     Bidirectional Dijkstra; with ``heuristic(u, target)`` (an admissible lower bound, e.g. the
@@ -51,6 +118,8 @@ def shortest_route(G: nx.DiGraph, source: Hashable, target: Hashable, weight="we
         Edge attribute, or ``(u, v, d) -> float | None`` (None hides the edge).
     heuristic : callable, optional
         ``heuristic(u, v) -> float``, never more than the true remaining length.
+    overlay : nx.DiGraph, optional
+        Extra nodes and edges for this search only (module docstring); ``G`` is not changed.
 
     Returns
     -------
@@ -71,12 +140,16 @@ def shortest_route(G: nx.DiGraph, source: Hashable, target: Hashable, weight="we
     ['s', 'a', 'g']
     >>> shortest_route(G, "s", "g", weight=lambda u, v, d: None if v == "a" else d["weight"])
     ['s', 'g']
+    >>> H = nx.DiGraph([("s", "g", {"weight": 1})])  # a shortcut for this search only
+    >>> shortest_route(G, "s", "g", overlay=H), G.edges["s", "g"]["weight"]
+    (['s', 'g'], 5)
     """
-    return shortest_route_length(G, source, target, weight, heuristic)[1]
+    return shortest_route_length(G, source, target, weight, heuristic, overlay=overlay)[1]
 
 
 def shortest_route_length(G: nx.DiGraph, source, target, weight="weight",
-                          heuristic: Callable | None = None) -> tuple[float, list]:
+                          heuristic: Callable | None = None, *,
+                          overlay: nx.DiGraph | None = None) -> tuple[float, list]:
     """``(length, path)`` of a shortest route; see ``shortest_route``.
 
     Examples
@@ -85,6 +158,14 @@ def shortest_route_length(G: nx.DiGraph, source, target, weight="weight",
     >>> shortest_route_length(G, "s", "g")
     (2.5, ['s', 'g'])
     """
+    if overlay is not None:
+        for n in (source, target):
+            if not _has_node(G, overlay, n):
+                raise nx.NodeNotFound(f"node {n!r} is not in the graph")
+        if source == target:
+            return 0.0, [source]
+        path = _astar_union(G, overlay, source, target, _weight_fn(G, weight), heuristic)
+        return route_length(G, path, weight, overlay=overlay), path
     _check_nodes(G, source, target)
     if source == target:
         return 0.0, [source]
@@ -99,7 +180,8 @@ def shortest_route_length(G: nx.DiGraph, source, target, weight="weight",
     return float(length), path
 
 
-def route_length(G: nx.DiGraph, path: Iterable, weight="weight") -> float:
+def route_length(G: nx.DiGraph, path: Iterable, weight="weight", *,
+                 overlay: nx.DiGraph | None = None) -> float:
     """Total weight along ``path``.
 
     Raises
@@ -117,9 +199,10 @@ def route_length(G: nx.DiGraph, path: Iterable, weight="weight") -> float:
     path = list(path)
     total = 0.0
     for u, v in zip(path, path[1:]):
-        if not G.has_edge(u, v):
+        d = _edge_data(G, overlay, u, v)
+        if d is None:
             raise nx.NetworkXNoPath(f"no edge {u!r} -> {v!r}")
-        c = w(u, v, G.edges[u, v])
+        c = w(u, v, d)
         if c is None:
             raise nx.NetworkXNoPath(f"edge {u!r} -> {v!r} is hidden")
         total += c
@@ -197,7 +280,8 @@ def k_shortest_routes(G: nx.DiGraph, source, target, k: int, weight="weight", *,
 
 def alternative_routes(G: nx.DiGraph, source, target, k: int, weight="weight", *,
                        pivots: Callable[[list], Iterable], key: Callable[[list], Hashable] | None = None,
-                       heuristic: Callable | None = None, max_searches: int | None = None) -> list[list]:
+                       heuristic: Callable | None = None, max_searches: int | None = None,
+                       overlay: nx.DiGraph | None = None) -> list[list]:
     """Up to ``k`` routes that differ in their *pivots*, shortest first (Lawler-style branching).
 
     Yen's k shortest simple paths spend most of their effort on detours that change nothing
@@ -211,7 +295,7 @@ def alternative_routes(G: nx.DiGraph, source, target, k: int, weight="weight", *
 
     Parameters
     ----------
-    G, source, target, weight, heuristic : as in ``shortest_route``
+    G, source, target, weight, heuristic, overlay : as in ``shortest_route``
     k : int, >= 1
     pivots : callable ``path -> iterable`` of edges (2-tuples) and nodes to branch on
     key : callable, optional; routes with an equal key count once (default: the pivots)
@@ -234,11 +318,12 @@ def alternative_routes(G: nx.DiGraph, source, target, k: int, weight="weight", *
     """
     if k < 1:
         raise ValueError(f"k must be >= 1, got {k}")
-    first = shortest_route(G, source, target, weight, heuristic)
+    first = shortest_route(G, source, target, weight, heuristic, overlay=overlay)
     key = key or (lambda p: tuple(pivots(p)))
     budget = max_searches if max_searches is not None else 10 * k + 10
     tie = count()
-    heap = [(route_length(G, first, weight), next(tie), first, frozenset(), frozenset())]
+    heap = [(route_length(G, first, weight, overlay=overlay), next(tie), first, frozenset(),
+             frozenset())]
     out, seen, tried = [], set(), set()
     while heap and len(out) < k:
         _, _, path, h_edges, h_nodes = heapq.heappop(heap)
@@ -252,7 +337,8 @@ def alternative_routes(G: nx.DiGraph, source, target, k: int, weight="weight", *
         for item in pivots(path):
             if budget <= 0:
                 break
-            is_edge = isinstance(item, tuple) and len(item) == 2 and G.has_edge(*item)
+            is_edge = isinstance(item, tuple) and len(item) == 2 and \
+                _edge_data(G, overlay, *item) is not None
             e2 = h_edges | {item} if is_edge else h_edges
             n2 = h_nodes if is_edge else h_nodes | {item}
             if (e2, n2) in tried:
@@ -260,10 +346,11 @@ def alternative_routes(G: nx.DiGraph, source, target, k: int, weight="weight", *
             tried.add((e2, n2))
             budget -= 1
             try:
-                p = shortest_route(G, source, target, hide_edges(weight, e2, nodes=n2), heuristic)
+                p = shortest_route(G, source, target, hide_edges(weight, e2, nodes=n2), heuristic,
+                                   overlay=overlay)
             except nx.NetworkXNoPath:
                 continue
-            heapq.heappush(heap, (route_length(G, p, weight), next(tie), p, e2, n2))
+            heapq.heappush(heap, (route_length(G, p, weight, overlay=overlay), next(tie), p, e2, n2))
     return out
 
 

@@ -69,6 +69,7 @@ from planner.model import geometry as geo
 from planner.rules import legality
 from planner.routing.crossing import box_halfspaces, shortest_polyline
 from planner.model.errors import Code, WspcError
+from planner.routing.query import QueryGraph, inside_shrunk
 from planner.routing.route import Move, NoRoute, Route
 from planner.model.workspace import WorkspaceSet
 
@@ -122,7 +123,6 @@ class RouteGraph:
     active: np.ndarray          # bool (m,)
     inset: float
     G: nx.DiGraph
-    lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
     #: Active links as arrays (src, dst numbers; exit, entry world points; their radii R), so a
     #: query tests "start at an exit / goal at an entry" without a Python loop over links.
     link_src: np.ndarray = field(default=None, repr=False)
@@ -358,9 +358,10 @@ def _containing(wset: WorkspaceSet, p, active: np.ndarray) -> tuple[int, ...]:
     return tuple(int(n) for n, hit in zip(wset.numbers, mask) if hit)
 
 
-@contextmanager
-def _query(rg: RouteGraph, start: np.ndarray, goal: np.ndarray, start_ws, goal_ws):
-    """Add "start"/"goal" to the prepared graph for one query, remove them afterwards."""
+def _attach(rg: RouteGraph, start: np.ndarray, goal: np.ndarray, start_ws, goal_ws) -> QueryGraph:
+    """This query's view of the prepared graph: "start"/"goal" and their edges live in the
+    query's own overlay; the cached graph is not touched (no lock, safe across threads and
+    across robot-check callbacks)."""
     G = rg.G
     s_tr, g_tr, direct = [], [], []
     if len(rg.link_src):
@@ -377,23 +378,26 @@ def _query(rg: RouteGraph, start: np.ndarray, goal: np.ndarray, start_ws, goal_w
                 g_tr.append((f"ex:{src}>{dst}", {"workspaces": (src, dst)}))
             if a and b:
                 direct.append((src, dst))
-    with rg.lock:
-        G.add_node("start", pos=tuple(start[:3]), workspaces=start_ws, kind="start")
-        G.add_node("goal", pos=tuple(goal[:3]), workspaces=goal_ws, kind="goal")
-        try:
-            G.add_edges_from(gbuild.attach_point(G, "start", start[:3], start_ws, outgoing=True,
-                                                 transfers=s_tr))
-            G.add_edges_from(gbuild.attach_point(G, "goal", goal[:3], goal_ws, outgoing=False,
-                                                 transfers=g_tr))
-            length = float(np.linalg.norm(goal[:3] - start[:3]))
-            common = sorted(set(start_ws) & set(goal_ws))
-            if common:
-                G.add_edge("start", "goal", weight=length, kind="inside", workspaces=tuple(common))
-            elif direct:  # start at an exit point, goal at its linked entry point
-                G.add_edge("start", "goal", weight=length, kind="transfer", workspaces=direct[0])
-            yield G
-        finally:
-            G.remove_nodes_from(["start", "goal"])
+    H = nx.DiGraph()
+    H.add_node("start", pos=tuple(start[:3]), workspaces=start_ws, kind="start")
+    H.add_node("goal", pos=tuple(goal[:3]), workspaces=goal_ws, kind="goal")
+    H.add_edges_from(gbuild.attach_point(G, "start", start[:3], start_ws, outgoing=True,
+                                         transfers=s_tr))
+    H.add_edges_from(gbuild.attach_point(G, "goal", goal[:3], goal_ws, outgoing=False,
+                                         transfers=g_tr))
+    length = float(np.linalg.norm(goal[:3] - start[:3]))
+    common = sorted(set(start_ws) & set(goal_ws))
+    if common:
+        H.add_edge("start", "goal", weight=length, kind="inside", workspaces=tuple(common))
+    elif direct:  # start at an exit point, goal at its linked entry point
+        H.add_edge("start", "goal", weight=length, kind="transfer", workspaces=direct[0])
+    return QueryGraph(G, H)
+
+
+@contextmanager
+def _query(rg: RouteGraph, start: np.ndarray, goal: np.ndarray, start_ws, goal_ws):
+    """The query's graph as one plain networkx graph (a copy: tests and baselines only)."""
+    yield _attach(rg, start, goal, start_ws, goal_ws).materialise()
 
 
 def _pivots(G: nx.DiGraph, path: list) -> list:
@@ -492,9 +496,10 @@ def _fmt_pose(p) -> tuple[float, ...]:
     return tuple(float(x) + 0.0 for x in np.round(np.asarray(p, dtype=float), DECIMALS))
 
 
-def _realise(rg: RouteGraph, G: nx.DiGraph, path: list, start: np.ndarray, goal: np.ndarray,
+def _realise(rg: RouteGraph, G: QueryGraph, path: list, start: np.ndarray, goal: np.ndarray,
              options: RouteOptions, robot: str):
-    """Graph path -> verified Route plus, per move, the graph edges it came from."""
+    """Graph path -> (verified Route, per move the graph edges it came from, the solved
+    crossing corners {node: (3,) mm} — empty when the solver was not used or failed)."""
     wset, inset = rg.wset, rg.inset
     segs, seq = _label(G, path)
     P = np.array([G.nodes[n]["pos"] for n in path], dtype=float)
@@ -502,6 +507,7 @@ def _realise(rg: RouteGraph, G: nx.DiGraph, path: list, start: np.ndarray, goal:
     free = np.array([G.nodes[n]["kind"] == "crossing" for n in path])
     notes: list[str] = []
     refined = False
+    corners: dict = {}
     if free.any() and options.refine:
         hs = [None] * len(path)
         for k in np.flatnonzero(free):
@@ -518,6 +524,7 @@ def _realise(rg: RouteGraph, G: nx.DiGraph, path: list, start: np.ndarray, goal:
         if res.refined:
             P = res.points
             refined = True
+            corners = {path[k]: P[k].copy() for k in np.flatnonzero(free)}
         elif res.status != "no free corner":
             notes.append(f"crossing points not optimised ({res.status}); representative points used")
     # Poses, rounded as the program writes them (the start stays exact: the robot is there).
@@ -572,7 +579,7 @@ def _realise(rg: RouteGraph, G: nx.DiGraph, path: list, start: np.ndarray, goal:
     length = float(sum(m.length for m in out))
     route = Route(out, seq, length, robot, tuple(float(x) for x in start),
                   _fmt_pose(poses[-1]), refined, graph_len, tuple(notes), tuple(path))
-    return route, origin
+    return route, origin, corners
 
 
 def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions(),
@@ -617,69 +624,107 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
                       "and intersections joins them")
     vetoed: set = set()
     last_reason = None
-    with _query(rg, start, goal, start_ws, goal_ws) as G, _restorer(G) as restore:
-        for attempt in range(options.max_reroutes + 1):
-            restore(vetoed)
-            weight = gsearch.hide_edges("weight", vetoed) if vetoed else "weight"
-            try:
-                paths = gsearch.alternative_routes(
-                    G, "start", "goal", options.k, weight, pivots=lambda p: _pivots(G, p),
-                    key=lambda p: _label(G, p)[1], max_searches=options.max_candidates,
-                    heuristic=lambda u, v, _g=tuple(goal[:3]): math.dist(G.nodes[u]["pos"], _g))
-            except nx.NetworkXNoPath:
-                if last_reason is None:
-                    raise NoRoute(f"no legal route from workspace(s) {list(start_ws)} to "
-                                  f"workspace(s) {list(goal_ws)}: no chain of exit->entry paths "
-                                  "and intersections joins them") from None
-                raise NoRoute(f"every route found was vetoed; last: {last_reason}") from None
-            found = [_realise(rg, G, p, start, goal, options, robot) for p in paths]
+    q = _attach(rg, start, goal, start_ws, goal_ws)
+    restore = _restorer(q)
+    goal_xyz = tuple(goal[:3])
+
+    def heuristic(u, _v):
+        return math.dist(q.pos(u), goal_xyz)
+
+    for attempt in range(options.max_reroutes + 1):
+        restore(vetoed)
+        weight = gsearch.hide_edges(q.weight, vetoed) if vetoed else q.weight
+        try:
+            paths = gsearch.alternative_routes(
+                q.G, "start", "goal", options.k, weight, pivots=lambda p: _pivots(q, p),
+                key=lambda p: _label(q, p)[1], max_searches=options.max_candidates,
+                heuristic=heuristic, overlay=q.H)
+        except nx.NetworkXNoPath:
+            if last_reason is None:
+                raise NoRoute(f"no legal route from workspace(s) {list(start_ws)} to "
+                              f"workspace(s) {list(goal_ws)}: no chain of exit->entry paths "
+                              "and intersections joins them") from None
+            raise NoRoute(f"every route found was vetoed; last: {last_reason}") from None
+        found = [_realise(rg, q, p, start, goal, options, robot) for p in paths]
+        found.sort(key=lambda ro: ro[0].length_mm)
+        if options.refine:
+            found[0] = _alternate(rg, q, found[0], weight, heuristic, start, goal, options, robot)
             found.sort(key=lambda ro: ro[0].length_mm)
-            if leg_check is None:
-                return [_with_notes(r, notes, "") if notes else r for r, _ in found]
-            ok = []
-            for route, origin in found:
-                bad = None
-                for move, edges in zip(route.moves, origin):
-                    reason = leg_check(move)
-                    if reason:
-                        bad = (move, edges, reason)
-                        break
-                if bad is None:
-                    ok.append(route)
-                else:
-                    vetoed.update(bad[1])
-                    last_reason = f"{bad[0].kind} move {bad[0].workspaces} vetoed: {bad[2]}"
-                    notes.append(f"re-routed: {last_reason}")
-            if ok:
-                return [_with_notes(r, notes, "") if notes else r for r in ok]
+        if leg_check is None:
+            return [_with_notes(r, notes, "") if notes else r for r, _, _ in found]
+        ok = []
+        for route, origin, _ in found:
+            bad = None
+            for move, edges in zip(route.moves, origin):
+                reason = leg_check(move)
+                if reason:
+                    bad = (move, edges, reason)
+                    break
+            if bad is None:
+                ok.append(route)
+            else:
+                vetoed.update(bad[1])
+                last_reason = f"{bad[0].kind} move {bad[0].workspaces} vetoed: {bad[2]}"
+                notes.append(f"re-routed: {last_reason}")
+        if ok:
+            return [_with_notes(r, notes, "") if notes else r for r in ok]
     raise NoRoute(f"no route survived {options.max_reroutes} re-routes; last: {last_reason}")
 
 
-@contextmanager
-def _restorer(G: nx.DiGraph):
+#: How many times the corners move onto the solver's optimum and the search runs again.
+MAX_ALTERNATIONS = 8
+
+
+def _alternate(rg: RouteGraph, q: QueryGraph, found, weight, heuristic, start, goal,
+               options: RouteOptions, robot: str):
+    """Alternate the search and the corner solve until the path stops changing.
+
+    The crossing points of the best route move onto the solver's optimum (in the query's view
+    only; a moved point keeps the workspaces that still contain it), and the search runs again
+    on the moved graph: the old path is still there with its solved length, so the new one is
+    never longer as a polyline; its solve can only shorten it further. A new route replaces
+    the old one only when it is strictly shorter after rounding. Bounded by
+    ``MAX_ALTERNATIONS``; every step is deterministic (no seed, no clock).
+    """
+    route, origin, corners = found
+    path = list(route.path_nodes)
+    for _ in range(MAX_ALTERNATIONS):
+        if not corners:
+            break
+        for node, x in corners.items():
+            q.move(node, x, inside_shrunk(rg.wset, x, q.G.nodes[node]["workspaces"], rg.inset))
+        try:
+            new_path = gsearch.shortest_route(q.G, "start", "goal", weight, heuristic, overlay=q.H)
+        except nx.NetworkXNoPath:  # pragma: no cover - the old path is still in the graph
+            break
+        if new_path == path:
+            break
+        cand = _realise(rg, q, new_path, start, goal, options, robot)
+        if cand[0].length_mm >= route.length_mm - 1e-9:
+            break
+        (route, origin, corners), path = cand, new_path
+    return route, origin, corners
+
+
+def _restorer(q: QueryGraph):
     """``restore(vetoed)``: before a search that hides inside edges, add back the edges the
     point graph pruned in those edges' workspaces (``graphs.build.point_graph``, Notes: a pruned
-    edge is only ever unneeded because a bypass edge exists; a veto can hide the bypass). The
-    added edges are removed again on exit, leaving the cached graph as it was."""
-    added: list = []
+    edge is only ever unneeded because a bypass edge exists; a veto can hide the bypass). They
+    go into the query's overlay: the cached graph stays as it is."""
     done: set = set()
 
     def restore(vetoed) -> None:
         todo = set()
         for u, v in vetoed:
-            d = G.get_edge_data(u, v)
+            d = q.raw_edge(u, v)
             if d is not None and d["kind"] == "inside":
                 todo.update(w for w in d["workspaces"] if w not in done)
         if todo:
             done.update(todo)
-            new = gbuild.pruned_edges(G, sorted(todo))
-            G.add_edges_from(new)
-            added.extend((u, v) for u, v, _ in new)
+            q.H.add_edges_from(e for e in gbuild.pruned_edges(q.G, sorted(todo))
+                               if not q.H.has_edge(e[0], e[1]))
 
-    try:
-        yield restore
-    finally:
-        G.remove_edges_from(added)
+    return restore
 
 
 def _with_notes(route: Route, notes: Sequence[str], prefix: str = "") -> Route:
