@@ -434,6 +434,11 @@ def _label(G: nx.DiGraph, path: list) -> tuple[list, tuple[int, ...]]:
             lab = common[0] if common else cands[0]
         segs.append(("inside", (lab,), u, v))
         prev = lab
+    return segs, _sequence(G, path, segs)
+
+
+def _sequence(G, path: list, segs: list) -> tuple[int, ...]:
+    """The workspace sequence of labelled segments."""
     seq: list[int] = []
     for kind, ws, _, _ in segs:
         for w in ws:
@@ -442,7 +447,35 @@ def _label(G: nx.DiGraph, path: list) -> tuple[list, tuple[int, ...]]:
     if not segs:
         sw = G.nodes[path[0]]["workspaces"]
         seq = [sw[0]] if sw else []
-    return segs, tuple(seq)
+    return tuple(seq)
+
+
+#: How many other labellings of a path's inside edges the corner solve tries besides the
+#: greedy one (one edge next to a free corner given another of its workspaces at a time).
+MAX_RELABELS = 6
+
+
+def _relabelings(G, path: list, segs: list):
+    """The greedy labelling, then variants: a free corner between segments labelled a and b
+    must lie in a ∩ b, so when an inside edge lies in several workspaces, which one it is
+    given decides the corner's region (a start in boxes 4 and 6 going to box 2 may cross
+    through 4 ∩ 2 or 6 ∩ 2). Each variant stays legal: every label holds both ends."""
+    yield segs
+    tried = 0
+    for i, (kind, ws, u, v) in enumerate(segs):
+        if kind != "inside":
+            continue
+        if G.nodes[u]["kind"] != "crossing" and G.nodes[v]["kind"] != "crossing":
+            continue
+        for w in G.edges[u, v]["workspaces"]:
+            if w == ws[0]:
+                continue
+            if tried >= MAX_RELABELS:
+                return
+            tried += 1
+            alt = list(segs)
+            alt[i] = ("inside", (w,), u, v)
+            yield alt
 
 
 def _orientations(options: RouteOptions, conv: str, start: np.ndarray, goal: np.ndarray,
@@ -509,18 +542,28 @@ def _realise(rg: RouteGraph, G: QueryGraph, path: list, start: np.ndarray, goal:
     refined = False
     corners: dict = {}
     if free.any() and options.refine:
-        hs = [None] * len(path)
-        for k in np.flatnonzero(free):
-            boxes = {segs[k - 1][1][-1], segs[k][1][0]}
-            A, b = [], []
-            for w in sorted(boxes):
+        box_hs: dict = {}
+
+        def halfspaces(w):
+            if w not in box_hs:
                 i = wset.position_of(w)
-                Ak, bk = box_halfspaces(wset.origins[i], wset.rotations[i], wset.dims[i],
-                                        min(inset, float(wset.dims[i].min()) / 2))
-                A.append(Ak)
-                b.append(bk)
-            hs[k] = (np.vstack(A), np.concatenate(b))
-        res = shortest_polyline(P, free, hs)
+                box_hs[w] = box_halfspaces(wset.origins[i], wset.rotations[i], wset.dims[i],
+                                           min(inset, float(wset.dims[i].min()) / 2))
+            return box_hs[w]
+
+        best = None
+        for cand in _relabelings(G, path, segs):
+            hs = [None] * len(path)
+            for k in np.flatnonzero(free):
+                boxes = sorted({cand[k - 1][1][-1], cand[k][1][0]})
+                hs[k] = (np.vstack([halfspaces(w)[0] for w in boxes]),
+                         np.concatenate([halfspaces(w)[1] for w in boxes]))
+            res = shortest_polyline(P, free, hs)
+            if best is None or (res.refined and (not best[0].refined
+                                                 or res.length < best[0].length - 1e-9)):
+                best = (res, cand)
+        res, segs = best
+        seq = _sequence(G, path, segs)
         if res.refined:
             P = res.points
             refined = True
