@@ -1,7 +1,8 @@
 """Route search on random workspace sets (16 and 1,000 boxes), and the point-graph build.
 
 * **Search**: the router's search (A*, straight-distance heuristic, on the pruned point graph
-  with the query's start and goal attached) vs the baseline: networkx's plain Dijkstra
+  plus the query's own overlay holding its start and goal; ``route_attach_ms_*`` is building
+  that overlay, timed apart) vs the baseline: networkx's plain Dijkstra
   (``nx.dijkstra_path``) on the unpruned point graph (every pair of points in a workspace
   joined) with the same start and goal. Queries join random points of two workspaces of the
   largest strongly connected part of the workspace graph, so every query has a route; the
@@ -16,7 +17,6 @@ from __future__ import annotations
 
 import math
 import statistics
-import threading
 import time
 from collections import defaultdict
 from dataclasses import replace
@@ -109,30 +109,33 @@ def _queries(wset: WorkspaceSet, rng, n: int):
 
 
 def _search_times(rg: routing.RouteGraph, queries, *, baseline: bool):
+    """Ours: attach the query (its own overlay; the cached graph is not changed) + A*.
+    Baseline: networkx's Dijkstra on the query's graph as one plain networkx graph (the copy
+    is made outside the timing)."""
     wset = rg.wset
-    ours, base, lengths = [], [], []
+    ours, base, lengths, attach = [], [], [], []
     for s, g in queries:
         sw = routing._containing(wset, s, rg.active)
         gw = routing._containing(wset, g, rg.active)
         t0 = time.perf_counter()
-        with routing._query(rg, s, g, sw, gw) as G:
-            goal = tuple(g[:3])
-            nodes = G.nodes
-            path = gsearch.shortest_route(G, "start", "goal", "weight",
-                                          heuristic=lambda u, v: math.dist(nodes[u]["pos"], goal))
-            t1 = time.perf_counter()
-            L = gsearch.route_length(G, path)
-        ours.append(t1 - t0)
-        lengths.append(L)
+        q = routing._attach(rg, s, g, sw, gw)
+        goal = tuple(g[:3])
+        t_att = time.perf_counter()
+        path = gsearch.shortest_route(q.G, "start", "goal", q.search_weight(), overlay=q.H,
+                                      heuristic=lambda u, v: math.dist(q.pos(u), goal))
+        t1 = time.perf_counter()
+        ours.append(t1 - t_att)
+        attach.append(t_att - t0)
+        lengths.append(gsearch.route_length(q.G, path, overlay=q.H))
     if baseline:
         for s, g in queries:
             sw = routing._containing(wset, s, rg.active)
             gw = routing._containing(wset, g, rg.active)
+            U = routing._attach(rg, s, g, sw, gw).materialise()
             t0 = time.perf_counter()
-            with routing._query(rg, s, g, sw, gw) as G:
-                L = nx.dijkstra_path_length(G, "start", "goal", weight="weight")
+            L = nx.dijkstra_path_length(U, "start", "goal", weight="weight")
             base.append((time.perf_counter() - t0, L))
-    return ours, base, lengths
+    return ours, base, lengths, attach
 
 
 def measure(n: int, n_queries: int, *, seed: int = 11, build_repeat: int = 1,
@@ -149,8 +152,9 @@ def measure(n: int, n_queries: int, *, seed: int = 11, build_repeat: int = 1,
     out = {"n": n, "nodes": rg.G.number_of_nodes(), "edges": rg.G.number_of_edges(),
            "routable_workspaces": comp, "queries": len(queries),
            "build_ms": t_build * 1e3}
-    ours, _, lengths = _search_times(rg, queries, baseline=False)
+    ours, _, lengths, attach = _search_times(rg, queries, baseline=False)
     out["search_ms"] = statistics.median(ours) * 1e3
+    out["attach_ms"] = statistics.median(attach) * 1e3
     if baseline:
         inputs = _graph_inputs(wset, rg)
         fresh = _fresh(wset)
@@ -160,11 +164,11 @@ def measure(n: int, n_queries: int, *, seed: int = 11, build_repeat: int = 1,
             return naive_point_graph(*inputs)
 
         t_naive = best_time(naive_build, repeat=build_repeat)
-        full = replace(rg, G=naive_point_graph(*inputs), lock=threading.Lock())
+        full = replace(rg, G=naive_point_graph(*inputs))
         out["baseline_nodes"] = full.G.number_of_nodes()
         out["baseline_edges"] = full.G.number_of_edges()
         out["baseline_build_ms"] = t_naive * 1e3
-        _, base, _ = _search_times(full, queries, baseline=True)
+        _, base, _, _ = _search_times(full, queries, baseline=True)
         out["baseline_search_ms"] = statistics.median(t for t, _ in base) * 1e3
         out["disagreements"] = sum(abs(L - Lb) > 1e-6 * max(1.0, Lb)
                                    for L, (_, Lb) in zip(lengths, base))
@@ -192,6 +196,8 @@ def run(quick: bool) -> dict:
         "route_search_ms_16": round(small["search_ms"], 3),
         "route_search_baseline_ms_16": round(small["baseline_search_ms"], 3),
         "route_search_speedup_16": round(small["baseline_search_ms"] / small["search_ms"], 2),
+        "route_attach_ms_16": round(small["attach_ms"], 3),
+        "route_attach_ms_1000": round(large["attach_ms"], 3),
         "route_search_ms_1000": round(large["search_ms"], 3),
         "route_search_baseline_ms_1000": round(large["baseline_search_ms"], 3),
         "route_search_speedup_1000": round(large["baseline_search_ms"] / large["search_ms"], 2),

@@ -66,9 +66,11 @@ class _Edges:
 class QueryGraph:
     """Union of the cached graph ``G`` and the query's overlay ``H`` (module docstring)."""
 
-    def __init__(self, G: nx.DiGraph, H: nx.DiGraph):
+    def __init__(self, G: nx.DiGraph, H: nx.DiGraph, positions: dict | None = None):
         self.G = G
         self.H = H
+        #: node -> pos of the cached graph (read-only, shared; built once per graph)
+        self._pos = positions if positions is not None else {}
         #: node -> (pos (3,) tuple mm, workspaces still containing it)
         self.moved: dict = {}
         self.nodes = _Nodes(self)
@@ -92,7 +94,13 @@ class QueryGraph:
         m = self.moved.get(n)
         if m is not None:
             return m[0]
-        return self.node_data(n)["pos"]
+        p = self._pos.get(n)
+        return p if p is not None else self.node_data(n)["pos"]
+
+    def search_weight(self):
+        """The weight for a search now: the stored lengths while nothing has moved (fast),
+        else ``self.weight`` (lengths of the moved positions)."""
+        return self.weight if self.moved else "weight"
 
     def move(self, node, pos, workspaces) -> None:
         """Put crossing point ``node`` at ``pos`` (mm) for the rest of this query; it stays in

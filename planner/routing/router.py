@@ -136,6 +136,8 @@ class RouteGraph:
     #: graph either (every point-graph edge stays in one workspace or follows a link), so it
     #: fails in microseconds instead of exhausting the point graph.
     reach: nx.DiGraph = field(default=None, repr=False)
+    #: node -> position (mm) of every node of G, for the search heuristic (read-only).
+    positions: dict = field(default=None, repr=False)
 
     @property
     def active_numbers(self) -> tuple[int, ...]:
@@ -254,7 +256,8 @@ def _build_route_graph(wset: WorkspaceSet, active: np.ndarray, inset: float) -> 
     return RouteGraph(wset, active, inset, G, link_src=nums[src_p[on]], link_dst=nums[dst_p[on]],
                       link_exit=ex_w[on], link_entry=en_w[on],
                       link_r_src=wset.tolerances[src_p[on]], link_r_dst=wset.tolerances[dst_p[on]],
-                      reach=nx.condensation(W))
+                      reach=nx.condensation(W),
+                      positions={n: d["pos"] for n, d in G.nodes(data=True)})
 
 
 def _reachable(rg: RouteGraph, start_ws, goal_ws) -> bool:
@@ -391,7 +394,9 @@ def _attach(rg: RouteGraph, start: np.ndarray, goal: np.ndarray, start_ws, goal_
         H.add_edge("start", "goal", weight=length, kind="inside", workspaces=tuple(common))
     elif direct:  # start at an exit point, goal at its linked entry point
         H.add_edge("start", "goal", weight=length, kind="transfer", workspaces=direct[0])
-    return QueryGraph(G, H)
+    if rg.positions is None:  # a RouteGraph made by hand (benchmark baselines)
+        rg.positions = {n: d["pos"] for n, d in G.nodes(data=True)}
+    return QueryGraph(G, H, rg.positions)
 
 
 @contextmanager
@@ -676,7 +681,7 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
 
     for attempt in range(options.max_reroutes + 1):
         restore(vetoed)
-        weight = gsearch.hide_edges(q.weight, vetoed) if vetoed else q.weight
+        weight = gsearch.hide_edges(q.search_weight(), vetoed) if vetoed else q.search_weight()
         try:
             paths = gsearch.alternative_routes(
                 q.G, "start", "goal", options.k, weight, pivots=lambda p: _pivots(q, p),
@@ -691,7 +696,7 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
         found = [_realise(rg, q, p, start, goal, options, robot) for p in paths]
         found.sort(key=lambda ro: ro[0].length_mm)
         if options.refine:
-            found[0] = _alternate(rg, q, found[0], weight, heuristic, start, goal, options, robot)
+            found[0] = _alternate(rg, q, found[0], vetoed, heuristic, start, goal, options, robot)
             found.sort(key=lambda ro: ro[0].length_mm)
         if leg_check is None:
             return [_with_notes(r, notes, "") if notes else r for r, _, _ in found]
@@ -718,7 +723,7 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
 MAX_ALTERNATIONS = 8
 
 
-def _alternate(rg: RouteGraph, q: QueryGraph, found, weight, heuristic, start, goal,
+def _alternate(rg: RouteGraph, q: QueryGraph, found, vetoed, heuristic, start, goal,
                options: RouteOptions, robot: str):
     """Alternate the search and the corner solve until the path stops changing.
 
@@ -736,6 +741,7 @@ def _alternate(rg: RouteGraph, q: QueryGraph, found, weight, heuristic, start, g
             break
         for node, x in corners.items():
             q.move(node, x, inside_shrunk(rg.wset, x, q.G.nodes[node]["workspaces"], rg.inset))
+        weight = gsearch.hide_edges(q.weight, vetoed) if vetoed else q.weight
         try:
             new_path = gsearch.shortest_route(q.G, "start", "goal", weight, heuristic, overlay=q.H)
         except nx.NetworkXNoPath:  # pragma: no cover - the old path is still in the graph
