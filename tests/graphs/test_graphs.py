@@ -170,3 +170,45 @@ def test_export_round_trip():
     assert nodes == set(G.nodes)
     U = nx.Graph([(1, 2)])
     assert '"1" -- "2"' in ge.to_dot(U)
+
+
+# -- overlay search: the prepared graph is searched together with a per-query overlay --------
+
+@pytest.mark.parametrize("seed", range(8))
+def test_overlay_search_equals_dijkstra_on_the_union_and_leaves_G_unchanged(seed):
+    """A* over G plus an overlay (new nodes, new edges, an edge that overrides G's) gives the
+    length networkx's Dijkstra gives on the composed graph; G is not changed."""
+    import math
+    import random
+
+    from graphs.search import route_length, shortest_route, shortest_route_length
+
+    rnd = random.Random(seed)
+    pos = {i: (rnd.uniform(0, 100), rnd.uniform(0, 100), 0.0) for i in range(40)}
+    G = nx.DiGraph()
+    for u in pos:
+        for v in rnd.sample(sorted(pos), 5):
+            if u != v:
+                G.add_edge(u, v, weight=math.dist(pos[u], pos[v]) * rnd.uniform(1.0, 1.5))
+    before = sorted(G.edges(data="weight"))
+    H = nx.DiGraph()
+    pos["s"], pos["t"] = (0.0, 0.0, 0.0), (100.0, 100.0, 0.0)
+    for v in rnd.sample(range(40), 4):
+        H.add_edge("s", v, weight=math.dist(pos["s"], pos[v]))
+    for u in rnd.sample(range(40), 4):
+        H.add_edge(u, "t", weight=math.dist(pos[u], pos["t"]))
+    u, v = next(iter(G.edges))
+    H.add_edge(u, v, weight=math.dist(pos[u], pos[v]))  # overrides G's (longer) weight
+    U = nx.compose(G, H)
+    try:
+        ref = nx.dijkstra_path_length(U, "s", "t")
+    except nx.NetworkXNoPath:
+        with pytest.raises(nx.NetworkXNoPath):
+            shortest_route(G, "s", "t", overlay=H)
+        return
+    h = lambda a, b: math.dist(pos[a], pos[b])  # noqa: E731 - admissible: weights >= distance
+    for heuristic in (None, h):
+        L, path = shortest_route_length(G, "s", "t", heuristic=heuristic, overlay=H)
+        assert L == pytest.approx(ref, rel=1e-12)
+        assert route_length(G, path, overlay=H) == pytest.approx(L)
+    assert sorted(G.edges(data="weight")) == before and "s" not in G and "t" not in G
