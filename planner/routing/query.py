@@ -27,7 +27,7 @@ __all__ = ["QueryGraph"]
 
 
 class _Nodes:
-    def __init__(self, q: "QueryGraph"):
+    def __init__(self, q: QueryGraph):
         self._q = q
 
     def __getitem__(self, n):
@@ -43,7 +43,7 @@ class _Nodes:
 
 
 class _Edges:
-    def __init__(self, q: "QueryGraph"):
+    def __init__(self, q: QueryGraph):
         self._q = q
 
     def __getitem__(self, uv):

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["segments_inside_compiled", "kernel_available", "worth_it", "warm", "MIN_WORK_TO_LOAD"]
+__all__ = ["MIN_WORK_TO_LOAD", "kernel_available", "segments_inside_compiled", "warm", "worth_it"]
 
 _KERNEL = None
 _FAILED = False

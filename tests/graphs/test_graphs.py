@@ -206,7 +206,9 @@ def test_overlay_search_equals_dijkstra_on_the_union_and_leaves_G_unchanged(seed
         with pytest.raises(nx.NetworkXNoPath):
             shortest_route(G, "s", "t", overlay=H)
         return
-    h = lambda a, b: math.dist(pos[a], pos[b])  # noqa: E731 - admissible: weights >= distance
+    def h(a, b):  # admissible: every weight >= the distance
+        return math.dist(pos[a], pos[b])
+
     for heuristic in (None, h):
         L, path = shortest_route_length(G, "s", "t", heuristic=heuristic, overlay=H)
         assert L == pytest.approx(ref, rel=1e-12)

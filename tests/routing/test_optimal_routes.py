@@ -8,7 +8,13 @@ import pytest
 
 from planner.model.random_sets import random_point_inside, random_workspace_set
 from planner.routing.crossing import box_halfspaces, shortest_polyline
-from planner.routing.router import NoRoute, RouteOptions, plan_route, plan_routes, route_graph
+from planner.routing.router import (
+    NoRoute,
+    RouteOptions,
+    plan_route,
+    plan_routes,
+    route_graph,
+)
 
 DOWN = (0.0, 180.0, 0.0)
 INSET = RouteOptions().inset_mm
@@ -96,14 +102,15 @@ def test_query_never_mutates_the_cached_graph():
     comp = sorted(max(nx.strongly_connected_components(W), key=len))
     assert len(comp) >= 3
     seen = []
+    calls = [0]
     for i in range(6):
         a, b = comp[i % len(comp)], comp[(i + 2) % len(comp)]
         s = np.r_[random_point_inside(rng, wset, a), DOWN]
         g = np.r_[random_point_inside(rng, wset, b), DOWN]
 
-        def veto(m, _n=[0]):
-            _n[0] += 1
-            return "blocked" if _n[0] % 3 == 1 else None
+        def veto(m):
+            calls[0] += 1
+            return "blocked" if calls[0] % 3 == 1 else None
 
         try:
             seen.append(plan_route(wset, s, g, opts, leg_check=veto))
@@ -132,7 +139,6 @@ def test_no_lock_held_across_robot_check_callbacks():
         t.start()
         t.join(timeout=120)
         assert not t.is_alive(), "the inner query is blocked: a lock is held across the callback"
-        return None
 
     outer = plan_route(wset, s, g, leg_check=check)
     assert inner and inner[0].moves == outer.moves

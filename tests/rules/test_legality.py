@@ -3,10 +3,10 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
 from oracle import Box, oracle_straight_legal
-from planner.rules.legality import KIND_TRANSFER, straight_verdicts
+
 from planner.model.workspace import LinkPoint, Workspace, WorkspaceSet
+from planner.rules.legality import KIND_TRANSFER, straight_verdicts
 
 
 def _cell(params, links=(), convention="zyx"):
@@ -149,8 +149,9 @@ def test_transfer_outside_tolerance_refused():
 
 
 def test_oracle_rotation_matches_both_conventions():
-    from planner.model.geometry import rotation_from_euler
     from oracle import rotation
+
+    from planner.model.geometry import rotation_from_euler
     rng = np.random.default_rng(3)
     for _ in range(50):
         ypr = rng.uniform(-180, 180, 3)
@@ -251,7 +252,7 @@ def test_legality_kernel_loads_from_a_read_only_install(tmp_path):
             "assert k.warm(); print(k.__file__)")
     try:
         outs = [subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
-                               text=True, timeout=300, cwd=tmp_path) for _ in range(2)]
+                               text=True, timeout=300, cwd=tmp_path, check=False) for _ in range(2)]
     finally:
         for p in [pkg.parent, pkg, *pkg.rglob("*")]:
             p.chmod(p.stat().st_mode | stat.S_IWUSR)
