@@ -58,7 +58,7 @@ __all__ = ["Job", "BadLine", "BatchSummary", "JOB_KINDS", "JOB_KEYS", "TIMING_FI
            "cache_stats", "clear_cache"]
 #: Result fields that depend on where and when a job ran, not on the job.
 TIMING_FIELDS = ("elapsed_s", "worker")
-STATUSES = ("ok", "illegal", "no_route", "error", "failed")
+STATUSES = ("ok", "refused", "undecided", "no_route", "error", "failed")
 #: Environment variable for the tests: a job whose id equals its value kills its worker.
 CRASH_ENV = "WSPC_BATCH_TEST_CRASH"
 DEFAULT_RETRIES = 1

@@ -1,5 +1,7 @@
-"""What a batch job *does*, per kind: checking a decoded job object (``parse_job``) and running
-it in a worker (``run_job``), with the worker's cache of cells and robot contexts.
+"""What a batch job *does*, per kind: checking a decoded job object (``parse_job``), making it
+the command's request (``planner.requests``) and answering it in a worker (``run_job``), with
+the worker's cache of cells and robot contexts. A job's keys are the command's options
+(``from_ws`` for ``--from-ws``); its result is the command's ``--json`` answer.
 
 ``planner.batch.engine`` is the scheduling and result-file machinery around these: it reads
 the jobs file, hands ``Job`` objects to workers, adds ``id``/``line``/``kind``/timing to the
@@ -8,26 +10,28 @@ dict ``run_job`` returns and appends it to the results file.
 from __future__ import annotations
 
 import json
-import math
 import os
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 from planner.model.errors import Code, WspcError
+from planner.requests import (CheckRequest, LoadedCell, RecoverRequest, RouteRequest,
+                              ValidateRequest, answer, load)
 
-__all__ = ["Job", "BadLine", "JOB_KINDS", "JOB_KEYS", "parse_job", "run_job",
+__all__ = ["Job", "BadLine", "JOB_KINDS", "JOB_KEYS", "parse_job", "run_job", "request_of", "cached_load",
            "cache_stats", "clear_cache"]
 
 
-JOB_KINDS = ("validate", "check", "route")
+JOB_KINDS = ("validate", "check", "route", "recover")
 #: Keys a job of each kind may have besides ``id``, ``kind`` and ``cell``.
 JOB_KEYS: dict[str, frozenset] = {
     "validate": frozenset({"max_workspaces"}),
     "check": frozenset({"program", "start", "joints"}),
     "route": frozenset({"start", "from_ws", "goal", "to_ws", "k", "orientation", "active",
-                        "velocity", "joints", "tcp_only", "margin", "program"}),
+                        "velocity", "joints", "tcp_only", "margin", "program", "from_point",
+                        "to_point", "joint_path"}),
+    "recover": frozenset({"joints", "active"}),
 }
 
 
@@ -94,7 +98,8 @@ def parse_job(obj, line: int, base: Path) -> Job:
                              ("to_ws", int, "an integer"), ("k", int, "an integer"),
                              ("orientation", str, '"keep" or "interpolate"'),
                              ("velocity", (int, float), "a number"), ("margin", (int, float), "a number"),
-                             ("tcp_only", bool, "true or false"),
+                             ("tcp_only", bool, "true or false"), ("joint_path", bool, "true or false"),
+                             ("from_point", str, "a teach point name"), ("to_point", str, "a teach point name"),
                              ("joints", (str, list), "a list of degrees or \"a1,...,a6\""),
                              ("active", (str, list), "a list of workspace numbers")):
         if key in args and not _typed(args[key], types):
@@ -111,50 +116,19 @@ def parse_job(obj, line: int, base: Path) -> Job:
         for a, b in (("start", "from_ws"), ("goal", "to_ws")):
             if a in args and b in args:
                 raise _bad(f"job {jid!r}: give {a!r} or {b!r}, not both", line)
-        if "goal" not in args and "to_ws" not in args:
-            raise _bad(f"job {jid!r}: a route job needs \"goal\" or \"to_ws\"", line)
+        if "goal" not in args and "to_ws" not in args and "to_point" not in args:
+            raise _bad(f"job {jid!r}: a route job needs \"goal\" or \"to_ws\" or \"to_point\"", line)
+    if kind == "recover" and "joints" not in args:
+        raise _bad(f"job {jid!r}: a recover job needs \"joints\"", line)
     return Job(jid, line, kind, str(base / obj["cell"]), args, obj["cell"])
+
 
 
 # ---------------------------------------------------------------------------------------------
 # Running one job (in a worker): the per-process cache of cells and robot contexts
 # ---------------------------------------------------------------------------------------------
 
-class _Entry:
-    """A loaded cell and what is built from it, lazily."""
-
-    def __init__(self, stamps, cell, errors):
-        self.stamps = stamps
-        self.cell = cell
-        self.errors = errors
-        self._kin = None
-        self._ctx: dict = {}
-
-    def kinematics(self):
-        if self._kin is None:
-            from planner.robot.context import kinematics_for_cell
-
-            self._kin = kinematics_for_cell(self.cell)
-            _STATS["robots"] += 1
-        return self._kin
-
-    def context(self, margin: float | None):
-        if margin not in self._ctx:
-            from dataclasses import replace
-
-            from planner.robot.context import VerifyOptions, make_context
-
-            vopts = VerifyOptions()
-            if margin is not None:
-                c = vopts.collision
-                vopts = replace(vopts, collision=replace(c, margin_mm=margin,
-                                                         tolerance_mm=min(c.tolerance_mm, margin / 2)))
-            self._ctx[margin] = make_context(self.cell, vopts)
-            _STATS["robots"] += 1
-        return self._ctx[margin]
-
-
-_CACHE: "OrderedDict[str, _Entry]" = OrderedDict()
+_CACHE: "OrderedDict[str, tuple[tuple, LoadedCell]]" = OrderedDict()
 _CACHE_SIZE = 32
 _STATS = {"hits": 0, "loads": 0, "robots": 0}
 
@@ -162,7 +136,8 @@ _STATS = {"hits": 0, "loads": 0, "robots": 0}
 def cache_stats() -> dict:
     """This process's cache counters: ``hits``, ``loads`` (cells read), ``robots`` (robot
     models and contexts built)."""
-    return dict(_STATS)
+    robots = _STATS["robots"] + sum(e.built for _, e in _CACHE.values())
+    return {"hits": _STATS["hits"], "loads": _STATS["loads"], "robots": robots}
 
 
 def clear_cache() -> None:
@@ -179,194 +154,49 @@ def _stamp(path: str):
     return (st.st_mtime_ns, st.st_size)
 
 
-def _entry(path: str) -> _Entry:
-    from planner.rules.validation import read_cell
-
+def cached_load(path: str) -> LoadedCell:
+    """The worker's ``LoadedCell`` for a path, reloaded when the cell file, its workspace XML
+    or its URDF changed (mtime, size)."""
     path = os.path.abspath(path)
-    e = _CACHE.get(path)
-    if e is not None and all(_stamp(p) == s for p, s in e.stamps):
+    hit = _CACHE.get(path)
+    if hit is not None and all(_stamp(p) == s for p, s in hit[0]):
         _CACHE.move_to_end(path)
         _STATS["hits"] += 1
-        return e
+        return hit[1]
+    if hit is not None:
+        _STATS["robots"] += hit[1].built
     before = _stamp(path)
-    cell, errors = read_cell(path)  # WspcError: not a cell at all (not cached)
+    entry = load(path)  # WspcError: not a cell at all (not cached)
+    cell = entry.cell
     deps = {path: before}
     for extra in (cell.workspaces.source, cell.robot.urdf if cell.robot is not None else None):
         if extra:
             p = os.path.abspath(extra)
             deps.setdefault(p, _stamp(p))
-    e = _Entry(tuple(deps.items()), cell, errors)
-    _CACHE[path] = e
+    _CACHE[path] = (tuple(deps.items()), entry)
     _STATS["loads"] += 1
     while len(_CACHE) > _CACHE_SIZE:
-        _CACHE.popitem(last=False)
-    return e
+        _STATS["robots"] += _CACHE.popitem(last=False)[1][1].built
+    return entry
 
 
-def _loaded(path: str) -> _Entry:
-    e = _entry(path)
-    if e.errors:
-        raise e.errors[0]
-    return e
-
-
-def _r3(x):
-    return None if x is None or not math.isfinite(x) else round(float(x), 3)
-
-
-def _do_validate(job: Job) -> dict:
-    from planner.rules.validation import read_cell
-    from planner.model.workspace import MAX_WORKSPACES
-
-    limit = job.args.get("max_workspaces", MAX_WORKSPACES)
-    if limit == MAX_WORKSPACES:
-        e = _entry(job.cell)
-        cell, errors = e.cell, e.errors
-    else:
-        cell, errors = read_cell(job.cell, max_workspaces=limit)
-    if errors:
-        return {"status": "error", "error": errors[0].to_json(),
-                "errors": [x.to_json() for x in errors]}
-    ws = cell.workspaces
-    return {"status": "ok", "robot": cell.robot_name, "robot_model": cell.robot is not None,
-            "workspaces": len(ws), "links": len(ws.links),
-            "intersecting": len(ws.intersecting_pairs), "obstacles": len(cell.obstacles)}
-
-
-def _do_check(job: Job) -> dict:
-    from planner.rules.checker import check_program, parse_joints
-    from planner.io.mcbasic import parse_location, read_program
-
-    e = _loaded(job.cell)
+def request_of(job: Job):
+    """The command's request for a job: the job's keys are the command's options."""
     a = job.args
-    start = parse_location(a["start"]) if "start" in a else None
-    joints = kin = None
-    if "joints" in a:
-        joints = parse_joints(a["joints"])
-        kin = e.kinematics()
-    result = check_program(e.cell, read_program(a["program"]), start_pose=start,
-                           start_joints=joints, kinematics=kin)
-    r = result.first_refused
-    return {"status": "ok" if result.legal else "illegal", "legal": result.legal,
-            "motions_checked": result.motions_checked, "motions_total": result.motions_total,
-            "first_refused": None if r is None else {"line": r.line, "command": r.command,
-                                                      "reason": r.reason}}
-
-
-def _location(text: str, what: str):
-    import numpy as np
-
-    from planner.io.mcbasic import parse_location
-
-    try:
-        return np.asarray(parse_location(text), dtype=float)
-    except WspcError as err:
-        raise WspcError(err.code, f"{what}: {err.message}") from None
-
-
-def _centre(wset, n: int, what: str):
-    import numpy as np
-
-    if n not in wset:
-        raise WspcError(Code.UNKNOWN_WORKSPACE, f"{what} {n}: no such workspace (the set has {list(wset.numbers)})")
-    return np.asarray(wset.centre(n), dtype=float)
-
-
-def _poses(a: dict, wset, start_text: str | None):
-    """Start and goal (6,) as ``wspc route`` makes them from --start/--from-ws/--goal/--to-ws."""
-    import numpy as np
-
-    from planner.model.conventions import DEFAULT_ORIENTATION
-
-    if start_text is None and "from_ws" not in a:
-        raise WspcError(Code.BAD_ROUTE_OPTION, "give the start: \"start\", \"from_ws\" or \"joints\"")
-    if start_text is not None:
-        start = _location(start_text, "start")
-    else:
-        start = np.r_[_centre(wset, a["from_ws"], "from_ws"), DEFAULT_ORIENTATION]
-    if "goal" in a:
-        goal = _location(a["goal"], "goal")
-    else:
-        goal = np.r_[_centre(wset, a["to_ws"], "to_ws"), start[3:]]
-    return start, goal
-
-
-def _active(v):
-    if v is None:
-        return None
-    try:
-        if isinstance(v, str):
-            return tuple(int(x) for x in v.split(",") if x.strip())
-        if any(isinstance(x, bool) or not isinstance(x, int) for x in v):
-            raise ValueError
-        return tuple(v)
-    except ValueError:
-        raise WspcError(Code.BAD_ROUTE_OPTION, f"active: expected workspace numbers like [1, 2, 3], got {v!r}") from None
-
-
-def _do_route(job: Job) -> dict:
-    import numpy as np
-
-    from planner.routing.router import NoRoute, RouteOptions, plan_route
-
-    e = _loaded(job.cell)
-    cell, a = e.cell, job.args
-    velocity, margin = a.get("velocity"), a.get("margin")
-    if velocity is not None and not (math.isfinite(velocity) and velocity > 0):
-        raise WspcError(Code.BAD_ROUTE_OPTION, f"velocity must be a positive number, got {velocity}")
-    if margin is not None and not (math.isfinite(margin) and margin >= 0):
-        raise WspcError(Code.BAD_ROUTE_OPTION, f"margin must be a number of mm >= 0, got {margin}")
-    options = RouteOptions(k=a.get("k", 3), orientation=a.get("orientation", "interpolate"),
-                           active=_active(a.get("active")))
-    robot_checks = cell.robot is not None and not a.get("tcp_only", False)
-    if not robot_checks and ("joints" in a or margin is not None):
-        raise WspcError(Code.NO_ROBOT_MODEL, "joints and margin need the robot checks: a cell with a robot, "
-                             "without tcp_only")
-    verified = None
-    try:
-        if robot_checks:
-            from planner.rules.checker import parse_joints
-            from planner.robot.kinematics import tcp_pose
-            from planner.robot.verified_route import plan_verified_route
-
-            ctx = e.context(margin)
-            q0, start_text = None, a.get("start")
-            if "joints" in a:
-                q0 = parse_joints(a["joints"], ctx.robot.nq)
-                if start_text is None and "from_ws" not in a:
-                    start_text = "#{" + ", ".join(f"{v:.6f}" for v in tcp_pose(ctx.robot, q0)) + "}"
-            start, goal = _poses(a, cell.workspaces, start_text)
-            if q0 is not None:
-                at = tcp_pose(ctx.robot, q0)
-                off = float(np.linalg.norm(at[:3] - start[:3]))
-                if off > 0.5:
-                    raise WspcError(Code.BAD_ROUTE_OPTION, f"joints put the TCP at {np.round(at[:3], 3).tolist()}, "
-                                         f"{off:.1f} mm from the start")
-            verified = plan_verified_route(cell, start, goal, options, ctx=ctx, q_start=q0)
-            route = verified.route
-        else:
-            start, goal = _poses(a, cell.workspaces, a.get("start"))
-            route = plan_route(cell, start, goal, options)
-    except NoRoute as nr:
-        return {"status": "no_route", "reason": nr.reason}
-    out = {"status": "ok", "robot": route.robot_name, "workspaces": list(route.workspaces),
-           "length_mm": round(route.length_mm, 3), "moves": len(route.moves),
-           "transfers": sum(1 for m in route.moves if m.kind == "transfer"),
-           "clearance_mm": None if verified is None else _r3(verified.min_clearance_mm),
-           "detoured": 0 if verified is None else len(verified.detoured)}
-    if a.get("program"):
-        from planner.routing.program import emit_program
-
-        out["program"] = emit_program(route, robot_name=cell.robot_name, cell_name=job.cell_text,
-                                      velocity_cruise=velocity)
-    return out
-
-
-_HANDLERS: dict[str, Callable[[Job], dict]] = {
-    "validate": _do_validate, "check": _do_check, "route": _do_route}
+    if job.kind == "validate":
+        return ValidateRequest(job.cell, **{k: a[k] for k in ("max_workspaces",) if k in a})
+    if job.kind == "check":
+        return CheckRequest(job.cell, a["program"], a.get("start"), a.get("joints"))
+    if job.kind == "recover":
+        return RecoverRequest(job.cell, a["joints"], a.get("active"))
+    keys = {k: a[k] for k in ("start", "from_ws", "from_point", "goal", "to_ws", "to_point", "joints",
+                              "k", "orientation", "active", "velocity", "margin", "tcp_only",
+                              "joint_path") if k in a}
+    return RouteRequest(job.cell, **keys, include_program=a.get("program", True),
+                        cell_name=job.cell_text)
 
 
 def run_job(job: Job) -> dict:
-    """The kind's answer for one job: a dict with ``status`` and the kind's figures (without
-    ``id``/``line``/``kind``/timing). Raises ``WspcError`` for bad input."""
-    return _HANDLERS[job.kind](job)
+    """The command's ``--json`` answer for one job (``kind``, ``status`` and its figures;
+    the engine adds ``id``, ``line`` and the timing). Bad input is an ``error`` answer."""
+    return answer(request_of(job), cached_load).to_json()

@@ -1,7 +1,8 @@
 """``wspc batch JOBS.jsonl --out RESULTS.jsonl [--engine local|ray] [--address ADDR] [--workers N]``
 
-Runs many validate / check / route jobs (one JSON object per line; see ``planner.batch.engine`` and
-README "Batch jobs") and appends one result per line to ``--out``. A rerun with the same
+Runs many validate / check / route / recover jobs (one JSON object per line; see ``planner.batch.engine`` and
+README "Batch jobs") and appends one result per line to ``--out``: each is the
+command's ``--json`` answer plus ``id``, ``line``, ``elapsed_s`` and ``worker``. A rerun with the same
 ``--out`` runs only the jobs without a result. A progress bar goes to stderr when it is a
 terminal; the summary (counts by status, the slowest jobs, jobs/s) to stdout, as JSON with
 ``--json``. Exit 0 when every job has a result (whatever its status: statuses are data), 2 for
@@ -13,14 +14,14 @@ from __future__ import annotations
 import json
 import sys
 
-from . import EXIT_OK
+from . import EXIT_OK, add_command, output
 
 __all__ = ["add_parser", "run"]
 
 
 def add_parser(sub):
-    p = sub.add_parser("batch", help="run many validate / check / route jobs from a JSONL file",
-                       description=__doc__.split("\n\n")[1])
+    p = add_command(sub, "batch", "run many validate / check / route / recover jobs from a JSONL file",
+                    __doc__.split("\n\n", 1)[1])
     p.add_argument("jobs", metavar="JOBS.jsonl", help="one job per line (JSON)")
     p.add_argument("--out", required=True, metavar="RESULTS.jsonl",
                    help="results, one per line; appended to, and read to skip jobs already done")
@@ -51,7 +52,7 @@ def run(args) -> int:
                         workers=args.workers, retries=args.retries, limit=args.limit,
                         progress=sys.stderr)
     if args.json:
-        print(json.dumps(summary.to_json()))
-    else:
-        print(summary.text())
+        output.write(json.dumps(summary.to_json(), allow_nan=False) + "\n")
+    elif not args.quiet:
+        output.write(summary.text() + "\n")
     return EXIT_OK

@@ -1,57 +1,45 @@
-"""``wspc recover CELL --joints a1,...,a6``: single-axis moves (rule 14) into the nearest workspace.
+"""``wspc recover CELL --joints A1,...,A6``: single-axis moves (rule 14) into the nearest workspace.
 
-Prints the MC-Basic program (or writes it with ``-o``, atomically); ``--json`` prints the moves,
-the workspace reached and the final TCP as JSON instead. Bad joints: E408; a start in collision:
-E603; no way in found: E604 (exit 2, as every coded error).
+Prints the MC-Basic program, or writes it with ``-o FILE`` (atomically, one line on stderr
+saying so; ``-o -`` is stdout). ``--json``: the answer (moves, the workspace reached, the final
+TCP, the program) as one JSON object on stdout (schema ``recover.schema.json``). Bad joints:
+E408; a start in collision: E603; no way in found: E604 (exit 2, as every coded error).
 """
 from __future__ import annotations
 
-import json
+from planner.requests import RecoverRequest, answer
 
-from planner.io.atomic import atomic_write_text
-from planner.model.errors import Code, WspcError
-from . import EXIT_OK, parse_workspace_numbers
+from . import add_command, output
 
 __all__ = ["add_parser", "run"]
 
 
 def add_parser(sub):
-    p = sub.add_parser("recover", help="single-axis moves from any joint position into a workspace",
-                       description=__doc__.split("\n\n")[0])
+    p = add_command(sub, "recover", "single-axis moves from any joint position into a workspace",
+                    __doc__)
     p.add_argument("cell", metavar="CELL", help="cell file (.toml) or workspace-set XML (.xml)")
     p.add_argument("--joints", required=True, metavar="A1,...,A6",
-                   help="current joint positions, degrees, comma separated")
+                   help="current joint positions, degrees, comma separated (negative values welcome)")
     p.add_argument("--active", default=None, metavar="N,M,...",
                    help="workspace numbers to consider (default: all)")
-    p.add_argument("-o", "--output", default=None, metavar="OUT.prg", help="write the program here")
-    p.add_argument("--json", action="store_true", help="machine-readable output on stdout")
+    p.add_argument("-o", "--output", default=None, metavar="OUT.prg",
+                   help="write the program here (- : stdout)")
+    p.add_argument("--json", action="store_true", help="the answer as one JSON object on stdout")
     return p
 
 
-def run(args) -> int:
-    try:
-        from planner.rules.validation import load_cell
-        cell = load_cell(args.cell)
-    except ImportError as exc:  # pragma: no cover - the cell reader is a separate module
-        raise WspcError(Code.CELL_MALFORMED, f"the cell reader is not available: {exc}") from None
-    from planner.rules.checker import parse_joints
-    from planner.robot.recovery import plan_recovery, recovery_program
-    from planner.robot.context import make_context
+def run(args):
+    from planner.model.errors import Code, WspcError
 
-    ctx = make_context(cell)
-    q = parse_joints(args.joints, ctx.robot.nq)
-    active = parse_workspace_numbers(args.active, "--active", 503)
-    plan = plan_recovery(ctx, cell.workspaces, q, active)
-    name = cell.robot.name if cell.robot is not None else cell.robot_name
-    text = recovery_program(name, plan.moves)
-    if args.output:
-        atomic_write_text(args.output, text)
-    if args.json:
-        print(json.dumps({
-            "robot": name, "workspace": plan.workspace,
-            "moves": [{"axis": a, "target_deg": t} for a, t in plan.moves],
-            "tcp_end": [round(float(x), 3) + 0.0 for x in plan.tcp_end],
-            "program": None if args.output else text, "output": args.output}, indent=2))
-    elif not args.output:
-        print(text, end="")
-    return EXIT_OK
+    target = output.prepare_target(args.output, inputs=[args.cell])
+    if args.json and target == "-":
+        raise WspcError(Code.CONFLICTING_OPTIONS, "-o - and --json both write to stdout: give -o FILE")
+    ans = answer(RecoverRequest(args.cell, args.joints, args.active))
+    if ans.status != "ok":
+        return ans
+    program = ans.body["program"]
+    if target is not None:
+        output.put(args, target, program, "the program")
+    elif not args.json:
+        output.write(program)
+    return ans

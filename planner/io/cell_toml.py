@@ -36,6 +36,10 @@ the cell's Euler convention; relative paths are relative to the cell file)::
     size = [600, 1000, 40]
     pose = [500, 0, -140, 0, 0, 0]
 
+    [points]                     # optional named teach points (wspc route --to-point NAME)
+    home = [500, 0, 50, 0, 180, 0]              # a world pose
+    pick = {ws = 3, pose = [50, 50, 10, 0, 180, 0]}   # a pose in workspace 3's own frame
+
 Every key not listed is an error (E302), never silently ignored. Sizes must be positive and
 finite, poses six finite numbers. A path ending in ``.xml`` is read as a bare workspace set: a
 ``Cell`` with ``robot=None`` (no robot model, no tool, no obstacles).
@@ -52,7 +56,7 @@ import tomllib
 from pathlib import Path
 
 from planner.model import geometry as geo
-from planner.model.cell import DEFAULT_ROBOT_NAME, Cell, Pose, RobotSpec, Shape
+from planner.model.cell import DEFAULT_ROBOT_NAME, Cell, Pose, RobotSpec, Shape, TeachPoint
 from planner.io.textfile import split_lines
 from planner.io.workspace_xml import DEFAULT_MAX_BYTES, read_limited_text, read_workspace_xml
 from planner.model.errors import Code, WspcError
@@ -63,7 +67,8 @@ __all__ = ["read_cell_file", "SHAPE_SIZES", "UR5_JOINTS"]
 SHAPE_SIZES = {"box": 3, "sphere": 1, "cylinder": 2, "capsule": 2}
 UR5_JOINTS = 6
 _KEYS = {
-    "": {"cell", "robot", "tool", "obstacles"},
+    "": {"cell", "robot", "tool", "obstacles", "points"},
+    "point": {"ws", "pose"},
     "cell": {"name", "euler", "workspaces"},
     "robot": {"name", "urdf", "tool_frame", "base", "tcp", "start_joints", "capsules"},
     "robot.capsules": {"link", "radius", "a", "b"},
@@ -228,6 +233,28 @@ def _robot(ctx: _Ctx, r: dict, base_dir: Path) -> RobotSpec:
     return RobotSpec(name, urdf_path, tool_frame, base, tcp, capsules, start)
 
 
+def _points(ctx: _Ctx, data: dict, wset) -> tuple[TeachPoint, ...]:
+    """The ``[points]`` table: ``NAME = [6 numbers]`` (world) or ``NAME = {ws = N, pose = [...]}``
+    (workspace N's frame); N must be a workspace of the set."""
+    table = _table(ctx, data, "points", "points")
+    out = []
+    for name, v in table.items():
+        if not _ROBOT_NAME.fullmatch(name):
+            raise ctx.err(Code.CELL_BAD_VALUE, f"points: {name!r} is not a name (letters, digits, _)",
+                          "points", name)
+        ws = None
+        if isinstance(v, dict):
+            _check_keys(ctx, v, _KEYS["point"], f"points.{name}", None)
+            ws = v.get("ws")
+            if isinstance(ws, bool) or not isinstance(ws, int) or ws not in wset:
+                raise ctx.err(Code.CELL_BAD_VALUE, f"points.{name}.ws: expected a workspace number of the "
+                              f"set {list(wset.numbers)}, got {ws!r}", "points", name)
+            v = v.get("pose")
+        pose = _numbers(ctx, v, 6, f"points.{name}", "points", name, None)
+        out.append(TeachPoint(name, pose, ws))
+    return tuple(out)
+
+
 def read_cell_file(path, *, max_bytes: int = DEFAULT_MAX_BYTES) -> tuple[Cell, str, dict]:
     """Read a cell file (TOML, format above) or a bare workspace-set XML, **not** validated:
     ``(cell, xml_name, lines)``. ``planner.rules.validation.read_cell`` / ``load_cell`` add the
@@ -275,5 +302,6 @@ def read_cell_file(path, *, max_bytes: int = DEFAULT_MAX_BYTES) -> tuple[Cell, s
         shapes[key] = tuple(_shape(ctx, d, key, i) for i, d in enumerate(lst))
     xml_path = path.parent / ws_file
     wset, lines = read_workspace_xml(xml_path, convention=euler, max_bytes=max_bytes)
-    return (Cell(wset, robot.name, robot, shapes["tool"], shapes["obstacles"], str(path), name),
-            str(xml_path), lines)
+    points = _points(ctx, data, wset)
+    return (Cell(wset, robot.name, robot, shapes["tool"], shapes["obstacles"], str(path), name,
+                 points), str(xml_path), lines)

@@ -12,7 +12,7 @@ from typing import Literal
 
 from planner.model.workspace import WorkspaceSet
 
-__all__ = ["Pose", "Shape", "RobotSpec", "Cell", "DEFAULT_ROBOT_NAME"]
+__all__ = ["Pose", "Shape", "RobotSpec", "TeachPoint", "Cell", "DEFAULT_ROBOT_NAME"]
 
 DEFAULT_ROBOT_NAME = "ROBOT"
 ShapeKind = Literal["box", "sphere", "cylinder", "capsule"]
@@ -67,6 +67,17 @@ class RobotSpec:
 
 
 @dataclass(frozen=True)
+class TeachPoint:
+    """A named pose of the cell file's ``[points]`` table: ``pose`` (6,) mm/deg, in the world
+    (``ws`` None) or in workspace ``ws``'s own frame (position from its origin, orientation
+    relative to it)."""
+
+    name: str
+    pose: tuple[float, ...]
+    ws: int | None = None
+
+
+@dataclass(frozen=True)
 class Cell:
     workspaces: WorkspaceSet
     robot_name: str = DEFAULT_ROBOT_NAME
@@ -75,6 +86,7 @@ class Cell:
     obstacles: tuple[Shape, ...] = ()  # in the world frame
     source: str | None = field(default=None, compare=False)
     name: str = ""  # the cell's display name (default: the file name without extension)
+    points: tuple[TeachPoint, ...] = ()  # named teach points, in the file's order
 
     @property
     def convention(self) -> str:

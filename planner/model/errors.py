@@ -13,7 +13,7 @@ __all__ = ["CODES", "Code", "WspcError", "error_table_markdown"]
 
 #: code -> (short name, meaning). Ranges: 1xx reading a file, 2xx workspace-set rules of the spec,
 #: 3xx cell file, 4xx MC-Basic programs and locations, 5xx routing, 6xx robot model and checks,
-#: 7xx batch jobs.
+#: 7xx batch jobs, 8xx the command line and requests.
 CODES: dict[int, tuple[str, str]] = {
     100: ("file-unreadable", "the file does not exist or cannot be read"),
     101: ("file-too-large", "the file is larger than the size limit (default 16 MiB)"),
@@ -63,6 +63,7 @@ CODES: dict[int, tuple[str, str]] = {
     502: ("goal-outside", "the goal is not inside any active workspace"),
     503: ("unknown-workspace", "a workspace number given to the router does not exist"),
     504: ("bad-route-option", "a routing option is out of range"),
+    505: ("unknown-point", "a teach point name that the cell's [points] table does not define"),
     601: ("urdf-load", "the robot's URDF cannot be found or loaded"),
     602: ("unknown-frame", "the tool frame does not exist in the robot model"),
     603: ("start-in-collision", "the start configuration collides with the cell"),
@@ -70,6 +71,10 @@ CODES: dict[int, tuple[str, str]] = {
     701: ("batch-bad-job", "a batch job line is not a valid job"),
     702: ("batch-worker-crash", "the worker running the job died"),
     703: ("batch-engine", "the batch engine cannot start or reach its cluster"),
+    801: ("usage", "the command line is wrong: an unknown command or option, a missing or bad value"),
+    802: ("conflicting-options", "two options that exclude each other were both given"),
+    803: ("bad-output-target", "an output path that must not be written (special file, an input, bad suffix)"),
+    804: ("not-available", "a feature whose module is not installed or not built yet"),
 }
 
 

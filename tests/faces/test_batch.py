@@ -130,18 +130,18 @@ def test_local_engine_every_job_has_a_result(local_run):
     res = results(out)
     assert len(res) == 200 and all(c == 1 for c in keys(out).values())
     statuses = Counter(r["status"] for r in res)
-    assert statuses["ok"] > 100 and statuses["illegal"] and statuses["no_route"]
+    assert statuses["ok"] > 100 and statuses["refused"] and statuses["no_route"]  # "illegal" before issue 13
     assert statuses["failed"] == 0
     assert summary.counts == dict(statuses)
     route = next(r for r in res if r["kind"] == "route" and r["status"] == "ok"
                  and r["workspaces"] == [1, 2, 3])
-    assert route["length_mm"] > 0 and route["moves"] >= 3 and route["worker"]
+    assert route["length_mm"] > 0 and len(route["moves"]) >= 3 and route["worker"]
     legal = next(r for r in res if r["kind"] == "check" and r["status"] == "ok")
     assert legal["legal"] and legal["first_refused"] is None
-    illegal = next(r for r in res if r["status"] == "illegal")
+    illegal = next(r for r in res if r["status"] == "refused")
     assert illegal["first_refused"]["line"] == 4 and "rule 13" in illegal["first_refused"]["reason"]
     valid = next(r for r in res if r["kind"] == "validate" and r["status"] == "ok")
-    assert valid["workspaces"] == 3 and valid["links"] == 4
+    assert valid["workspaces"] == [1, 2, 3] and len(valid["links"]) == 4
 
 
 def test_bad_jobs_get_coded_results(local_run):

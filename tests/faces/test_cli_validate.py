@@ -39,7 +39,9 @@ def test_json_summary(capsys):
     data = json.loads(out)
     assert code == 0 and data["valid"] is True and data["convention"] == "zyx"
     assert [(k["from"], k["to"]) for k in data["links"]] == [(1, 2), (2, 3), (3, 1), (3, 2)]
-    assert data["workspaces"][0]["size"] == [100, 100, 100]
+    # issue 18: "workspaces" is always a list of numbers; the boxes are "workspace_boxes"
+    assert data["workspaces"] == [1, 2, 3] and data["status"] == "ok"
+    assert data["workspace_boxes"][0]["size_mm"] == [100, 100, 100]
     assert data["intersecting"] == []
 
 
