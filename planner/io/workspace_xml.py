@@ -296,7 +296,7 @@ def read_workspace_xml(source, *, text: str | None = None, convention: str = geo
         raise WspcError(Code.BAD_EULER_CONVENTION, f"unknown Euler convention {convention!r}; expected one of "
                              f"{sorted(geo.EULER_CONVENTIONS)}", file=name)
     if text is None:
-        text = read_limited_text(source, max_bytes, "workspace file")
+        text = read_limited_text(source, max_bytes, "workspace file", keep_bom=True)
     else:
         if len(text) > max_bytes or len(text.encode("utf-8", "surrogatepass")) > max_bytes:
             raise WspcError(Code.FILE_TOO_LARGE, f"the XML text is larger than the limit of {max_bytes} bytes",

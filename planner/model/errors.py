@@ -27,6 +27,15 @@ CODES: dict[int, tuple[str, str]] = {
     109: ("xml-duplicate-attribute", "the same attribute is given twice on one element"),
     110: ("xml-duplicate-element", "an element that may appear once appears more than once"),
     111: ("xml-bad-root", "the root element is not <workspace_set>"),
+    112: ("not-regular-file", "the path is a FIFO, device or socket, not a regular file (a directory is E100)"),
+    113: ("path-loop", "the path is a symbolic-link loop (or a chain of links too long to follow)"),
+    114: ("bad-path", "the path is empty or holds a NUL byte"),
+    115: ("output-is-input", "the output target is one of the command's own input files"),
+    116: ("bad-output-suffix", "the output file's suffix names no format the command can write"),
+    118: ("bad-number", "a number is not ASCII digits, is not finite, or is outside the controller's range"),
+    119: ("urdf-too-large", "the URDF has more links, joints or depth than the limit, or is too big"),
+    120: ("urdf-bad-limits", "a URDF joint's lower limit is above its upper limit (or not a number)"),
+    121: ("urdf-missing-mesh", "a mesh the URDF names does not exist or is not a regular file"),
     201: ("too-many-workspaces", "rule 1: more than 16 workspaces in one set"),
     202: ("bad-index", "rule 2: a workspace number is not a positive integer 1, 2, 3, ..."),
     203: ("duplicate-index", "rule 2: two workspaces share a number"),
@@ -70,6 +79,12 @@ CODES: dict[int, tuple[str, str]] = {
     701: ("batch-bad-job", "a batch job line is not a valid job"),
     702: ("batch-worker-crash", "the worker running the job died"),
     703: ("batch-engine", "the batch engine cannot start or reach its cluster"),
+    704: ("batch-locked", "another batch is writing the same results file"),
+    705: ("batch-same-file", "the jobs file and the results file are the same file (or hard links)"),
+    706: ("batch-job-timeout", "a job ran longer than the per-job time limit and was stopped"),
+    707: ("batch-job-memory", "a job used more memory than the per-job limit and was stopped"),
+    708: ("batch-bad-workers", "--workers is not a positive integer"),
+    709: ("batch-disk-full", "no space left for the results file; the results written so far are intact"),
 }
 
 

@@ -75,8 +75,9 @@ def test_size_limit_is_an_option(tmp_path):
 
 @pytest.mark.skipif(not os.path.exists("/dev/zero"), reason="needs /dev/zero")
 def test_endless_special_file_is_bounded():
+    # was E101 (read up to the limit); issue 16: a device is refused before it is opened, E112
     t0 = time.process_time()
-    assert code_of(path="/dev/zero", max_bytes=2**20).code == 101
+    assert code_of(path="/dev/zero", max_bytes=2**20).code == 112
     assert time.process_time() - t0 < 2  # CPU s, bounded
 
 
