@@ -296,11 +296,12 @@ def _active(v):
         return None
     try:
         if isinstance(v, str):
-            return tuple(int(x) for x in v.split(",") if x.strip())
+            from planner.model.numbers import parse_int  # ASCII digits only: "１" is refused
+            return tuple(parse_int(x, "active") for x in v.split(",") if x.strip())
         if any(isinstance(x, bool) or not isinstance(x, int) for x in v):
             raise ValueError
         return tuple(v)
-    except ValueError:
+    except (ValueError, WspcError):
         raise WspcError(Code.BAD_ROUTE_OPTION, f"active: expected workspace numbers like [1, 2, 3], got {v!r}") from None
 
 

@@ -23,9 +23,11 @@ def parse_workspace_numbers(text: str | None, option: str, code: int) -> tuple[i
     must be an integer, else ``WspcError(code)`` naming the option."""
     if text is None:
         return None
+    from planner.model.numbers import parse_int_list  # ASCII digits only: "１" is refused
+
     try:
-        return tuple(int(x) for x in text.split(","))
-    except ValueError:
+        return parse_int_list(text, option, code=code)
+    except WspcError:
         raise WspcError(code, f"{option}: expected workspace numbers like 1,2,3, got {text!r}") from None
 
 

@@ -249,6 +249,9 @@ def read_cell_file(path, *, max_bytes: int = DEFAULT_MAX_BYTES) -> tuple[Cell, s
         m = re.search(r"at line (\d+)", str(exc))
         raise WspcError(Code.CELL_MALFORMED, f"not valid TOML: {exc}", file=str(path),
                         line=int(m.group(1)) if m else None) from None
+    except ValueError as exc:  # int() of a 5,000-digit integer: Python's own digit limit
+        raise WspcError(Code.CELL_MALFORMED, f"not valid TOML: a number is too long ({str(exc)[:80]})",
+                        file=str(path)) from None
     _check_keys(ctx, data, _KEYS[""], "", None)
     if "cell" not in data:
         raise WspcError(Code.CELL_MISSING_KEY, "missing table [cell] (with at least workspaces = \"....xml\")",

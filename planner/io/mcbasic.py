@@ -58,6 +58,7 @@ import numpy as np
 
 from planner.model.errors import Code, WspcError
 from planner.io.textfile import read_limited_text, split_lines
+from planner.model.numbers import MAX_ABS_ANGLE, MAX_ABS_COORDINATE, is_number_text
 
 __all__ = [
     "parse_location",
@@ -111,7 +112,7 @@ _NONFINITE_RE = re.compile(r"[+-]?(?:nan|inf|infinity|1\.#inf|1\.#ind)\Z", re.IG
 
 def _number(text: str, line: int | None, what: str) -> float:
     t = text.strip()
-    if _NUM_RE.match(t):
+    if is_number_text(t):  # the one numeric grammar: ASCII digits only ("１００" is E405)
         v = float(t)
         if not math.isfinite(v):
             raise WspcError(Code.LOCATION_NOT_FINITE, f"{what}: {t!r} is too large to be a number", line=line)
@@ -149,6 +150,11 @@ def parse_location(text: str, *, line: int | None = None) -> np.ndarray:
     if v.shape != (6,):
         raise WspcError(Code.BAD_LOCATION, f"location {text.strip()!r} has {v.size} values; expected 6: "
                         "#{x, y, z, yaw, pitch, roll}", line=line)
+    # the controller's ranges (planner.model.numbers): 1e308 deg once made a rotation's SVD fail
+    for i, (x, lim) in enumerate(zip(v, (MAX_ABS_COORDINATE,) * 3 + (MAX_ABS_ANGLE,) * 3)):
+        if abs(x) > lim:
+            raise WspcError(Code.LOCATION_NOT_FINITE, f"location {text.strip()!r}: "
+                            f"{'x y z yaw pitch roll'.split()[i]} = {x:g} is outside ±{lim:g}", line=line)
     return v
 
 

@@ -49,6 +49,7 @@ from defusedxml.ElementTree import DefusedXMLParser
 from planner.model import geometry as geo
 from planner.io.atomic import atomic_write_text
 from planner.model.errors import Code, WspcError
+from planner.model.numbers import INTEGER_PATTERN, NUMBER_PATTERN
 from planner.io.textfile import BINARY_CHARS, DEFAULT_MAX_BYTES, check_text, read_limited_text
 from planner.model.workspace import LinkPoint, Workspace, WorkspaceSet
 
@@ -69,8 +70,9 @@ _ATTRS: dict[str, tuple[tuple[str, ...], dict[str, str]]] = {
 }
 _WS_CHILDREN = {"origin": True, "dimensions": True, "tolerance": True,
                 "entry_points": False, "exit_points": False}  # name -> required
-_NUMBER = re.compile(r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?")
-_INTEGER = re.compile(r"[+-]?\d+")
+# the one numeric grammar (planner.model.numbers): ASCII digits only, so "１００" is E107
+_NUMBER = re.compile(NUMBER_PATTERN, re.ASCII)
+_INTEGER = re.compile(INTEGER_PATTERN, re.ASCII)
 _NONFINITE = re.compile(r"[+-]?(?:nan|inf|infinity)", re.IGNORECASE)
 _ENCODING_DECL = re.compile(r"""^\ufeff?<\?xml[^>]*?encoding\s*=\s*["']([^"']*)["']""")
 

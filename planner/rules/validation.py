@@ -40,7 +40,7 @@ from planner.io.workspace_xml import read_workspace_xml
 __all__ = ["validate", "check", "MAX_ABS_COORDINATE", "read_xml", "parse_xml", "read_cell", "load_cell"]
 
 #: Larger magnitudes are not coordinates in mm (and would ruin the geometry's precision).
-MAX_ABS_COORDINATE = 1e9
+from planner.model.numbers import MAX_ABS_COORDINATE  # noqa: E402 - one bound, written once
 
 
 def _fmt(x) -> str:
