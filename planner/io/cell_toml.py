@@ -47,6 +47,7 @@ file may also give E100-E102, and the workspace XML its own 1xx/2xx errors.
 from __future__ import annotations
 
 import math
+import os
 import re
 import tomllib
 from pathlib import Path
@@ -154,6 +155,12 @@ def _string(ctx, d, key, table, index, default=None, required=False):
     return v
 
 
+def _no_nul(ctx, value: str, table: str, key: str) -> None:
+    """E114 for a path value holding NUL (the operating system would refuse it with a ValueError)."""
+    if "\x00" in value:
+        raise ctx.err(Code.BAD_PATH, f"{table}.{key}: the path {value!r} holds a NUL byte", table, key)
+
+
 def _table(ctx, data, key, table_name, index=None):
     v = data.get(key, {})
     if not isinstance(v, dict):
@@ -189,7 +196,9 @@ def _robot(ctx: _Ctx, r: dict, base_dir: Path) -> RobotSpec:
         raise ctx.err(Code.CELL_BAD_VALUE, f"robot.name {name!r} is not a valid MC-Basic name (letters, digits, "
                            "underscore, not starting with a digit)", "robot", "name")
     urdf = _string(ctx, r, "urdf", "robot", None, default="")
-    urdf_path = str((base_dir / urdf).resolve()) if urdf else None
+    _no_nul(ctx, urdf, "robot", "urdf")
+    # abspath, not resolve(): a symbolic-link loop is the reader's E113, not a RuntimeError here
+    urdf_path = os.path.abspath(base_dir / urdf) if urdf else None
     tool_frame = _string(ctx, r, "tool_frame", "robot", None, default="tool0")
     if not tool_frame:
         raise ctx.err(Code.CELL_BAD_VALUE, "robot.tool_frame must not be empty", "robot", "tool_frame")
@@ -276,6 +285,7 @@ def read_cell_file(path, *, max_bytes: int = DEFAULT_MAX_BYTES) -> tuple[Cell, s
         if not isinstance(lst, list):
             raise ctx.err(Code.CELL_BAD_VALUE, f"{key!r} must be an array of tables ([[{key}]])", "", key)
         shapes[key] = tuple(_shape(ctx, d, key, i) for i, d in enumerate(lst))
+    _no_nul(ctx, ws_file, "cell", "workspaces")
     xml_path = path.parent / ws_file
     wset, lines = read_workspace_xml(xml_path, convention=euler, max_bytes=max_bytes)
     return (Cell(wset, robot.name, robot, shapes["tool"], shapes["obstacles"], str(path), name),

@@ -28,6 +28,7 @@ from scipy.spatial.transform import Rotation, Slerp
 from planner.model import geometry as geo
 from planner.model.cell import Pose, RobotSpec
 from planner.model.errors import Code, WspcError
+from planner.io.urdf_check import check_urdf
 
 __all__ = [
     "KinematicsOptions",
@@ -159,12 +160,13 @@ def load_robot(spec: RobotSpec | None = None, convention: str = geo.DEFAULT_CONV
     """Load the robot of ``spec`` (None or ``urdf=None``: the UR5 of example-robot-data).
 
     Raises ``WspcError`` 601 when the URDF cannot be found or loaded, 602 when ``tool_frame``
-    is not a frame of the model.
+    is not a frame of the model, and the codes of ``planner.io.urdf_check.check_urdf``.
     """
     spec = spec or RobotSpec()
     path = Path(spec.urdf) if spec.urdf else ur5_urdf_path()
-    if not path.is_file():
+    if not os.path.lexists(path):
         raise WspcError(Code.URDF_LOAD, f"robot URDF {str(path)!r} does not exist", file=str(path))
+    check_urdf(path)  # the input boundary: file kind, loops, size, links, depth, limits, meshes
     try:
         model = pin.buildModelFromUrdf(str(path))
     except Exception as exc:  # pinocchio raises ValueError/RuntimeError with urdfdom's text
