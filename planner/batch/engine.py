@@ -26,9 +26,15 @@ Decisions (README "Batch jobs")
   unreadable jobs file (100), an engine that cannot start (703, before any work).
 * **Workers** are separate processes (``spawn``: Pinocchio, FCL and OMPL do not survive a
   ``fork`` of a process that has loaded them). Each caches its cells, keyed by the absolute
-  path and the (mtime, size) of the cell file, its workspace XML and URDF, together with the
+  path and the content hash (SHA-256) of the cell file, its workspace XML and URDF, with the
   robot model and collision scene built from them (``verify.make_context``): a thousand routes
   on one cell load its URDF once per worker.
+* **Integrity** (``_Results``): the results file is locked for the whole run (a second batch
+  on it is E704 at once), identified by inode (the jobs file itself or a hard link of it:
+  E705), and a full disk is E708 with every whole result kept. ``--workers`` is capped by the
+  CPUs and the available memory (``worker_cap``).
+* **Per-job limits** (``JobLimits``): a job over its time or memory limit is stopped and is a
+  ``failed`` row (E706 / E707); the batch goes on.
 * **A job that kills its worker** is retried ``retries`` times (default 1) on a fresh worker,
   then reported ``failed`` (702); the batch goes on. The local engine streams results job by
   job, so it knows which job was running; the Ray engine sends small chunks and, when an actor
@@ -37,6 +43,7 @@ Decisions (README "Batch jobs")
 """
 from __future__ import annotations
 
+import errno
 import json
 import math
 import os
@@ -48,7 +55,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from planner.io.textfile import split_lines
+from planner.io.atomic import check_output_target
+from planner.io.textfile import MAX_BYTES, MAX_LINE_CHARS, read_limited_text, split_lines
 from planner.model.errors import CODES, Code, WspcError
 from planner.batch.jobs import (JOB_KEYS, JOB_KINDS, BadLine, Job, cache_stats,
                                 clear_cache, parse_job, run_job)
@@ -61,7 +69,74 @@ TIMING_FIELDS = ("elapsed_s", "worker")
 STATUSES = ("ok", "illegal", "no_route", "error", "failed")
 #: Environment variable for the tests: a job whose id equals its value kills its worker.
 CRASH_ENV = "WSPC_BATCH_TEST_CRASH"
+#: Tests only: a job whose id equals the value hangs (sleeps) / allocates memory without end.
+HANG_ENV = "WSPC_BATCH_TEST_HANG"
+BALLOON_ENV = "WSPC_BATCH_TEST_BALLOON"
 DEFAULT_RETRIES = 1
+#: What one worker process needs (Pinocchio, FCL, OMPL and a cell's robot context loaded), bytes:
+#: ``--workers`` is capped so that the workers fit the available memory.
+WORKER_MEMORY = 512 * 2**20
+
+
+@dataclass(frozen=True)
+class JobLimits:
+    """Per-job limits; a job over one is stopped (its worker killed and replaced) and becomes a
+    ``failed`` row, E706 (time) or E707 (memory), and the batch goes on. Not retried: it would
+    only hang or balloon again.
+
+    time_s : float, wall-clock seconds one job may run (default 600: the slowest bundled route
+        job takes well under a second; a hung job must not stop the batch for ever)
+    memory_bytes : int, resident memory of the worker while it runs the job (default 4 GiB,
+        the worker's own ~0.3 GiB of libraries included)
+    """
+
+    time_s: float = 600.0
+    memory_bytes: int = 4 * 2**30
+
+
+def _available_memory() -> int | None:
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def worker_cap(requested: int | None, n_jobs: int) -> tuple[int, str | None]:
+    """The local engine's worker count: ``requested`` (default: the CPUs) capped by the CPUs
+    this process may use, by the available memory (``WORKER_MEMORY`` each) and by the jobs;
+    and a warning when a requested count was lowered. More workers than cores only adds
+    processes (16 on 2 cores: 2.6x slower, 2.3 GB)."""
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cpus = os.cpu_count() or 1
+    mem = _available_memory()
+    by_mem = max(1, mem // WORKER_MEMORY) if mem is not None else cpus
+    cap = max(1, min(cpus, by_mem))
+    want = requested or cpus
+    n = max(1, min(want, cap, n_jobs))
+    why = None
+    if requested and requested > cap:
+        why = (f"--workers {requested} capped to {cap}: {cpus} CPU(s), "
+               f"{'?' if mem is None else mem // 2**20} MiB available")
+    return n, why
+
+
+def _test_hooks(job) -> None:
+    """Tests only (environment variables above): a job that kills its worker, hangs or balloons."""
+    jid = str(job.id)
+    if os.environ.get(CRASH_ENV) == jid:
+        os._exit(86)
+    if os.environ.get(HANG_ENV) == jid:
+        time.sleep(10**6)
+    if os.environ.get(BALLOON_ENV) == jid:
+        hog = []
+        while True:
+            hog.append(bytearray(64 * 2**20))  # touched: bytearray zero-fills
 
 
 
@@ -70,15 +145,9 @@ def read_jobs(path) -> tuple[list[Job], list[BadLine]]:
     Blank lines and lines starting with ``//`` are skipped. A later line with an id already
     seen is a ``BadLine`` (701 "duplicate id"). Raises ``WspcError`` 100 / 102 for the file."""
     path = Path(path)
-    try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise WspcError(Code.FILE_UNREADABLE, f"cannot read the jobs file: {exc.strerror or exc}", file=str(path)) from None
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise WspcError(Code.NOT_TEXT, f"the jobs file is not UTF-8 text ({exc.reason} at byte {exc.start})",
-                        file=str(path)) from None
+    # the input boundary: a regular file (a FIFO or /dev/zero is E112 at once), bounded size,
+    # UTF-8 without control bytes, a leading BOM stripped (it would break the first job)
+    text = read_limited_text(path, MAX_BYTES["jobs file"], "jobs file")
     base = path.resolve().parent
     jobs: list[Job] = []
     bad: list[BadLine] = []
@@ -86,6 +155,10 @@ def read_jobs(path) -> tuple[list[Job], list[BadLine]]:
     for n, raw in enumerate(split_lines(text), 1):
         s = raw.strip()
         if not s or s.startswith("//"):
+            continue
+        if len(s) > MAX_LINE_CHARS:  # a 15 MB line is not decoded: a 701 result, the batch goes on
+            bad.append(BadLine(n, WspcError(Code.BATCH_BAD_JOB, f"the line is {len(s)} characters long, "
+                                            f"more than the limit of {MAX_LINE_CHARS}", str(path), n)))
             continue
         try:
             obj = json.loads(s)
@@ -135,8 +208,7 @@ def execute(job: Job) -> dict:
     """Run one job in this process and return its result (never raises: bad input is an
     ``error`` result, a bug a ``failed`` one)."""
     global _WORKER
-    if os.environ.get(CRASH_ENV) and str(job.id) == os.environ[CRASH_ENV]:
-        os._exit(86)  # tests only: a job that kills its worker
+    _test_hooks(job)
     _WORKER = f"{socket.gethostname()}:{os.getpid()}"
     t0 = time.perf_counter()
     head = {"id": job.id, "line": job.line, "kind": job.kind}
@@ -186,6 +258,10 @@ def read_done(path) -> tuple[set, int, list[str]]:
     except OSError as exc:
         raise WspcError(Code.FILE_UNREADABLE, f"cannot read the results file: {exc.strerror or exc}",
                         file=str(path)) from None
+    return _scan_done(data)
+
+
+def _scan_done(data: bytes) -> tuple[set, int, list[str]]:
     done: set = set()
     warnings: list[str] = []
     good = 0
@@ -213,34 +289,117 @@ def read_done(path) -> tuple[set, int, list[str]]:
     return done, good, warnings
 
 
-class _Writer:
-    """Appends one result per line to the results file, flushed at once."""
+def _identity(path) -> tuple[int, int] | None:
+    try:
+        st = os.stat(path)
+    except (OSError, ValueError):
+        return None
+    return st.st_dev, st.st_ino
 
-    def __init__(self, path: Path, keep: int):
-        self.path = path
+
+class _Results:
+    """The results file, held for the whole run: opened once, locked, read, appended to.
+
+    * **Lock.** ``flock(LOCK_EX | LOCK_NB)`` on the file itself, taken before anything is read:
+      a second batch on the same file (by any name: the lock is the inode's) is refused with
+      E704 at once instead of interleaving or truncating; the kernel drops the lock when the
+      process dies, even by ``kill -9``, so there is no stale lock to clean up. (``filelock``'s
+      Unix lock is the same ``flock`` on a separate ``.lock`` file; locking the results file
+      itself leaves no litter and cannot lock a different file than the one written.)
+    * **Identity by inode.** The target is the file a symbolic link leads to; when it is the
+      jobs file itself (same device and inode: also a hard link), E705.
+    * **Appends** are one ``os.write`` of a whole line each; a failed write (no space left:
+      E708) cuts the file back to its last whole line, so the results so far stay intact.
+    """
+
+    def __init__(self, out_path: Path, jobs_path: Path):
+        self.name = str(out_path)
+        jobs_id = _identity(jobs_path)
+        if jobs_id is not None and _identity(out_path) == jobs_id:
+            raise WspcError(Code.BATCH_SAME_FILE, "the results file is the jobs file itself (the same "
+                            "file, a link or a hard link): the results would be appended to the jobs",
+                            file=self.name)
+        target = check_output_target(out_path, what="results file")
+        existed = os.path.lexists(target)
         try:
-            self.fh = open(path, "ab")
-            if self.fh.tell() > keep:
-                self.fh.truncate(keep)  # the torn tail of an interrupted run
-                self.fh.seek(keep)
+            self.fd = os.open(target, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC | os.O_NOCTTY, 0o666)
         except OSError as exc:
             raise WspcError(Code.FILE_UNREADABLE, f"cannot write the results file: {exc.strerror or exc}",
-                            file=str(path)) from None
+                            file=self.name) from None
+        self.created = None if existed else target
+        self.size = 0
+        try:
+            st = os.fstat(self.fd)
+            if jobs_id is not None and (st.st_dev, st.st_ino) == jobs_id:
+                raise WspcError(Code.BATCH_SAME_FILE, "the results file is the jobs file itself",
+                                file=self.name)
+            try:
+                import fcntl
+
+                fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                self.created = None  # it is the other batch's file now
+                raise WspcError(Code.BATCH_LOCKED, "another batch is writing this results file; wait "
+                                "for it to end (or use another --out)", file=self.name) from None
+            chunks = []
+            while True:
+                chunk = os.read(self.fd, 2**20)
+                if not chunk:
+                    break
+                chunks.append(chunk)
+            self.done, keep, self.warnings = _scan_done(b"".join(chunks))
+            if st.st_size > keep:
+                os.ftruncate(self.fd, keep)  # the torn tail of an interrupted run
+            self.size = keep
+            os.lseek(self.fd, keep, os.SEEK_SET)
+        except BaseException:
+            self.discard()
+            raise
 
     def write(self, result: dict) -> None:
+        data = (json.dumps(result, allow_nan=False) + "\n").encode("utf-8")
         try:
-            self.fh.write((json.dumps(result, allow_nan=False) + "\n").encode("utf-8"))
-            self.fh.flush()
-        except OSError as exc:  # disk full, ...: the batch stops, what is written stays
+            view = memoryview(data)
+            while view:
+                n = os.write(self.fd, view)
+                view = view[n:]
+        except OSError as exc:  # disk full, ...: the batch stops, what is written stays whole
+            try:
+                os.ftruncate(self.fd, self.size)
+                os.lseek(self.fd, self.size, os.SEEK_SET)
+            except OSError:
+                pass
+            if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+                raise WspcError(Code.BATCH_DISK_FULL, f"no space left for the results file after "
+                                f"{self.size} bytes; the results so far are intact, rerun to go on",
+                                file=self.name) from None
             raise WspcError(Code.FILE_UNREADABLE, f"cannot write the results file: {exc.strerror or exc}",
-                            file=str(self.path)) from None
+                            file=self.name) from None
+        self.size += len(data)
+        self.created = None
 
-    def close(self) -> None:
+    def discard(self) -> None:
+        """Close without a result written: a file this run created (empty) is removed again."""
+        if self.created is not None and self.size == 0:
+            try:
+                os.unlink(self.created)
+            except OSError:
+                pass
+        self.created = None
+        self.close(sync=False)
+
+    def close(self, sync: bool = True) -> None:
+        if self.fd is None:
+            return
         try:
-            self.fh.flush()
-            os.fsync(self.fh.fileno())
+            if sync:
+                try:
+                    os.fsync(self.fd)
+                except OSError:
+                    pass
         finally:
-            self.fh.close()
+            os.close(self.fd)  # also drops the lock
+            self.fd = None
 
 
 # ---------------------------------------------------------------------------------------------
@@ -257,12 +416,16 @@ def _warm_up() -> None:
         pass
 
 
+_READY = "ready"
+
+
 def _worker_main(conn) -> None:  # pragma: no cover - runs in the spawned worker
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the driver's to handle
     _warm_up()
     try:
+        conn.send(_READY)  # the job clock starts now, not while the libraries load
         while True:
             try:
                 jobs = conn.recv()
@@ -278,17 +441,41 @@ def _worker_main(conn) -> None:  # pragma: no cover - runs in the spawned worker
         os._exit(0)  # no interpreter teardown: OMPL's nanobind bindings print "leaked" noise
 
 
+def _rss(pid: int) -> int | None:
+    """Resident memory of process ``pid``, bytes (Linux ``/proc``; None elsewhere)."""
+    try:
+        with open(f"/proc/{pid}/statm") as fh:
+            return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def _limit_result(job: Job, code: int, message: str) -> dict:
+    return {"id": job.id, "line": job.line, "kind": job.kind, "status": "failed",
+            "error": {"code": code, "name": CODES[code][0], "message": message,
+                      "file": None, "line": None},
+            "elapsed_s": 0.0, "worker": None}
+
+
 class _LocalEngine:
     """Worker processes (``spawn`` context) fed through pipes; results are streamed job by
-    job, so when a worker dies the job it was running is known."""
+    job, so when a worker dies the job it was running is known.
+
+    The driver also watches the job each worker is running (the first unanswered one; it
+    started when the previous result arrived, or when it was sent to an idle worker): over
+    ``limits.time_s`` or with the worker's resident memory over ``limits.memory_bytes`` (polled
+    every ``POLL_S``), the worker is killed and replaced and the job is a ``failed`` row with
+    E706 / E707. Watching from the driver works even when the job is stuck in native code."""
 
     name = "local"
+    POLL_S = 0.2
 
-    def __init__(self, workers: int, start_method: str = "spawn"):
+    def __init__(self, workers: int, start_method: str = "spawn", limits: JobLimits | None = None):
         import multiprocessing as mp
 
         self.mp = mp.get_context(start_method)
         self.n = workers
+        self.limits = limits or JobLimits()
         self.slots = [self._spawn() for _ in range(workers)]
 
     def _spawn(self):
@@ -297,7 +484,22 @@ class _LocalEngine:
                                name="wspc-batch-worker")
         proc.start()
         child.close()
-        return {"proc": proc, "conn": parent, "pending": deque()}
+        return {"proc": proc, "conn": parent, "pending": deque(), "since": time.monotonic(),
+                "ready": False}
+
+    def _over_limit(self, s) -> tuple[int, str] | None:
+        if not s["pending"]:
+            return None
+        ran = time.monotonic() - s["since"]
+        if s["ready"] and ran > self.limits.time_s:
+            return Code.BATCH_JOB_TIMEOUT, (f"the job ran longer than the limit of {self.limits.time_s:g} s "
+                                            "and was stopped")
+        rss = _rss(s["proc"].pid)
+        if rss is not None and rss > self.limits.memory_bytes:
+            return Code.BATCH_JOB_MEMORY, (f"the worker used {rss / 2**20:.0f} MiB running the job, more "
+                                           f"than the limit of {self.limits.memory_bytes / 2**20:.0f} MiB; "
+                                           "the job was stopped")
+        return None
 
     def run(self, queue: deque, emit, retries: int, stop) -> None:
         from multiprocessing.connection import wait
@@ -315,19 +517,30 @@ class _LocalEngine:
                         queue.appendleft(job)
                         broken.add(i)
                         break
+                    if not s["pending"]:
+                        s["since"] = time.monotonic()
                     s["pending"].append(job)
             busy = [s for s in self.slots if s["pending"]]
             handles = [s["conn"] for s in busy] + [s["proc"].sentinel for s in busy]
-            ready = set(wait(handles, timeout=0.5)) if handles else set()
+            ready = set(wait(handles, timeout=self.POLL_S)) if handles else set()
             for i, s in enumerate(self.slots):
-                if i not in broken and (not s["pending"] or (
-                        s["conn"] not in ready and s["proc"].sentinel not in ready)):
+                if i not in broken and s["pending"] and s["conn"] not in ready \
+                        and s["proc"].sentinel not in ready:
+                    over = self._over_limit(s)
+                    if over is not None:
+                        self._stop_job(i, queue, emit, *over)
+                    continue
+                if i not in broken and not s["pending"]:
                     continue
                 dead = i in broken
                 try:
                     while s["pending"] and s["conn"].poll():
                         res = s["conn"].recv()
+                        if res == _READY:
+                            s["ready"], s["since"] = True, time.monotonic()
+                            continue
                         s["pending"].popleft()
+                        s["since"] = time.monotonic()
                         emit(res)
                         if stop():
                             return
@@ -335,6 +548,18 @@ class _LocalEngine:
                     dead = True
                 if dead or (s["pending"] and not s["proc"].is_alive() and not s["conn"].poll()):
                     self._replace(i, queue, emit, retries, attempts)
+
+    def _stop_job(self, i: int, queue: deque, emit, code: int, message: str) -> None:
+        """Slot i's job is over a limit: kill the worker, fail the job (no retry), requeue the
+        jobs behind it, start a fresh worker."""
+        s = self.slots[i]
+        s["proc"].kill()
+        s["proc"].join(timeout=5)
+        culprit = s["pending"].popleft()
+        queue.extendleft(reversed(s["pending"]))
+        emit(_limit_result(culprit, code, message))
+        s["conn"].close()
+        self.slots[i] = self._spawn()
 
     def _replace(self, i: int, queue: deque, emit, retries: int, attempts: dict) -> None:
         """Slot i's worker died: its running job (the first unanswered) is retried or failed,
@@ -446,7 +671,8 @@ class _RayEngine:
 
     name = "ray"
 
-    def __init__(self, address: str | None, workers: int | None, retries: int):
+    def __init__(self, address: str | None, workers: int | None, retries: int,
+                 limits: JobLimits | None = None):
         import logging
 
         ray = self.ray = _ray_module()
@@ -464,7 +690,7 @@ class _RayEngine:
                     _probe(address)
                     ray.init(address=address, **kwargs)
                 else:  # "local": a new cluster, even when `ray start` left one on this machine
-                    ray.init(address="local", num_cpus=workers or os.cpu_count() or 1,
+                    ray.init(address="local", num_cpus=worker_cap(workers, 10**9)[0],
                              include_dashboard=False, **kwargs)
             except WspcError:
                 raise
@@ -478,10 +704,12 @@ class _RayEngine:
             cpus = int(ray.cluster_resources().get("CPU", 1))
         except Exception as exc:
             raise WspcError(Code.BATCH_ENGINE, f"the Ray cluster does not answer: {exc}") from None
-        self.n = max(1, workers or cpus)
+        # at most one actor per CPU of the cluster: more only adds processes
+        self.n = max(1, min(workers or cpus, max(cpus, 1)))
+        lim = limits or JobLimits()
         actor = ray.remote(num_cpus=min(1, cpus / self.n), max_restarts=-1,
                            max_task_retries=retries)(_RayWorker)
-        self.actors = [actor.remote() for _ in range(self.n)]
+        self.actors = [actor.remote(lim.time_s, lim.memory_bytes) for _ in range(self.n)]
 
     def run(self, queue: deque, emit, retries: int, stop) -> None:
         ray = self.ray
@@ -533,14 +761,59 @@ class _RayEngine:
             self.ray.shutdown()
 
 
-class _RayWorker:
-    """The body of a Ray actor: runs jobs with this process's cell cache."""
+class _Watchdog:
+    """In a Ray actor: a thread that ends the process (exit code ``EXIT_LIMIT``) when the job
+    it watches runs over its time or memory limit. The actor dies, Ray restarts it, the driver
+    runs the job again alone and then reports it ``failed`` (the driver cannot see inside a
+    remote actor the way the local engine watches its workers)."""
 
-    def __init__(self):
+    EXIT_LIMIT = 87
+
+    def __init__(self, time_s: float, memory_bytes: int):
+        import threading
+
+        self.time_s, self.memory_bytes = time_s, memory_bytes
+        self.since: float | None = None
+        threading.Thread(target=self._watch, daemon=True, name="wspc-watchdog").start()
+
+    def _watch(self) -> None:
+        while True:
+            time.sleep(0.2)
+            t = self.since
+            if t is None:
+                continue
+            rss = _rss(os.getpid())
+            if time.monotonic() - t > self.time_s or (rss is not None and rss > self.memory_bytes):
+                sys.stderr.flush()
+                os._exit(self.EXIT_LIMIT)
+
+
+class _RayWorker:
+    """The body of a Ray actor: runs jobs with this process's cell cache, watched by a
+    ``_Watchdog``; each result's ``worker`` names the Ray node it ran on."""
+
+    def __init__(self, time_s: float = JobLimits.time_s, memory_bytes: int = JobLimits.memory_bytes):
         _warm_up()
+        self.watchdog = _Watchdog(time_s, memory_bytes)
+        try:
+            import ray
+
+            self.node = ray.get_runtime_context().get_node_id()[:12]
+        except Exception:  # pragma: no cover - outside Ray
+            self.node = None
 
     def run(self, jobs: list) -> list:
-        return [execute(j) for j in jobs]
+        out = []
+        for j in jobs:
+            self.watchdog.since = time.monotonic()
+            try:
+                res = execute(j)
+            finally:
+                self.watchdog.since = None
+            if self.node:
+                res["worker"] = f"{self.node}/{res['worker']}"
+            out.append(res)
+        return out
 
     def stats(self) -> dict:
         return cache_stats()
@@ -627,7 +900,8 @@ class _Progress:
 
 def run_batch(jobs_path, out_path, *, engine: str = "local", address: str | None = None,
               workers: int | None = None, retries: int = DEFAULT_RETRIES, limit: int | None = None,
-              progress=None, on_result: Callable[[dict], None] | None = None) -> BatchSummary:
+              progress=None, on_result: Callable[[dict], None] | None = None,
+              limits: "JobLimits | None" = None) -> BatchSummary:
     """Run every job of ``jobs_path`` that has no result in ``out_path`` yet; append results.
 
     Parameters
@@ -642,11 +916,14 @@ def run_batch(jobs_path, out_path, *, engine: str = "local", address: str | None
     limit : stop after this many new results (the rest is left for a rerun)
     progress : a stream for the progress bar (shown only when it is a terminal)
     on_result : called with every result dict written
+    limits : per-job time and memory limits (``JobLimits``; local and Ray engines, not inline)
 
     Raises
     ------
     WspcError
-        100/102 the jobs or results file; 703 the engine cannot start (before any work).
+        100/102/112 the jobs or results file; 704 another batch holds the results file; 705
+        the results file is the jobs file; 703 the engine cannot start (before any work); 708
+        no space left (the results so far are intact).
     """
     t0 = time.perf_counter()
     jobs_path, out_path = Path(jobs_path), Path(out_path)
@@ -654,10 +931,10 @@ def run_batch(jobs_path, out_path, *, engine: str = "local", address: str | None
         raise WspcError(Code.BATCH_ENGINE, f"unknown engine {engine!r} (expected local or ray)")
     if workers is not None and (workers < 0 or engine == "ray" and workers == 0):
         raise WspcError(Code.BATCH_ENGINE, f"workers must be >= 1 (or 0 for local: in this process), got {workers}")
-    if jobs_path.resolve() == out_path.resolve():
-        raise WspcError(Code.FILE_UNREADABLE, "the results file must not be the jobs file", file=str(out_path))
+    limits = limits or JobLimits()
     jobs, bad = read_jobs(jobs_path)
-    done, keep, warnings = read_done(out_path)
+    store = _Results(out_path, jobs_path)  # locked from here on (E704 for a second batch)
+    done, warnings = store.done, list(store.warnings)
     todo_bad = [b for b in bad if _job_key(b) not in done]
     todo = [j for j in jobs if _job_key(j) not in done]
     total = len(jobs) + len(bad)
@@ -666,14 +943,20 @@ def run_batch(jobs_path, out_path, *, engine: str = "local", address: str | None
     slowest: list = []
     n_done = 0
     eng = None
-    if todo:
-        if engine == "ray":
-            eng = _RayEngine(address, workers, retries)
-        elif workers == 0:
-            eng = _InlineEngine()
-        else:
-            eng = _LocalEngine(min(workers or os.cpu_count() or 1, len(todo)))
-    writer = _Writer(out_path, keep)
+    try:
+        if todo:
+            if engine == "ray":
+                eng = _RayEngine(address, workers, retries, limits)
+            elif workers == 0:
+                eng = _InlineEngine()
+            else:
+                n, why = worker_cap(workers, len(todo))
+                if why:
+                    warnings.append(why)
+                eng = _LocalEngine(n, limits=limits)
+    except BaseException:
+        store.discard()  # an engine that cannot start leaves no results file behind
+        raise
     bar = _Progress(len(todo) + len(todo_bad), progress)
 
     def stop() -> bool:
@@ -681,7 +964,7 @@ def run_batch(jobs_path, out_path, *, engine: str = "local", address: str | None
 
     def emit(res: dict) -> None:
         nonlocal n_done
-        writer.write(res)
+        store.write(res)
         n_done += 1
         counts[res["status"]] = counts.get(res["status"], 0) + 1
         if res.get("id") is not None:
@@ -702,7 +985,7 @@ def run_batch(jobs_path, out_path, *, engine: str = "local", address: str | None
             eng.run(deque(todo), emit, retries, stop)
     finally:
         try:
-            writer.close()
+            store.close()
         finally:
             bar.close()
             if eng is not None:

@@ -172,11 +172,17 @@ def clear_cache() -> None:
 
 
 def _stamp(path: str):
+    """The cache key of one file: the SHA-256 of its content (through the input boundary, so a
+    FIFO cannot hang the worker). (mtime, size) once served a replaced cell of the same size
+    written within the same clock tick; hashing a cell, its XML and URDF costs well under a ms."""
+    import hashlib
+
+    from planner.io.textfile import MAX_BYTES, read_limited_bytes
+
     try:
-        st = os.stat(path)
-    except OSError:
+        return hashlib.sha256(read_limited_bytes(path, MAX_BYTES["workspace file"], "file")).hexdigest()
+    except WspcError:
         return None
-    return (st.st_mtime_ns, st.st_size)
 
 
 def _entry(path: str) -> _Entry:

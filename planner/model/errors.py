@@ -83,8 +83,7 @@ CODES: dict[int, tuple[str, str]] = {
     705: ("batch-same-file", "the jobs file and the results file are the same file (or hard links)"),
     706: ("batch-job-timeout", "a job ran longer than the per-job time limit and was stopped"),
     707: ("batch-job-memory", "a job used more memory than the per-job limit and was stopped"),
-    708: ("batch-bad-workers", "--workers is not a positive integer"),
-    709: ("batch-disk-full", "no space left for the results file; the results written so far are intact"),
+    708: ("batch-disk-full", "no space left for the results file; the results written so far are intact"),
 }
 
 

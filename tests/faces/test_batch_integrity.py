@@ -1,0 +1,316 @@
+"""Batch integrity (issue 16): never lose or duplicate a result.
+
+Each test reproduces a defect found by hostile runs: two batches on one --out (588 results for
+300 jobs, or a truncated file), a hard link between jobs and results, a cell cache that served
+a replaced cell, a FIFO or hung job stopping the batch, a ballooning job, --workers without a
+cap, a full disk (exit 4), kill -9 / SIGINT at random moments. The oracle is always the result
+file itself, read in a fresh process or after a rerun: every id exactly once, and the same
+results as an uninterrupted run."""
+from __future__ import annotations
+
+import errno
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from planner.batch import engine as batch
+from planner.batch.engine import (BALLOON_ENV, HANG_ENV, TIMING_FIELDS, JobLimits, run_batch,
+                                  worker_cap)
+from planner.model.errors import WspcError
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture
+def folder(tmp_path):
+    for name in ("spec_example.xml", "intersecting.xml"):
+        shutil.copy(ROOT / "configs" / name, tmp_path / name)
+    return tmp_path
+
+
+def route_lines(n: int, seed: int = 1, prefix: str = "r") -> list[str]:
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in range(n):
+        cell = ("spec_example.xml", "intersecting.xml")[int(rng.integers(2))]
+        a, b = (int(x) for x in rng.integers(1, 4, size=2))
+        out.append(json.dumps({"id": f"{prefix}{i:03d}", "kind": "route", "cell": cell, "from_ws": a,
+                               "to_ws": b, "tcp_only": True}))
+    return out
+
+
+def write(folder: Path, lines, name="jobs.jsonl", prefix: bytes = b"") -> Path:
+    p = folder / name
+    p.write_bytes(prefix + ("\n".join(lines) + "\n").encode())
+    return p
+
+
+def results(path: Path) -> list[dict]:
+    return [json.loads(x) for x in path.read_text().splitlines()]
+
+
+def stripped(path: Path) -> list[str]:
+    out = []
+    for r in results(path):
+        for k in TIMING_FIELDS:
+            r.pop(k, None)
+        out.append(json.dumps(r, sort_keys=True))
+    return sorted(out)
+
+
+def ids(path: Path) -> Counter:
+    return Counter(r["id"] for r in results(path))
+
+
+def _code(fn, *a, **kw) -> int:
+    with pytest.raises(WspcError) as ei:
+        fn(*a, **kw)
+    return ei.value.code
+
+
+def _cli(*argv, env=None) -> subprocess.Popen:
+    code = "import sys; from planner.cli import main; sys.exit(main(sys.argv[1:]))"
+    return subprocess.Popen([sys.executable, "-c", code, *argv], start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            env={**os.environ, "PYTHONPATH": str(ROOT), **(env or {})})
+
+
+def _wait_lines(path: Path, n: int, proc, timeout: float = 120) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and proc.poll() is None:
+        if path.exists() and path.read_bytes().count(b"\n") >= n:
+            return
+        time.sleep(0.05)
+
+
+# ---- the results file ------------------------------------------------------------------------
+
+def test_second_batch_on_the_same_out_is_refused_e704(folder, monkeypatch):
+    """A hang job keeps the first batch running for sure while the second one starts."""
+    jobs = write(folder, route_lines(12) + [json.dumps({"id": "hang", "kind": "validate",
+                                                         "cell": "spec_example.xml"})])
+    out = folder / "out.jsonl"
+    first = _cli("batch", str(jobs), "--out", str(out), "--workers", "1", env={HANG_ENV: "hang"})
+    try:
+        _wait_lines(out, 12, first)
+        assert first.poll() is None, first.stderr.read()
+        before = out.read_bytes()
+        assert _code(run_batch, jobs, out, workers=1) == 704
+        link = folder / "other-name.jsonl"
+        os.link(out, link)  # the lock is the inode's, whatever the name
+        assert _code(run_batch, jobs, link, workers=1) == 704
+        assert out.read_bytes() == before  # neither truncated nor appended to
+    finally:
+        os.killpg(first.pid, signal.SIGKILL)
+        first.wait(timeout=10)
+    monkeypatch.setenv(HANG_ENV, "hang")
+    s = run_batch(jobs, out, workers=1, limits=JobLimits(time_s=2.0))
+    assert s.complete and sum(ids(out).values()) == 13 and set(ids(out).values()) == {1}
+    assert {r["id"]: r for r in results(out)}["hang"]["error"]["code"] == 706
+
+
+def test_hard_link_between_jobs_and_results_is_e705(folder):
+    jobs = write(folder, route_lines(3))
+    before = jobs.read_bytes()
+    hard = folder / "results.jsonl"
+    os.link(jobs, hard)
+    soft = folder / "soft.jsonl"
+    soft.symlink_to(jobs)
+    for out in (hard, soft, jobs):
+        assert _code(run_batch, jobs, out, workers=0) == 705
+    assert jobs.read_bytes() == before
+
+
+@pytest.mark.parametrize("kind", ["fifo", "device"])
+def test_special_results_file_is_refused(folder, kind):
+    jobs = write(folder, route_lines(2))
+    if kind == "fifo":
+        out = folder / "out.fifo"
+        os.mkfifo(out)
+    else:
+        out = Path("/dev/null")
+    assert _code(run_batch, jobs, out, workers=0) == 112
+
+
+@pytest.mark.parametrize("special", ["fifo", "/dev/zero"])
+def test_special_jobs_file_is_refused_at_once(folder, special):
+    if special == "fifo":
+        jobs = folder / "jobs.fifo"
+        os.mkfifo(jobs)
+    else:
+        jobs = Path(special)
+    out = folder / "out.jsonl"
+    assert _code(run_batch, jobs, out, workers=0) == 112
+    assert not out.exists()
+
+
+def test_full_disk_is_e708_and_the_results_so_far_stay_whole(folder, monkeypatch):
+    jobs = write(folder, route_lines(10))
+    out = folder / "out.jsonl"
+    real_write = os.write
+    calls = {"n": 0}
+
+    def full_after_four(fd, data):
+        calls["n"] += 1
+        if calls["n"] == 5:
+            real_write(fd, bytes(data)[:7])  # half a line reaches the disk
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real_write(fd, data)
+
+    monkeypatch.setattr(batch.os, "write", full_after_four)
+    assert _code(run_batch, jobs, out, workers=0) == 708
+    monkeypatch.undo()
+    assert len(results(out)) == 4 and out.read_bytes().endswith(b"}\n")
+    s = run_batch(jobs, out, workers=0)
+    assert s.skipped == 4 and s.done == 6 and set(ids(out).values()) == {1}
+
+
+# ---- the jobs file and the jobs -------------------------------------------------------------
+
+def test_bom_at_the_start_of_the_jobs_file_is_stripped(folder):
+    jobs = write(folder, route_lines(2), prefix=b"\xef\xbb\xbf")
+    out = folder / "out.jsonl"
+    s = run_batch(jobs, out, workers=0)
+    assert s.counts == {"ok": 2} and [r["line"] for r in results(out)] == [1, 2]
+
+
+def test_u2028_inside_a_job_line_does_not_split_it(folder):
+    line = '{"id": "a\u2028b\u0085c", "kind": "validate", "cell": "spec_example.xml"}'
+    jobs = write(folder, [line, json.dumps({"id": "next", "kind": "validate", "cell": "spec_example.xml"})])
+    out = folder / "out.jsonl"
+    run_batch(jobs, out, workers=0)
+    got = {r["id"]: r for r in results(out)}
+    assert got["a\u2028b\u0085c"]["status"] == "ok" and got["next"]["line"] == 2
+
+
+def test_overlong_job_line_is_a_701_result(folder):
+    jobs = write(folder, ['{"id": "big", "kind": "validate", "cell": "' + "x" * (batch.MAX_LINE_CHARS + 10) + '"}',
+                          json.dumps({"id": "ok", "kind": "validate", "cell": "spec_example.xml"})])
+    out = folder / "out.jsonl"
+    s = run_batch(jobs, out, workers=0)
+    assert s.counts == {"ok": 1, "error": 1}
+    assert [r["error"]["code"] for r in results(out) if r["status"] == "error"] == [701]
+
+
+def test_fifo_cell_is_an_error_row_and_the_batch_goes_on(folder):
+    os.mkfifo(folder / "cell.xml")
+    jobs = write(folder, [json.dumps({"id": "fifo", "kind": "validate", "cell": "cell.xml"}),
+                          json.dumps({"id": "prog", "kind": "check", "cell": "spec_example.xml",
+                                      "program": "cell.xml"})] + route_lines(3))
+    out = folder / "out.jsonl"
+    s = run_batch(jobs, out, workers=1, limits=JobLimits(time_s=60))
+    got = {r["id"]: r for r in results(out)}
+    assert s.complete and got["fifo"]["error"]["code"] == 112 and got["prog"]["error"]["code"] == 112
+    assert sum(r["status"] == "ok" for r in got.values()) == 3
+
+
+def test_cell_cache_serves_a_replaced_cell_of_same_size_and_mtime_fresh(folder):
+    cell = folder / "spec_example.xml"
+    good = cell.read_text()
+    assert 'x="100"' in good
+    bad = good.replace('x="100"', 'x="-00"', 1)  # same size; a dimension that is not positive
+    assert len(bad) == len(good)
+    batch.clear_cache()
+    job = batch.parse_job({"id": 1, "kind": "validate", "cell": "spec_example.xml"}, 1, folder)
+    assert batch.execute(job)["status"] == "ok"
+    st = cell.stat()
+    cell.write_text(bad)
+    os.utime(cell, ns=(st.st_atime_ns, st.st_mtime_ns))  # the (mtime, size) stamp is unchanged
+    assert (cell.stat().st_mtime_ns, cell.stat().st_size) == (st.st_mtime_ns, st.st_size)
+    assert batch.execute(job)["status"] == "error"
+
+
+# ---- per-job limits and the worker cap ------------------------------------------------------
+
+def test_hung_job_becomes_a_706_row_and_the_batch_goes_on(folder, monkeypatch):
+    monkeypatch.setenv(HANG_ENV, "r002")
+    jobs = write(folder, route_lines(6))
+    out = folder / "out.jsonl"
+    s = run_batch(jobs, out, workers=2, limits=JobLimits(time_s=3.0))
+    got = {r["id"]: r for r in results(out)}
+    assert s.complete and len(got) == 6
+    assert got["r002"]["status"] == "failed" and got["r002"]["error"]["code"] == 706
+    assert all(r["status"] == "ok" for k, r in got.items() if k != "r002")
+
+
+def test_ballooning_job_becomes_a_707_row_and_the_batch_goes_on(folder, monkeypatch):
+    monkeypatch.setenv(BALLOON_ENV, "r001")
+    jobs = write(folder, route_lines(5))
+    out = folder / "out.jsonl"
+    s = run_batch(jobs, out, workers=1, limits=JobLimits(memory_bytes=1536 * 2**20))
+    got = {r["id"]: r for r in results(out)}
+    assert s.complete and len(got) == 5
+    assert got["r001"]["status"] == "failed" and got["r001"]["error"]["code"] == 707
+    assert all(r["status"] == "ok" for k, r in got.items() if k != "r001")
+
+
+def test_workers_are_capped_by_cores_and_memory(folder):
+    cpus = len(os.sched_getaffinity(0))
+    n, why = worker_cap(16, 1000)
+    assert n <= cpus and (why is not None) == (16 > cpus)
+    assert worker_cap(None, 1000)[0] <= cpus and worker_cap(16, 1)[0] == 1
+    jobs = write(folder, route_lines(4))
+    s = run_batch(jobs, folder / "out.jsonl", workers=16)
+    assert s.workers <= cpus and s.complete
+    if cpus < 16:
+        assert any("capped" in w for w in s.warnings)
+
+
+# ---- kill -9 and SIGINT at random moments, repeatedly, on both engines -----------------------
+
+def _interrupt_repeatedly(folder: Path, engine: str, rounds: int, seed: int):
+    jobs = write(folder, route_lines(60, seed=seed), f"jobs_{engine}.jsonl")
+    ref = folder / f"ref_{engine}.jsonl"
+    run_batch(jobs, ref, workers=0)
+    out = folder / f"out_{engine}.jsonl"
+    rng = np.random.default_rng(seed)
+    extra = ["--engine", "ray", "--workers", "2"] if engine == "ray" else ["--workers", "2"]
+    interrupted = 0
+    for k in range(rounds):
+        have = out.read_bytes().count(b"\n") if out.exists() else 0
+        proc = _cli("batch", str(jobs), "--out", str(out), *extra)
+        _wait_lines(out, have + 1 + int(rng.integers(0, 4)), proc)  # a random moment mid-batch
+        time.sleep(float(rng.uniform(0, 0.3)))
+        if proc.poll() is None:
+            interrupted += 1
+            if k % 2 == 0:
+                os.killpg(proc.pid, signal.SIGKILL)
+            else:
+                os.kill(proc.pid, signal.SIGINT)
+        try:
+            proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=10)
+            pytest.fail("the batch did not end on SIGINT")
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)  # workers left behind by a kill -9 of the driver
+        except ProcessLookupError:
+            pass
+        assert b"Traceback" not in proc.stderr.read()
+        assert set(ids(out).values()) <= {1}, f"round {k}: a duplicated result"
+    assert interrupted >= rounds - 1
+    final = _cli("batch", str(jobs), "--out", str(out), *extra)
+    assert final.wait(timeout=300) == 0
+    assert sum(ids(out).values()) == 60 and set(ids(out).values()) == {1}
+    assert stripped(out) == stripped(ref)
+
+
+def test_kill_9_and_sigint_at_random_moments_local(folder):
+    _interrupt_repeatedly(folder, "local", rounds=6, seed=3)
+
+
+@pytest.mark.ray
+def test_kill_9_and_sigint_at_random_moments_ray(folder):
+    pytest.importorskip("ray")
+    _interrupt_repeatedly(folder, "ray", rounds=3, seed=4)
