@@ -36,6 +36,13 @@ COMMANDS = ("validate", "check", "route", "graph", "recover", "view", "batch")
 _NEGATIVE = re.compile(r"^-\.?\d")
 
 
+def parse_workspace_numbers(text, option: str, code: int):
+    """``"1,2,3"`` -> (1, 2, 3) for an option like --active (``validators.workspace_numbers``)."""
+    from planner.model.validators import workspace_numbers
+
+    return workspace_numbers(text, option, code)
+
+
 class Parser(argparse.ArgumentParser):
     """argparse with coded usage errors (E801, with a suggestion) and negative values."""
 

@@ -57,7 +57,7 @@ def run(args):
     data = fn(G, cell)
     if target is None or target == "-":
         if binary and target is None and sys.stdout is not None and sys.stdout.isatty():
-            raise WspcError(Code.BAD_OUTPUT_TARGET, "--format png writes binary data: give -o FILE.png")
+            raise WspcError(Code.OUTPUT_NOT_HERE, "--format png writes binary data: give -o FILE.png")
         if binary:
             output.write_bytes(data)
         else:

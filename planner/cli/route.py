@@ -88,7 +88,7 @@ def run(args):
     png = output.prepare_target(args.plot, inputs=inputs, suffixes=(".png",))
     page = output.prepare_target(args.html, inputs=inputs, suffixes=(".html", ".htm"))
     if "-" in (png, page):
-        raise WspcError(Code.BAD_OUTPUT_TARGET, "--plot and --html write files: give a file name, not -")
+        raise WspcError(Code.OUTPUT_NOT_HERE, "--plot and --html write files: give a file name, not -")
     if args.json and prg == "-":
         raise WspcError(Code.CONFLICTING_OPTIONS, "-o - and --json both write to stdout: give -o FILE")
     req = RouteRequest(args.cell, start=args.start, from_ws=args.from_ws, from_point=args.from_point,

@@ -13,8 +13,9 @@ with the same code) whichever face it came in by.
   own frame; a plain pose -> (None, (6,)).
 - ``positive`` / ``non_negative``: one finite number of a unit.
 
-Numbers are ASCII only (``[+-]digits[.digits][e[+-]digits]``): a full-width ``１００`` or an
-Arabic-Indic digit is refused, as the controller refuses it.
+Numbers follow the one numeric grammar of ``planner.model.numbers`` (ASCII digits only: a
+full-width ``１００`` or an Arabic-Indic digit is refused, as the controller refuses it) and a
+pose's values its ranges (``MAX_ABS_COORDINATE`` mm, ``MAX_ABS_ANGLE`` deg; E406 beyond).
 """
 from __future__ import annotations
 
@@ -25,11 +26,11 @@ from collections.abc import Sequence
 import numpy as np
 
 from planner.model.errors import Code, WspcError
+from planner.model.numbers import MAX_ABS_ANGLE, MAX_ABS_COORDINATE, is_number_text
 
 __all__ = ["number", "pose6", "joints", "workspace_numbers", "ws_frame_pose", "positive",
            "non_negative"]
 
-_NUM_RE = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?\Z")
 _NONFINITE_RE = re.compile(r"[+-]?(?:nan|inf|infinity)\Z", re.IGNORECASE)
 _WS_PREFIX = re.compile(r"\s*ws\s*([0-9]+)\s*:\s*(.*)\Z", re.IGNORECASE | re.DOTALL)
 
@@ -38,7 +39,7 @@ def number(text: str, what: str, *, bad: int = Code.BAD_LOCATION,
            nonfinite: int = Code.LOCATION_NOT_FINITE) -> float:
     """One ASCII number -> float; ``bad`` for a non-number, ``nonfinite`` for NaN/inf/overflow."""
     t = text.strip()
-    if _NUM_RE.match(t):
+    if is_number_text(t):  # the one numeric grammar (planner.model.numbers)
         v = float(t)
         if math.isfinite(v):
             return v
@@ -86,6 +87,10 @@ def pose6(value, what: str = "location") -> np.ndarray:
     if v.shape != (6,):
         raise WspcError(Code.BAD_LOCATION, f"{what} {value!r} has {v.size} values; expected 6: "
                         "#{x, y, z, yaw, pitch, roll}")
+    for i, (x, lim) in enumerate(zip(v, (MAX_ABS_COORDINATE,) * 3 + (MAX_ABS_ANGLE,) * 3)):
+        if abs(x) > lim:  # 1e308 deg once made a rotation's SVD fail
+            raise WspcError(Code.LOCATION_NOT_FINITE, f"{what} {value!r}: "
+                            f"{'x y z yaw pitch roll'.split()[i]} = {x:g} is outside ±{lim:g}")
     return v
 
 

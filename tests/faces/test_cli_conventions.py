@@ -93,12 +93,13 @@ def test_o_prints_one_line_and_stdout_stays_clean(capsys, tmp_path):
     assert code == 0 and out == "" and err.startswith(f"wrote the program to {rec}")
 
 
-@pytest.mark.parametrize("option, target, code", [
-    ("--plot", "picture.txt", 803),    # not a PNG name
-    ("--html", "page.png", 803),        # not an HTML name
-    ("-o", "{dir}", 803),               # a directory
-    ("-o", "{cell}", 803),              # the command's own input
-    ("-o", "/dev/null", 803),           # a character device
+@pytest.mark.parametrize("option, target, code", [  # the codes of planner.io.atomic (h16)
+    ("--plot", "picture.txt", 116),    # not a PNG name
+    ("--html", "page.png", 116),        # not an HTML name
+    ("-o", "{dir}", 100),               # a directory
+    ("-o", "{cell}", 115),              # the command's own input
+    ("-o", "/dev/null", 112),           # a character device
+    ("--plot", "-", 803),               # a picture is a file, never stdout
 ])
 def test_output_targets_are_checked_before_anything_is_written(capsys, tmp_path, option, target, code):
     cell = tmp_path / "cell.xml"
