@@ -6,7 +6,8 @@ Data flows one way: cell file + XML -> WorkspaceSet -> route graph -> route -> v
 The package is layered; a layer imports only the layers before it (tests/test_layers.py):
 ``model`` -> ``io`` -> ``rules`` -> ``routing`` -> ``robot`` -> ``requests`` -> faces
 (``plot``, ``batch``, ``cli``). ``graphs/`` is a separate networkx layer that never imports
-``planner``. This module is the small public API; names are imported when first used, so
+``planner``. This module is the small public API (``answer(request)`` is the request layer every
+face uses: the CLI's ``--json`` object is ``answer(...).to_json()``); names are imported when first used, so
 ``import planner`` stays cheap (Pinocchio, FCL and OMPL load only with the robot layer).
 """
 from __future__ import annotations
@@ -31,6 +32,13 @@ _API = {
     "VerifyOptions": "planner.robot.context",
     "plan_verified_route": "planner.robot.verified_route",
     "plan_recovery": "planner.robot.recovery",
+    "answer": "planner.requests",
+    "Answer": "planner.requests",
+    "ValidateRequest": "planner.requests",
+    "CheckRequest": "planner.requests",
+    "RouteRequest": "planner.requests",
+    "RecoverRequest": "planner.requests",
+    "GraphRequest": "planner.requests",
 }
 __all__ = sorted([*_API, "check_program"])
 
