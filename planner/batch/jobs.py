@@ -16,11 +16,28 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from planner.model.errors import Code, WspcError
-from planner.requests import (CheckRequest, LoadedCell, RecoverRequest, RouteRequest,
-                              ValidateRequest, answer, load)
+from planner.requests import (
+    CheckRequest,
+    LoadedCell,
+    RecoverRequest,
+    RouteRequest,
+    ValidateRequest,
+    answer,
+    load,
+)
 
-__all__ = ["Job", "BadLine", "JOB_KINDS", "JOB_KEYS", "parse_job", "run_job", "request_of", "cached_load",
-           "cache_stats", "clear_cache"]
+__all__ = [
+    "JOB_KEYS",
+    "JOB_KINDS",
+    "BadLine",
+    "Job",
+    "cache_stats",
+    "cached_load",
+    "clear_cache",
+    "parse_job",
+    "request_of",
+    "run_job",
+]
 
 
 JOB_KINDS = ("validate", "check", "route", "recover")
@@ -128,7 +145,7 @@ def parse_job(obj, line: int, base: Path) -> Job:
 # Running one job (in a worker): the per-process cache of cells and robot contexts
 # ---------------------------------------------------------------------------------------------
 
-_CACHE: "OrderedDict[str, tuple[tuple, LoadedCell]]" = OrderedDict()
+_CACHE: OrderedDict[str, tuple[tuple, LoadedCell]] = OrderedDict()
 _CACHE_SIZE = 32
 _STATS = {"hits": 0, "loads": 0, "robots": 0}
 

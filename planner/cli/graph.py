@@ -19,7 +19,7 @@ from planner.requests.graph import render
 
 from . import add_command, output
 
-__all__ = ["add_parser", "run", "EXPORTERS"]
+__all__ = ["EXPORTERS", "add_parser", "run"]
 
 
 def _png(G, cell) -> bytes:

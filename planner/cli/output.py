@@ -17,8 +17,15 @@ import warnings
 
 from planner.io.atomic import atomic_write_bytes, check_output_target
 
-__all__ = ["StdoutLost", "write", "write_bytes", "info", "prepare_target", "put",
-           "native_output_silenced"]
+__all__ = [
+    "StdoutLost",
+    "info",
+    "native_output_silenced",
+    "prepare_target",
+    "put",
+    "write",
+    "write_bytes",
+]
 
 _LOST = {errno.EPIPE, errno.ENOSPC, errno.EBADF, errno.EIO}
 
@@ -27,38 +34,34 @@ class StdoutLost(Exception):
     """stdout cannot take the answer (closed pipe, full disk, closed descriptor)."""
 
 
-def _stdout():
+@contextlib.contextmanager
+def _stdout_guard():
+    """stdout, with its failures (closed, broken pipe, full disk) turned into ``StdoutLost``."""
     if sys.stdout is None:
         raise StdoutLost()
-    return sys.stdout
+    try:
+        yield sys.stdout
+    except (BrokenPipeError, ValueError):
+        raise StdoutLost() from None
+    except OSError as exc:
+        if exc.errno in _LOST:
+            raise StdoutLost() from None
+        raise
 
 
 def write(text: str) -> None:
     """Text to stdout; ``StdoutLost`` when stdout fails."""
-    try:
-        out = _stdout()
+    with _stdout_guard() as out:
         out.write(text)
         out.flush()
-    except (BrokenPipeError, ValueError):
-        raise StdoutLost() from None
-    except OSError as exc:
-        if exc.errno in _LOST:
-            raise StdoutLost() from None
-        raise
 
 
 def write_bytes(data: bytes) -> None:
-    try:
-        out = _stdout()
+    """Bytes to stdout (a PNG); ``StdoutLost`` when stdout fails."""
+    with _stdout_guard() as out:
         out.flush()
         out.buffer.write(data)
         out.buffer.flush()
-    except (BrokenPipeError, ValueError):
-        raise StdoutLost() from None
-    except OSError as exc:
-        if exc.errno in _LOST:
-            raise StdoutLost() from None
-        raise
 
 
 def info(args, text: str) -> None:

@@ -10,7 +10,7 @@ from planner.model.errors import Code, WspcError
 
 from . import add_command, output
 
-__all__ = ["add_parser", "run", "html_page"]
+__all__ = ["add_parser", "html_page", "run"]
 
 
 def html_page(cell, route=None, verified=None) -> str:

@@ -28,8 +28,15 @@ import numpy as np
 from planner.model.errors import Code, WspcError
 from planner.model.numbers import MAX_ABS_ANGLE, MAX_ABS_COORDINATE, is_number_text
 
-__all__ = ["number", "pose6", "joints", "workspace_numbers", "ws_frame_pose", "positive",
-           "non_negative"]
+__all__ = [
+    "joints",
+    "non_negative",
+    "number",
+    "pose6",
+    "positive",
+    "workspace_numbers",
+    "ws_frame_pose",
+]
 
 _NONFINITE_RE = re.compile(r"[+-]?(?:nan|inf|infinity)\Z", re.IGNORECASE)
 _WS_PREFIX = re.compile(r"\s*ws\s*([0-9]+)\s*:\s*(.*)\Z", re.IGNORECASE | re.DOTALL)
@@ -90,7 +97,7 @@ def pose6(value, what: str = "location") -> np.ndarray:
     for i, (x, lim) in enumerate(zip(v, (MAX_ABS_COORDINATE,) * 3 + (MAX_ABS_ANGLE,) * 3)):
         if abs(x) > lim:  # 1e308 deg once made a rotation's SVD fail
             raise WspcError(Code.LOCATION_NOT_FINITE, f"{what} {value!r}: "
-                            f"{'x y z yaw pitch roll'.split()[i]} = {x:g} is outside ±{lim:g}")
+                            f"{['x', 'y', 'z', 'yaw', 'pitch', 'roll'][i]} = {x:g} is outside ±{lim:g}")
     return v
 
 

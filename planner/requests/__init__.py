@@ -17,7 +17,14 @@ graph            GraphRequest        ok, error
 from __future__ import annotations
 
 from planner.model.errors import WspcError
-from planner.requests.answer import EXIT_CODES, STATUSES, Answer, dumps, error_answer, json_safe
+from planner.requests.answer import (
+    EXIT_CODES,
+    STATUSES,
+    Answer,
+    dumps,
+    error_answer,
+    json_safe,
+)
 from planner.requests.check import CheckRequest, check, check_status
 from planner.requests.graph import GraphRequest, graph
 from planner.requests.loading import LoadedCell, Loader, load
@@ -25,9 +32,25 @@ from planner.requests.recover import RecoverRequest, recover
 from planner.requests.route import RouteRequest, route
 from planner.requests.validate import ValidateRequest, validate
 
-__all__ = ["Answer", "STATUSES", "EXIT_CODES", "answer", "dumps", "error_answer", "json_safe",
-           "ValidateRequest", "CheckRequest", "RouteRequest", "RecoverRequest", "GraphRequest",
-           "LoadedCell", "Loader", "load", "check_status", "KINDS"]
+__all__ = [
+    "EXIT_CODES",
+    "KINDS",
+    "STATUSES",
+    "Answer",
+    "CheckRequest",
+    "GraphRequest",
+    "LoadedCell",
+    "Loader",
+    "RecoverRequest",
+    "RouteRequest",
+    "ValidateRequest",
+    "answer",
+    "check_status",
+    "dumps",
+    "error_answer",
+    "json_safe",
+    "load",
+]
 
 _HANDLERS = {ValidateRequest: ("validate", validate), CheckRequest: ("check", check),
              RouteRequest: ("route", route), RecoverRequest: ("recover", recover),

@@ -23,7 +23,7 @@ import numpy as np
 
 from planner.model.errors import WspcError
 
-__all__ = ["Answer", "STATUSES", "EXIT_CODES", "error_answer", "json_safe", "dumps"]
+__all__ = ["EXIT_CODES", "STATUSES", "Answer", "dumps", "error_answer", "json_safe"]
 
 STATUSES = ("ok", "refused", "error", "no_route", "undecided")
 #: status -> the CLI's exit code (README "Exit codes")

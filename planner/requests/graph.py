@@ -8,7 +8,7 @@ from pathlib import Path
 from planner.model.errors import Code, WspcError
 from planner.requests.answer import Answer
 
-__all__ = ["GraphRequest", "graph", "FORMATS", "LEVELS"]
+__all__ = ["FORMATS", "LEVELS", "GraphRequest", "graph"]
 
 FORMATS = ("dot", "json", "png")
 LEVELS = ("workspace", "points")

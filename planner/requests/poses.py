@@ -22,7 +22,7 @@ from planner.model import validators
 from planner.model.cell import Cell
 from planner.model.errors import Code, WspcError
 
-__all__ = ["world_pose", "in_workspace_frame", "centre", "teach_point"]
+__all__ = ["centre", "in_workspace_frame", "teach_point", "world_pose"]
 
 
 def centre(cell: Cell, n: int, what: str) -> np.ndarray:

@@ -20,7 +20,7 @@ from planner.model.errors import Code, WspcError
 from planner.requests.answer import Answer
 from planner.requests.poses import centre, teach_point, world_pose
 
-__all__ = ["RouteRequest", "route", "move_report", "JOINTS_TOLERANCE_MM"]
+__all__ = ["JOINTS_TOLERANCE_MM", "RouteRequest", "move_report", "route"]
 
 #: how far (mm) the TCP of the given start joints may be from the given start position
 JOINTS_TOLERANCE_MM = 0.5

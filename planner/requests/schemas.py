@@ -12,7 +12,7 @@ import json
 from functools import cache
 from importlib import resources
 
-__all__ = ["NAMES", "schema", "validator", "check"]
+__all__ = ["NAMES", "check", "schema", "validator"]
 
 NAMES = ("common", "validate", "check", "route", "recover", "graph", "batch-job", "batch-result")
 

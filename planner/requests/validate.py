@@ -8,7 +8,7 @@ from planner.model.conventions import MAX_WORKSPACES, round_program
 from planner.requests.answer import Answer, error_answer
 from planner.requests.loading import LoadedCell, load
 
-__all__ = ["ValidateRequest", "validate", "cell_summary"]
+__all__ = ["ValidateRequest", "cell_summary", "validate"]
 
 
 @dataclass(frozen=True)
