@@ -314,3 +314,32 @@ def test_kill_9_and_sigint_at_random_moments_local(folder):
 def test_kill_9_and_sigint_at_random_moments_ray(folder):
     pytest.importorskip("ray")
     _interrupt_repeatedly(folder, "ray", rounds=3, seed=4)
+
+
+# ---- beyond one machine: a real multi-node Ray cluster ----------------------------------------
+
+@pytest.mark.ray
+def test_batch_on_a_two_node_ray_cluster_matches_the_local_engine(folder):
+    """Ray's own ``cluster_utils.Cluster``: a head and a worker node (separate raylets, each with
+    one CPU), joined by address like an existing cluster (``--address``). One actor per CPU, so
+    the jobs must run on both nodes; the results equal the local engine's."""
+    ray = pytest.importorskip("ray")
+    from ray.cluster_utils import Cluster
+
+    jobs = write(folder, route_lines(24, seed=9))
+    ref = folder / "ref.jsonl"
+    run_batch(jobs, ref, workers=1)
+    cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 1, "include_dashboard": False})
+    try:
+        cluster.add_node(num_cpus=1)
+        cluster.wait_for_nodes()
+        out = folder / "cluster.jsonl"
+        s = run_batch(jobs, out, engine="ray", address=cluster.address)
+        assert s.complete and s.engine == "ray" and s.workers == 2
+        nodes = {r["worker"].split("/")[0] for r in results(out)}
+        assert len(nodes) == 2 and nodes == {n.node_id[:12] for n in cluster.list_all_nodes()}
+        assert stripped(out) == stripped(ref)
+    finally:
+        if ray.is_initialized():
+            ray.shutdown()
+        cluster.shutdown()
