@@ -211,8 +211,14 @@ class WorkspaceSet:
         ia, ib = geo.aabb_overlap_pairs(*geo.boxes_aabb(self.origins, self.rotations, self.dims))
         if not len(ia):
             return ()
-        hit = geo.boxes_intersect(self.origins[ia], self.rotations[ia], self.dims[ia],
-                                  self.origins[ib], self.rotations[ib], self.dims[ib])
+        # The exact test in blocks: its temporaries are ~1 kB per candidate pair, so a dense set
+        # raised far past 16 workspaces (--max-workspaces) once needed gigabytes at once.
+        block = 8192
+        hit = np.concatenate([
+            geo.boxes_intersect(self.origins[ia[k:k + block]], self.rotations[ia[k:k + block]],
+                                self.dims[ia[k:k + block]], self.origins[ib[k:k + block]],
+                                self.rotations[ib[k:k + block]], self.dims[ib[k:k + block]])
+            for k in range(0, len(ia), block)])
         nums = np.array(self.numbers)
         pairs = [tuple(sorted((int(nums[a]), int(nums[b])))) for a, b in zip(ia[hit], ib[hit])]
         return tuple(sorted(pairs))
