@@ -163,3 +163,28 @@ def test_output_suffix_checked_before_writing(tmp_path):
 
 def test_output_folder_missing_is_e100(tmp_path):
     assert _code(check_output_target, tmp_path / "nope" / "x.prg") == 100
+
+
+# ---- through the commands (a FIFO once hung every one of them) --------------------------------
+
+def _cli_no_hang(argv):
+    import subprocess
+    import sys
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[2]
+    code = "import sys; from planner.cli import main; sys.exit(main(sys.argv[1:]))"
+    p = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True, timeout=120,
+                       env={**os.environ, "PYTHONPATH": str(root)})
+    return p.returncode, p.stderr
+
+
+def test_cli_fifo_as_workspace_set_cell_and_program_is_e112(tmp_path):
+    from pathlib import Path
+    spec = str(Path(__file__).resolve().parents[2] / "configs" / "spec_example.xml")
+    fifo = tmp_path / "set.xml"
+    os.mkfifo(fifo)
+    cell = tmp_path / "cell.toml"
+    cell.write_text(f'[cell]\nworkspaces = "set.xml"\n')
+    for argv in (["validate", str(fifo)], ["validate", str(cell)], ["check", spec, str(fifo)]):
+        code, err = _cli_no_hang(argv)
+        assert code == 2 and "E112" in err and "Traceback" not in err, (argv, err)
