@@ -57,7 +57,7 @@ from typing import Iterator
 import numpy as np
 
 from planner.model.errors import Code, WspcError
-from planner.io.textfile import read_limited_text, split_lines
+from planner.io.textfile import MAX_LINE_CHARS, read_limited_text, split_lines
 from planner.model.numbers import MAX_ABS_ANGLE, MAX_ABS_COORDINATE, is_number_text
 
 __all__ = [
@@ -696,5 +696,6 @@ def parse_program(text: str, source: str | None = None) -> ProgramText:
 
 def read_program(path) -> ProgramText:
     """Read and parse a program file (UTF-8, at most 16 MiB and 1,000,000 lines)."""
-    text = read_limited_text(path, MAX_BYTES, "program", too_large_code=407)
+    text = read_limited_text(path, MAX_BYTES, "program", too_large_code=407,
+                             max_line_chars=MAX_LINE_CHARS)  # a 15 MB line once took 2.3 GB
     return parse_program(text.removeprefix("\ufeff"), source=str(path))

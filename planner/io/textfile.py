@@ -27,9 +27,9 @@ __all__ = ["DEFAULT_MAX_BYTES", "MAX_BYTES", "MAX_LINE_CHARS", "BINARY_CHARS", "
            "check_regular", "read_limited_bytes", "read_limited_text", "check_text", "split_lines"]
 
 DEFAULT_MAX_BYTES = 16 * 2**20
-#: Size limits per kind of file, bytes. A cell file is a page of TOML; a program of a million
-#: lines fits 16 MiB; a URDF of the limit's 1,000 links with inline geometry fits 8 MiB.
-MAX_BYTES = {"workspace file": DEFAULT_MAX_BYTES, "cell file": 2**20, "program": DEFAULT_MAX_BYTES,
+#: Size limits per kind of file, bytes. A program of a million lines fits 16 MiB; a jobs file of
+#: 100,000 jobs fits 64 MiB; a URDF of the link limit (256) with inline geometry fits 8 MiB.
+MAX_BYTES = {"workspace file": DEFAULT_MAX_BYTES, "cell file": DEFAULT_MAX_BYTES, "program": DEFAULT_MAX_BYTES,
              "jobs file": 64 * 2**20, "URDF": 8 * 2**20}
 #: The longest line a line-oriented file (program, jobs file) may hold, characters. A controller
 #: line is far shorter; a job line holding a whole inline program stays well below it.

@@ -59,3 +59,12 @@ def test_toml_integer_of_5000_digits_is_e301(tmp_path):
     p = tmp_path / "cell.toml"
     p.write_text(f'[cell]\nworkspaces = "{SPEC}"\nname = "x"\nbig = {"1" * 5000}\n')
     assert _code(read_cell, p) == 301
+
+
+def test_program_with_a_15_mb_line_is_e407_before_parsing(tmp_path):
+    from planner.io.mcbasic import read_program
+    p = tmp_path / "long.prg"
+    p.write_text("Program\n' " + "x" * (15 * 2**20) + "\nEnd Program\n")
+    with pytest.raises(WspcError) as ei:
+        read_program(p)
+    assert ei.value.code == 407 and ei.value.line == 2
