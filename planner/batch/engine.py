@@ -743,6 +743,10 @@ class _RayEngine:
                     if not was_alone:
                         suspects.extend(jobs)
                         continue
+                    over = _kv_pop(_kv_key(jobs[0]))  # stopped by its actor's watchdog?
+                    if over is not None:
+                        emit(_limit_result(jobs[0], *over))
+                        continue
                     emit(_failed_result(jobs[0], f"the Ray worker died running this job alone "
                                                  f"({type(exc).__name__}), {retries + 1} time(s)"))
                     continue
@@ -774,18 +778,56 @@ class _Watchdog:
 
         self.time_s, self.memory_bytes = time_s, memory_bytes
         self.since: float | None = None
+        self.key: str | None = None
         threading.Thread(target=self._watch, daemon=True, name="wspc-watchdog").start()
 
     def _watch(self) -> None:
         while True:
             time.sleep(0.2)
-            t = self.since
+            t, key = self.since, self.key
             if t is None:
                 continue
             rss = _rss(os.getpid())
-            if time.monotonic() - t > self.time_s or (rss is not None and rss > self.memory_bytes):
+            over = None
+            if time.monotonic() - t > self.time_s:
+                over = (int(Code.BATCH_JOB_TIMEOUT), f"the job ran longer than the limit of {self.time_s:g} s "
+                        "and was stopped")
+            elif rss is not None and rss > self.memory_bytes:
+                over = (int(Code.BATCH_JOB_MEMORY), f"the worker used {rss / 2**20:.0f} MiB running the job, "
+                        f"more than the limit of {self.memory_bytes / 2**20:.0f} MiB; the job was stopped")
+            if over is not None:
+                _kv_put(key, json.dumps(over))  # the reason, for the driver's failed row
                 sys.stderr.flush()
                 os._exit(self.EXIT_LIMIT)
+
+
+def _kv_key(job) -> str:
+    return "wspc-limit:" + json.dumps(_job_key(job))
+
+
+def _kv_put(key: str | None, value: str) -> None:
+    if key is None:
+        return
+    try:
+        from ray.experimental import internal_kv
+
+        internal_kv._internal_kv_put(key, value, overwrite=True)
+    except Exception:  # pragma: no cover - the row then says only that the worker died
+        pass
+
+
+def _kv_pop(key: str) -> tuple[int, str] | None:
+    try:
+        from ray.experimental import internal_kv
+
+        raw = internal_kv._internal_kv_get(key)
+        if raw is None:
+            return None
+        internal_kv._internal_kv_del(key)
+        code, message = json.loads(raw)
+        return int(code), str(message)
+    except Exception:  # pragma: no cover - another Ray layout
+        return None
 
 
 class _RayWorker:
@@ -805,6 +847,7 @@ class _RayWorker:
     def run(self, jobs: list) -> list:
         out = []
         for j in jobs:
+            self.watchdog.key = _kv_key(j)
             self.watchdog.since = time.monotonic()
             try:
                 res = execute(j)

@@ -266,8 +266,8 @@ def test_worker_cache_loads_a_cell_once(folder):
     assert all(r["status"] == "ok" for r in first)
     assert batch.cache_stats() == {"hits": 2, "loads": 1, "robots": 1}
     path = folder / "ur5_cell.toml"
-    st = path.stat()
-    os.utime(path, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))  # "edited": loaded anew
+    # edited: loaded anew (issue 16: the cache is keyed by content, so the edit must change it)
+    path.write_text(path.read_text() + "# edited\n")
     batch.execute(jobs[0])
     assert batch.cache_stats()["loads"] == 2
 

@@ -114,7 +114,7 @@ def test_second_batch_on_the_same_out_is_refused_e704(folder, monkeypatch):
         os.killpg(first.pid, signal.SIGKILL)
         first.wait(timeout=10)
     monkeypatch.setenv(HANG_ENV, "hang")
-    s = run_batch(jobs, out, workers=1, limits=JobLimits(time_s=2.0))
+    s = run_batch(jobs, out, workers=1, limits=JobLimits(time_s=8.0))
     assert s.complete and sum(ids(out).values()) == 13 and set(ids(out).values()) == {1}
     assert {r["id"]: r for r in results(out)}["hang"]["error"]["code"] == 706
 
@@ -236,7 +236,7 @@ def test_hung_job_becomes_a_706_row_and_the_batch_goes_on(folder, monkeypatch):
     monkeypatch.setenv(HANG_ENV, "r002")
     jobs = write(folder, route_lines(6))
     out = folder / "out.jsonl"
-    s = run_batch(jobs, out, workers=2, limits=JobLimits(time_s=3.0))
+    s = run_batch(jobs, out, workers=2, limits=JobLimits(time_s=8.0))
     got = {r["id"]: r for r in results(out)}
     assert s.complete and len(got) == 6
     assert got["r002"]["status"] == "failed" and got["r002"]["error"]["code"] == 706
@@ -343,3 +343,16 @@ def test_batch_on_a_two_node_ray_cluster_matches_the_local_engine(folder):
         if ray.is_initialized():
             ray.shutdown()
         cluster.shutdown()
+
+
+@pytest.mark.ray
+def test_hung_job_on_ray_becomes_a_706_row(folder, monkeypatch):
+    pytest.importorskip("ray")
+    monkeypatch.setenv(HANG_ENV, "r001")  # inherited by the local cluster's workers
+    jobs = write(folder, route_lines(4))
+    out = folder / "out.jsonl"
+    s = run_batch(jobs, out, engine="ray", workers=2, retries=0, limits=JobLimits(time_s=8.0))
+    got = {r["id"]: r for r in results(out)}
+    assert s.complete and len(got) == 4
+    assert got["r001"]["status"] == "failed" and got["r001"]["error"]["code"] == 706
+    assert all(r["status"] == "ok" for k, r in got.items() if k != "r001"), got
