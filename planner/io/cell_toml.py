@@ -36,6 +36,10 @@ the cell's Euler convention; relative paths are relative to the cell file)::
     size = [600, 1000, 40]
     pose = [500, 0, -140, 0, 0, 0]
 
+    [points]                     # optional named teach points (wspc route --to-point NAME)
+    home = [500, 0, 50, 0, 180, 0]              # a world pose
+    pick = {ws = 3, pose = [50, 50, 10, 0, 180, 0]}   # a pose in workspace 3's own frame
+
 Every key not listed is an error (E302), never silently ignored. Sizes must be positive and
 finite, poses six finite numbers. A path ending in ``.xml`` is read as a bare workspace set: a
 ``Cell`` with ``robot=None`` (no robot model, no tool, no obstacles).
@@ -47,12 +51,13 @@ file may also give E100-E102, and the workspace XML its own 1xx/2xx errors.
 from __future__ import annotations
 
 import math
+import os
 import re
 import tomllib
 from pathlib import Path
 
 from planner.model import geometry as geo
-from planner.model.cell import DEFAULT_ROBOT_NAME, Cell, Pose, RobotSpec, Shape
+from planner.model.cell import DEFAULT_ROBOT_NAME, Cell, Pose, RobotSpec, Shape, TeachPoint
 from planner.io.textfile import split_lines
 from planner.io.workspace_xml import DEFAULT_MAX_BYTES, read_limited_text, read_workspace_xml
 from planner.model.errors import Code, WspcError
@@ -63,7 +68,8 @@ __all__ = ["read_cell_file", "SHAPE_SIZES", "UR5_JOINTS"]
 SHAPE_SIZES = {"box": 3, "sphere": 1, "cylinder": 2, "capsule": 2}
 UR5_JOINTS = 6
 _KEYS = {
-    "": {"cell", "robot", "tool", "obstacles"},
+    "": {"cell", "robot", "tool", "obstacles", "points"},
+    "point": {"ws", "pose"},
     "cell": {"name", "euler", "workspaces"},
     "robot": {"name", "urdf", "tool_frame", "base", "tcp", "start_joints", "capsules"},
     "robot.capsules": {"link", "radius", "a", "b"},
@@ -154,6 +160,12 @@ def _string(ctx, d, key, table, index, default=None, required=False):
     return v
 
 
+def _no_nul(ctx, value: str, table: str, key: str) -> None:
+    """E114 for a path value holding NUL (the operating system would refuse it with a ValueError)."""
+    if "\x00" in value:
+        raise ctx.err(Code.BAD_PATH, f"{table}.{key}: the path {value!r} holds a NUL byte", table, key)
+
+
 def _table(ctx, data, key, table_name, index=None):
     v = data.get(key, {})
     if not isinstance(v, dict):
@@ -189,7 +201,9 @@ def _robot(ctx: _Ctx, r: dict, base_dir: Path) -> RobotSpec:
         raise ctx.err(Code.CELL_BAD_VALUE, f"robot.name {name!r} is not a valid MC-Basic name (letters, digits, "
                            "underscore, not starting with a digit)", "robot", "name")
     urdf = _string(ctx, r, "urdf", "robot", None, default="")
-    urdf_path = str((base_dir / urdf).resolve()) if urdf else None
+    _no_nul(ctx, urdf, "robot", "urdf")
+    # abspath, not resolve(): a symbolic-link loop is the reader's E113, not a RuntimeError here
+    urdf_path = os.path.abspath(base_dir / urdf) if urdf else None
     tool_frame = _string(ctx, r, "tool_frame", "robot", None, default="tool0")
     if not tool_frame:
         raise ctx.err(Code.CELL_BAD_VALUE, "robot.tool_frame must not be empty", "robot", "tool_frame")
@@ -228,6 +242,28 @@ def _robot(ctx: _Ctx, r: dict, base_dir: Path) -> RobotSpec:
     return RobotSpec(name, urdf_path, tool_frame, base, tcp, capsules, start)
 
 
+def _points(ctx: _Ctx, data: dict, wset) -> tuple[TeachPoint, ...]:
+    """The ``[points]`` table: ``NAME = [6 numbers]`` (world) or ``NAME = {ws = N, pose = [...]}``
+    (workspace N's frame); N must be a workspace of the set."""
+    table = _table(ctx, data, "points", "points")
+    out = []
+    for name, v in table.items():
+        if not _ROBOT_NAME.fullmatch(name):
+            raise ctx.err(Code.CELL_BAD_VALUE, f"points: {name!r} is not a name (letters, digits, _)",
+                          "points", name)
+        ws = None
+        if isinstance(v, dict):
+            _check_keys(ctx, v, _KEYS["point"], f"points.{name}", None)
+            ws = v.get("ws")
+            if isinstance(ws, bool) or not isinstance(ws, int) or ws not in wset:
+                raise ctx.err(Code.CELL_BAD_VALUE, f"points.{name}.ws: expected a workspace number of the "
+                              f"set {list(wset.numbers)}, got {ws!r}", "points", name)
+            v = v.get("pose")
+        pose = _numbers(ctx, v, 6, f"points.{name}", "points", name, None)
+        out.append(TeachPoint(name, pose, ws))
+    return tuple(out)
+
+
 def read_cell_file(path, *, max_bytes: int = DEFAULT_MAX_BYTES) -> tuple[Cell, str, dict]:
     """Read a cell file (TOML, format above) or a bare workspace-set XML, **not** validated:
     ``(cell, xml_name, lines)``. ``planner.rules.validation.read_cell`` / ``load_cell`` add the
@@ -249,6 +285,9 @@ def read_cell_file(path, *, max_bytes: int = DEFAULT_MAX_BYTES) -> tuple[Cell, s
         m = re.search(r"at line (\d+)", str(exc))
         raise WspcError(Code.CELL_MALFORMED, f"not valid TOML: {exc}", file=str(path),
                         line=int(m.group(1)) if m else None) from None
+    except ValueError as exc:  # int() of a 5,000-digit integer: Python's own digit limit
+        raise WspcError(Code.CELL_MALFORMED, f"not valid TOML: a number is too long ({str(exc)[:80]})",
+                        file=str(path)) from None
     _check_keys(ctx, data, _KEYS[""], "", None)
     if "cell" not in data:
         raise WspcError(Code.CELL_MISSING_KEY, "missing table [cell] (with at least workspaces = \"....xml\")",
@@ -273,7 +312,9 @@ def read_cell_file(path, *, max_bytes: int = DEFAULT_MAX_BYTES) -> tuple[Cell, s
         if not isinstance(lst, list):
             raise ctx.err(Code.CELL_BAD_VALUE, f"{key!r} must be an array of tables ([[{key}]])", "", key)
         shapes[key] = tuple(_shape(ctx, d, key, i) for i, d in enumerate(lst))
+    _no_nul(ctx, ws_file, "cell", "workspaces")
     xml_path = path.parent / ws_file
     wset, lines = read_workspace_xml(xml_path, convention=euler, max_bytes=max_bytes)
-    return (Cell(wset, robot.name, robot, shapes["tool"], shapes["obstacles"], str(path), name),
-            str(xml_path), lines)
+    points = _points(ctx, data, wset)
+    return (Cell(wset, robot.name, robot, shapes["tool"], shapes["obstacles"], str(path), name,
+                 points), str(xml_path), lines)

@@ -13,7 +13,7 @@ __all__ = ["CODES", "Code", "WspcError", "error_table_markdown"]
 
 #: code -> (short name, meaning). Ranges: 1xx reading a file, 2xx workspace-set rules of the spec,
 #: 3xx cell file, 4xx MC-Basic programs and locations, 5xx routing, 6xx robot model and checks,
-#: 7xx batch jobs.
+#: 7xx batch jobs, 8xx the command line and requests.
 CODES: dict[int, tuple[str, str]] = {
     100: ("file-unreadable", "the file does not exist or cannot be read"),
     101: ("file-too-large", "the file is larger than the size limit (default 16 MiB)"),
@@ -27,6 +27,15 @@ CODES: dict[int, tuple[str, str]] = {
     109: ("xml-duplicate-attribute", "the same attribute is given twice on one element"),
     110: ("xml-duplicate-element", "an element that may appear once appears more than once"),
     111: ("xml-bad-root", "the root element is not <workspace_set>"),
+    112: ("not-regular-file", "the path is a FIFO, device or socket, not a regular file (a directory is E100)"),
+    113: ("path-loop", "the path is a symbolic-link loop (or a chain of links too long to follow)"),
+    114: ("bad-path", "the path is empty or holds a NUL byte"),
+    115: ("output-is-input", "the output target is one of the command's own input files"),
+    116: ("bad-output-suffix", "the output file's suffix names no format the command can write"),
+    118: ("bad-number", "a number is not ASCII digits, is not finite, or is outside the controller's range"),
+    119: ("urdf-too-large", "the URDF has more links, joints or depth than the limit, or is too big"),
+    120: ("urdf-bad-limits", "a URDF joint's lower limit is above its upper limit (or not a number)"),
+    121: ("urdf-missing-mesh", "a mesh the URDF names does not exist or is not a regular file"),
     201: ("too-many-workspaces", "rule 1: more than 16 workspaces in one set"),
     202: ("bad-index", "rule 2: a workspace number is not a positive integer 1, 2, 3, ..."),
     203: ("duplicate-index", "rule 2: two workspaces share a number"),
@@ -63,6 +72,7 @@ CODES: dict[int, tuple[str, str]] = {
     502: ("goal-outside", "the goal is not inside any active workspace"),
     503: ("unknown-workspace", "a workspace number given to the router does not exist"),
     504: ("bad-route-option", "a routing option is out of range"),
+    505: ("unknown-point", "a teach point name that the cell's [points] table does not define"),
     601: ("urdf-load", "the robot's URDF cannot be found or loaded"),
     602: ("unknown-frame", "the tool frame does not exist in the robot model"),
     603: ("start-in-collision", "the start configuration collides with the cell"),
@@ -70,6 +80,15 @@ CODES: dict[int, tuple[str, str]] = {
     701: ("batch-bad-job", "a batch job line is not a valid job"),
     702: ("batch-worker-crash", "the worker running the job died"),
     703: ("batch-engine", "the batch engine cannot start or reach its cluster"),
+    704: ("batch-locked", "another batch is writing the same results file"),
+    705: ("batch-same-file", "the jobs file and the results file are the same file (or hard links)"),
+    706: ("batch-job-timeout", "a job ran longer than the per-job time limit and was stopped"),
+    707: ("batch-job-memory", "a job used more memory than the per-job limit and was stopped"),
+    708: ("batch-disk-full", "no space left for the results file; the results written so far are intact"),
+    801: ("usage", "the command line is wrong: an unknown command or option, a missing or bad value"),
+    802: ("conflicting-options", "two options that exclude each other were both given"),
+    803: ("output-not-here", "an output that cannot go where asked (binary data to a terminal, a file-only output to -)"),
+    804: ("not-available", "a feature whose module is not installed or not built yet"),
 }
 
 
