@@ -54,7 +54,8 @@ class RobotSpec:
     ``base``: pose of the robot base in the workpiece (world) frame. ``tcp``: the TCP in the
     ``tool_frame`` of the URDF. ``link_capsules``: per URDF link name, a capsule (radius mm,
     two end points mm in that link's frame) approximating it; None uses the built-in defaults
-    for the UR5. ``start_joints``: degrees, a seed/start configuration.
+    for the UR5 (kept for old cell files; collision checks use the URDF's own ``<collision>``
+    geometry). ``start_joints``: degrees, a seed/start configuration.
     """
 
     name: str = DEFAULT_ROBOT_NAME
@@ -64,6 +65,13 @@ class RobotSpec:
     tcp: Pose = Pose()
     link_capsules: tuple[tuple[str, float, tuple[float, float, float], tuple[float, float, float]], ...] | None = None
     start_joints: tuple[float, ...] | None = None
+    #: the robot's SRDF (its disabled self-collision pairs); None: the one example-robot-data
+    #: ships for the default UR5, else no pairs disabled beyond adjacent links
+    srdf: str | None = None
+    #: joints held fixed (grippers, extra axes): ``((joint name, value deg or mm), ...)``
+    locked_joints: tuple[tuple[str, float], ...] = ()
+    #: programmed Cartesian TCP speed of a move when the route gives none, mm/s
+    velocity_mm_s: float = 100.0
 
 
 @dataclass(frozen=True)

@@ -15,8 +15,10 @@ sample is warm-started from the previous one, which needs one or two iterations.
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import os
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -31,6 +33,7 @@ from planner.model.errors import Code, WspcError
 
 __all__ = [
     "KinematicsOptions",
+    "LinkGeometry",
     "RobotModel",
     "JointPath",
     "ur5_urdf_path",
@@ -41,6 +44,9 @@ __all__ = [
     "tcp_transform",
     "tcp_positions",
     "frame_transforms",
+    "joint_transforms",
+    "tool_mount",
+    "example_robot_data_dir",
     "manipulability",
     "solve_ik",
     "ik_along_segment",
@@ -82,6 +88,29 @@ class KinematicsOptions:
 
 
 @dataclass(frozen=True, eq=False)
+class LinkGeometry:
+    """One ``<collision>`` element of the URDF, as plain data (read from Pinocchio's collision
+    GeometryModel).
+
+    ``kind``: "mesh" | "box" | "sphere" | "cylinder" | "capsule"; ``size`` mm: box full edge
+    lengths (3,), sphere (radius,), cylinder / capsule (radius, length) along local z;
+    ``mesh_path`` (resolved file) and ``scale`` (3,) for meshes (the file's own units, metres for
+    URDF meshes, times ``scale``, are converted to mm by the mesh loader). Placed at ``R`` (3, 3),
+    ``t`` (3,) mm in the frame of joint ``joint`` (Pinocchio joint index; 0 is the fixed base).
+    """
+
+    name: str
+    link: str
+    joint: int
+    R: np.ndarray
+    t: np.ndarray
+    kind: str
+    size: tuple[float, ...] = ()
+    mesh_path: str = ""
+    scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
+
+
+@dataclass(frozen=True, eq=False)
 class RobotModel:
     """A loaded robot: Pinocchio model and a scratch ``data``, the tool frame, the base and TCP
     placements (Pinocchio SE3, metres) and the joint limits (degrees)."""
@@ -99,6 +128,14 @@ class RobotModel:
     # cached inverses, metres
     base_inv: pin.SE3 = field(default=None, repr=False)
     tcp_inv: pin.SE3 = field(default=None, repr=False)
+    #: the URDF's collision elements (after locking joints)
+    geometry: tuple[LinkGeometry, ...] = ()
+    #: joint index -> parent joint index (Pinocchio's tree; 0 is the fixed base)
+    parents: tuple[int, ...] = ()
+    #: link-name pairs the SRDF disables (each pair sorted), empty without an SRDF
+    disabled_pairs: frozenset = frozenset()
+    #: joint names of the (reduced) model, in q order
+    joint_names: tuple[str, ...] = ()
 
     @property
     def nq(self) -> int:
@@ -138,8 +175,6 @@ class JointPath:
 # -- loading ----------------------------------------------------------------------------------
 def ur5_urdf_path() -> Path:
     """The UR5 URDF shipped by example-robot-data (it installs no Python module, only files)."""
-    import sys
-
     roots = [Path(p) for p in os.environ.get("CMEEL_PREFIX", "").split(os.pathsep) if p]
     roots += [Path(p) / "cmeel.prefix" for p in sys.path if p]
     roots += [parent for parent in Path(pin.__file__).resolve().parents if parent.name == "cmeel.prefix"]
@@ -150,25 +185,121 @@ def ur5_urdf_path() -> Path:
     raise WspcError(Code.URDF_LOAD, "the UR5 URDF of example-robot-data is not installed")
 
 
+def example_robot_data_dir() -> Path:
+    """The ``share`` directory that holds ``example-robot-data/robots/...`` (the package root
+    that URDF ``package://example-robot-data/...`` mesh names resolve against)."""
+    return ur5_urdf_path().parents[4]
+
+
 def _se3(pose: Pose, convention: str) -> pin.SE3:
     R = geo.rotation_from_euler(pose.as_tuple()[3:], convention)
     return pin.SE3(np.ascontiguousarray(R), np.asarray(pose.as_tuple()[:3], float) * _MM)
 
 
-def load_robot(spec: RobotSpec | None = None, convention: str = geo.DEFAULT_CONVENTION) -> RobotModel:
-    """Load the robot of ``spec`` (None or ``urdf=None``: the UR5 of example-robot-data).
+@contextlib.contextmanager
+def _quiet_stderr():
+    """Silence native prints (urdfdom, assimp) on file descriptor 2 while parsing: they are not
+    for the user; failures reach the user as a WspcError instead."""
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError):  # no real fd 2 (embedded interpreter): nothing to silence
+        yield
+        return
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 2)
+            yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
 
-    Raises ``WspcError`` 601 when the URDF cannot be found or loaded, 602 when ``tool_frame``
-    is not a frame of the model.
+
+def _package_dirs(path: Path) -> list[str]:
+    """Where ``package://NAME/...`` mesh names may resolve: example-robot-data's share directory
+    and the URDF's own ancestors (a ROS package layout ``NAME/urdf/robot.urdf``)."""
+    dirs = [str(p) for p in list(path.resolve().parents)[:4]]
+    try:
+        dirs.insert(0, str(example_robot_data_dir()))
+    except WspcError:
+        pass
+    return dirs
+
+
+def _geometry_data(model: pin.Model, gmodel) -> tuple[LinkGeometry, ...]:
+    out = []
+    for g in gmodel.geometryObjects:
+        geom = g.geometry
+        kind = type(geom).__name__
+        M = g.placement
+        link = model.frames[g.parentFrame].name if g.parentFrame < len(model.frames) else g.name
+        common = dict(name=g.name, link=link, joint=int(g.parentJoint), R=np.array(M.rotation),
+                      t=np.array(M.translation) / _MM)
+        if kind.startswith("BVH") or kind == "Convex" or g.meshPath not in ("", "BOX", "SPHERE", "CYLINDER", "CAPSULE"):
+            out.append(LinkGeometry(kind="mesh", mesh_path=str(g.meshPath),
+                                    scale=tuple(float(x) for x in g.meshScale), **common))
+        elif kind == "Box":
+            out.append(LinkGeometry(kind="box", size=tuple(float(2 * x / _MM) for x in geom.halfSide), **common))
+        elif kind == "Sphere":
+            out.append(LinkGeometry(kind="sphere", size=(float(geom.radius / _MM),), **common))
+        elif kind in ("Cylinder", "Capsule"):
+            out.append(LinkGeometry(kind=kind.lower(), size=(float(geom.radius / _MM),
+                                                              float(2 * geom.halfLength / _MM)), **common))
+        else:
+            raise WspcError(Code.URDF_LOAD, f"collision element {g.name!r}: unsupported geometry {kind}")
+    return tuple(out)
+
+
+def _srdf_pairs(model: pin.Model, gmodel, srdf: str | None) -> frozenset:
+    """Link-name pairs an SRDF disables (``<disable_collisions link1 link2>``), via Pinocchio's
+    own SRDF reader: all pairs minus the ones it removes."""
+    if not srdf or len(gmodel.geometryObjects) < 2:
+        return frozenset()
+    if not Path(srdf).is_file():
+        raise WspcError(Code.URDF_LOAD, f"robot SRDF {srdf!r} does not exist", file=str(srdf))
+    gm = gmodel.copy()
+    gm.addAllCollisionPairs()
+    before = {(p.first, p.second) for p in gm.collisionPairs}
+    try:
+        with _quiet_stderr():
+            pin.removeCollisionPairs(model, gm, str(srdf))
+    except Exception as exc:
+        raise WspcError(Code.URDF_LOAD, f"robot SRDF cannot be read: {exc}", file=str(srdf)) from None
+    after = {(p.first, p.second) for p in gm.collisionPairs}
+    names = [model.frames[g.parentFrame].name for g in gm.geometryObjects]
+    return frozenset(tuple(sorted((names[a], names[b]))) for a, b in before - after)
+
+
+def default_srdf_path(urdf: Path) -> Path | None:
+    """The SRDF example-robot-data ships for its UR5 (the default robot), else None."""
+    if urdf.name == "ur5_robot.urdf":
+        p = urdf.parents[1] / "srdf" / "ur5.srdf"
+        return p if p.is_file() else None
+    return None
+
+
+def load_robot(spec: RobotSpec | None = None, convention: str = geo.DEFAULT_CONVENTION) -> RobotModel:
+    """Load the robot of ``spec`` (None or ``urdf=None``: the UR5 of example-robot-data) with its
+    collision geometry (the URDF's ``<collision>`` elements) and the SRDF's disabled pairs.
+
+    ``spec.locked_joints`` (joint name -> value, deg or mm) are removed from the model at that
+    value (Pinocchio's reduced model). Raises ``WspcError`` 601 when the URDF (or SRDF, or a
+    mesh) cannot be found or loaded, 602 when ``tool_frame`` is not a frame of the model.
     """
     spec = spec or RobotSpec()
     path = Path(spec.urdf) if spec.urdf else ur5_urdf_path()
     if not path.is_file():
         raise WspcError(Code.URDF_LOAD, f"robot URDF {str(path)!r} does not exist", file=str(path))
     try:
-        model = pin.buildModelFromUrdf(str(path))
+        with _quiet_stderr():
+            model = pin.buildModelFromUrdf(str(path))
+            gmodel = pin.buildGeomFromUrdf(model, str(path), pin.GeometryType.COLLISION,
+                                           package_dirs=_package_dirs(path))
     except Exception as exc:  # pinocchio raises ValueError/RuntimeError with urdfdom's text
         raise WspcError(Code.URDF_LOAD, f"robot URDF cannot be loaded: {exc}", file=str(path)) from None
+    locked = dict(getattr(spec, "locked_joints", ()) or ())
+    if locked:
+        model, gmodel = _lock_joints(model, gmodel, locked, path)
     if model.nq != model.nv or model.nq == 0:
         raise WspcError(Code.URDF_LOAD, f"robot URDF {path.name}: only serial arms of revolute/prismatic "
                              f"joints are supported (nq={model.nq}, nv={model.nv})", file=str(path))
@@ -182,8 +313,30 @@ def load_robot(spec: RobotSpec | None = None, convention: str = geo.DEFAULT_CONV
     # A URDF without limits gives +-inf or +-max float: keep them, but cap random seeds later.
     base = _se3(spec.base, convention)
     tcp = _se3(spec.tcp, convention)
+    srdf = getattr(spec, "srdf", None) or default_srdf_path(path)
     return RobotModel(spec.name, model, model.createData(), fid, base, tcp, lo, hi, convention,
-                      spec, base.inverse(), tcp.inverse())
+                      spec, base.inverse(), tcp.inverse(), _geometry_data(model, gmodel),
+                      tuple(int(p) for p in model.parents), _srdf_pairs(model, gmodel, srdf),
+                      tuple(model.names[1:]))
+
+
+def _lock_joints(model, gmodel, locked: dict, path: Path):
+    """Pinocchio's reduced model with ``locked`` joints (name -> deg, or mm when prismatic)."""
+    q_ref = pin.neutral(model)
+    ids = []
+    for name, value in locked.items():
+        if not model.existJointName(name):
+            raise WspcError(Code.URDF_LOAD, f"locked joint {name!r} is not a joint of {path.name} "
+                            f"(joints: {', '.join(model.names[1:])})", file=str(path))
+        jid = model.getJointId(name)
+        j = model.joints[jid]
+        if j.nq != 1:
+            raise WspcError(Code.URDF_LOAD, f"locked joint {name!r}: only 1-dof joints can be locked",
+                            file=str(path))
+        prismatic = "Prismatic" in j.shortname()
+        q_ref[j.idx_q] = float(value) * (_MM if prismatic else math.pi / 180)
+        ids.append(jid)
+    return pin.buildReducedModel(model, gmodel, ids, q_ref)
 
 
 # -- forward kinematics -----------------------------------------------------------------------
@@ -265,6 +418,28 @@ def frame_transforms(robot: RobotModel, q_deg, frame_ids) -> list[tuple[np.ndarr
         M = robot.base * pin.updateFramePlacement(robot.model, robot.data, fid)
         out.append((M.rotation, M.translation / _MM))
     return out
+
+
+def joint_transforms(robot: RobotModel, q_deg) -> tuple[np.ndarray, np.ndarray]:
+    """World placements of every joint frame: ``R`` (njoints, 3, 3), ``t`` (njoints, 3) mm;
+    index 0 is the robot's base (the fixed links' frame)."""
+    pin.forwardKinematics(robot.model, robot.data, np.radians(_check_q(robot, q_deg)))
+    n = robot.model.njoints
+    R = np.empty((n, 3, 3))
+    t = np.empty((n, 3))
+    for j in range(n):
+        M = robot.base * robot.data.oMi[j]
+        R[j] = M.rotation
+        t[j] = M.translation
+    return R, t / _MM
+
+
+def tool_mount(robot: RobotModel) -> tuple[int, np.ndarray, np.ndarray]:
+    """Where the TCP is fixed: ``(joint index, R (3, 3), t (3,) mm)`` of the TCP in that joint's
+    frame (tool frame placement times ``RobotSpec.tcp``)."""
+    f = robot.model.frames[robot.frame_id]
+    M = f.placement * robot.tcp
+    return int(f.parentJoint), np.array(M.rotation), np.array(M.translation) / _MM
 
 
 def manipulability(robot: RobotModel, q_deg) -> float:
