@@ -32,25 +32,25 @@ from planner.model.cell import Pose, RobotSpec
 from planner.model.errors import Code, WspcError
 
 __all__ = [
+    "JointPath",
     "KinematicsOptions",
     "LinkGeometry",
     "RobotModel",
-    "JointPath",
-    "ur5_urdf_path",
-    "joint_positions",
-    "load_robot",
-    "ik_solutions",
-    "tcp_pose",
-    "tcp_transform",
-    "tcp_positions",
-    "frame_transforms",
-    "joint_transforms",
-    "tool_mount",
     "example_robot_data_dir",
-    "manipulability",
-    "solve_ik",
+    "frame_transforms",
     "ik_along_segment",
+    "ik_solutions",
+    "joint_positions",
+    "joint_transforms",
+    "load_robot",
+    "manipulability",
     "segment_samples",
+    "solve_ik",
+    "tcp_pose",
+    "tcp_positions",
+    "tcp_transform",
+    "tool_mount",
+    "ur5_urdf_path",
 ]
 
 _MM = 1e-3  # mm -> m

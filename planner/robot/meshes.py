@@ -24,8 +24,14 @@ from planner.model.errors import Code, WspcError
 from planner.robot import kinematics as kin
 from planner.robot.kinematics import LinkGeometry, RobotModel
 
-__all__ = ["LinkMesh", "load_mesh", "primitive_mesh", "geometry_mesh", "link_meshes",
-           "placed_link_meshes"]
+__all__ = [
+    "LinkMesh",
+    "geometry_mesh",
+    "link_meshes",
+    "load_mesh",
+    "placed_link_meshes",
+    "primitive_mesh",
+]
 
 
 @dataclass(frozen=True, eq=False)

@@ -6,7 +6,12 @@ import pytest
 import trimesh
 
 from planner.model.cell import Pose, RobotSpec
-from planner.robot.kinematics import example_robot_data_dir, load_robot, tcp_transform, ur5_urdf_path
+from planner.robot.kinematics import (
+    example_robot_data_dir,
+    load_robot,
+    tcp_transform,
+    ur5_urdf_path,
+)
 from planner.robot.meshes import load_mesh, placed_link_meshes
 
 
