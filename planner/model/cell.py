@@ -15,7 +15,7 @@ from planner.model.workspace import WorkspaceSet
 __all__ = ["Pose", "Shape", "RobotSpec", "Cell", "DEFAULT_ROBOT_NAME"]
 
 DEFAULT_ROBOT_NAME = "ROBOT"
-ShapeKind = Literal["box", "sphere", "cylinder", "capsule"]
+ShapeKind = Literal["box", "sphere", "cylinder", "capsule", "mesh"]
 
 
 @dataclass(frozen=True)
@@ -35,16 +35,20 @@ class Pose:
 
 @dataclass(frozen=True)
 class Shape:
-    """A collision primitive centred on its pose.
+    """A collision shape: a primitive centred on its pose, or a mesh file placed at its pose.
 
     ``size``: box (sx, sy, sz) full edge lengths; sphere (radius,); cylinder and capsule
-    (radius, length) with the axis along the pose's local z. All mm.
+    (radius, length) with the axis along the pose's local z; a mesh has none (``()``). All mm.
+    ``file``: a mesh (STL, OBJ, DAE, ...) for ``kind = "mesh"``, its vertices in mm times
+    ``scale`` (3,) (e.g. 1000 for a file in metres), in the pose's frame.
     """
 
     kind: ShapeKind
     size: tuple[float, ...]
     pose: Pose = Pose()
     name: str = ""
+    file: str = ""
+    scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from planner.model.cell import Cell, RobotSpec
-from planner.robot.collision import CollisionOptions, LegCollision, Scene, check_leg, clearance_details, make_scene
+from planner.robot.collision import CollisionOptions, LegCollision, Scene, check_leg, conflict, make_scene
 from planner.model.errors import Code, WspcError
 from planner.robot.kinematics import JointPath, KinematicsOptions, RobotModel, ik_along_segment, ik_solutions, load_robot
 
@@ -46,9 +46,12 @@ class LegReport:
     ``ok``; ``stage``: "ik" or "collision" (which check refused it, "" when ok); ``reason``: one
     sentence; ``code``: an error code when the refusal is an input error (604 unreachable) else 0;
     ``q_path`` (k, n) deg; ``q_end`` (n,) deg or None; ``max_joint_step_deg``;
-    ``min_manipulability`` (m^3); ``min_clearance_mm`` (exact minimum over evaluated
-    configurations), ``guaranteed_clearance_mm`` (proven bound on the continuous path);
-    ``where`` in [0, 1] along the leg; ``which`` (obstacle, body) of the minimum / collision.
+    ``min_manipulability`` (m^3); ``min_clearance_mm``: the obstacle clearance of the whole
+    continuous move (a proven lower bound, at most ``CollisionOptions.report_gap_mm`` below the
+    true minimum; the offending distance when refused); ``where`` in [0, 1] along the leg and
+    ``which`` (obstacle, part) of that minimum / collision; ``self_clearance_mm``,
+    ``self_where``, ``self_which`` the same for the robot against itself and the tool against
+    the arm; ``guaranteed_clearance_mm`` the smaller of the two bounds.
     """
 
     ok: bool
@@ -62,6 +65,9 @@ class LegReport:
     where: float | None = None
     which: tuple[str, str] | None = None
     code: int = 0
+    self_clearance_mm: float = float("inf")
+    self_where: float | None = None
+    self_which: tuple[str, str] | None = None
 
     @property
     def q_end(self) -> np.ndarray | None:
@@ -74,7 +80,7 @@ def make_context(cell: Cell, options: VerifyOptions | None = None) -> RobotConte
     options = options or VerifyOptions()
     spec = cell.robot or RobotSpec(name=cell.robot_name)
     robot = load_robot(spec, cell.convention)
-    return RobotContext(cell, robot, make_scene(cell, robot), options)
+    return RobotContext(cell, robot, make_scene(cell, robot, options.collision), options)
 
 
 def start_joints(ctx: RobotContext, pose6, q_seed=None, what: str = "start") -> np.ndarray:
@@ -84,15 +90,14 @@ def start_joints(ctx: RobotContext, pose6, q_seed=None, what: str = "start") -> 
     seed = q_seed if q_seed is not None else ctx.robot.start_joints
     tried = []
     for q in ik_solutions(ctx.robot, pose6, seed, ctx.options.kinematics):
-        d, obstacle, body = clearance_details(ctx.scene, ctx.robot, q)
-        if d >= ctx.options.collision.margin_mm:
+        why = conflict(ctx.scene, ctx.robot, q)
+        if why is None:
             return q
-        tried.append((d, obstacle, body))
+        tried.append(why)
     if not tried:
         raise WspcError(Code.UNREACHABLE, f"the robot cannot reach the {what} "
                              f"{np.round(np.asarray(pose6, float), 3).tolist()}")
-    d, obstacle, body = max(tried, key=lambda t: t[0])
-    raise WspcError(Code.START_IN_COLLISION, f"at the {what} pose {body} is {d:.1f} mm from {obstacle} "
+    raise WspcError(Code.START_IN_COLLISION, f"at the {what} pose, {tried[0]} "
                          f"(and every one of the {len(tried)} IK solutions found collides)")
 
 
@@ -107,7 +112,8 @@ def verify_leg(ctx: RobotContext, pose_from, pose_to, q_start,
                          where=jp.where, code=jp.code)
     lc: LegCollision = check_leg(ctx.scene, ctx.robot, jp.q, None, options.collision)
     return LegReport(lc.ok, "" if lc.ok else "collision", lc.reason, jp.q, jp.max_joint_step_deg,
-                     jp.min_manipulability, lc.min_clearance_mm, lc.guaranteed_mm, lc.where, lc.which)
+                     jp.min_manipulability, lc.min_clearance_mm, lc.guaranteed_mm, lc.where, lc.which,
+                     0, lc.self_clearance_mm, lc.self_where, lc.self_which)
 
 
 def kinematics_for_cell(cell: Cell):

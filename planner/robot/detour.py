@@ -3,15 +3,23 @@
 The planning space is the TCP position in the box's own frame, ``[0, W] x [0, L] x [0, H]``
 shrunk by ``inset_mm`` (``RealVectorStateSpace(3)``); the orientation is interpolated along the
 straight line from pose_from to pose_to, by the state's projection on it (so a detour keeps the
-same orientation profile as the direct move). A state is valid when IK solves it, warm-started
-from the nearest state already solved, and the arm and tool are at least ``margin_mm`` from the
-obstacles. RRTConnect finds a path, OMPL's simplifier shortens it, and every resulting straight
-segment is re-verified as a MOVES leg (IK along the segment + the continuous collision check),
-so the returned waypoints are as trustworthy as any other leg. Because the box is convex and
-every waypoint is inside it, the whole detour stays inside the workspace.
+same orientation profile as the direct move). A state is valid when IK solves it, started from
+the joints at pose_from (a pure function of the state: no warm start from earlier calls), and
+every pair keeps its margin (obstacles with ``margin_mm + plan_margin_extra_mm``, so that the
+straight segments between states pass re-verification, and self-collision). RRTConnect finds a
+path, a greedy shortcut shortens it, and every resulting straight segment is re-verified as a
+MOVES leg (IK along the segment + the continuous collision check), so the returned waypoints are
+as trustworthy as any other leg. Because the box is convex and every waypoint is inside it, the
+whole detour stays inside the workspace.
+
+Reproducible: OMPL's random generator is re-seeded before every solve with a seed derived from
+the request (a hash of the box, the two poses, the start joints and the attempt), and a solve
+stops after a fixed number of planner iterations (``iterations``), never on the clock. The same
+request gives the same detour in any process, whatever ran before.
 """
 from __future__ import annotations
 
+import hashlib
 import time
 from dataclasses import dataclass
 
@@ -19,8 +27,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from planner.model import geometry as geo
-from planner.robot.collision import clearance
-from planner.robot.kinematics import solve_ik
+from planner.robot.collision import conflict
+from planner.robot.kinematics import KinematicsOptions, solve_ik
 from planner.robot.context import LegReport, RobotContext, verify_leg
 
 __all__ = ["DetourOptions", "DetourResult", "plan_detour"]
@@ -30,14 +38,17 @@ __all__ = ["DetourOptions", "DetourResult", "plan_detour"]
 class DetourOptions:
     """Options of the detour planner."""
 
-    #: Wall-clock budget of one OMPL solve, seconds.
-    time_limit_s: float = 1.0
+    #: Planner iterations of one OMPL solve (a deterministic budget, not seconds).
+    iterations: int = 400
+    #: Extra obstacle clearance the planner's states keep beyond the verification margin, mm:
+    #: room for the straight segments between states.
+    plan_margin_extra_mm: float = 5.0
     #: How far inside the workspace walls the TCP must stay, mm.
     inset_mm: float = 1.0
     #: Spacing of OMPL's discrete motion checks between states, mm (the final segments are
     #: checked continuously anyway).
     motion_resolution_mm: float = 10.0
-    #: OMPL random seed (runs are deterministic for a given seed and a single thread).
+    #: Mixed into the per-request seed (change it to get another, equally reproducible, detour).
     seed: int = 1
     #: Solve attempts (each with a new seed) when a simplified path fails re-verification.
     attempts: int = 3
@@ -59,14 +70,27 @@ class DetourResult:
         return self.legs[-1].q_end if self.ok and self.legs else None
 
 
-_SEEDED: list[int] = []
+def request_seed(*parts) -> int:
+    """A 31-bit seed from the request's numbers (rounded to 1e-6): the same request, the same
+    seed, in any process."""
+    h = hashlib.sha256()
+    for p in parts:
+        h.update(np.round(np.asarray(p, float), 6).tobytes())
+    return int.from_bytes(h.digest()[:4], "little") & 0x7FFFFFFF or 1
 
 
-def _seed_once(ou, seed: int) -> None:
-    # OMPL's global seed can be set only before its first random number; later calls warn.
-    if not _SEEDED:
+def _reseed(ou, seed: int) -> None:
+    # OMPL's generator is process-wide; re-seeding it before every solve makes each solve a
+    # function of its request. OMPL logs an error-level note on every re-seed after the first
+    # ("changing seed now will not lead to deterministic sampling": true only for threads
+    # that already hold generators; our solves are single-threaded and build a fresh planner),
+    # so its log is muted for the call.
+    level = ou.getLogLevel()
+    ou.setLogLevel(ou.LogLevel.LOG_NONE)
+    try:
         ou.RNG.setSeed(int(seed))
-        _SEEDED.append(int(seed))
+    finally:
+        ou.setLogLevel(level)
 
 
 def plan_detour(ctx: RobotContext, box, pose_from, pose_to, q_start,
@@ -84,6 +108,7 @@ def plan_detour(ctx: RobotContext, box, pose_from, pose_to, q_start,
 
     options = options or DetourOptions()
     ou.setLogLevel(ou.LogLevel.LOG_WARN)
+    seed0 = request_seed(box[0], box[1], box[2], pose_from, pose_to, q_start, [options.seed])
     t_start = time.perf_counter()
     o, R, d = (np.asarray(x, float) for x in box)
     a = np.asarray(pose_from, float)
@@ -91,7 +116,9 @@ def plan_detour(ctx: RobotContext, box, pose_from, pose_to, q_start,
     conv = ctx.robot.convention
     robot, scene = ctx.robot, ctx.scene
     kin = ctx.options.kinematics
-    margin = ctx.options.collision.margin_mm
+    # a state is solved from the start joints alone: more Newton steps than a sample's warm start
+    kin_state = KinematicsOptions(**{**kin.__dict__, "max_iter_warm": max(kin.max_iter_warm, 60)})
+    plan_margin = scene.margin + np.where(scene.is_self, 0.0, options.plan_margin_extra_mm)
     inset = np.minimum(options.inset_mm, d / 2 - 1e-6)
     ua, ub = geo.world_to_local(a[:3], o, R), geo.world_to_local(b[:3], o, R)
     lo, hi = inset, d - inset
@@ -112,23 +139,15 @@ def plan_detour(ctx: RobotContext, box, pose_from, pose_to, q_start,
         ypr = geo.euler_from_rotation(rots(t).as_matrix(), conv)
         return np.concatenate([geo.local_to_world(u, o, R), ypr])
 
-    solved_u = [ua]
-    solved_q = [q0]
-
     def valid(state) -> bool:
+        # A pure function of the state: IK from the start joints, then every pair's margin.
         u = np.array([state[0], state[1], state[2]])
-        k = int(np.argmin(np.linalg.norm(np.asarray(solved_u) - u, axis=1)))
-        pose = pose_at(u)
-        q = solve_ik(robot, pose, solved_q[k], kin, warm=True)
+        q = solve_ik(robot, pose_at(u), q0, kin_state, warm=True)
         if q is None:
             return False
-        if float(np.max(np.abs(q - solved_q[k]))) > 90.0:  # a branch flip: not a neighbour
+        if float(np.max(np.abs(q - q0))) > 120.0:  # another IK branch: not the same posture
             return False
-        if clearance(scene, robot, q) < margin:
-            return False
-        solved_u.append(u)
-        solved_q.append(q)
-        return True
+        return conflict(scene, robot, q, plan_margin) is None
 
     space = ob.RealVectorStateSpace(3)
     bounds = ob.RealVectorBounds(3)
@@ -139,7 +158,7 @@ def plan_detour(ctx: RobotContext, box, pose_from, pose_to, q_start,
     extent = float(np.linalg.norm(hi - lo))
     last_reason = "no path found"
     for attempt in range(max(1, options.attempts)):
-        _seed_once(ou, options.seed)
+        _reseed(ou, (seed0 + 7919 * attempt) & 0x7FFFFFFF or 1)
         ss = og.SimpleSetup(space)
         ss.setStateValidityChecker(valid)
         si = ss.getSpaceInformation()
@@ -150,55 +169,45 @@ def plan_detour(ctx: RobotContext, box, pose_from, pose_to, q_start,
             s1[i] = float(np.clip(ub[i], lo[i], hi[i]))
         ss.setStartAndGoalStates(s0, s1)
         ss.setPlanner(og.RRTConnect(si))
-        budget = options.time_limit_s - (time.perf_counter() - t_start)
-        if budget <= 0:
-            break
-        solved = ss.solve(budget)
+        count = [0]
+
+        def stop() -> bool:  # the planner asks once per iteration: an iteration budget
+            count[0] += 1
+            return count[0] > options.iterations
+
+        solved = ss.solve(ob.PlannerTerminationCondition(stop))
         if not solved or not ss.haveExactSolutionPath():
-            last_reason = f"OMPL found no path within {options.time_limit_s:g} s"
+            last_reason = f"OMPL found no path within {options.iterations} iterations"
             continue
-        ss.simplifySolution(max(0.05, min(0.5, budget / 4)))
         path = ss.getSolutionPath()
         U = np.array([[path.getState(i)[j] for j in range(3)] for i in range(path.getStateCount())])
         U[0], U[-1] = ua, ub
         W = np.stack([pose_at(u) for u in U])
         W[0], W[-1] = a, b
-        legs = []
-        q = q0
-        ok = True
-        for i in range(len(W) - 1):
-            rep = verify_leg(ctx, W[i], W[i + 1], q)
-            legs.append(rep)
-            if not rep.ok:
-                ok = False
-                last_reason = f"segment {i + 1} of the detour failed re-verification: {rep.reason}"
-                break
-            q = rep.q_end
-        if ok:
-            W, legs = _shortcut(ctx, W, legs, q0)
+        W, legs, why = _shortcut(ctx, W, q0)
+        if legs is not None:
             return DetourResult(True, W, tuple(legs), "", time.perf_counter() - t_start)
+        last_reason = why
     return DetourResult(False, np.stack([a, b]), reason=last_reason,
                         plan_time_s=time.perf_counter() - t_start)
 
 
-def _shortcut(ctx: RobotContext, W: np.ndarray, legs: list, q0: np.ndarray):
-    """Greedy shortcutting of a verified detour: from each kept waypoint, jump to the farthest
-    later waypoint whose straight leg verifies (OMPL's simplifier works on its own coarse
-    validity checks and leaves close, nearly collinear corners). Every kept leg is verified."""
+def _shortcut(ctx: RobotContext, W: np.ndarray, q0: np.ndarray):
+    """Greedy shortcutting of the planner's polyline: from each kept waypoint, jump to the
+    farthest later waypoint whose straight leg verifies. Returns ``(W, legs, "")`` with every
+    kept leg verified, or ``(W, None, reason)`` when a consecutive leg fails re-verification."""
     keep, out_legs = [0], []
     i, q = 0, q0
     n = len(W)
     while i < n - 1:
+        rep = None
         for j in range(n - 1, i, -1):
-            if j == i + 1:
-                rep = legs[i] if np.allclose(q, legs[i].q_path[0]) else verify_leg(ctx, W[i], W[j], q)
-            else:
-                rep = verify_leg(ctx, W[i], W[j], q)
+            rep = verify_leg(ctx, W[i], W[j], q)
             if rep.ok:
                 break
-        if not rep.ok:  # pragma: no cover - the unshortened leg was verified from this q
-            return W, legs
+        if not rep.ok:
+            return W, None, f"segment {i + 1} of the detour failed re-verification: {rep.reason}"
         keep.append(j)
         out_legs.append(rep)
         i, q = j, rep.q_end
-    return W[keep], out_legs
+    return W[keep], out_legs, ""

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner.model import geometry as geo
-from planner.robot.collision import CollisionOptions, check_leg, clearance_details
+from planner.robot.collision import CollisionOptions, check_leg, conflict
 from planner.model.errors import Code, WspcError
 from planner.robot.kinematics import KinematicsOptions, solve_ik, tcp_pose, tcp_positions
 from planner.robot.context import RobotContext
@@ -152,9 +152,9 @@ def plan_recovery(ctx: RobotContext, wset: WorkspaceSet | None, q_deg, active=No
     if not numbers:
         raise WspcError(Code.UNREACHABLE, "no active workspace to recover into")
     copts = ctx.options.collision
-    d, obstacle, body = clearance_details(ctx.scene, robot, q0)
-    if d < copts.margin_mm:
-        raise WspcError(Code.START_IN_COLLISION, f"the start configuration is in collision: {body} is {d:.1f} mm from {obstacle}")
+    why = conflict(ctx.scene, robot, q0)
+    if why is not None:  # obstacles and self-collision (a spindle inside the forearm)
+        raise WspcError(Code.START_IN_COLLISION, f"the start configuration is in collision: {why}")
     idx = [wset.position_of(n) for n in numbers]
     p0 = tcp_positions(robot, q0[None])[0]
     inside = wset.contains(p0[None])[0][idx]
@@ -172,7 +172,7 @@ def plan_recovery(ctx: RobotContext, wset: WorkspaceSet | None, q_deg, active=No
         pt = tcp_positions(robot, q_t[None])[0]
         if not wset.contains(pt[None])[0][wset.position_of(n)]:
             continue  # rounding pushed it out (only possible with a tiny inset)
-        if clearance_details(ctx.scene, robot, q_t)[0] < copts.margin_mm:
+        if conflict(ctx.scene, robot, q_t) is not None:
             continue
         tried += 1
         order = _search(ctx, q0, q_t, copts, options.min_move_deg)

@@ -24,7 +24,7 @@ import numpy as np
 
 from planner.rules import legality
 from planner.model.cell import Cell
-from planner.robot.collision import clearance_details
+from planner.robot.collision import conflict
 from planner.robot.detour import DetourOptions, plan_detour
 from planner.model.errors import Code, WspcError
 from planner.routing.route import Move, NoRoute, Route
@@ -150,11 +150,9 @@ def plan_verified_route(cell: Cell, start, goal, options: RouteOptions = RouteOp
     goal = np.asarray(goal, dtype=float)
     if q_start is not None:  # where the robot is: a collision there is the first thing to say
         q0 = np.asarray(q_start, dtype=float)
-        d, obstacle, body = clearance_details(ctx.scene, ctx.robot, q0)
-        if d < ctx.options.collision.margin_mm:
-            raise WspcError(Code.START_IN_COLLISION, f"at the start joints {np.round(q0, 3).tolist()} {body} is "
-                                 f"{d:.1f} mm from {obstacle} (margin "
-                                 f"{ctx.options.collision.margin_mm:g} mm)")
+        why = conflict(ctx.scene, ctx.robot, q0)
+        if why is not None:
+            raise WspcError(Code.START_IN_COLLISION, f"at the start joints {np.round(q0, 3).tolist()}: {why}")
     vetoed: dict = {}
     notes: list[str] = []
     # The workspace rules first (501/502/503, or no route at all): a start outside every

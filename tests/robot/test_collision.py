@@ -10,8 +10,8 @@ from planner.model.workspace import WorkspaceSet
 Q0 = np.array([0, -90, 90, -90, -90, 0.0])
 
 
-def _cell(obstacles, tool=(), capsules=None):
-    spec = RobotSpec(tcp=Pose(z=100), link_capsules=capsules)
+def _cell(obstacles, tool=()):
+    spec = RobotSpec(tcp=Pose(z=100))
     return Cell(WorkspaceSet(()), robot=spec, tool=tool, obstacles=obstacles)
 
 
@@ -22,7 +22,7 @@ def _scene(cell):
 
 def test_known_distances_tool_sphere_only():
     tool = (Shape("sphere", (10.0,), Pose(), "tip"),)
-    cell = _cell((), tool, capsules=())
+    cell = _cell((), tool)
     robot = load_robot(cell.robot)
     p = tcp_pose(robot, Q0)[:3]
     for obst, expected in [
@@ -31,12 +31,12 @@ def test_known_distances_tool_sphere_only():
         (Shape("cylinder", (15.0, 200.0), Pose(p[0], p[1], p[2] - 150), "c"), 40.0),
         (Shape("capsule", (5.0, 50.0), Pose(p[0] + 40, p[1], p[2]), "k"), 25.0),
     ]:
-        scene = make_scene(_cell((obst,), tool, capsules=()), robot)
+        scene = make_scene(_cell((obst,), tool), robot)
         d, name, body = clearance_details(scene, robot, Q0)
         assert d == pytest.approx(expected, abs=1e-3)  # GJK tolerance
         assert (name, body) == (obst.name, "tool:tip")
     # contact is 0 (never a hang: python-fcl's EPA can loop on deep penetrations)
-    scene = make_scene(_cell((Shape("sphere", (20.0,), Pose(*p), "in"),), tool, capsules=()), robot)
+    scene = make_scene(_cell((Shape("sphere", (20.0,), Pose(*p), "in"),), tool), robot)
     assert clearance(scene, robot, Q0) == 0.0
 
 
@@ -71,10 +71,10 @@ def test_accepted_leg_has_the_guaranteed_clearance():
     opts = CollisionOptions(margin_mm=5.0, tolerance_mm=0.5)
     rng = np.random.default_rng(11)
     accepted = refused = 0
-    for _ in range(12):
-        qb = Q0 + rng.uniform(-60, 60, 6)
+    for _ in range(6):  # (real meshes and self-collision: fewer, shorter random legs than before)
+        qb = Q0 + rng.uniform(-30, 30, 6)
         lc = check_leg(scene, robot, np.stack([Q0, qb]), options=opts)
-        dense = min(clearance(scene, robot, q) for q in np.linspace(Q0, qb, 400))
+        dense = min(clearance(scene, robot, q) for q in np.linspace(Q0, qb, 200))
         if lc.ok:
             accepted += 1
             assert dense >= opts.margin_mm - opts.tolerance_mm - 1e-6

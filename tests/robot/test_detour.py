@@ -26,7 +26,7 @@ def test_detour_found_inside_box_and_verified(ctx):
     direct = verify_leg(ctx, a, b, q0)
     assert not direct.ok and direct.stage == "collision" and direct.which[0] == "ball"
     box = (ws.origins[0], ws.rotations[0], ws.dims[0])
-    res = plan_detour(ctx, box, a, b, q0, DetourOptions(time_limit_s=2.0))
+    res = plan_detour(ctx, box, a, b, q0, DetourOptions())
     assert res.ok, res.reason
     W = res.waypoints
     assert np.allclose(W[0], a) and np.allclose(W[-1], b) and len(W) >= 3

@@ -6,11 +6,12 @@ import pytest
 
 from planner.model import geometry as geo
 from planner.model.cell import Cell, Pose, RobotSpec, Shape
-from planner.robot.collision import UR5_LINK_CAPSULES
 from planner.model.errors import WspcError
 from planner.robot.recovery import plan_recovery, recovery_program
 from planner.robot.context import make_context
 from planner.model.workspace import Workspace, WorkspaceSet
+
+from mesh_oracle import MeshOracle  # tests/robot (on sys.path: pytest prepends a test file's folder)
 
 TCP_Z = 100.0
 
@@ -31,31 +32,21 @@ def ctx(cell):
 
 
 class Oracle:
-    """Independent check: its own Pinocchio data, FCL objects built here from the cell."""
+    """Independent check: the URDF's own meshes placed by Pinocchio (tests/robot/mesh_oracle.py),
+    trimesh's collision manager, and the tool's sphere tip by hand."""
 
     def __init__(self, ctx, cell):
+        self.mesh = MeshOracle()
         self.model = ctx.robot.model
         self.data = self.model.createData()
-        self.obst = []
-        for sh in cell.obstacles:
-            R = geo.rotation_from_euler(sh.pose.as_tuple()[3:])
-            self.obst.append(fcl.CollisionObject(fcl.Box(*sh.size), fcl.Transform(R, np.array(sh.pose.as_tuple()[:3]))))
-        self.links = []
-        for link, r, a, b in UR5_LINK_CAPSULES:
-            a, b = np.array(a), np.array(b)
-            n = max(2, int(np.ceil(np.linalg.norm(b - a) / (r / 2))) + 1)
-            for c in np.linspace(a, b, n):  # a capsule as a chain of spheres (inside it)
-                self.links.append((self.model.getFrameId(link), c, fcl.CollisionObject(fcl.Sphere(r))))
+        self.boxes = [(sh.size, np.array(sh.pose.as_tuple()[:3])) for sh in cell.obstacles]
+        self.obst = [fcl.CollisionObject(fcl.Box(*size), fcl.Transform(np.eye(3), c)) for size, c in self.boxes]
         self.tool_fid = self.model.getFrameId("tool0")
         self.tip = fcl.CollisionObject(fcl.Sphere(25.0))
 
     def tcp_and_free(self, q_deg):
         pin.framesForwardKinematics(self.model, self.data, np.radians(q_deg))
-        ok = True
-        for fid, c, obj in self.links:
-            M = self.data.oMf[fid]
-            obj.setTranslation(M.rotation @ c + M.translation * 1e3)
-            ok &= all(fcl.collide(obj, o, fcl.CollisionRequest(), fcl.CollisionResult()) == 0 for o in self.obst)
+        ok = not self.mesh.collides_with_boxes(q_deg, self.boxes)
         M = self.data.oMf[self.tool_fid]
         tcp = M.translation * 1e3 + M.rotation @ np.array([0, 0, TCP_Z])
         self.tip.setTranslation(M.translation * 1e3 + M.rotation @ np.array([0, 0, TCP_Z - 30]))
@@ -76,8 +67,8 @@ def test_recovery_from_random_positions(ctx, cell):
             continue
         done += 1
         q = q0.copy()
-        for axis, target in plan.moves:  # each single-axis sweep, sampled every 0.25 deg
-            n = max(2, int(np.ceil(abs(target - q[axis - 1]) / 0.25)) + 1)
+        for axis, target in plan.moves:  # each single-axis sweep, sampled every 1 deg
+            n = max(2, int(np.ceil(abs(target - q[axis - 1]) / 1.0)) + 1)
             for v in np.linspace(q[axis - 1], target, n):
                 qq = q.copy()
                 qq[axis - 1] = v

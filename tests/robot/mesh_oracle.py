@@ -1,0 +1,93 @@
+"""An independent mesh oracle for the robot checks: the URDF's own collision meshes read here
+with trimesh and placed by Pinocchio's own ``updateGeometryPlacements`` (not the product's
+placement code, not its FCL objects), distances by ``trimesh.proximity`` closest points.
+
+Obstacles are spheres (the exact distance from a mesh to a sphere is the closest-point distance
+from its centre minus the radius) or boxes (collision only, via trimesh's CollisionManager).
+"""
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import trimesh
+
+from planner.robot.kinematics import example_robot_data_dir, ur5_urdf_path
+
+
+class MeshOracle:
+    """``urdf``: path (None: the UR5); ``base_xyz_yaw``: (x, y, z mm, yaw deg) of the base;
+    ``locked``: {joint name: rad} held fixed."""
+
+    def __init__(self, urdf=None, base_xyz_yaw=(0.0, 0.0, 0.0, 0.0), locked=None):
+        path = str(urdf or ur5_urdf_path())
+        model = pin.buildModelFromUrdf(path)
+        geom = pin.buildGeomFromUrdf(model, path, pin.GeometryType.COLLISION,
+                                     package_dirs=[str(example_robot_data_dir())])
+        if locked:
+            q_ref = pin.neutral(model)
+            ids = []
+            for name, v in locked.items():
+                jid = model.getJointId(name)
+                q_ref[model.joints[jid].idx_q] = v
+                ids.append(jid)
+            model, geom = pin.buildReducedModel(model, geom, ids, q_ref)
+        self.model, self.geom = model, geom
+        self.data, self.gdata = model.createData(), geom.createData()
+        x, y, z, yaw = base_xyz_yaw
+        self.base = pin.SE3(pin.utils.rpyToMatrix(0, 0, np.radians(yaw)), np.array([x, y, z]) / 1000)
+        self.meshes = []
+        for g in geom.geometryObjects:
+            if g.meshPath.lower().endswith((".stl", ".dae", ".obj")):
+                m = trimesh.load(g.meshPath, force="mesh")
+                m.apply_scale(np.asarray(g.meshScale) * 1000)
+            else:  # a box primitive (e.g. the UR's ee_link)
+                m = trimesh.creation.box(extents=2000 * np.asarray(g.geometry.halfSide))
+            self.meshes.append((g.parentJoint, m))
+
+    def placed(self, q_deg, moving_only=True):
+        """[(joint, trimesh in the world, mm)] at q (degrees)."""
+        pin.updateGeometryPlacements(self.model, self.data, self.geom, self.gdata, np.radians(q_deg))
+        out = []
+        for (joint, m), M in zip(self.meshes, self.gdata.oMg):
+            if moving_only and joint == 0:
+                continue
+            W = self.base * M
+            T = np.eye(4)
+            T[:3, :3], T[:3, 3] = W.rotation, W.translation * 1000
+            out.append((joint, m.copy().apply_transform(T)))
+        return out
+
+    def sphere_distance(self, q_deg, centre, radius) -> float:
+        """Smallest distance (mm) from any moving link mesh to a sphere; 0 on contact."""
+        best = np.inf
+        for _, m in self.placed(q_deg):
+            c = np.asarray(centre, float)[None]
+            _, d, _ = trimesh.proximity.closest_point(m, c)
+            inside = m.is_watertight and m.contains(c)[0]
+            best = min(best, 0.0 if inside else max(float(d[0]) - radius, 0.0))
+        return best
+
+    def collides_with_boxes(self, q_deg, boxes) -> bool:
+        """Any moving link mesh in contact with any box ((sx, sy, sz), centre (3,)) — axis-aligned."""
+        cm = trimesh.collision.CollisionManager()
+        for i, (size, centre) in enumerate(boxes):
+            T = np.eye(4)
+            T[:3, 3] = centre
+            cm.add_object(f"b{i}", trimesh.creation.box(extents=size), T)
+        return any(cm.in_collision_single(m) for _, m in self.placed(q_deg))
+
+    def self_contact(self, q_deg, skip_pairs=()) -> bool:
+        """Two links in contact, other than ones on the same or adjacent joints and ``skip_pairs``
+        (joint index pairs)."""
+        parts = self.placed(q_deg, moving_only=False)
+        parents = list(self.model.parents)
+        for i, (ja, a) in enumerate(parts):
+            for jb, b in parts[:i]:
+                if ja == jb or parents[ja] == jb or parents[jb] == ja or (ja, jb) in skip_pairs \
+                        or (jb, ja) in skip_pairs:
+                    continue
+                cm = trimesh.collision.CollisionManager()
+                cm.add_object("a", a)
+                if cm.in_collision_single(b):
+                    return True
+        return False
