@@ -11,23 +11,32 @@ the cell's Euler convention; relative paths are relative to the cell file)::
 
     [robot]                      # optional table; absent = a UR5 with every default below
     name = "ROBOT"               # the robot group name used in programs (default "ROBOT")
-    urdf = ""                    # "" or absent: the UR5 of example-robot-data
+    urdf = ""                    # "" or absent: the UR5 of example-robot-data; a path, or
+                                 # "example-robot-data:ur_description/urdf/ur10_robot.urdf"
     tool_frame = "tool0"         # the URDF frame the TCP is given in
     base = [0, 0, 0, 0, 0, 0]    # robot base pose in the world (workpiece) frame
     tcp = [0, 0, 0, 0, 0, 0]     # TCP pose in tool_frame
     start_joints = [0, -90, 90, -90, -90, 0]   # optional, degrees (6 for the UR5)
+    srdf = ""                    # optional: the SRDF whose <disable_collisions> pairs are not
+                                 # self-checked ("" : ur5.srdf for the default UR5, else none)
+    velocity = 100               # programmed TCP speed of a move, mm/s (default 100)
 
-    [[robot.capsules]]           # optional: replaces the built-in UR5 link capsules
-    link = "forearm_link"        # URDF link name
+    [robot.locked_joints]        # optional: joints held fixed (gripper fingers, extra axes)
+    panda_finger_joint1 = 20     # degrees, or mm for a prismatic joint
+
+    [[robot.capsules]]           # no longer used (read, then refused by the robot checks):
+    link = "forearm_link"        # the collision geometry is the URDF's own <collision>
     radius = 45
-    a = [0, 0, 0]                # capsule axis end points in the link frame
+    a = [0, 0, 0]
     b = [0, 0, 400]
 
     [[tool]]                     # zero or more shapes, in the TCP frame
     name = "gripper"             # optional
-    shape = "cylinder"           # "box" | "sphere" | "cylinder" | "capsule"
+    shape = "cylinder"           # "box" | "sphere" | "cylinder" | "capsule" | "mesh"
     size = [20, 80]              # box [sx, sy, sz] (full edges); sphere [r];
                                  # cylinder / capsule [radius, length] along local z
+                                 # a mesh: file = "gripper.stl" (STL/OBJ/DAE, vertices in mm)
+                                 # and scale = 1 or [sx, sy, sz] (1000 for a file in metres)
     pose = [0, 0, -40, 0, 0, 0]  # optional, default all zero (shape centred on the pose)
 
     [[obstacles]]                # zero or more shapes, same keys, in the world frame
@@ -60,14 +69,15 @@ from planner.model.errors import Code, WspcError
 __all__ = ["read_cell_file", "SHAPE_SIZES", "UR5_JOINTS"]
 
 #: shape -> number of size values
-SHAPE_SIZES = {"box": 3, "sphere": 1, "cylinder": 2, "capsule": 2}
+SHAPE_SIZES = {"box": 3, "sphere": 1, "cylinder": 2, "capsule": 2, "mesh": 0}
 UR5_JOINTS = 6
 _KEYS = {
     "": {"cell", "robot", "tool", "obstacles"},
     "cell": {"name", "euler", "workspaces"},
-    "robot": {"name", "urdf", "tool_frame", "base", "tcp", "start_joints", "capsules"},
+    "robot": {"name", "urdf", "srdf", "tool_frame", "base", "tcp", "start_joints", "capsules",
+              "locked_joints", "velocity"},
     "robot.capsules": {"link", "radius", "a", "b"},
-    "shape": {"name", "shape", "size", "pose"},
+    "shape": {"name", "shape", "size", "pose", "file", "scale"},
 }
 _ROBOT_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
@@ -171,15 +181,48 @@ def _shape(ctx: _Ctx, d, table: str, index: int) -> Shape:
     if kind not in SHAPE_SIZES:
         raise ctx.err(Code.BAD_OBSTACLE, f"{where}: unknown shape {kind!r} (expected one of "
                            f"{', '.join(SHAPE_SIZES)})", table, "shape", index)
-    if "size" not in d:
-        raise ctx.err(Code.CELL_MISSING_KEY, f"{where}: missing key 'size'", table, None, index)
-    size = _numbers(ctx, d["size"], SHAPE_SIZES[kind], f"{where} size of a {kind}", table,
-                    "size", index, code=306, positive=True)
     pose = Pose()
     if "pose" in d:
         pose = Pose(*_numbers(ctx, d["pose"], 6, f"{where} pose", table, "pose", index, code=306))
     name = _string(ctx, d, "name", table, index, default="") or ""
+    if kind == "mesh":
+        for k in ("size",):
+            if k in d:
+                raise ctx.err(Code.BAD_OBSTACLE, f"{where}: a mesh has no 'size' (use 'scale')", table, k, index)
+        file = _string(ctx, d, "file", table, index, required=True)
+        path = (ctx.path.parent / file).resolve()
+        if not path.is_file():
+            raise ctx.err(Code.BAD_OBSTACLE, f"{where}: mesh file {str(path)!r} does not exist", table, "file", index)
+        scale = (1.0, 1.0, 1.0)
+        if "scale" in d:
+            v = d["scale"]
+            vals = _numbers(ctx, v if isinstance(v, list) else [v], None, f"{where} scale", table,
+                            "scale", index, code=306, positive=True)
+            if len(vals) not in (1, 3):
+                raise ctx.err(Code.BAD_OBSTACLE, f"{where}: scale is one number or three", table, "scale", index)
+            scale = tuple(vals * 3) if len(vals) == 1 else vals
+        return Shape(kind, (), pose, name, str(path), scale)
+    for k in ("file", "scale"):
+        if k in d:
+            raise ctx.err(Code.BAD_OBSTACLE, f"{where}: {k!r} is only for shape = \"mesh\"", table, k, index)
+    if "size" not in d:
+        raise ctx.err(Code.CELL_MISSING_KEY, f"{where}: missing key 'size'", table, None, index)
+    size = _numbers(ctx, d["size"], SHAPE_SIZES[kind], f"{where} size of a {kind}", table,
+                    "size", index, code=306, positive=True)
     return Shape(kind, size, pose, name)
+
+
+#: a robot file of the example-robot-data package, wherever it is installed (resolved by the
+#: robot layer): ``"example-robot-data:ur_description/urdf/ur10_robot.urdf"``
+ROBOT_DATA_PREFIX = "example-robot-data:"
+
+
+def _robot_file(name: str, base_dir: Path) -> str | None:
+    if not name:
+        return None
+    if name.startswith(ROBOT_DATA_PREFIX):
+        return name
+    return str((base_dir / name).resolve())
 
 
 def _robot(ctx: _Ctx, r: dict, base_dir: Path) -> RobotSpec:
@@ -189,7 +232,7 @@ def _robot(ctx: _Ctx, r: dict, base_dir: Path) -> RobotSpec:
         raise ctx.err(Code.CELL_BAD_VALUE, f"robot.name {name!r} is not a valid MC-Basic name (letters, digits, "
                            "underscore, not starting with a digit)", "robot", "name")
     urdf = _string(ctx, r, "urdf", "robot", None, default="")
-    urdf_path = str((base_dir / urdf).resolve()) if urdf else None
+    urdf_path = _robot_file(urdf, base_dir)
     tool_frame = _string(ctx, r, "tool_frame", "robot", None, default="tool0")
     if not tool_frame:
         raise ctx.err(Code.CELL_BAD_VALUE, "robot.tool_frame must not be empty", "robot", "tool_frame")
@@ -225,7 +268,21 @@ def _robot(ctx: _Ctx, r: dict, base_dir: Path) -> RobotSpec:
             b = _numbers(ctx, c["b"], 3, f"{_where(t, i)} b", t, "b", i)
             out.append((link, radius, a, b))
         capsules = tuple(out)
-    return RobotSpec(name, urdf_path, tool_frame, base, tcp, capsules, start)
+    srdf = _string(ctx, r, "srdf", "robot", None, default="")
+    srdf_path = _robot_file(srdf, base_dir)
+    locked = ()
+    if "locked_joints" in r:
+        lj = r["locked_joints"]
+        if not isinstance(lj, dict) or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in lj.values()):
+            raise ctx.err(Code.CELL_BAD_VALUE, "robot.locked_joints must be a table of joint name = finite "
+                          "number (degrees, or mm for a prismatic joint)", "robot", "locked_joints")
+        locked = tuple((str(k), float(v)) for k, v in lj.items())
+    velocity = 100.0
+    if "velocity" in r:
+        velocity = _numbers(ctx, [r["velocity"]], 1, "robot.velocity (mm/s)", "robot", "velocity", 0,
+                            positive=True)[0]
+    return RobotSpec(name, urdf_path, tool_frame, base, tcp, capsules, start, srdf_path, locked, velocity)
 
 
 def read_cell_file(path, *, max_bytes: int = DEFAULT_MAX_BYTES) -> tuple[Cell, str, dict]:

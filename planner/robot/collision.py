@@ -156,7 +156,8 @@ class LegCollision:
     refused; +inf without obstacles); ``where``: the path parameter in [0, 1] (sample index /
     (k - 1), fractional between samples) of that minimum or of the violation; ``which``: (other,
     part). ``self_clearance_mm``, ``self_where``, ``self_which``: the same for the robot against
-    itself (and the tool against the arm). ``guaranteed_mm``: the smaller of the two bounds.
+    itself (and the tool against the arm; the safety pass's proven bound, not tightened).
+    ``guaranteed_mm``: the obstacle bound (= ``min_clearance_mm`` when accepted).
     """
 
     ok: bool
@@ -629,4 +630,4 @@ def check_leg(scene: Scene, robot: RobotModel, q_path, margin_mm: float | None =
 
     d_o, w_o, which_o = report(~scene.is_self)
     d_s, w_s, which_s = report(scene.is_self, tighten=False)
-    return LegCollision(True, d_o, w_o, which_o, "", checks[0], min(d_o, d_s), d_s, w_s, which_s)
+    return LegCollision(True, d_o, w_o, which_o, "", checks[0], d_o, d_s, w_s, which_s)

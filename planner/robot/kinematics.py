@@ -278,6 +278,15 @@ def default_srdf_path(urdf: Path) -> Path | None:
     return None
 
 
+def robot_file(name: str) -> Path:
+    """A URDF/SRDF path; ``"example-robot-data:<path under robots/>"`` names a file of the
+    installed example-robot-data package."""
+    prefix = "example-robot-data:"
+    if name.startswith(prefix):
+        return example_robot_data_dir() / "example-robot-data" / "robots" / name[len(prefix):]
+    return Path(name)
+
+
 def load_robot(spec: RobotSpec | None = None, convention: str = geo.DEFAULT_CONVENTION) -> RobotModel:
     """Load the robot of ``spec`` (None or ``urdf=None``: the UR5 of example-robot-data) with its
     collision geometry (the URDF's ``<collision>`` elements) and the SRDF's disabled pairs.
@@ -287,7 +296,7 @@ def load_robot(spec: RobotSpec | None = None, convention: str = geo.DEFAULT_CONV
     mesh) cannot be found or loaded, 602 when ``tool_frame`` is not a frame of the model.
     """
     spec = spec or RobotSpec()
-    path = Path(spec.urdf) if spec.urdf else ur5_urdf_path()
+    path = robot_file(spec.urdf) if spec.urdf else ur5_urdf_path()
     if not path.is_file():
         raise WspcError(Code.URDF_LOAD, f"robot URDF {str(path)!r} does not exist", file=str(path))
     try:
@@ -313,7 +322,7 @@ def load_robot(spec: RobotSpec | None = None, convention: str = geo.DEFAULT_CONV
     # A URDF without limits gives +-inf or +-max float: keep them, but cap random seeds later.
     base = _se3(spec.base, convention)
     tcp = _se3(spec.tcp, convention)
-    srdf = getattr(spec, "srdf", None) or default_srdf_path(path)
+    srdf = robot_file(spec.srdf) if spec.srdf else default_srdf_path(path)
     return RobotModel(spec.name, model, model.createData(), fid, base, tcp, lo, hi, convention,
                       spec, base.inverse(), tcp.inverse(), _geometry_data(model, gmodel),
                       tuple(int(p) for p in model.parents), _srdf_pairs(model, gmodel, srdf),
