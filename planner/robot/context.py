@@ -18,7 +18,7 @@ from planner.model.errors import Code, WspcError
 from planner.robot.kinematics import JointPath, KinematicsOptions, RobotModel, ik_along_segment, ik_solutions, load_robot
 
 __all__ = ["VerifyOptions", "RobotContext", "LegReport", "make_context", "verify_leg", "start_joints",
-           "kinematics_for_cell"]
+           "kinematics_for_cell", "max_tcp_speed"]
 
 
 @dataclass(frozen=True)
@@ -27,6 +27,13 @@ class VerifyOptions:
 
     kinematics: KinematicsOptions = field(default_factory=KinematicsOptions)
     collision: CollisionOptions = field(default_factory=CollisionOptions)
+    #: Programmed Cartesian TCP speed of every move, mm/s; None: the cell's robot default
+    #: (``RobotSpec.velocity_mm_s``).
+    velocity_mm_s: float | None = None
+    #: A move whose programmed speed would drive a joint past its URDF velocity limit is refused;
+    #: with ``slow_down`` it is accepted at its highest feasible speed instead (the program then
+    #: needs that lower speed for the move).
+    slow_down: bool = False
 
 
 @dataclass(frozen=True, eq=False)
@@ -43,7 +50,7 @@ class RobotContext:
 class LegReport:
     """Verdict on one straight leg.
 
-    ``ok``; ``stage``: "ik" or "collision" (which check refused it, "" when ok); ``reason``: one
+    ``ok``; ``stage``: "ik", "speed" or "collision" (which check refused it, "" when ok); ``reason``: one
     sentence; ``code``: an error code when the refusal is an input error (604 unreachable) else 0;
     ``q_path`` (k, n) deg; ``q_end`` (n,) deg or None; ``max_joint_step_deg``;
     ``min_manipulability`` (m^3); ``min_clearance_mm``: the obstacle clearance of the whole
@@ -68,6 +75,12 @@ class LegReport:
     self_clearance_mm: float = float("inf")
     self_where: float | None = None
     self_which: tuple[str, str] | None = None
+    #: highest TCP speed at which no joint exceeds its URDF velocity limit along the move, mm/s
+    max_tcp_speed_mm_s: float = float("inf")
+    #: the speed the move is planned at (programmed, or lowered with ``slow_down``), mm/s
+    speed_mm_s: float = float("nan")
+    #: estimated duration at ``speed_mm_s`` (constant speed, no acceleration phases), s
+    duration_s: float = 0.0
 
     @property
     def q_end(self) -> np.ndarray | None:
@@ -110,10 +123,37 @@ def verify_leg(ctx: RobotContext, pose_from, pose_to, q_start,
     if not jp.ok:
         return LegReport(False, "ik", jp.reason, jp.q, jp.max_joint_step_deg, jp.min_manipulability,
                          where=jp.where, code=jp.code)
+    v_max, length = max_tcp_speed(ctx.robot, jp.q, pose_from, pose_to)
+    v = options.velocity_mm_s or (ctx.robot.spec.velocity_mm_s if ctx.robot.spec else 100.0)
+    speed_ok = v <= v_max * (1 + 1e-9)
+    if not speed_ok and not options.slow_down:
+        return LegReport(False, "speed", f"at {v:g} mm/s a joint would exceed its velocity limit "
+                         f"(highest feasible TCP speed {v_max:.1f} mm/s)", jp.q, jp.max_joint_step_deg,
+                         jp.min_manipulability, max_tcp_speed_mm_s=v_max, speed_mm_s=v)
+    v_eff = min(v, v_max)
     lc: LegCollision = check_leg(ctx.scene, ctx.robot, jp.q, None, options.collision)
     return LegReport(lc.ok, "" if lc.ok else "collision", lc.reason, jp.q, jp.max_joint_step_deg,
                      jp.min_manipulability, lc.min_clearance_mm, lc.guaranteed_mm, lc.where, lc.which,
-                     0, lc.self_clearance_mm, lc.self_where, lc.self_which)
+                     0, lc.self_clearance_mm, lc.self_where, lc.self_which, v_max, v_eff,
+                     length / v_eff if v_eff > 0 else 0.0)
+
+
+def max_tcp_speed(robot, q_path, pose_from, pose_to) -> tuple[float, float]:
+    """``(highest TCP speed mm/s, TCP path length mm)`` of a straight move followed by the
+    joint path ``q_path`` (k, n) deg (samples evenly spaced along the move): the largest speed
+    at which no joint's rate between two samples exceeds the URDF velocity limit. An estimate
+    from the samples (2 mm / 2 deg apart), not a bound between them. +inf for a move that
+    turns no joint."""
+    a, b = np.asarray(pose_from, float), np.asarray(pose_to, float)
+    length = float(np.linalg.norm(b[:3] - a[:3]))
+    q = np.asarray(q_path, float)
+    if len(q) < 2 or length <= 0:
+        return float("inf"), length
+    ds = length / (len(q) - 1)  # TCP travel per sample step, mm
+    dq = np.abs(np.diff(q, axis=0)).max(axis=0)  # (n,) deg per step, worst step per joint
+    with np.errstate(divide="ignore"):
+        v = np.where(dq > 0, robot.velocity_limit_deg_s * ds / dq, np.inf)
+    return float(v.min()), length
 
 
 def kinematics_for_cell(cell: Cell):

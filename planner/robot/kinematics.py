@@ -136,6 +136,8 @@ class RobotModel:
     disabled_pairs: frozenset = frozenset()
     #: joint names of the (reduced) model, in q order
     joint_names: tuple[str, ...] = ()
+    #: the URDF's joint velocity limits (n,), deg/s (inf where the URDF gives none)
+    velocity_limit_deg_s: np.ndarray = field(default=None, repr=False)
 
     @property
     def nq(self) -> int:
@@ -326,7 +328,12 @@ def load_robot(spec: RobotSpec | None = None, convention: str = geo.DEFAULT_CONV
     return RobotModel(spec.name, model, model.createData(), fid, base, tcp, lo, hi, convention,
                       spec, base.inverse(), tcp.inverse(), _geometry_data(model, gmodel),
                       tuple(int(p) for p in model.parents), _srdf_pairs(model, gmodel, srdf),
-                      tuple(model.names[1:]))
+                      tuple(model.names[1:]), _velocity_limits(model))
+
+
+def _velocity_limits(model) -> np.ndarray:
+    v = np.degrees(np.asarray(model.velocityLimit, float))
+    return np.where((v > 0) & np.isfinite(v) & (v < 1e12), v, np.inf)
 
 
 def _lock_joints(model, gmodel, locked: dict, path: Path):

@@ -22,7 +22,9 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from planner.model import geometry as geo
 from planner.rules import legality
+from planner.robot.kinematics import tcp_pose, tcp_transform
 from planner.model.cell import Cell
 from planner.robot.collision import conflict
 from planner.robot.detour import DetourOptions, plan_detour
@@ -68,6 +70,10 @@ class VerifiedRoute:
         out["clearance_mm"] = _finite(leg.min_clearance_mm)
         out["max_joint_step_deg"] = round(float(leg.max_joint_step_deg), 3)
         out["min_manipulability"] = float(f"{leg.min_manipulability:.6g}")
+        out["self_clearance_mm"] = _finite(leg.self_clearance_mm)
+        out["max_tcp_speed_mm_s"] = _finite(leg.max_tcp_speed_mm_s)
+        out["speed_mm_s"] = _finite(leg.speed_mm_s)
+        out["duration_s"] = round(float(leg.duration_s), 4)
         if i in self.detoured:
             out["detour"] = True
         if joint_path:
@@ -78,6 +84,7 @@ class VerifiedRoute:
         out = self.route.to_json()
         out["moves"] = [self.move_json(i, joint_path) for i in range(len(self.legs))]
         out["clearance_mm"] = _finite(self.min_clearance_mm)
+        out["duration_s"] = round(float(sum(leg.duration_s for leg in self.legs)), 4)
         out["start_joints"] = np.round(self.q_start, 3).tolist()
         return out
 
@@ -150,6 +157,7 @@ def plan_verified_route(cell: Cell, start, goal, options: RouteOptions = RouteOp
     goal = np.asarray(goal, dtype=float)
     if q_start is not None:  # where the robot is: a collision there is the first thing to say
         q0 = np.asarray(q_start, dtype=float)
+        _check_start_pose(ctx, q0, start)
         why = conflict(ctx.scene, ctx.robot, q0)
         if why is not None:
             raise WspcError(Code.START_IN_COLLISION, f"at the start joints {np.round(q0, 3).tolist()}: {why}")
@@ -196,6 +204,26 @@ def plan_verified_route(cell: Cell, start, goal, options: RouteOptions = RouteOp
         vetoed[_key(move)] = reason
         notes.append(f"vetoed {move.kind} {list(move.workspaces)}: {reason}")
     raise NoRoute(f"no route survived {options.max_reroutes} re-routes: " + "; ".join(notes))
+
+
+#: How closely the start joints must put the TCP at the start pose: mm, degrees.
+START_MATCH_MM = 0.5
+START_MATCH_DEG = 0.5
+
+
+def _check_start_pose(ctx: RobotContext, q0: np.ndarray, start: np.ndarray) -> None:
+    """E504 unless the joints put the TCP at the whole start pose: position within
+    ``START_MATCH_MM`` and orientation within ``START_MATCH_DEG`` (else the first move would
+    start with an unchecked joint jump, e.g. of A6)."""
+    R, p = tcp_transform(ctx.robot, q0)
+    Rs = geo.rotation_from_euler(start[3:], ctx.robot.convention)
+    angle = float(np.degrees(np.arccos(np.clip((np.trace(R.T @ Rs) - 1) / 2, -1.0, 1.0))))
+    dist = float(np.linalg.norm(p - start[:3]))
+    if dist > START_MATCH_MM or angle > START_MATCH_DEG:
+        raise WspcError(Code.BAD_ROUTE_OPTION, f"the start joints put the TCP at "
+                        f"{np.round(tcp_pose(ctx.robot, q0), 3).tolist()}: {dist:.2f} mm and {angle:.2f} deg "
+                        f"from the start pose {np.round(start, 3).tolist()} (allowed {START_MATCH_MM:g} mm, "
+                        f"{START_MATCH_DEG:g} deg)")
 
 
 def _finish(ctx, route: Route, moves, legs, q0, detoured, notes, active) -> VerifiedRoute:

@@ -35,6 +35,7 @@ class MeshOracle:
         self.data, self.gdata = model.createData(), geom.createData()
         x, y, z, yaw = base_xyz_yaw
         self.base = pin.SE3(pin.utils.rpyToMatrix(0, 0, np.radians(yaw)), np.array([x, y, z]) / 1000)
+        self._managers = {}
         self.meshes = []
         for g in geom.geometryObjects:
             if g.meshPath.lower().endswith((".stl", ".dae", ".obj")):
@@ -69,11 +70,14 @@ class MeshOracle:
 
     def collides_with_boxes(self, q_deg, boxes) -> bool:
         """Any moving link mesh in contact with any box ((sx, sy, sz), centre (3,)) — axis-aligned."""
-        cm = trimesh.collision.CollisionManager()
-        for i, (size, centre) in enumerate(boxes):
-            T = np.eye(4)
-            T[:3, 3] = centre
-            cm.add_object(f"b{i}", trimesh.creation.box(extents=size), T)
+        key = tuple((tuple(map(float, s)), tuple(map(float, c))) for s, c in boxes)
+        cm = self._managers.get(key)
+        if cm is None:
+            cm = self._managers[key] = trimesh.collision.CollisionManager()
+            for i, (size, centre) in enumerate(boxes):
+                T = np.eye(4)
+                T[:3, 3] = centre
+                cm.add_object(f"b{i}", trimesh.creation.box(extents=size), T)
         return any(cm.in_collision_single(m) for _, m in self.placed(q_deg))
 
     def self_contact(self, q_deg, skip_pairs=()) -> bool:

@@ -77,7 +77,7 @@ def test_recovery_from_random_positions(ctx, cell):
         tcp, _ = oracle.tcp_and_free(q)
         assert cell.workspaces.contains(tcp[None])[0].any()
         assert cell.workspaces.containing(tcp) and plan.workspace in cell.workspaces.containing(tcp)
-        if done >= 6:
+        if done >= 4:  # (real meshes: four verified recoveries, each sweep densely re-checked)
             break
     assert done >= 4
 

@@ -215,3 +215,52 @@ def test_detour_query_is_reproducible_in_fresh_processes_and_in_one():
             assert main(list(_QUERY)) == 0
         inproc.append(_moves(buf.getvalue()))
     assert inproc[0] == inproc[1] == inproc[2] == outs[0]
+
+
+def test_start_joints_must_match_the_whole_start_pose_E504():
+    """--joints with --start: a 9 deg difference in orientation (same position) is E504."""
+    from planner.robot.kinematics import solve_ik, tcp_pose
+
+    cell = load_cell(CONFIGS / "ur5_cell.toml")
+    ctx = make_context(cell)
+    start = np.r_[cell.workspaces.centre(1), DOWN]
+    goal = np.r_[cell.workspaces.centre(2), DOWN]
+    turned = start.copy()
+    turned[3] += 9.0  # yaw 9 deg off: the same TCP position
+    q = solve_ik(ctx.robot, turned, ctx.robot.start_joints)
+    assert np.linalg.norm(tcp_pose(ctx.robot, q)[:3] - start[:3]) < 0.01
+    with pytest.raises(WspcError) as e:
+        plan_verified_route(cell, start, goal, ctx=ctx, q_start=q)
+    assert e.value.code == 504 and "deg" in str(e.value)
+    q_ok = solve_ik(ctx.robot, start, ctx.robot.start_joints)
+    assert plan_verified_route(cell, start, goal, ctx=ctx, q_start=q_ok).legs
+
+
+def test_speed_limits_refuse_or_slow_down_a_move_beyond_a_joint_velocity_limit():
+    """The highest feasible TCP speed makes the fastest joint run exactly at its URDF limit
+    (recomputed here from the joint path); a programmed speed above it is refused, or with
+    slow_down accepted at that speed; the duration is length / speed."""
+    from dataclasses import replace
+
+    from planner.robot.context import VerifyOptions, verify_leg
+    from planner.robot.kinematics import solve_ik
+
+    cell = load_cell(CONFIGS / "ur5_cell.toml")
+    ctx = make_context(cell)
+    a = np.r_[cell.workspaces.centre(1), DOWN]
+    b = a + np.array([0, 40.0, 30.0, 60.0, 0, 0])  # 50 mm and a 60 deg turn: fast wrist
+    q = solve_ik(ctx.robot, a, ctx.robot.start_joints)
+    rep = verify_leg(ctx, a, b, q)
+    assert rep.ok and np.isfinite(rep.max_tcp_speed_mm_s)
+    length = float(np.linalg.norm(b[:3] - a[:3]))
+    dt = (length / (len(rep.q_path) - 1)) / rep.max_tcp_speed_mm_s
+    rates = np.abs(np.diff(rep.q_path, axis=0)) / dt
+    limits = np.degrees(ctx.robot.model.velocityLimit)
+    assert (rates <= limits * (1 + 1e-9)).all() and (rates >= limits * (1 - 1e-6)).any()
+    assert rep.duration_s == pytest.approx(length / rep.speed_mm_s)
+    fast = 2 * rep.max_tcp_speed_mm_s
+    refused = verify_leg(ctx, a, b, q, replace(ctx.options, velocity_mm_s=fast))
+    assert not refused.ok and refused.stage == "speed"
+    slowed = verify_leg(ctx, a, b, q, replace(ctx.options, velocity_mm_s=fast, slow_down=True))
+    assert slowed.ok and slowed.speed_mm_s == pytest.approx(rep.max_tcp_speed_mm_s)
+    assert isinstance(VerifyOptions().slow_down, bool)
