@@ -268,7 +268,6 @@ def make_scene(cell: Cell, robot: RobotModel, options: CollisionOptions | None =
                         "is its URDF's own <collision> meshes; remove the [[robot.capsules]] tables")
     conv = cell.convention
     parts = _link_parts(robot)
-    n_links = len(parts)
     tj, tR, tt = kin.tool_mount(robot)
     for i, sh in enumerate(cell.tool):
         R, t = _pose_Rt(sh.pose, conv)

@@ -4,7 +4,6 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from planner.model import geometry as geo
 from planner.model.cell import Cell, Pose, RobotSpec, Shape
 from planner.model.errors import WspcError
 from planner.robot.recovery import plan_recovery, recovery_program
