@@ -157,10 +157,10 @@ def plan_verified_route(cell: Cell, start, goal, options: RouteOptions = RouteOp
     goal = np.asarray(goal, dtype=float)
     if q_start is not None:  # where the robot is: a collision there is the first thing to say
         q0 = np.asarray(q_start, dtype=float)
-        _check_start_pose(ctx, q0, start)
         why = conflict(ctx.scene, ctx.robot, q0)
         if why is not None:
             raise WspcError(Code.START_IN_COLLISION, f"at the start joints {np.round(q0, 3).tolist()}: {why}")
+        _check_start_pose(ctx, q0, start)
     vetoed: dict = {}
     notes: list[str] = []
     # The workspace rules first (501/502/503, or no route at all): a start outside every
