@@ -15,7 +15,7 @@ from planner.model.workspace import WorkspaceSet
 __all__ = ["Pose", "Shape", "RobotSpec", "TeachPoint", "Cell", "DEFAULT_ROBOT_NAME"]
 
 DEFAULT_ROBOT_NAME = "ROBOT"
-ShapeKind = Literal["box", "sphere", "cylinder", "capsule"]
+ShapeKind = Literal["box", "sphere", "cylinder", "capsule", "mesh"]
 
 
 @dataclass(frozen=True)
@@ -35,16 +35,20 @@ class Pose:
 
 @dataclass(frozen=True)
 class Shape:
-    """A collision primitive centred on its pose.
+    """A collision shape: a primitive centred on its pose, or a mesh file placed at its pose.
 
     ``size``: box (sx, sy, sz) full edge lengths; sphere (radius,); cylinder and capsule
-    (radius, length) with the axis along the pose's local z. All mm.
+    (radius, length) with the axis along the pose's local z; a mesh has none (``()``). All mm.
+    ``file``: a mesh (STL, OBJ, DAE, ...) for ``kind = "mesh"``, its vertices in mm times
+    ``scale`` (3,) (e.g. 1000 for a file in metres), in the pose's frame.
     """
 
     kind: ShapeKind
     size: tuple[float, ...]
     pose: Pose = Pose()
     name: str = ""
+    file: str = ""
+    scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -54,7 +58,8 @@ class RobotSpec:
     ``base``: pose of the robot base in the workpiece (world) frame. ``tcp``: the TCP in the
     ``tool_frame`` of the URDF. ``link_capsules``: per URDF link name, a capsule (radius mm,
     two end points mm in that link's frame) approximating it; None uses the built-in defaults
-    for the UR5. ``start_joints``: degrees, a seed/start configuration.
+    for the UR5 (kept for old cell files; collision checks use the URDF's own ``<collision>``
+    geometry). ``start_joints``: degrees, a seed/start configuration.
     """
 
     name: str = DEFAULT_ROBOT_NAME
@@ -64,6 +69,13 @@ class RobotSpec:
     tcp: Pose = Pose()
     link_capsules: tuple[tuple[str, float, tuple[float, float, float], tuple[float, float, float]], ...] | None = None
     start_joints: tuple[float, ...] | None = None
+    #: the robot's SRDF (its disabled self-collision pairs); None: the one example-robot-data
+    #: ships for the default UR5, else no pairs disabled beyond adjacent links
+    srdf: str | None = None
+    #: joints held fixed (grippers, extra axes): ``((joint name, value deg or mm), ...)``
+    locked_joints: tuple[tuple[str, float], ...] = ()
+    #: programmed Cartesian TCP speed of a move when the route gives none, mm/s
+    velocity_mm_s: float = 100.0
 
 
 @dataclass(frozen=True)
