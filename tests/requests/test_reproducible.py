@@ -43,8 +43,6 @@ def test_same_bytes_in_one_process_and_in_fresh_ones(capsys, name):
     assert [fresh(argv) for _ in range(2)] == [first] * 2
 
 
-@pytest.mark.xfail(strict=True, reason="the detour planner (OMPL seeds, IK warm starts) is not yet "
-                   "reproducible: developer h14's issue-14 branch; remove this mark when it lands")
 def test_blocked_cell_query_gives_one_program_in_three_fresh_processes():
     outs = [fresh(BLOCKED_QUERY) for _ in range(3)]
     assert outs[0].startswith('{"kind"') and outs == [outs[0]] * 3
