@@ -719,6 +719,7 @@ class _RayEngine:
         # Jobs of a call whose actor died: the job that killed it, or a bystander queued on the
         # same actor. Each is run again alone on an idle actor; dying alone is its own doing.
         suspects: deque = deque()
+        unavailable: dict = {}  # id(job) -> times its actor was found restarting
         while (queue or suspects or inflight) and not stop():
             chunk = max(1, min(16, len(queue) // (4 * self.n)))
             for i in range(self.n):
@@ -742,6 +743,12 @@ class _RayEngine:
                 except Exception as exc:  # the actor died (after Ray's own retries)
                     if not was_alone:
                         suspects.extend(jobs)
+                        continue
+                    # the actor was still restarting after another job's death: not this job's
+                    # doing, so it is run again (a few times at most)
+                    if type(exc).__name__ == "ActorUnavailableError" and unavailable.get(id(jobs[0]), 0) < 20:
+                        unavailable[id(jobs[0])] = unavailable.get(id(jobs[0]), 0) + 1
+                        suspects.appendleft(jobs[0])
                         continue
                     over = _kv_pop(_kv_key(jobs[0]))  # stopped by its actor's watchdog?
                     if over is not None:

@@ -355,4 +355,5 @@ def test_hung_job_on_ray_becomes_a_706_row(folder, monkeypatch):
     got = {r["id"]: r for r in results(out)}
     assert s.complete and len(got) == 4
     assert got["r001"]["status"] == "failed" and got["r001"]["error"]["code"] == 706
-    assert all(r["status"] == "ok" for k, r in got.items() if k != "r001"), got
+    assert all(r["status"] == "ok" for k, r in got.items() if k != "r001"), \
+        [r["error"] for k, r in got.items() if k != "r001" and r["status"] != "ok"]
