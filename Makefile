@@ -42,5 +42,8 @@ bench-peers-quick: $(STAMP)
 	$(BIN)/python -m pip install -q -c constraints.txt -e '.[peers]'
 	$(BIN)/python -m benchmarks.peers --quick
 
+# Everything a run leaves behind (the venv, demo outputs, caches, build metadata, benchmark output).
 clean:
-	rm -rf $(VENV) demo_route.prg demo_route.png
+	rm -rf $(VENV) demo_route.prg demo_route.png demo_route.html .hypothesis .pytest_cache \
+	    *.egg-info build benchmarks/out
+	find . -path ./.git -prune -o -path ./.venv -prune -o -name __pycache__ -type d -exec rm -rf {} +

@@ -8,6 +8,7 @@ whether the scrubber moves the robot; a screenshot must show the route's colours
 from __future__ import annotations
 
 import json
+import os
 import re
 import shutil
 import subprocess
@@ -190,12 +191,18 @@ def _chromium(args, tmp: Path, timeout: float = 180.0) -> subprocess.CompletedPr
     return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
 
 
-needs_chromium = pytest.mark.skipif(
-    CHROMIUM is None, reason="chromium is not installed (apt-get install chromium; .ci/run does)")
+@pytest.fixture
+def needs_chromium():
+    """Skip without Chromium, saying so; under CI (``CI`` set, as .ci/run is run) fail instead,
+    since .ci/run installs it: CI never skips the browser test."""
+    if CHROMIUM is None:
+        msg = "chromium is not installed (apt-get install chromium; .ci/run installs it)"
+        if os.environ.get("CI"):
+            pytest.fail(msg)
+        pytest.skip(msg)
 
 
-@needs_chromium
-def test_page_renders_in_headless_chromium_without_errors(page_text, verified, tmp_path):
+def test_page_renders_in_headless_chromium_without_errors(needs_chromium, page_text, verified, tmp_path):
     probed = page_text.replace("<head>", "<head>" + _PROBE, 1)
     f = tmp_path / "view.html"
     f.write_text(probed, encoding="utf-8")
@@ -213,8 +220,7 @@ def test_page_renders_in_headless_chromium_without_errors(page_text, verified, t
     assert not np.allclose(report["before"], report["after"], atol=1.0)
 
 
-@needs_chromium
-def test_screenshot_shows_the_route_in_the_3d_scene(page_text, tmp_path):
+def test_screenshot_shows_the_route_in_the_3d_scene(needs_chromium, page_text, tmp_path):
     from matplotlib.image import imread
 
     f = tmp_path / "view.html"
