@@ -1,9 +1,11 @@
 """Regenerate the pictures of the README: ``python docs/make_pictures.py`` from the repo root.
 
 docs/example_cell.png   the example cell (configs/ur5_cell.toml): workspaces, points, paths,
-                        obstacles and the UR5 at its start pose.
-docs/example_route.png  the same cell with the planned route from workspace 1 to workspace 3
-                        (only once planner.routing.router exists; skipped with a note otherwise).
+                        named obstacles and the UR5 with its tool at the cell's start joints.
+docs/example_route.png  the same cell with the verified route from the centre of workspace 1 to
+                        the centre of workspace 3, the arm at the route's start.
+docs/route_plot.png     what ``wspc route ... --plot`` draws for that route (zoomed, overview inset).
+docs/workspace_graph.png  what ``wspc graph ... --format png`` draws (edge lengths, cell name).
 """
 from __future__ import annotations
 
@@ -17,55 +19,41 @@ matplotlib.use("Agg")  # a script: never open a window
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+import numpy as np  # noqa: E402
+
 from planner import plot  # noqa: E402
-from planner.model.cell import load_cell  # noqa: E402
+from planner.model.conventions import DEFAULT_ORIENTATION  # noqa: E402
+from planner.rules.validation import load_cell  # noqa: E402
 
 CELL = ROOT / "configs" / "ur5_cell.toml"
 
 
-def route_1_to_3(cell):
-    """The route of the README tour, from the centre of workspace 1 to the centre of 3, the TCP
-    held in the orientation it has at the robot's start pose, and the joints (deg) at its start
-    (None without the verifier). None if routing is not there."""
-    try:
-        from planner.routing.router import plan_route
-    except ImportError:
-        return None
-    import numpy as np
+def verified_1_to_3(cell):
+    """The README tour's route (what ``wspc route CELL --from-ws 1 --to-ws 3`` plans): from the
+    centre of workspace 1 to the centre of 3, tool down, with the robot checks."""
+    from planner.robot.verified_route import plan_verified_route
 
-    from planner.robot.kinematics import load_robot, tcp_pose
-
-    robot = load_robot(cell.robot, cell.convention)
-    ypr = tcp_pose(robot, cell.robot.start_joints)[3:]
-    wset = cell.workspaces
-    start = np.r_[wset.centre(1), ypr]
-    goal = np.r_[wset.centre(3), ypr]
-    route = plan_route(cell, start, goal)
-    q0 = None
-    try:  # draw the arm where the route starts (IK), if the verifier is there
-        from planner.robot.context import make_context, start_joints
-
-        q0 = start_joints(make_context(cell), route.moves[0].start)
-    except ImportError:
-        pass
-    return route, q0
+    w = cell.workspaces
+    return plan_verified_route(cell, np.r_[w.centre(1), DEFAULT_ORIENTATION],
+                               np.r_[w.centre(3), DEFAULT_ORIENTATION])
 
 
 def main() -> int:
+    from planner.routing.router import workspace_route_graph
+
     cell = load_cell(CELL)
-    out = plot.save_figure(plot.plot_cell_views(cell, title="example cell: configs/ur5_cell.toml"),
-                           ROOT / "docs" / "example_cell.png")
-    print(f"wrote {out.relative_to(ROOT)}")
-    planned = route_1_to_3(cell)
-    if planned is None:
-        print("planner.routing.router is not available yet: docs/example_route.png not made")
-        return 0
-    route, q0 = planned
-    title = ("route " + " \u2192 ".join(map(str, route.workspaces))
-             + f" ({route.length_mm:.0f} mm), arm at the route's start")
-    out = plot.save_figure(plot.plot_cell_views(cell, route, q=q0, title=title),
-                           ROOT / "docs" / "example_route.png")
-    print(f"wrote {out.relative_to(ROOT)}")
+    wrote = []
+    wrote.append(plot.save_figure(plot.plot_cell_views(cell, title="example cell: configs/ur5_cell.toml"),
+                                  ROOT / "docs" / "example_cell.png"))
+    vr = verified_1_to_3(cell)
+    wrote.append(plot.save_figure(plot.plot_cell_views(cell, verified=vr),
+                                  ROOT / "docs" / "example_route.png"))
+    wrote.append(plot.save_figure(plot.plot_route(cell, verified=vr), ROOT / "docs" / "route_plot.png"))
+    G = workspace_route_graph(cell.workspaces)
+    wrote.append(plot.save_figure(plot.plot_workspace_graph(G, wset=cell.workspaces),
+                                  ROOT / "docs" / "workspace_graph.png"))
+    for p in wrote:
+        print(f"wrote {p.relative_to(ROOT)}")
     return 0
 
 

@@ -29,11 +29,15 @@ from planner.io.atomic import atomic_write_bytes
 
 __all__ = [
     "COLOURS",
+    "OBSTACLE_COLOURS",
+    "plot_route",
     "Arrow3D",
     "new_axes3d",
     "draw_workspaces",
     "draw_points",
     "draw_obstacles",
+    "obstacle_name",
+    "draw_tool",
     "draw_robot",
     "robot_joint_points",
     "draw_route",
@@ -62,7 +66,16 @@ COLOURS = {
     "crossing": "tab:purple",
     "start": "gold",
     "goal": "magenta",
+    "detour": "tab:olive",
 }
+
+#: One colour per obstacle, in cell order (Okabe-Ito hues, colour-blind safe; then repeats), so
+#: each obstacle can be named in the legend and told apart in the picture.
+OBSTACLE_COLOURS = ("#8c564b", "#e69f00", "#56b4e9", "#009e73", "#cc79a7", "#0072b2", "#d55e00",
+                    "#7f7f7f")
+
+#: White box behind labels so they stay readable over lines and boxes.
+_LABEL_BOX = dict(boxstyle="round,pad=0.15", facecolor="white", edgecolor="none", alpha=0.75)
 
 # Faces of a box as indices into geometry.box_corners' order (corner index = 4i + 2j + k for
 # the local corner (i W, j L, k H)).
@@ -70,8 +83,8 @@ _BOX_FACES = ((0, 1, 3, 2), (4, 5, 7, 6), (0, 1, 5, 4), (2, 3, 7, 6), (0, 2, 6, 
 
 
 #: Drawing layers, bottom to top (the 3D axes draw in this order, see ``new_axes3d``).
-_Z = {"obstacle": 1, "workspace": 2, "tolerance": 3, "link": 4, "point": 5, "robot": 6,
-      "route": 7, "marker": 8, "label": 9}
+_Z = {"obstacle": 1, "workspace": 2, "transfer": 3.5, "tolerance": 3, "link": 4, "point": 5,
+      "robot": 6, "marker": 6.5, "route": 7, "label": 9}
 
 
 # -- small helpers -------------------------------------------------------------------------------
@@ -174,8 +187,7 @@ def _sphere_grid(centre, r, n_u: int = 16, n_v: int = 9):
 
 # -- workspaces and their points -------------------------------------------------------------------
 def draw_workspaces(ax, wset, labels: bool = True, alpha: float = 0.15, numbers=None):
-    """Each workspace as a translucent oriented box, its number (and name) at the centre of its
-    top face.
+    """Each workspace as a translucent oriented box, its number and name under its bottom face.
 
     wset : WorkspaceSet. numbers : iterable of workspace numbers to draw (default all).
     Returns the list of ``Poly3DCollection`` (one per box, gid ``"workspace:<n>"``).
@@ -197,15 +209,19 @@ def draw_workspaces(ax, wset, labels: bool = True, alpha: float = 0.15, numbers=
         _register(ax, corners)
         out.append(coll)
         if labels:
-            # At the centre of the top face, not the box centre: a route's start or goal is
-            # often the centre and its marker would hide the number.
-            top = wset.origins[i] + wset.rotations[i] @ (wset.dims[i] * (0.5, 0.5, 1.0))
-            ax.text(*top, f"{n}", fontsize=13, fontweight="bold", color=COLOURS["workspace_edge"],
-                    ha="center", va="bottom", gid=f"label:{n}", zorder=_Z["label"])
+            # Under the bottom face (by a fifth of the box height, at least 15 mm): the arm
+            # reaches into a workspace from above, and the route's start/goal markers sit at
+            # the centre, so below the box the number stays clear of both.
+            bottom = wset.origins[i] + wset.rotations[i] @ (wset.dims[i] * (0.5, 0.5, 0.0))
+            lift = -wset.rotations[i] @ np.array([0.0, 0.0, max(15.0, wset.dims[i][2] / 5.0)])
+            ax.text(*(bottom + lift), f"{n}", fontsize=12, fontweight="bold",
+                    color=COLOURS["workspace_edge"], ha="center", va="top", gid=f"label:{n}",
+                    zorder=_Z["label"], bbox=_LABEL_BOX)
+            _register(ax, (bottom + lift)[None])
             name = wset[n].name
             if name:
-                ax.text(*top, name, fontsize=7, color=COLOURS["workspace_edge"], ha="center",
-                        va="top", gid=f"name:{n}", zorder=_Z["label"])
+                ax.text(*(bottom + 2.6 * lift), name, fontsize=8, color=COLOURS["workspace_edge"],
+                        ha="center", va="top", gid=f"name:{n}", zorder=_Z["label"], bbox=_LABEL_BOX)
     return out
 
 
@@ -220,7 +236,7 @@ def _half_sphere(ax, wset, owner: int, centre: np.ndarray, colour):
     inside = geo.points_in_boxes(mids.reshape(-1, 3), wset.origins[i][None], wset.rotations[i][None],
                                  wset.dims[i][None], 1e-9 * r)[:, 0].reshape(mids.shape[:2])
     polys = _surface_polys(X, Y, Z, inside)
-    coll = Poly3DCollection(polys, facecolor=colour, edgecolor=colour, alpha=0.3, linewidth=0.2,
+    coll = Poly3DCollection(polys, facecolor=colour, edgecolor=colour, alpha=0.5, linewidth=0.4,
                             zorder=_Z["tolerance"])
     coll.wspc_vertices = np.concatenate(polys) if polys else np.zeros((0, 3))
     ax.add_collection3d(coll)
@@ -249,7 +265,8 @@ def draw_points(ax, wset, tolerance: bool = True, link_labels: bool = False):
     for kind, pts in (("entry", entries), ("exit", exits)):
         if pts:
             a = np.array(pts)
-            sc = ax.scatter(a[:, 0], a[:, 1], a[:, 2], color=COLOURS[kind], s=28,
+            # small markers: the tolerance half-sphere around each must stay visible
+            sc = ax.scatter(a[:, 0], a[:, 1], a[:, 2], color=COLOURS[kind], s=14,
                             edgecolors="black", linewidths=0.5, depthshade=False, zorder=_Z["point"],
                             gid=f"points:{kind}")
             _register(ax, a)
@@ -262,9 +279,12 @@ def draw_points(ax, wset, tolerance: bool = True, link_labels: bool = False):
         ax.add_artist(arrow)
         out["links"].append(arrow)
         if link_labels:
-            m = (link.exit_world + link.entry_world) / 2.0
-            ax.text(m[0], m[1], m[2], f"{link.src}\u2192{link.dst}", fontsize=7,
-                    gid=f"linklabel:{link.src}->{link.dst}", zorder=_Z["label"])
+            # A third of the way from the exit: opposite paths i->j and j->i (often nearly on
+            # one line) get their labels at different places, not on top of each other.
+            m = link.exit_world + (link.entry_world - link.exit_world) / 3.0
+            ax.text(m[0], m[1], m[2], f"{link.src}\u2192{link.dst}", fontsize=9, ha="center",
+                    va="center", gid=f"linklabel:{link.src}->{link.dst}", zorder=_Z["label"],
+                    bbox=_LABEL_BOX)
     return out
 
 
@@ -307,19 +327,34 @@ def _shape_polys(shape, convention: str) -> tuple[list[np.ndarray], np.ndarray]:
     raise ValueError(f"unknown shape kind {shape.kind!r}")
 
 
-def draw_obstacles(ax, cell, alpha: float = 0.22):
-    """The cell's obstacles (world frame) in grey. Returns one ``Poly3DCollection`` per
-    obstacle, gid ``"obstacle:<name or index>"``."""
+def obstacle_name(shape, k: int) -> str:
+    """The name an obstacle is shown with: its own, else ``obstacle <k+1>``."""
+    return shape.name or f"obstacle {k + 1}"
+
+
+def draw_obstacles(ax, cell, alpha: float = 0.3, labels: bool = True):
+    """The cell's obstacles (world frame), one colour each (``OBSTACLE_COLOURS``), named above
+    their top. Returns one ``Poly3DCollection`` per obstacle, gid ``"obstacle:<name or index>"``."""
     out = []
     for k, shape in enumerate(cell.obstacles):
         polys, verts = _shape_polys(shape, cell.convention)
-        coll = Poly3DCollection(polys, facecolor=COLOURS["obstacle"], alpha=alpha,
-                                edgecolor="0.35", linewidth=0.3, zorder=_Z["obstacle"])
+        colour = OBSTACLE_COLOURS[k % len(OBSTACLE_COLOURS)]
+        coll = Poly3DCollection(polys, facecolor=colour, alpha=alpha, edgecolor=colour,
+                                linewidth=0.4, zorder=_Z["obstacle"])
+        coll.set_edgecolor(colour)
         coll.set_gid(f"obstacle:{shape.name or k}")
         coll.wspc_vertices = verts
+        coll.wspc_name = obstacle_name(shape, k)
         ax.add_collection3d(coll)
         _register(ax, verts)
         out.append(coll)
+        if labels:
+            # above the obstacle's highest corner, over its footprint's middle
+            top = verts[np.argmax(verts[:, 2])]
+            mid = verts.mean(axis=0)
+            ax.text(mid[0], mid[1], top[2], obstacle_name(shape, k), fontsize=9, color=colour,
+                    fontweight="bold", ha="center", va="bottom", gid=f"obstaclelabel:{k}",
+                    zorder=_Z["label"], bbox=_LABEL_BOX)
     return out
 
 
@@ -334,53 +369,125 @@ def robot_joint_points(robot, q_deg) -> np.ndarray | None:
     return np.asarray(kin.joint_positions(robot, np.asarray(q_deg, dtype=float)), float).reshape(-1, 3)
 
 
-def draw_robot(ax, robot, q_deg, label: str = "robot"):
-    """The robot as a stick figure through its joint frames (Pinocchio), TCP marked.
+def _placed_meshes(robot, q_deg):
+    """The robot layer's placed link meshes at ``q_deg`` (``planner.robot.meshes``), or None
+    while the robot layer does not offer them."""
+    try:
+        from planner.robot import meshes  # type: ignore[attr-defined]
+    except ImportError:
+        return None
+    fn = getattr(meshes, "placed_link_meshes", None)
+    return None if fn is None else list(fn(robot, np.asarray(q_deg, dtype=float)))
 
-    robot : the object returned by ``planner.robot.kinematics.load_robot``; q_deg : (6,) degrees.
-    Returns the list of added artists, empty when ``planner.robot.kinematics`` is not available.
+
+def draw_tool(ax, robot, q_deg, tool, convention: str):
+    """The tool's shapes (given in the TCP frame) placed at the TCP of ``q_deg``; the TCP pose
+    comes from the robot layer (``kinematics.tcp_transform``). Returns the collections."""
+    from planner.model.cell import Pose, Shape
+    from planner.robot import kinematics as kin
+
+    R_tcp, p_tcp = kin.tcp_transform(robot, np.asarray(q_deg, dtype=float))
+    out = []
+    for shape in tool:
+        pose = shape.pose
+        R = R_tcp @ geo.rotation_from_euler((pose.yaw, pose.pitch, pose.roll), convention)
+        o = p_tcp + R_tcp @ np.array([pose.x, pose.y, pose.z], dtype=float)
+        ypr = geo.euler_from_rotation(R, convention)
+        placed = Shape(shape.kind, shape.size, Pose(*o, *ypr), shape.name)
+        polys, verts = _shape_polys(placed, convention)
+        coll = Poly3DCollection(polys, facecolor="#e6a118", edgecolor="#8a5d00", alpha=0.9,
+                                linewidth=0.3, zorder=_Z["robot"] + 0.1)
+        coll.set_gid(f"tool:{shape.name}")
+        coll.wspc_vertices = verts
+        ax.add_collection3d(coll)
+        _register(ax, verts)
+        out.append(coll)
+    return out
+
+
+def draw_robot(ax, robot, q_deg, label: str = "robot", tool=(), convention: str | None = None):
+    """The robot at ``q_deg`` as the robot layer gives it: its link meshes
+    (``planner.robot.meshes.placed_link_meshes``) when that exists, else a thick line through its
+    joint frames (``kinematics.joint_positions``); the TCP marked, the tool's shapes at the TCP.
+
+    robot : the object returned by ``planner.robot.kinematics.load_robot``; q_deg : (6,) degrees;
+    tool : the cell's tool shapes (TCP frame). Returns the list of added artists, empty when the
+    robot cannot be drawn.
     """
     try:
         pts = robot_joint_points(robot, q_deg)
+        meshes = _placed_meshes(robot, q_deg)
     except Exception:  # a picture must not fail because the arm cannot be drawn
         return []
     if pts is None or len(pts) < 2:
         return []
-    (line,) = ax.plot(pts[:, 0], pts[:, 1], pts[:, 2], "-o", color=COLOURS["robot"], linewidth=3.0,
-                      markersize=4, markerfacecolor="white", gid="robot", label=label,
-                      zorder=_Z["robot"])
+    out = []
+    if meshes:
+        for m in meshes:
+            v = np.asarray(m.vertices, dtype=float)
+            f = np.asarray(m.faces, dtype=int)
+            coll = Poly3DCollection(v[f], facecolor="0.62", edgecolor="none", alpha=1.0,
+                                    shade=True, lightsource=None, zorder=_Z["robot"])
+            coll.set_gid(f"robot:link:{m.name}")
+            coll.wspc_vertices = v
+            ax.add_collection3d(coll)
+            _register(ax, v)
+            out.append(coll)
+    else:
+        (line,) = ax.plot(pts[:, 0], pts[:, 1], pts[:, 2], "-o", color=COLOURS["robot"],
+                          linewidth=5.0, markersize=5, markerfacecolor="white", gid="robot",
+                          label=label, zorder=_Z["robot"], solid_capstyle="round")
+        out.append(line)
     (tcp,) = ax.plot([pts[-1, 0]], [pts[-1, 1]], [pts[-1, 2]], marker="X", color=COLOURS["robot"],
                      markersize=8, linestyle="none", gid="robot:tcp", zorder=_Z["robot"])
+    out.append(tcp)
     _register(ax, pts)
-    return [line, tcp]
+    if tool:
+        try:
+            out += draw_tool(ax, robot, q_deg, tool, convention or robot.convention)
+        except Exception:
+            pass
+    return out
 
 
 # -- route -------------------------------------------------------------------------------------------
-def draw_route(ax, route, markers: bool = True):
-    """Each move of a route as a segment coloured by its kind (inside blue, transfer orange,
-    crossing purple), with start (gold star) and goal (magenta diamond) markers.
+def draw_route(ax, route, markers: bool = True, detoured=()):
+    """Each move of a route as a segment coloured by its kind: inside blue, crossing purple,
+    detour (``detoured``: indices of moves from an OMPL detour) olive and thicker, transfer a wide
+    translucent orange band UNDER the black exit->entry arrow it runs along (so both show). Start
+    (gold star) and goal (magenta diamond) markers sit below the route lines: a short detour
+    next to them stays visible.
 
     route : anything with ``.moves``, each with ``.kind``, ``.start`` (6,) and ``.end`` (6,)
     in mm / degrees (``planner.routing.route.Route``). Returns the list of added line artists.
     """
     out = []
     moves = list(route.moves)
+    detoured = set(detoured or ())
     for k, mv in enumerate(moves):
         a = np.asarray(mv.start, dtype=float)[:3]
         b = np.asarray(mv.end, dtype=float)[:3]
         kind = str(mv.kind)
-        (ln,) = ax.plot([a[0], b[0]], [a[1], b[1]], [a[2], b[2]], color=COLOURS.get(kind, "k"),
-                        linewidth=2.6, linestyle="--" if kind == "transfer" else "-",
-                        gid=f"move:{k}:{kind}", zorder=_Z["route"])
+        if kind == "transfer":
+            style = dict(color=COLOURS["transfer"], linewidth=7.0, alpha=0.55, zorder=_Z["transfer"],
+                         solid_capstyle="butt")
+        elif k in detoured:
+            style = dict(color=COLOURS["detour"], linewidth=3.4, zorder=_Z["route"] + 0.1)
+        else:
+            style = dict(color=COLOURS.get(kind, "k"), linewidth=2.6, zorder=_Z["route"])
+        (ln,) = ax.plot([a[0], b[0]], [a[1], b[1]], [a[2], b[2]],
+                        gid=f"move:{k}:{'detour' if k in detoured else kind}", **style)
         out.append(ln)
         _register(ax, np.stack([a, b]))
     if markers and moves:
         s = np.asarray(moves[0].start, dtype=float)[:3]
         g = np.asarray(moves[-1].end, dtype=float)[:3]
-        (ms,) = ax.plot([s[0]], [s[1]], [s[2]], marker="*", markersize=16, color=COLOURS["start"],
-                        markeredgecolor="black", linestyle="none", gid="route:start", zorder=_Z["marker"])
-        (mg,) = ax.plot([g[0]], [g[1]], [g[2]], marker="D", markersize=9, color=COLOURS["goal"],
-                        markeredgecolor="black", linestyle="none", gid="route:goal", zorder=_Z["marker"])
+        (ms,) = ax.plot([s[0]], [s[1]], [s[2]], marker="*", markersize=14, color=COLOURS["start"],
+                        markeredgecolor="black", alpha=0.85, linestyle="none", gid="route:start",
+                        zorder=_Z["marker"])
+        (mg,) = ax.plot([g[0]], [g[1]], [g[2]], marker="D", markersize=8, color=COLOURS["goal"],
+                        markeredgecolor="black", alpha=0.85, linestyle="none", gid="route:goal",
+                        zorder=_Z["marker"])
         out += [ms, mg]
     return out
 
@@ -396,15 +503,18 @@ def _legend_handles(has_points, has_links, has_obstacles, has_robot, route_kinds
                      linestyle="none", label="exit point (tolerance)")]
     if has_links:
         h.append(Line2D([], [], color=COLOURS["link"], marker=">", label="exit \u2192 entry path"))
-    if has_obstacles:
-        h.append(Patch(facecolor=COLOURS["obstacle"], alpha=0.6, label="obstacle"))
+    for k, name in enumerate(has_obstacles or ()):
+        h.append(Patch(facecolor=OBSTACLE_COLOURS[k % len(OBSTACLE_COLOURS)], alpha=0.6,
+                       label=f"obstacle: {name}"))
     if has_robot:
         h.append(Line2D([], [], color=COLOURS["robot"], marker="o", markerfacecolor="white",
-                        linewidth=3, label="robot (joint frames)"))
-    for kind in ("inside", "transfer", "crossing"):
+                        linewidth=4, label=has_robot if isinstance(has_robot, str) else "robot"))
+    for kind in ("inside", "transfer", "crossing", "detour"):
         if kind in route_kinds:
-            h.append(Line2D([], [], color=COLOURS[kind], linewidth=2.6,
-                            linestyle="--" if kind == "transfer" else "-", label=f"{kind} move"))
+            h.append(Line2D([], [], color=COLOURS[kind], linewidth=7 if kind == "transfer" else 2.6,
+                            alpha=0.55 if kind == "transfer" else 1.0,
+                            label={"transfer": "transfer move (along its path)",
+                                   "detour": "detour (OMPL)"}.get(kind, f"{kind} move")))
     if has_route:
         h += [Line2D([], [], marker="*", markersize=12, color=COLOURS["start"], markeredgecolor="k",
                      linestyle="none", label="start"),
@@ -427,18 +537,54 @@ def _load_robot_for(cell):
         return None
 
 
+def _pose_label(robot, q, route, given: bool) -> str:
+    """What the drawn pose is, for the legend and titles: the route's start when the TCP at
+    ``q`` (robot layer FK) is the route's start, else the cell's start joints or given joints."""
+    if route is not None and list(route.moves):
+        try:
+            from planner.robot import kinematics as kin
+
+            tcp = np.asarray(kin.tcp_pose(robot, q), dtype=float)[:3]
+            if np.linalg.norm(tcp - np.asarray(route.moves[0].start, float)[:3]) < 0.5:
+                return "robot at the route's start"
+        except Exception:
+            pass
+    return "robot at the given joints" if given else "robot at the cell's start joints"
+
+
+def _route_points(route) -> np.ndarray:
+    moves = list(route.moves)
+    return np.array([np.asarray(m.start, float)[:3] for m in moves]
+                    + [np.asarray(moves[-1].end, float)[:3]]) if moves else np.zeros((0, 3))
+
+
+def _zoom_points(cell, route) -> np.ndarray:
+    """What a zoomed view must hold: the route's corners and the workspaces it visits."""
+    wset = cell.workspaces
+    pts = [_route_points(route)]
+    for n in getattr(route, "workspaces", ()) or ():
+        if n in wset:
+            i = wset.position_of(n)
+            pts.append(geo.box_corners(wset.origins[i], wset.rotations[i], wset.dims[i]))
+    return np.concatenate(pts)
+
+
 def plot_cell(cell, route=None, q=None, *, robot=None, show_robot: bool = True,
               show_tolerance: bool = True, show_obstacles: bool = True, title: str | None = None,
               elev: float = 24.0, azim: float = -58.0, figsize=(9.0, 7.5), ax=None,
-              legend: bool = True, link_labels: bool = False) -> Figure:
+              legend: bool = True, link_labels: bool = False, zoom: bool | None = None,
+              detoured=None, verified=None) -> Figure:
     """The whole cell in one 3D picture: workspaces with numbers, entry/exit points with their
-    tolerance half-spheres, exit->entry arrows, obstacles, the robot and an optional route.
+    tolerance half-spheres, exit->entry arrows, obstacles (named), the robot and an optional route.
 
     cell : ``planner.model.cell.Cell`` (or a bare ``WorkspaceSet``). route : optional Route.
-    q : (6,) degrees for the robot; default the cell's ``robot.start_joints``. robot : an already
-    loaded kinematic robot (saves loading it again). ax : draw into this 3D Axes (made with
-    ``new_axes3d`` or ``projection="3d"``) instead of a new figure. Returns the Figure (never
-    shown).
+    q : (6,) degrees for the robot; default the cell's ``robot.start_joints``; the legend says
+    which pose is drawn (the route's start, the start joints, given joints). robot : an already
+    loaded kinematic robot (saves loading it again). ax : draw into this 3D Axes instead of a new
+    figure. zoom : with a route, the main view is zoomed on the route and the workspaces it
+    visits, with an overview of the whole cell inset (default: True for a route in a new figure).
+    verified : a ``VerifiedRoute`` (route and detours taken from it); detoured : indices of
+    detour moves. Returns the Figure (never shown).
     """
     from planner.model.workspace import WorkspaceSet
 
@@ -446,8 +592,15 @@ def plot_cell(cell, route=None, q=None, *, robot=None, show_robot: bool = True,
         from planner.model.cell import Cell
 
         cell = Cell(workspaces=cell)
+    if verified is not None:
+        route = verified.route if route is None else route
+        detoured = verified.detoured if detoured is None else detoured
+        q = verified.q_start if q is None else q
     wset = cell.workspaces
-    if ax is None:
+    new_figure = ax is None
+    if zoom is None:
+        zoom = new_figure and route is not None and bool(list(route.moves))
+    if new_figure:
         fig, ax = new_axes3d(figsize=figsize, elev=elev, azim=azim)
     else:
         fig = ax.get_figure(root=True)
@@ -458,34 +611,82 @@ def plot_cell(cell, route=None, q=None, *, robot=None, show_robot: bool = True,
     draw_workspaces(ax, wset)
     pts = draw_points(ax, wset, tolerance=show_tolerance, link_labels=link_labels)
     obst = draw_obstacles(ax, cell) if show_obstacles else []
-    drew_robot = False
+    drew_robot = ""
     if show_robot and cell.robot is not None:
+        given = q is not None
         if q is None:
             q = cell.robot.start_joints
         if q is not None:
             robot = robot if robot is not None else _load_robot_for(cell)
             if robot is not None:
-                drew_robot = bool(draw_robot(ax, robot, q))
+                label = _pose_label(robot, q, route, given)
+                if draw_robot(ax, robot, q, label=label, tool=cell.tool, convention=cell.convention):
+                    drew_robot = label
     kinds = set()
     if route is not None:
-        draw_route(ax, route)
+        draw_route(ax, route, detoured=detoured or ())
         kinds = {str(m.kind) for m in route.moves}
-    set_equal_aspect(ax)
+        if detoured:
+            kinds.add("detour")
+    if zoom:
+        # the route fills the view; the arm and far obstacles may leave it (clipped)
+        zp = _zoom_points(cell, route)
+        set_equal_aspect(ax, margin=0.06, points=zp)
+        # Lines and labels beyond the zoomed box are cut (matplotlib's axlim_clip; its public
+        # setter is only a constructor argument). Faces stay: a cut table would vanish whole.
+        for art in list(ax.lines) + list(ax.texts):
+            art._axlim_clip = True
+        inset = fig.add_axes((0.70, 0.02, 0.29, 0.29), projection="3d")
+        inset.computed_zorder = False
+        inset.view_init(elev=elev, azim=azim)
+        draw_workspaces(inset, wset, labels=False, alpha=0.3)
+        draw_obstacles(inset, cell, labels=False)
+        draw_route(inset, route, markers=False, detoured=detoured or ())
+        if drew_robot:
+            draw_robot(inset, robot, q)
+        # the zoomed region, as a box in the overview
+        lo = np.array([ax.get_xlim()[0], ax.get_ylim()[0], ax.get_zlim()[0]])
+        hi = np.array([ax.get_xlim()[1], ax.get_ylim()[1], ax.get_zlim()[1]])
+        corners = geo.box_corners(lo, np.eye(3), hi - lo)
+        for e in range(8):
+            for bit in (1, 2, 4):
+                if not e & bit:
+                    c = corners[[e, e | bit]]
+                    inset.plot(c[:, 0], c[:, 1], c[:, 2], color="tab:red", linewidth=0.8,
+                               gid="inset:zoom")
+        set_equal_aspect(inset, margin=0.02)
+        inset.set_axis_off()
+        inset.set_title("overview (red: zoomed view)", fontsize=8)
+        inset.set_gid("inset")
+    else:
+        set_equal_aspect(ax)
     if legend:
         ax.legend(handles=_legend_handles(bool(pts["entry"] or pts["exit"]), bool(pts["links"]),
-                                          bool(obst), drew_robot, kinds, route is not None),
+                                          [c.wspc_name for c in obst], drew_robot, kinds,
+                                          route is not None),
                   loc="upper left", fontsize=8, framealpha=0.85)
     if title is None:
-        src = cell.source or wset.source
-        title = f"{Path(src).name}" if src else "cell"
+        src = cell.name or cell.source or wset.source
+        title = f"{Path(src).name}" if src and not cell.name else (src or "cell")
         if route is not None and getattr(route, "workspaces", None):
             title += "  —  route " + " \u2192 ".join(str(n) for n in route.workspaces)
+            title += f" ({route.length_mm:.0f} mm)"
+        if drew_robot:
+            title += f", {drew_robot}"
     ax.set_title(title)
     return fig
 
 
+def plot_route(cell, route=None, q=None, *, verified=None, robot=None, title=None,
+               figsize=(10.0, 8.0)) -> Figure:
+    """What ``wspc route --plot`` draws: the route zoomed with an overview of the cell inset,
+    the robot at the route's start (``verified.q_start``) when the robot checks ran."""
+    return plot_cell(cell, route, q, robot=robot, verified=verified, title=title, figsize=figsize,
+                     zoom=True, link_labels=True)
+
+
 def plot_cell_views(cell, route=None, q=None, *, robot=None, title: str | None = None,
-                    figsize=(15.0, 7.0)) -> Figure:
+                    figsize=(15.0, 7.0), verified=None) -> Figure:
     """Two views side by side: the whole cell (left, as ``plot_cell``) and a close-up of the
     workspaces, points, labelled paths and route without obstacles or robot (right), where
     the small features (points, tolerance half-spheres, route corners) are readable."""
@@ -493,25 +694,32 @@ def plot_cell_views(cell, route=None, q=None, *, robot=None, title: str | None =
 
     from planner.model.workspace import WorkspaceSet
 
+    if verified is not None:
+        route = verified.route if route is None else route
+        q = verified.q_start if q is None else q
+    detoured = verified.detoured if verified is not None else ()
     fig = Figure(figsize=figsize, layout="constrained")
     left = fig.add_subplot(1, 2, 1, projection="3d")
     right = fig.add_subplot(1, 2, 2, projection="3d")
-    plot_cell(cell, route=route, q=q, robot=robot, ax=left, title=title)
+    plot_cell(cell, route=route, q=q, robot=robot, ax=left, title=title, zoom=False,
+              detoured=detoured)
     bare = cell if isinstance(cell, WorkspaceSet) else replace(cell, obstacles=())
     plot_cell(bare, route=route, ax=right, show_robot=False, legend=False, link_labels=True,
-              elev=32, azim=-40, title="close-up: workspaces, points and paths")
+              elev=32, azim=-40, title="close-up: workspaces, points and paths", zoom=False,
+              detoured=detoured)
     return fig
 
 
-def plot_workspace_graph(G, pos=None, wset=None, figsize=(6.5, 5.0)) -> Figure:
+def plot_workspace_graph(G, pos=None, wset=None, figsize=(7.0, 5.5), title: str | None = None) -> Figure:
     """The workspace graph: nodes are workspaces, transfer edges (exit->entry paths) solid
     arrows, crossing edges (intersecting workspaces, both directions) one dashed line.
 
     G : networkx DiGraph whose edges carry ``kind`` = "transfer" | "crossing" (and
     ``transfer=True`` on a crossing pair that also has a path), as ``graphs.build.workspace_graph``
     makes it. pos : optional {node: (x, y)}; else, with ``wset`` or node attributes ``centre``,
-    the workspaces' centres seen from above (x, y in mm), else a seeded spring layout.
-    Returns the Figure.
+    the workspaces' centres seen from above (x, y in mm), else a seeded spring layout. Each
+    transfer edge is labelled with its ``length`` (mm, the exit -> entry distance). title :
+    default "workspace graph: <the set's file name>". Returns the Figure.
     """
     import networkx as nx
 
@@ -543,6 +751,15 @@ def plot_workspace_graph(G, pos=None, wset=None, figsize=(6.5, 5.0)) -> Figure:
         nx.draw_networkx_edges(nx.Graph(crossing), pos, edgelist=crossing, ax=ax,
                                edge_color=COLOURS["crossing"], width=2.0, style="dashed",
                                node_size=650)
+    lengths = {(u, v): f"{d['length']:.0f} mm" for u, v, d in G.edges(data=True)
+               if (u, v) in set(transfer) and d.get("length") is not None}
+    if lengths:
+        # on the same arcs as the arrows (rad 0.15), nearer the source: i->j and j->i apart
+        nx.draw_networkx_edge_labels(G, pos, edge_labels=lengths, ax=ax, font_size=8,
+                                     label_pos=0.35, connectionstyle="arc3,rad=0.15",
+                                     font_color=COLOURS["workspace_edge"],
+                                     bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none",
+                                               alpha=0.85))
     names = {n: nm for n, nm in G.nodes(data="name") if nm}
     if wset is not None:
         names.update({n: wset[n].name for n in G.nodes if n in wset and wset[n].name})
@@ -555,7 +772,10 @@ def plot_workspace_graph(G, pos=None, wset=None, figsize=(6.5, 5.0)) -> Figure:
                         Line2D([], [], color=COLOURS["crossing"], linewidth=2, linestyle="--",
                                label="crossing (intersecting)")],
                loc="outside lower center", ncols=2, fontsize=8)
-    ax.set_title("workspace graph")
+    if title is None:
+        src = getattr(wset, "source", None) if wset is not None else G.graph.get("name")
+        title = "workspace graph" + (f": {Path(str(src)).name}" if src else "")
+    ax.set_title(title)
     ax.set_axis_off()
     ax.margins(0.15)
     return fig

@@ -24,7 +24,8 @@ from typing import Any
 import numpy as np
 
 from planner.model import geometry as geo
-from planner.plot.figures import COLOURS, _BOX_FACES, _shape_polys, _sphere_grid
+from planner.plot.figures import (COLOURS, OBSTACLE_COLOURS, _BOX_FACES, _shape_polys, _sphere_grid,
+                                  obstacle_name)
 
 __all__ = ["page_html", "page_figure", "MAX_FRAMES", "ROBOT_TRACE_PREFIX"]
 
@@ -39,11 +40,6 @@ ROBOT_TRACE_PREFIX = "robot"
 _CSS = {"tab:cyan": "#17becf", "tab:green": "#2ca02c", "tab:red": "#d62728", "tab:blue": "#1f77b4",
         "tab:orange": "#ff7f0e", "tab:purple": "#9467bd", "gold": "#ffd700", "magenta": "#ff00ff",
         "black": "#000000", "0.15": "#262626", "0.55": "#8c8c8c"}
-
-#: One colour per obstacle, in cell order (colour-blind safe Okabe-Ito hues, then repeats).
-OBSTACLE_COLOURS = ("#8c564b", "#e69f00", "#56b4e9", "#009e73", "#cc79a7", "#0072b2", "#d55e00",
-                    "#7f7f7f")
-
 
 def _css(name: str) -> str:
     return _CSS.get(COLOURS.get(name, name), COLOURS.get(name, name))
@@ -216,7 +212,7 @@ def _obstacle_traces(go, cell) -> list:
     for k, shape in enumerate(cell.obstacles):
         polys, _ = _shape_polys(shape, cell.convention)
         v, f = _triangles(polys)
-        name = shape.name or f"obstacle {k + 1}"
+        name = obstacle_name(shape, k)
         size = ", ".join(f"{s:g}" for s in shape.size)
         traces.append(_mesh(go, v, f, name=f"obstacle: {name}",
                             colour=OBSTACLE_COLOURS[k % len(OBSTACLE_COLOURS)], opacity=0.45,

@@ -284,3 +284,128 @@ def test_route_profiles_on_the_example_cell():
     fig = plot.plot_cell(cell, route=route, q=prof.joints_deg[0])
     tcp = _by_gid(fig.axes[0], "robot:tcp")[0].get_data_3d()
     np.testing.assert_allclose(np.ravel(tcp), route.moves[0].start[:3], atol=1e-2)
+
+
+# -- pictures that explain (issue 18) ----------------------------------------------------------------
+def test_obstacles_named_and_one_colour_each(cell):
+    fig, ax = plot.new_axes3d()
+    out = plot.draw_obstacles(ax, cell)
+    colours = [tuple(np.round(c.get_facecolor()[0][:3], 3)) for c in out]
+    assert len(set(colours)) == len(cell.obstacles)
+    labels = sorted(t.get_text() for t in _by_gid(ax, "obstaclelabel:"))
+    assert labels == sorted(plot.obstacle_name(s, k) for k, s in enumerate(cell.obstacles))
+    assert "obstacle 2" in labels  # the unnamed sphere gets a name too
+    # the legend names each obstacle
+    fig = plot.plot_cell(cell, show_robot=False)
+    legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert [f"obstacle: {plot.obstacle_name(s, k)}" for k, s in enumerate(cell.obstacles)] == \
+        [t for t in legend if t.startswith("obstacle:")]
+
+
+def test_transfer_move_drawn_under_its_arrow_so_both_show(wset):
+    """Transfer moves lie exactly on their exit->entry arrow: the move is a wide translucent band
+    below the arrow (both visible), not a line on top of it."""
+    fig, ax = plot.new_axes3d()
+    pts = plot.draw_points(ax, wset, tolerance=False)
+    plot.draw_route(ax, _route(wset))
+    (transfer,) = _by_gid(ax, "move:1:transfer")
+    arrow = [a for a in pts["links"] if a.get_gid() == "link:1->2"][0]
+    assert transfer.get_zorder() < arrow.get_zorder()
+    assert transfer.get_linewidth() > 2 * arrow.get_linewidth()
+    assert transfer.get_alpha() < 1
+    _render(fig)
+
+
+def test_detour_moves_distinct_and_above_the_markers(wset):
+    fig, ax = plot.new_axes3d()
+    plot.draw_route(ax, _route(wset), detoured=(2,))
+    (det,) = _by_gid(ax, "move:2:detour")
+    (start,) = _by_gid(ax, "route:start")
+    assert det.get_color() == plot.COLOURS["detour"] != plot.COLOURS["inside"]
+    assert det.get_zorder() > start.get_zorder()
+
+
+def test_graph_png_has_edge_lengths_and_the_cell_name(wset):
+    import dataclasses
+
+    G = nx.DiGraph()
+    for link in wset.links:
+        G.add_edge(link.src, link.dst, kind="transfer", length=round(link.length, 3))
+    named = dataclasses.replace(wset, source="/somewhere/my_cell.xml")
+    fig = plot.plot_workspace_graph(G, wset=named)
+    ax = fig.axes[0]
+    texts = [t.get_text() for t in ax.texts]
+    for link in wset.links:
+        assert f"{link.length:.0f} mm" in texts
+    assert "my_cell.xml" in ax.get_title()
+
+
+@pytest.fixture(scope="module")
+def example():
+    """The README's example: configs/ur5_cell.toml and its verified route 1 -> 3."""
+    from planner.model.conventions import DEFAULT_ORIENTATION
+    from planner.robot.verified_route import plan_verified_route
+    from planner.rules.validation import load_cell
+
+    cell = load_cell(ROOT / "configs" / "ur5_cell.toml")
+    w = cell.workspaces
+    vr = plan_verified_route(cell, np.r_[w.centre(1), DEFAULT_ORIENTATION],
+                             np.r_[w.centre(3), DEFAULT_ORIENTATION])
+    return cell, vr
+
+
+def _legend(ax):
+    return [t.get_text() for t in ax.get_legend().get_texts()]
+
+
+def test_the_pose_drawn_is_the_one_named(example):
+    """The legend and title name the pose: at the route's start only when the robot layer puts the
+    TCP there; the cell's start joints otherwise (that pose's TCP is elsewhere)."""
+    from planner.robot.kinematics import load_robot, tcp_pose
+
+    cell, vr = example
+    robot = load_robot(cell.robot, cell.convention)
+    at_start = np.linalg.norm(tcp_pose(robot, vr.q_start)[:3] - vr.route.moves[0].start[:3])
+    elsewhere = np.linalg.norm(tcp_pose(robot, cell.robot.start_joints)[:3] - vr.route.moves[0].start[:3])
+    assert at_start < 0.01 and elsewhere > 10  # the two poses differ: the label must too
+    fig = plot.plot_cell(cell, verified=vr, robot=robot)
+    assert "robot at the route's start" in _legend(fig.axes[0])
+    assert "route's start" in fig.axes[0].get_title()
+    fig = plot.plot_cell(cell, vr.route, robot=robot, zoom=False)  # no q: the cell's start joints
+    assert "robot at the cell's start joints" in _legend(fig.axes[0])
+
+
+def test_robot_drawn_with_its_tool_at_the_tcp(example):
+    from planner.robot.kinematics import load_robot, tcp_pose
+
+    cell, vr = example
+    robot = load_robot(cell.robot, cell.convention)
+    fig, ax = plot.new_axes3d()
+    plot.draw_robot(ax, robot, vr.q_start, tool=cell.tool, convention=cell.convention)
+    (tool,) = _by_gid(ax, "tool:spindle")
+    tcp = tcp_pose(robot, vr.q_start)[:3]
+    r, length = cell.tool[0].size
+    d = np.linalg.norm(tool.wspc_vertices - tcp, axis=1)
+    # a cylinder from the flange to the TCP: every vertex within its diagonal of the TCP
+    assert d.max() <= np.hypot(r, length) + 1e-6 and d.min() < r + 1e-6
+
+
+def test_route_plot_zoomed_on_the_route_with_an_overview(example):
+    cell, vr = example
+    fig = plot.plot_route(cell, verified=vr)
+    main, inset = fig.axes[0], [a for a in fig.axes if a.get_gid() == "inset"][0]
+    lo = np.array([main.get_xlim()[0], main.get_ylim()[0], main.get_zlim()[0]])
+    hi = np.array([main.get_xlim()[1], main.get_ylim()[1], main.get_zlim()[1]])
+    corners = np.array([m.start[:3] for m in vr.route.moves] + [vr.route.moves[-1].end[:3]])
+    assert (corners >= lo).all() and (corners <= hi).all()
+    # the route and the workspaces it visits fill the view; the whole-cell view is larger
+    visited = np.concatenate([corners] + [c.wspc_vertices for c in _by_gid(main, "workspace:")])
+    assert (hi - lo).max() < 1.3 * np.ptp(visited, axis=0).max()
+    whole = plot.plot_cell(cell, verified=vr, zoom=False).axes[0]
+    wlo = np.array([whole.get_xlim()[0], whole.get_ylim()[0], whole.get_zlim()[0]])
+    whi = np.array([whole.get_xlim()[1], whole.get_ylim()[1], whole.get_zlim()[1]])
+    assert np.prod(hi - lo) < 0.5 * np.prod(whi - wlo)
+    ilo = np.array([inset.get_xlim()[0], inset.get_ylim()[0], inset.get_zlim()[0]])
+    ihi = np.array([inset.get_xlim()[1], inset.get_ylim()[1], inset.get_zlim()[1]])
+    assert ((ihi - ilo) > (hi - lo) - 1e-6).all()
+    _render(fig)
