@@ -17,8 +17,9 @@ The page is deterministic: the same input gives the same bytes (fixed div id, no
 from __future__ import annotations
 
 import html as _html
+import json
 import math
-from dataclasses import fields
+from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
@@ -27,7 +28,8 @@ from planner.model import geometry as geo
 from planner.plot.figures import (COLOURS, OBSTACLE_COLOURS, _BOX_FACES, _shape_polys, _sphere_grid,
                                   obstacle_name)
 
-__all__ = ["page_html", "page_figure", "MAX_FRAMES", "ROBOT_TRACE_PREFIX"]
+__all__ = ["page_html", "page_figure", "robot_animation", "RobotAnimation", "MAX_FRAMES",
+           "ROBOT_TRACE_PREFIX"]
 
 #: Largest number of animation frames (robot poses) on the page; the joint path is sampled
 #: evenly (each move's last sample always kept) so a long route stays a few MB.
@@ -314,36 +316,94 @@ def _frame_indices(verified, max_frames: int = MAX_FRAMES) -> tuple[np.ndarray, 
     return idx, [min(m, len(sizes) - 1) for m in move_of]
 
 
-class _RobotDrawer:
-    """The robot's geometry at a configuration, asked of the robot layer (no FK here).
+@dataclass(frozen=True, eq=False)
+class RobotAnimation:
+    """The robot along a route, as the page animates it: rigid parts and their placements.
 
-    Uses ``planner.robot.meshes.placed_link_meshes`` when the robot layer has it (the real link
-    meshes and the tool), else ``kinematics.joint_positions`` (a skeleton through the joint
-    frames) plus the TCP.
+    parts : (name, key, local vertices (n, 3) mm, faces (m, 3) int) — each part is rigid in the
+        frame ``key`` (a joint index of the robot layer's ``joint_transforms``, or -1 for the
+        TCP frame, which carries the tool). poses : (F, K, 12) float, per frame and frame key the
+        world placement as R (row-major 9) then t (3, mm); ``keys`` (K,) lists the frame keys in
+        that order. tcp : (F, 3) mm, the TCP at each frame. move_of : (F,) the move (0-based)
+        each frame belongs to.
     """
+
+    parts: tuple
+    keys: tuple[int, ...]
+    poses: np.ndarray
+    tcp: np.ndarray
+    move_of: tuple[int, ...]
+
+
+def _shared(vertices, faces) -> tuple[np.ndarray, np.ndarray]:
+    """Merge repeated vertices (meshes read without processing keep 3 per triangle): the page
+    carries each vertex once. Rounded to 0.01 mm first."""
+    v = np.round(np.asarray(vertices, dtype=float), 2)
+    uniq, inverse = np.unique(v, axis=0, return_inverse=True)
+    return uniq, inverse.reshape(-1)[np.asarray(faces, dtype=int)]
+
+
+def _tool_parts(cell) -> list:
+    """The tool's shapes as meshes in the TCP frame (their poses are given in it)."""
+    out = []
+    for k, shape in enumerate(cell.tool):
+        polys, _ = _shape_polys(shape, cell.convention)
+        v, f = _triangles(polys)
+        out.append((f"tool: {shape.name or k + 1}", -1, *_shared(v, f)))
+    return out
+
+
+class _RobotDrawer:
+    """The robot's geometry, asked of the robot layer (no FK here): its collision meshes
+    (``planner.robot.meshes.link_meshes``, in their joint frames) placed by the robot layer's
+    ``kinematics.joint_transforms``, the tool placed at ``kinematics.tcp_transform``. When the
+    robot layer has no meshes, a skeleton through ``kinematics.joint_positions``."""
 
     def __init__(self, cell):
         from planner.robot import kinematics as kin
 
         self.kin = kin
+        self.cell = cell
         self.robot = kin.load_robot(cell.robot, cell.convention)
+        self.parts = None
         try:  # the real meshes arrive with the robot layer's mesh module
-            from planner.robot import meshes  # type: ignore[attr-defined]
+            from planner.robot import meshes
 
-            self.meshes = meshes.placed_link_meshes
-        except ImportError:
-            self.meshes = None
+            self.parts = [(m.name, int(m.joint), *_shared(m.vertices, m.faces))
+                          for m in meshes.link_meshes(self.robot)] + _tool_parts(cell)
+        except (ImportError, AttributeError):
+            self.parts = None
 
-    def traces(self, go, q, first: bool) -> list:
+    def placements(self, q) -> tuple[tuple[int, ...], np.ndarray, np.ndarray]:
+        """(keys, (K, 12) placements, TCP (3,)) at joints ``q`` (deg)."""
+        R, t = self.kin.joint_transforms(self.robot, q)
+        Rt, pt = self.kin.tcp_transform(self.robot, q)
+        keys = tuple(sorted({k for _, k, _, _ in self.parts}))
+        rows = [np.r_[(Rt if k < 0 else R[k]).reshape(-1), pt if k < 0 else t[k]] for k in keys]
+        return keys, np.asarray(rows), np.asarray(pt, dtype=float)
+
+    def animation(self, Q, move_of) -> RobotAnimation:
+        placed = [self.placements(q) for q in Q]
+        keys = placed[0][0]
+        return RobotAnimation(tuple(self.parts), keys, np.stack([p[1] for p in placed]),
+                              np.stack([p[2] for p in placed]), tuple(move_of))
+
+    def traces(self, go, q) -> list:
+        """The robot at one configuration (the page's first frame; also without JavaScript)."""
         q = np.asarray(q, dtype=float)
         out = []
-        if self.meshes is not None:
-            for m in self.meshes(self.robot, q):
-                out.append(_mesh(go, m.vertices, m.faces, name=f"{ROBOT_TRACE_PREFIX}: {m.name}",
-                                 colour="#9aa5b1" if "tool" not in m.name else "#e6a118",
-                                 opacity=1.0, hover=f"robot link {_html.escape(m.name)}",
+        if self.parts is not None:
+            keys, rows, _ = self.placements(q)
+            where = {k: i for i, k in enumerate(keys)}
+            for name, key, v, f in self.parts:
+                T = rows[where[key]]
+                w = v @ T[:9].reshape(3, 3).T + T[9:]
+                tool = name.startswith("tool")
+                out.append(_mesh(go, w, f, name=f"{ROBOT_TRACE_PREFIX}: {name}",
+                                 colour="#e6a118" if tool else "#a9b4bf", opacity=1.0,
+                                 hover=f"{'tool' if tool else 'robot link'} {_html.escape(name)}",
                                  legendgroup="robot", showlegend=False))
-            out[0].update(showlegend=True) if out else None
+            out[0].update(showlegend=True, name=f"{ROBOT_TRACE_PREFIX} (collision meshes)")
         else:
             p = np.asarray(self.kin.joint_positions(self.robot, q), dtype=float).reshape(-1, 3)
             p = np.round(p, 2)
@@ -362,23 +422,106 @@ class _RobotDrawer:
         return out
 
 
-def _tcp_only_traces(go, route, first: bool = True):
+def _tcp_only_traces(go, route):
     s = np.asarray(route.moves[0].start, dtype=float)[:3]
     return [go.Scatter3d(x=[s[0]], y=[s[1]], z=[s[2]], mode="markers",
                          marker=dict(size=6, color="#111111"), name=f"{ROBOT_TRACE_PREFIX} TCP",
                          hoverinfo="skip")]
 
 
+def robot_animation(cell, verified, max_frames: int = MAX_FRAMES) -> RobotAnimation | None:
+    """What the page's scrubber poses: the robot along ``verified.joint_path`` (at most
+    ``max_frames`` poses, each move's last one kept). None without a robot model, a verified
+    route, or link meshes in the robot layer."""
+    if cell.robot is None or verified is None or not len(verified.legs):
+        return None
+    drawer = _RobotDrawer(cell)
+    if drawer.parts is None:
+        return None
+    idx, move_of = _frame_indices(verified, max_frames)
+    return drawer.animation(np.asarray(verified.joint_path)[idx], move_of)
+
+
+# The scrubber for mesh robots: plotly's frames would repeat every vertex in every frame (tens
+# of MB); instead the page holds each part once and poses it here from 12 numbers per frame.
+_POSE_JS = r"""
+(function () {
+  const gd = document.getElementById('{plot_id}');
+  const A = JSON.parse(document.getElementById('wspc-robot-data').textContent);
+  const where = {}; A.keys.forEach((k, i) => { where[k] = i; });
+  function pose(f) {
+    f = Math.max(0, Math.min(A.poses.length - 1, f | 0));
+    const P = A.poses[f], xs = [], ys = [], zs = [];
+    A.parts.forEach(part => {
+      const T = P[where[part.key]], v = part.v, n = v.length / 3;
+      const x = new Array(n), y = new Array(n), z = new Array(n);
+      for (let i = 0; i < n; i++) {
+        const a = v[3 * i], b = v[3 * i + 1], c = v[3 * i + 2];
+        x[i] = T[0] * a + T[1] * b + T[2] * c + T[9];
+        y[i] = T[3] * a + T[4] * b + T[5] * c + T[10];
+        z[i] = T[6] * a + T[7] * b + T[8] * c + T[11];
+      }
+      xs.push(x); ys.push(y); zs.push(z);
+    });
+    xs.push([A.tcp[f][0]]); ys.push([A.tcp[f][1]]); zs.push([A.tcp[f][2]]);
+    window.wspcFrame = f;
+    return Plotly.restyle(gd, {x: xs, y: ys, z: zs}, A.traces.concat([A.tcp_trace]));
+  }
+  window.wspcPose = pose;
+  window.wspcFrames = A.poses.length;
+  window.wspcFrame = 0;
+  let timer = null;
+  function stop() { if (timer) { clearInterval(timer); timer = null; } }
+  gd.on('plotly_sliderchange', e => { if (e.interaction) stop(); pose(parseInt(e.step.value, 10)); });
+  gd.on('plotly_buttonclicked', e => {
+    stop();
+    if (e.button.name !== 'play') return;
+    if (window.wspcFrame >= A.poses.length - 1) window.wspcFrame = -1;
+    timer = setInterval(() => {
+      const f = window.wspcFrame + 1;
+      if (f >= A.poses.length) { stop(); return; }
+      pose(f);
+      Plotly.relayout(gd, {'sliders[0].active': f});
+    }, 80);
+  });
+})();
+"""
+
+
+def _animation_json(anim: RobotAnimation, trace_ids, tcp_trace: int) -> str:
+    data = {"keys": list(anim.keys), "traces": list(trace_ids), "tcp_trace": tcp_trace,
+            "parts": [{"key": key, "v": np.round(v, 2).reshape(-1).tolist()}
+                      for _, key, v, _ in anim.parts],
+            "poses": np.round(anim.poses, 6).tolist(), "tcp": np.round(anim.tcp, 3).tolist()}
+    # </script> cannot occur in numbers, but keep the JSON safe inside a script element anyway
+    return json.dumps(data, separators=(",", ":")).replace("</", "<\\/")
+
+
+def _steps(labels, method: str, frame_names=None):
+    steps = []
+    for f, label in enumerate(labels):
+        if method == "animate":
+            args = [[frame_names[f]], dict(mode="immediate", frame=dict(duration=0, redraw=True),
+                                           transition=dict(duration=0))]
+        else:
+            args = []
+        steps.append(dict(method=method, label=label, value=str(f), args=args))
+    return steps
+
+
 # -- the page --------------------------------------------------------------------------------------
 def page_figure(cell, route=None, verified=None, *, title: str | None = None,
                 max_frames: int = MAX_FRAMES):
-    """The plotly ``Figure`` behind ``page_html`` (for notebooks: ``fig.show()``).
+    """The plotly ``Figure`` behind ``page_html`` (for notebooks: ``fig.show()``; without the
+    page's script the mesh robot stays at the route's start there).
 
     cell : ``planner.model.cell.Cell`` or a bare ``WorkspaceSet``. route : ``Route`` or None
     (default ``verified.route``). verified : ``VerifiedRoute`` (``plan_verified_route``) or None.
-    With ``verified`` the robot is animated along ``verified.joint_path`` (at most
-    ``max_frames`` poses); with a robot but no verified route it stands at its start joints;
-    with a route but no robot checks the TCP is animated along the route's corners.
+    With ``verified`` the robot is posed along ``verified.joint_path`` (at most ``max_frames``
+    poses); with a robot but no verified route it stands at its start joints; with a route but
+    no robot (bare XML, TCP-only) the TCP is animated along the route's corners. The figure's
+    ``layout.meta`` holds what the page's script needs (``wspc_animation``: a RobotAnimation
+    or None; ``wspc_robot_traces``: their trace indices).
     """
     import plotly.graph_objects as go
 
@@ -396,50 +539,40 @@ def page_figure(cell, route=None, verified=None, *, title: str | None = None,
     if route is not None:
         static += _route_traces(go, route, verified)
 
-    frames_q, move_of = None, []
-    drawer = None
-    if cell.robot is not None:
-        drawer = _RobotDrawer(cell)
+    drawer = _RobotDrawer(cell) if cell.robot is not None else None
+    anim, frames_q, move_of = None, None, []
     if verified is not None and drawer is not None and len(verified.legs):
         idx, move_of = _frame_indices(verified, max_frames)
         frames_q = np.asarray(verified.joint_path)[idx]
+        if drawer.parts is not None:
+            anim = drawer.animation(frames_q, move_of)
     robot_traces: list = []
     if frames_q is not None:
-        robot_traces = drawer.traces(go, frames_q[0], True)
+        robot_traces = drawer.traces(go, frames_q[0])
     elif drawer is not None:
-        q0 = (verified.q_start if verified is not None else cell.robot.start_joints)
+        q0 = verified.q_start if verified is not None else cell.robot.start_joints
         if q0 is not None:
-            robot_traces = drawer.traces(go, q0, True)
+            robot_traces = drawer.traces(go, q0)
     elif route is not None and route.moves:
         robot_traces = _tcp_only_traces(go, route)
 
     fig = go.Figure(data=static + robot_traces)
-    first_robot = len(static)
-    robot_ids = list(range(first_robot, first_robot + len(robot_traces)))
+    robot_ids = list(range(len(static), len(static) + len(robot_traces)))
     steps = []
-    if frames_q is not None:
-        frames = []
-        for f, (q, m) in enumerate(zip(frames_q, move_of)):
-            tr = drawer.traces(go, q, False)
-            name = f"{f}"
-            frames.append(go.Frame(data=tr, traces=robot_ids[:len(tr)], name=name))
-            mv = route.moves[m]
-            steps.append(dict(method="animate", label=f"{m + 1}:{mv.kind}",
-                              args=[[name], dict(mode="immediate", frame=dict(duration=0, redraw=True),
-                                                 transition=dict(duration=0))]))
-        fig.frames = frames
-    elif route is not None and route.moves and drawer is None:
+    if anim is not None:  # mesh robot: posed by the page's script (_POSE_JS)
+        steps = _steps([f"{m + 1}:{route.moves[m].kind}" for m in move_of], "skip")
+    elif frames_q is not None:  # skeleton robot: plotly frames
+        fig.frames = [go.Frame(data=drawer.traces(go, q), traces=robot_ids, name=str(f))
+                      for f, q in enumerate(frames_q)]
+        steps = _steps([f"{m + 1}:{route.moves[m].kind}" for m in move_of], "animate",
+                       [str(f) for f in range(len(frames_q))])
+    elif route is not None and route.moves and drawer is None:  # TCP only
         corners = [np.asarray(route.moves[0].start, float)[:3]] + \
                   [np.asarray(m.end, float)[:3] for m in route.moves]
-        frames = []
-        for f, c in enumerate(corners):
-            frames.append(go.Frame(data=[go.Scatter3d(x=[c[0]], y=[c[1]], z=[c[2]])],
-                                   traces=robot_ids, name=f"{f}"))
-            label = "start" if f == 0 else f"{f}:{route.moves[f - 1].kind}"
-            steps.append(dict(method="animate", label=label,
-                              args=[[f"{f}"], dict(mode="immediate", frame=dict(duration=0, redraw=True),
-                                                   transition=dict(duration=0))]))
-        fig.frames = frames
+        fig.frames = [go.Frame(data=[go.Scatter3d(x=[c[0]], y=[c[1]], z=[c[2]])],
+                               traces=robot_ids, name=str(f)) for f, c in enumerate(corners)]
+        labels = ["start"] + [f"{f}:{m.kind}" for f, m in enumerate(route.moves, 1)]
+        steps = _steps(labels, "animate", [str(f) for f in range(len(corners))])
 
     if title is None:
         name = cell.name or (cell.source or wset.source or "cell")
@@ -455,16 +588,21 @@ def page_figure(cell, route=None, verified=None, *, title: str | None = None,
         margin=dict(l=0, r=0, t=40, b=0), hovermode="closest", uirevision="wspc",
     )
     if steps:
-        play = dict(duration=60, redraw=True)
-        layout["updatemenus"] = [dict(
-            type="buttons", direction="left", x=0.02, y=0.02, xanchor="left", yanchor="bottom",
-            pad=dict(r=10, t=10), showactive=False,
-            buttons=[dict(label="\u25b6 play", method="animate",
-                          args=[None, dict(frame=play, transition=dict(duration=0),
-                                           fromcurrent=True, mode="immediate")]),
-                     dict(label="\u275a\u275a pause", method="animate",
-                          args=[[None], dict(frame=dict(duration=0, redraw=False),
-                                             mode="immediate", transition=dict(duration=0))])])]
+        if anim is not None:
+            play = [None]
+            buttons = [dict(label="\u25b6 play", name="play", method="skip", args=play),
+                       dict(label="\u275a\u275a pause", name="pause", method="skip", args=play)]
+        else:
+            buttons = [dict(label="\u25b6 play", name="play", method="animate",
+                            args=[None, dict(frame=dict(duration=60, redraw=True),
+                                             transition=dict(duration=0), fromcurrent=True,
+                                             mode="immediate")]),
+                       dict(label="\u275a\u275a pause", name="pause", method="animate",
+                            args=[[None], dict(frame=dict(duration=0, redraw=False),
+                                               mode="immediate", transition=dict(duration=0))])]
+        layout["updatemenus"] = [dict(type="buttons", direction="left", x=0.02, y=0.02,
+                                      xanchor="left", yanchor="bottom", pad=dict(r=10, t=10),
+                                      showactive=False, buttons=buttons)]
         # One tick per pose is too many labels to read: the ticks carry none (transparent font),
         # the current value above the slider names the move.
         layout["sliders"] = [dict(active=0, steps=steps, x=0.18, len=0.8, y=0.02,
@@ -473,6 +611,8 @@ def page_figure(cell, route=None, verified=None, *, title: str | None = None,
                                                     font=dict(color="#222", size=14)),
                                   transition=dict(duration=0), pad=dict(t=10))]
     fig.update_layout(**layout)
+    fig._wspc_animation = anim  # not serialised: page_html embeds it as data for _POSE_JS
+    fig._wspc_robot_ids = robot_ids
     return fig
 
 
@@ -514,11 +654,18 @@ def page_html(cell, route=None, verified=None, *, title: str | None = None) -> s
     fig = page_figure(cell, route, verified, title=title)
     if route is None and verified is not None:
         route = verified.route
+    anim = fig._wspc_animation
+    script, data = None, ""
+    if anim is not None:
+        ids = fig._wspc_robot_ids
+        script = _POSE_JS
+        data = ("<script type='application/json' id='wspc-robot-data'>"
+                + _animation_json(anim, ids[:-1], ids[-1]) + "</script>\n")
     body = fig.to_html(include_plotlyjs=True, full_html=False, div_id="wspc-plot",
                        default_width="100%", default_height="86vh",
                        config=dict(displaylogo=False, responsive=True),
-                       auto_play=False)
+                       auto_play=False, post_script=script)
     name = fig.layout.title.text or "wspc"  # already escaped by page_figure
     return ("<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'>"
-            f"<title>{name}</title>{_STYLE}</head><body>\n{body}\n{_moves_table(route, verified)}"
-            "\n</body></html>\n")
+            f"<title>{name}</title>{_STYLE}</head><body>\n{data}{body}\n"
+            f"{_moves_table(route, verified)}\n</body></html>\n")

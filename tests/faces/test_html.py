@@ -112,28 +112,45 @@ def test_each_move_hover_says_kind_clearance_and_speed(cell, verified):
 
 
 def test_scrubber_moves_the_robot_from_route_start_to_goal(cell, verified):
-    """The robot layer's TCP in the first and last frame is where the route starts and ends
-    (an independent check of the frames: route geometry vs the robot's own FK)."""
+    """The robot layer's TCP at the first and last pose is where the route starts and ends (an
+    independent check of the poses: route geometry vs the robot's own FK)."""
     fig = page.page_figure(cell, verified=verified)
-    frames = fig.frames
-    assert 2 <= len(frames) <= page.MAX_FRAMES + len(verified.legs) + 1
+    anim = fig._wspc_animation
+    assert anim is not None, "the robot layer has meshes: the page poses them"
+    F = len(anim.poses)
+    assert 2 <= F <= page.MAX_FRAMES + len(verified.legs) + 1
     slider = fig.layout.sliders[0]
-    assert len(slider.steps) == len(frames)
-    tcp_index = [i for i, t in enumerate(fig.data) if t.name == f"{page.ROBOT_TRACE_PREFIX} TCP"][0]
-
-    def tcp(frame):
-        t = [d for d, i in zip(frame.data, frame.traces) if i == tcp_index][0]
-        return np.array([t.x[0], t.y[0], t.z[0]])
-
-    assert np.allclose(tcp(frames[0]), verified.route.moves[0].start[:3], atol=0.05)
-    assert np.allclose(tcp(frames[-1]), verified.route.moves[-1].end[:3], atol=0.05)
-    # every frame updates only robot traces
-    robot_ids = {i for i, t in enumerate(fig.data) if t.name.startswith(page.ROBOT_TRACE_PREFIX)}
-    assert all(set(f.traces) <= robot_ids for f in frames)
-    # the slider names the move of each frame, in route order
-    labels = [s.label for s in slider.steps]
-    order = [int(lb.split(":")[0]) for lb in labels]
+    assert len(slider.steps) == F
+    assert np.allclose(anim.tcp[0], verified.route.moves[0].start[:3], atol=0.05)
+    assert np.allclose(anim.tcp[-1], verified.route.moves[-1].end[:3], atol=0.05)
+    # the slider names the move of each pose, in route order
+    order = [int(s.label.split(":")[0]) for s in slider.steps]
     assert order == sorted(order) and order[0] == 1 and order[-1] == len(verified.route.moves)
+
+
+def test_posed_parts_are_the_robot_layers_placed_meshes(cell, verified):
+    """Posing a part with the page's 12 numbers (what its script does) gives the robot layer's
+    own placed link meshes (``placed_link_meshes``) at that frame's joints."""
+    from planner.robot.kinematics import load_robot
+    from planner.robot.meshes import placed_link_meshes
+
+    anim = page.robot_animation(cell, verified)
+    robot = load_robot(cell.robot, cell.convention)
+    idx, _ = page._frame_indices(verified)
+    for f in (0, len(idx) // 2, len(idx) - 1):
+        q = verified.joint_path[idx[f]]
+        truth = {m.name: m.vertices for m in placed_link_meshes(robot, q)}
+        where = {k: i for i, k in enumerate(anim.keys)}
+        links = [p for p in anim.parts if not p[0].startswith("tool")]
+        assert {p[0] for p in links} == set(truth)
+        for name, key, v, _ in links:
+            T = anim.poses[f, where[key]]
+            posed = v @ T[:9].reshape(3, 3).T + T[9:]
+            want = np.unique(np.round(truth[name], 2), axis=0)
+            assert posed.shape == want.shape
+            assert np.allclose(np.sort(posed, axis=0), np.sort(want, axis=0), atol=0.02)
+    # the tool rides on the TCP frame
+    assert [p[0] for p in anim.parts if p[1] == -1] == ["tool: spindle"]
 
 
 def test_bare_xml_page_has_no_robot_and_animates_the_tcp(cell):
@@ -162,7 +179,8 @@ window.addEventListener('load', () => {
   const out = document.createElement('pre'); out.id = 'wspc-probe'; document.body.appendChild(out);
   const tcp = gd.data.findIndex(t => t.name === 'robot TCP');
   const before = tcp >= 0 ? [gd.data[tcp].x[0], gd.data[tcp].y[0], gd.data[tcp].z[0]] : null;
-  const frames = (gd._transitionData && gd._transitionData._frames || []).length;
+  const frames = window.wspcPose ? window.wspcFrames
+                 : (gd._transitionData && gd._transitionData._frames || []).length;
   const finish = after => { out.textContent = JSON.stringify({
       canvases: Array.from(gd.querySelectorAll('canvas')).map(c => [c.width, c.height]),
       webgl: !!(gd._fullLayout.scene && gd._fullLayout.scene._scene && gd._fullLayout.scene._scene.glplot),
@@ -170,8 +188,9 @@ window.addEventListener('load', () => {
       resources: performance.getEntriesByType('resource').map(r => r.name),
       errors: window.__wspc_errors}); };
   if (frames > 1 && tcp >= 0) {
-    Plotly.animate(gd, [String(frames - 1)], {mode: 'immediate', frame: {duration: 0, redraw: true},
-                   transition: {duration: 0}})
+    (window.wspcPose ? window.wspcPose(frames - 1)
+     : Plotly.animate(gd, [String(frames - 1)], {mode: 'immediate', frame: {duration: 0, redraw: true},
+                      transition: {duration: 0}}))
       .then(() => finish([gd.data[tcp].x[0], gd.data[tcp].y[0], gd.data[tcp].z[0]]),
             e => { window.__wspc_errors.push('animate: ' + e); finish(null); });
   } else finish(null);
