@@ -83,7 +83,7 @@ _BOX_FACES = ((0, 1, 3, 2), (4, 5, 7, 6), (0, 1, 5, 4), (2, 3, 7, 6), (0, 2, 6, 
 
 
 #: Drawing layers, bottom to top (the 3D axes draw in this order, see ``new_axes3d``).
-_Z = {"obstacle": 1, "workspace": 2, "transfer": 3.5, "tolerance": 3, "link": 4, "point": 5,
+_Z = {"obstacle": 1, "workspace": 2, "robot_mesh": 2.5, "transfer": 3.5, "tolerance": 3, "link": 4, "point": 5,
       "robot": 6, "marker": 6.5, "route": 7, "label": 9}
 
 
@@ -426,8 +426,17 @@ def draw_robot(ax, robot, q_deg, label: str = "robot", tool=(), convention: str 
         for m in meshes:
             v = np.asarray(m.vertices, dtype=float)
             f = np.asarray(m.faces, dtype=int)
-            coll = Poly3DCollection(v[f], facecolor="0.62", edgecolor="none", alpha=1.0,
-                                    shade=True, lightsource=None, zorder=_Z["robot"])
+            tri = v[f]
+            # shaded by face normal (light from above and in front): the shape reads without edges
+            n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+            n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+            light = np.array([-0.4, -0.5, 0.77])
+            shade = 0.45 + 0.55 * np.abs(n @ (light / np.linalg.norm(light)))
+            # translucent and under the paths, points and route: the arm often stands right
+            # over the workspaces it serves and must not hide what the picture is about
+            colours = np.c_[np.outer(shade, (0.66, 0.70, 0.74)), np.full(len(tri), 0.55)]
+            coll = Poly3DCollection(tri, facecolors=colours, edgecolors="none",
+                                    zorder=_Z["robot_mesh"])
             coll.set_gid(f"robot:link:{m.name}")
             coll.wspc_vertices = v
             ax.add_collection3d(coll)
