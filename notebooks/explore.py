@@ -106,7 +106,9 @@ display(plot.plot_workspace_graph(G, wset=wset))
 # orientation it has at the start pose (tool pointing down). The planner searches the point
 # graph (start, exit and entry points, crossing points, goal), picks the shortest workspace
 # sequence and turns it into straight MOVES: inside a workspace (blue), exit → entry transfers
-# (orange, dashed), crossings through an intersection (purple).
+# (a wide orange band under the black path arrow they follow), crossings through an
+# intersection (purple). Without `q` the arm is drawn at the cell's start joints, and the legend
+# says so.
 
 # %%
 from planner.routing.router import plan_route
@@ -155,9 +157,24 @@ print("every move feasible:", prof.ok, prof.reason)
 print(f"smallest clearance {prof.clearance_mm.min():.1f} mm over {len(prof.s_mm)} samples, "
       f"largest joint excursion {np.ptp(prof.joints_deg, axis=0).max():.1f} deg")
 display(plot.plot_leg_profiles(prof, min_clearance_mm=ctx.options.collision.margin_mm))
-# The arm where the route starts (the first IK solution), instead of its start pose:
-display(plot.plot_cell(cell, route=route, q=prof.joints_deg[0], robot=robot,
-                       title="the arm at the route's start"))
+# What `wspc route ... --plot` draws: zoomed on the route, an overview inset, the arm where
+# the verified route starts (its legend says so):
+display(plot.plot_route(cell, verified=verified, robot=robot))
+
+# %% [markdown]
+# ## In the browser
+#
+# `planner.plot.html.page_html(cell, verified=verified)` is one self-contained HTML page (plotly
+# inlined, no network) with the same scene in 3D, the robot's meshes posed along the route with a
+# scrubber, and each move's kind and clearance on hover; `wspc route ... --html view.html` writes
+# it. In a notebook, `page_figure(cell, verified=verified).show()` shows the scene (the robot
+# stays at the route's start there: the page's own script poses it).
+
+# %%
+from planner.plot.html import page_html
+
+text = page_html(cell, verified=verified)
+print(f"page: {len(text) / 1e6:.1f} MB, self-contained: {'<script src=' not in text}")
 
 # %% [markdown]
 # ## Try your own
