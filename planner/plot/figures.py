@@ -349,10 +349,14 @@ def draw_obstacles(ax, cell, alpha: float = 0.3, labels: bool = True):
         _register(ax, verts)
         out.append(coll)
         if labels:
-            # above the obstacle's highest corner, over its footprint's middle
-            top = verts[np.argmax(verts[:, 2])]
-            mid = verts.mean(axis=0)
-            ax.text(mid[0], mid[1], top[2], obstacle_name(shape, k), fontsize=9, color=colour,
+            # on its top, at the corner farthest from the workspaces: a table under them would
+            # otherwise put its name on top of their numbers
+            wc = np.array([cell.workspaces.centre(n) for n in cell.workspaces.numbers]).reshape(-1, 3)
+            ztop = float(verts[:, 2].max())
+            tops = verts[verts[:, 2] > ztop - 1e-6]
+            far = tops[np.argmax(np.linalg.norm(tops[:, None, :2] - wc[None, :, :2], axis=-1).min(axis=1))] \
+                if len(wc) else tops[0]
+            ax.text(far[0], far[1], ztop, obstacle_name(shape, k), fontsize=9, color=colour,
                     fontweight="bold", ha="center", va="bottom", gid=f"obstaclelabel:{k}",
                     zorder=_Z["label"], bbox=_LABEL_BOX)
     return out
@@ -516,8 +520,8 @@ def _legend_handles(has_points, has_links, has_obstacles, has_robot, route_kinds
         h.append(Patch(facecolor=OBSTACLE_COLOURS[k % len(OBSTACLE_COLOURS)], alpha=0.6,
                        label=f"obstacle: {name}"))
     if has_robot:
-        h.append(Line2D([], [], color=COLOURS["robot"], marker="o", markerfacecolor="white",
-                        linewidth=4, label=has_robot if isinstance(has_robot, str) else "robot"))
+        h.append(Patch(facecolor=(0.66, 0.70, 0.74), edgecolor="0.4",
+                       label=has_robot if isinstance(has_robot, str) else "robot"))
     for kind in ("inside", "transfer", "crossing", "detour"):
         if kind in route_kinds:
             h.append(Line2D([], [], color=COLOURS[kind], linewidth=7 if kind == "transfer" else 2.6,
