@@ -17,9 +17,11 @@ Format (one statement per line, comments start with ``'``)::
 
 * ``Moves <robot> #{x, y, z, yaw, pitch, roll}`` is the straight-line (Cartesian) motion the
   workspace feature allows between workspaces (spec rule 13.1), with an absolute target
-  location in mm and degrees, written with 3 decimals. A nodal ``VelocityCruise=<v>`` may
+  location in mm and degrees, written with 3 decimals. A nodal ``VelocityTrans=<v>`` may
   follow the location, as nodal motion parameters do (``MOVES #{500,500,0,0} ofollow = 1`` on
-  the wiki page below).
+  the wiki page below): for a robot's Cartesian moves the speed is the translation velocity
+  ``VelocityTrans`` (``VTran``, MC-Basic:robot.VELOCITYTRANS); ``VelocityCruise`` is the
+  joint-space speed and does not set a MOVES' speed.
 * A task's code sits between ``Program`` and ``End Program``; a task must ``Attach`` a robot
   (element) before moving it and ``Detach`` it when done.
 * The robot is assumed to stand at the route's start: the program holds no move to it.
@@ -73,8 +75,9 @@ def emit_program(route: Route, *, robot_name: str | None = None, cell_name: str 
     route : Route
     robot_name : the robot group name (default ``route.robot_name``)
     cell_name : the cell file named in the header comment (optional)
-    velocity_cruise : None, one value for every move, or one value per move (the controller's
-        velocity units); written as ``VelocityCruise=<v>`` after the location.
+    velocity_cruise : None, one value for every move, or one value per move (mm/s, the TCP's
+        translation speed); written as ``VelocityTrans=<v>`` after the location (the name of
+        the parameter is kept for older callers).
     """
     robot = robot_name or route.robot_name
     if not robot or any(c.isspace() for c in robot):
@@ -90,7 +93,7 @@ def emit_program(route: Route, *, robot_name: str | None = None, cell_name: str 
             raise ValueError(f"velocity_cruise has {len(speeds)} values for {n} moves")
     for v in speeds:
         if v is not None and not (math.isfinite(v) and v > 0):
-            raise ValueError(f"VelocityCruise must be a positive number, got {v}")
+            raise ValueError(f"VelocityTrans must be a positive number, got {v}")
     seq = " -> ".join(str(w) for w in route.workspaces)
     lines = ["' wspc-planner route program"]
     if cell_name:
@@ -104,7 +107,7 @@ def emit_program(route: Route, *, robot_name: str | None = None, cell_name: str 
     lines += ["Program", f"Attach {robot}"]
     for i, (m, v) in enumerate(zip(route.moves, speeds), 1):
         lines.append(f"' {i}: {_describe(m)}")
-        tail = "" if v is None else f" VelocityCruise={v:g}"
+        tail = "" if v is None else f" VelocityTrans={v:g}"
         lines.append(f"Moves {robot} {format_location(m.end)}{tail}")
     lines += [f"Detach {robot}", "End Program"]
     return "\n".join(lines) + "\n"

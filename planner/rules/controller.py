@@ -168,7 +168,9 @@ class Motion:
 
 @dataclass(frozen=True)
 class Verdict:
-    """``kind``: "inside", "transfer", "recovery", "unchecked" (legal) or "refused"."""
+    """``kind``: "inside", "transfer", "recovery", "unchecked" (legal), "refused", or
+    "unknown" (not legal, not refused: what it needs — a start, joints, a robot model — is not
+    known; the checker's *undecided*)."""
 
     legal: bool
     kind: str
@@ -336,6 +338,37 @@ def arc_inside(wset: WorkspaceSet, arc: Arc, active=None, tol_mm: float = 0.05,
                    "workspace boundary (conservative check)")
 
 
+# -- WSPC_PARSE_XML, cached per file content -------------------------------------------------------
+_PARSED: dict = {}
+_PARSED_MAX = 64
+
+
+def _parsed_set(xml: str, text: str | None, convention: str):
+    """The validated set of an XML file (or text), or the error code. Cached by content, so a
+    program calling WSPC_PARSE_XML in a loop reads and validates each distinct file once."""
+    from planner.io.textfile import read_limited_text
+    from planner.rules.validation import parse_xml as _parse
+
+    try:
+        if text is None:
+            text = read_limited_text(xml, what="workspace XML")
+    except WspcError as err:
+        return err.code
+    except OSError:
+        return 100
+    key = (text, convention)
+    if key not in _PARSED:
+        try:
+            _PARSED[key] = _parse(xml, text=text, convention=convention)
+        except WspcError as err:
+            _PARSED[key] = err.code
+        except OSError:
+            _PARSED[key] = 100
+        if len(_PARSED) > _PARSED_MAX:
+            _PARSED.pop(next(iter(_PARSED)))
+    return _PARSED[key]
+
+
 # -- the controller ------------------------------------------------------------------------------
 class Controller:
     """The controller's workspace feature, per robot. See the module docstring."""
@@ -435,14 +468,10 @@ class Controller:
             return 403
         if st.enabled:
             return 410
-        try:
-            from planner.rules.validation import parse_xml as _parse
-            wset = _parse(xml, text=text, convention=st.convention)
-        except WspcError as err:
-            return err.code
-        except OSError:
-            return 100
-        self._install(st, wset, "none")
+        got = _parsed_set(str(xml), text, st.convention)
+        if isinstance(got, int):
+            return got
+        self._install(st, got, "none")
         return OK
 
     def load_set(self, robot, wset: WorkspaceSet, active="none") -> int:
@@ -591,7 +620,7 @@ class Controller:
         k = motion.kind
         if k in ("MOVES", "MOVESKD"):
             if st.pose is None:
-                return Verdict(False, "refused", "the start of the move is unknown "
+                return Verdict(False, "unknown", "the start of the move is unknown "
                                "(give a start pose or joints)"), after
             return self._straight_verdict(st, st.pose, motion.target, k), after
         if k == "MOVE":
@@ -673,7 +702,7 @@ class Controller:
 
     def _circle_verdict(self, st: RobotState, motion: Motion) -> Verdict:
         if st.pose is None:
-            return Verdict(False, "refused", "the start of the CIRCLE is unknown")
+            return Verdict(False, "unknown", "the start of the CIRCLE is unknown")
         if motion.via is not None:
             arc = arc_from_points(st.pose, motion.via, motion.target)
             if arc is None:
@@ -692,14 +721,14 @@ class Controller:
             return Verdict(True, "recovery", f"{name} starts outside every active workspace: "
                            "the way back from a random location (rule 14)")
         if st.pose is None and st.kinematics is None:
-            return Verdict(False, "refused", f"{name}: the TCP position is unknown and there is "
+            return Verdict(False, "unknown", f"{name}: the TCP position is unknown and there is "
                            "no robot model, so it cannot be told whether it starts outside the "
                            "workspaces (rule 14)")
         if st.kinematics is None:
-            return Verdict(False, "refused", f"{name} starts inside a workspace: checking its "
+            return Verdict(False, "unknown", f"{name} starts inside a workspace: checking its "
                            "swept TCP arc needs a robot model")
         if st.joints is None:
-            return Verdict(False, "refused", f"{name}: the joint positions are unknown "
+            return Verdict(False, "unknown", f"{name}: the joint positions are unknown "
                            "(give start joints)")
         if not 1 <= motion.axis <= len(st.joints):
             return Verdict(False, "refused", f"{name}: the robot has {len(st.joints)} axes")
@@ -716,6 +745,10 @@ class Controller:
     def _axis_sweep_inside(self, st: RobotState, i: int, value: float) -> tuple[bool, str]:
         q0 = st.joints
         dq = value - q0[i]
+        if abs(dq) > 360.0:
+            # A revolute joint turned by more than a full turn sweeps the whole circle: checking
+            # one full turn covers every TCP point (and bounds the work: ``Move A1 1e12``).
+            dq = math.copysign(360.0, dq)
         pieces = max(1, math.ceil(abs(dq) / 170.0))
         # Per piece: start, 1/4, 1/2, 3/4 (checks), end. One batched call to the model.
         s = np.linspace(0.0, 1.0, 4 * pieces + 1)

@@ -61,7 +61,7 @@ def test_route_human(capsys):
     code, out, _ = _run(capsys, "route", SPEC, "--from-ws", "2", "--to-ws", "1",
                         "--velocity", "200")
     assert code == 0
-    assert "workspaces 2 -> 3 -> 1" in out and "VelocityCruise=200" in out and "Program" in out
+    assert "workspaces 2 -> 3 -> 1" in out and "VelocityTrans=200" in out and "Program" in out
 
 
 def test_route_no_route(capsys):

@@ -41,10 +41,10 @@ End Program
 def test_velocity_and_robot_name():
     text = emit_program(_route(), robot_name="SCARA", velocity_cruise=250)
     moves = [l for l in text.splitlines() if l.startswith("Moves")]
-    assert moves == ["Moves SCARA #{450.010, 49.990, 0.000, 0.000, 180.000, 0.000} VelocityCruise=250",
-                     "Moves SCARA #{421.596, 275.447, 0.000, 0.000, 180.000, 0.000} VelocityCruise=250"]
+    assert moves == ["Moves SCARA #{450.010, 49.990, 0.000, 0.000, 180.000, 0.000} VelocityTrans=250",
+                     "Moves SCARA #{421.596, 275.447, 0.000, 0.000, 180.000, 0.000} VelocityTrans=250"]
     per_leg = emit_program(_route(), velocity_cruise=[100, None])
-    assert "VelocityCruise=100" in per_leg and per_leg.count("VelocityCruise") == 1
+    assert "VelocityTrans=100" in per_leg and per_leg.count("VelocityTrans") == 1
     with pytest.raises(ValueError):
         emit_program(_route(), velocity_cruise=[1])
     with pytest.raises(ValueError):

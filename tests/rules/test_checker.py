@@ -57,7 +57,8 @@ def test_start_pose_and_unknown_start(cell):
     r = check_program(cell, prog("Moves ROBOT #{10, 0, 0, 0, 0, 0} Abs=0"), start_pose=[500, 0, 0, 0, 0, 0])
     assert r.legal and np.allclose(r.final_pose[:3], (510, 0, 0))
     r = check_program(cell, prog("Moves ROBOT #{10, 0, 0, 0, 0, 0} Abs=0"))
-    assert not r.legal and "unknown" in r.first_refused.reason
+    # Issue 15: a start that cannot be known is undecided, not refused.
+    assert not r.legal and r.verdict == "undecided" and "unknown" in r.undecided[0].reason
     r = check_program(cell, prog("Moves ROBOT #{520, 0, 0, 0, 0, 0}"), start_pose="#{2000,0,0,0,0,0}")
     assert not r.legal and "outside every active workspace" in r.first_refused.reason
 
@@ -116,7 +117,8 @@ def test_single_axis_in_a_program(cell):
                            start_joints=np.zeros(6), kinematics=FakeArm((500, 0, 0), 30))
     assert inside.legal
     bare = check_program(cell, prog("Move A1 10"), start_pose=[500, 0, 0, 0, 0, 0])
-    assert not bare.legal and "robot model" in bare.first_refused.reason
+    # Issue 15: without a robot model this cannot be checked: undecided, not refused.
+    assert not bare.legal and bare.verdict == "undecided" and "robot model" in bare.undecided[0].reason
     with pytest.raises(WspcError) as e:
         check_program(cell, prog("Move A1 10"), start_joints=[0, 0, 0, 0, 0, 0])
     assert e.value.code == 412
