@@ -1,10 +1,18 @@
-"""``check_program`` on a 10,000-line program (the UR5 example cell's routes, back and forth).
+"""``check_program`` on a 10,000-line program (the UR5 example cell's routes, back and forth),
+on a 10,000-line program with loops and Subs (issue 15), and parsing a 1 MB program.
 
-Baseline: the same moves' legality decided one ``straight_verdicts`` call per line (unbatched),
-which is only the legality part of the work — no parsing, no controller replay — so the ratio
-is conservative.
+Baselines, measured in the same run:
+* route program: the same moves' legality decided one ``straight_verdicts`` call per line
+  (unbatched), only the legality part of the work, so the ratio is conservative;
+* loops and Subs: microseconds per *executed* statement (``CheckResult.statements``), against
+  a plain Python loop doing one dict update and one float add per statement (the floor of any
+  Python interpreter of the program);
+* 1 MB parse: seconds, against splitting the same text into lines and matching each line with
+  one regular expression (what any line-oriented reader must at least do).
 """
 from __future__ import annotations
+
+import re
 
 from pathlib import Path
 
@@ -44,6 +52,32 @@ def program_lines(cell, n_lines: int):
     return "\n".join(lines) + "\n", start, ends
 
 
+def loops_and_subs_program(n_lines: int) -> str:
+    """About ``n_lines`` lines: blocks of a For loop calling a Sub, an If, a While, each block
+    moving inside workspace 1 of the spec example."""
+    head = ["Dim Shared dx as Double = 2", "Program", "  Dim i as Long", "  Dim k as Long",
+            "  Attach ROBOT"]
+    block = ["  For i = 1 To 5", "    Call Nudge(i)", "  Next i", "  k = 0", "  While k < 3",
+             "    k = k + 1", "    Moves ROBOT #{500, 0, 0, 0, 180, 0} VTran = 250", "  End While",
+             "  If k = 3 Then", "    Moves ROBOT #{510, 10, 0, 0, 180, 0}", "  End If"]
+    tail = ["  Detach ROBOT", "End Program", "Sub Nudge(ByVal j as Long)",
+            "  Moves ROBOT #{480 + j * dx, -10, 0, 0, 180, 0}", "End Sub"]
+    body = []
+    while len(head) + len(body) + len(tail) + len(block) <= n_lines:
+        body += block
+    return "\n".join(head + body + tail) + "\n"
+
+
+def megabyte_program() -> str:
+    text = loops_and_subs_program(10_000)
+    lines = text.splitlines()
+    head, body, tail = lines[:5], lines[5:-5], lines[-5:]
+    out = list(body)
+    while sum(len(x) + 1 for x in out) < 1_000_000:
+        out += body
+    return "\n".join(head + out + tail) + "\n"
+
+
 def run(quick: bool) -> dict:
     cell = load_cell(CELL)
     n = 10_000
@@ -63,7 +97,34 @@ def run(quick: bool) -> dict:
     base_ok = all(unbatched()) if not quick else None
     us = t / n_lines * 1e6
     us_base = t_base / m * 1e6
+    loops = loops_and_subs_program(10_000)
+    start = np.array([500.0, 0, 0, 0, 180, 0])
+    res_l = check_program(cell, loops, start_pose=start)
+    t_l = best_time(lambda: check_program(cell, loops, start_pose=start), repeat=1 if quick else 3)
+    n_exec = res_l.statements
+
+    def floor():
+        v = {"x": 0.0}
+        for _ in range(n_exec):
+            v["x"] = v["x"] + 1.0
+
+    t_floor = best_time(floor, repeat=3)
+    from planner.io import mcbasic as mb
+
+    big = megabyte_program()
+    mb.parse_program("Program\nEnd Program\n")  # the parser is built once per process
+    t_parse = best_time(lambda: mb.parse_program(big), repeat=1 if quick else 2)
+    line_re = re.compile(r"[ \t]*([A-Za-z_]+)[^\n]*")
+    t_split = best_time(lambda: [line_re.match(x) for x in big.splitlines()], repeat=3)
     return {
+        "check_loops_subs_us_per_statement": round(t_l / n_exec * 1e6, 2),
+        "check_loops_subs_statements": n_exec,
+        "check_loops_subs_verdict": res_l.verdict,
+        "check_loops_subs_floor_us_per_statement": round(t_floor / n_exec * 1e6, 3),
+        "check_loops_subs_ratio_to_floor": round(t_l / t_floor, 1),
+        "parse_1mb_s": round(t_parse, 3),
+        "parse_1mb_bytes": len(big),
+        "parse_1mb_ratio_to_line_regex": round(t_parse / t_split, 1),
         "check_program_us_per_line": round(us, 2),
         "check_program_lines": n_lines,
         "check_program_legal": bool(res.legal),

@@ -298,6 +298,7 @@ class _Run:
         self.last_joints = None if self.st.joints is None else self.st.joints.copy()
         self.stack_ids: tuple = ()
         self.conditions: tuple = ()
+        self.dispatch = {k: getattr(self, "x_" + k) for k in mb.STATEMENT_KINDS}
 
     # -- errors and reporting --------------------------------------------------------------------
     def err(self, code, msg, node) -> WspcError:
@@ -309,7 +310,6 @@ class _Run:
         self.undecided.append(Undecided(node.line, reason))
 
     def tick(self, node) -> None:
-        self.chk.statements += 1
         if self.chk.statements > self.opts.max_statements:
             raise _Fail("budget", Undecided(node.line, f"the statement budget ({self.opts.max_statements}) "
                                              "ran out here: a loop that does not end offline, or too "
@@ -708,9 +708,12 @@ class _Run:
 
     # -- statements ---------------------------------------------------------------------------------------------
     def block(self, stmts) -> None:
+        chk, limit, run = self.chk, self.opts.max_statements, self.dispatch
         for s in stmts:
-            self.tick(s)
-            getattr(self, "x_" + s.kind)(s)
+            chk.statements += 1
+            if chk.statements > limit:
+                self.tick(s)
+            run[s.kind](s)
 
     def x_program(self, s):
         pass
@@ -960,6 +963,9 @@ class _Run:
     def split_motion(self, s):
         """(element, target expression or None, nodal dict lower -> (orig, expr))."""
         nodal = {}
+        args = s.args
+        if not s.nodal and len(args) == 2:
+            return self.element(args[0], s), args[1], nodal
         for n, e in s.nodal:
             k = n.lower()
             if k in nodal:
@@ -1021,8 +1027,9 @@ class _Run:
         if v.kind == "vec":
             return self.joint_pose(v, s, absolute)
         n = len(v.v)
-        if n not in mb.POINT_SIZES:
-            raise self.err(Code.BAD_LOCATION, f"a location with {n} values (expected 3, 4 or 6)", s)
+        if n not in self.chk.point_sizes:
+            raise self.err(Code.BAD_LOCATION, f"a location with {n} values (expected "
+                           f"{self.chk.point_sizes_text})", s)
         if absolute is None:
             return "whether the target is absolute or relative (Abs) is not known"
         if not absolute:
@@ -1061,10 +1068,18 @@ class _Run:
         if target is None:
             raise self.err(Code.PROGRAM_SYNTAX, f"{s.orig} needs a target", s)
         self.need_attached(el, s)
-        self.nodal_values(nodal, s)
-        absolute = self.absolute(el, nodal, s)
+        if nodal:
+            self.nodal_values(nodal, s)
+            absolute = self.absolute(el, nodal, s)
+        else:
+            absolute = self.abs.get(el, True)
         base = self.base_pose()
-        t = self.pose_of(self.ev(target, s), s, absolute, base)
+        t = self.chk.poses.get(id(target)) if absolute else None
+        if t is None:
+            v = self.ev(target, s)
+            t = self.pose_of(v, s, absolute, base)
+            if absolute and id(target) in self.chk.consts and isinstance(v, Pt) and len(v.v) == 6:
+                self.chk.poses[id(target)] = t  # a literal absolute target: the same every time
         self.checked += 1
         if isinstance(t, str):
             self.flush()
@@ -1145,8 +1160,8 @@ class _Run:
                     return "a relative CIRCLE from an unknown position"
                 p = p + (base[:3] if n >= 3 else 0.0)
             return p
-        if n not in mb.POINT_SIZES:
-            raise self.err(Code.BAD_LOCATION, f"{orig} has {n} values; expected 3, 4 or 6", s)
+        if n not in self.chk.point_sizes:
+            raise self.err(Code.BAD_LOCATION, f"{orig} has {n} values; expected {self.chk.point_sizes_text}", s)
         p = _pose6(v.v)
         if absolute is False:
             if base is None:
@@ -1430,9 +1445,15 @@ class _Checker:
         self.statements = 0
         self.seen: set = set()
         self.consts: dict = {}  # id(literal point expression) -> Pt
+        self.poses: dict = {}  # id(literal 6-value location) -> its pose (6,)
         self.base_dir = Path(prog.source).parent if prog.source else Path(".")
         self.n_axes = _axis_count(cell, kin, start_joints)
         self.volatile = _volatile_names(prog)
+        # A cell with a robot model: its Cartesian model is x, y, z, yaw, pitch, roll. A bare
+        # workspace set may stand for an XYZ table or a SCARA (XYZR) as well.
+        self.point_sizes = (6,) if cell.robot is not None else mb.POINT_SIZES
+        self.point_sizes_text = ("6 (x, y, z, yaw, pitch, roll) for this robot" if cell.robot is not None
+                                 else "3 (XYZ), 4 (XYZR) or 6 (XYZ yaw pitch roll)")
 
     def new_controller(self) -> Controller:
         ctrl = Controller(**self.controller_options)

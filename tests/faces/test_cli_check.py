@@ -16,7 +16,7 @@ def files(tmp_path):
             f" Moves ROBOT #{{{en[0]}, {en[1]}, {en[2]}, 0, 0, 0}}\n Detach ROBOT\nEnd Program\n")
     (tmp_path / "good.prg").write_text(good)
     (tmp_path / "bad.prg").write_text(good.replace("Moves ROBOT #{450, 150", "Moves ROBOT #{650, 150"))
-    (tmp_path / "broken.prg").write_text("Program\n Moves ROBOT #{1,2,3}\nEnd Program\n")
+    (tmp_path / "broken.prg").write_text("Program\n Moves ROBOT #{1,2,3,4,5}\nEnd Program\n")
     return tmp_path
 
 
