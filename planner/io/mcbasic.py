@@ -156,10 +156,15 @@ class ProgramText:
     def walk(self) -> Iterator[Node]:
         """Every statement, nested ones included, in source order."""
         stack = list(reversed(self.statements))
+        blocks = _BLOCK_KINDS
         while stack:
             n = stack.pop()
             yield n
-            stack.extend(reversed(list(_children(n))))
+            if n.kind in blocks:
+                stack.extend(reversed(list(_children(n))))
+
+
+_BLOCK_KINDS = {"sub", "for", "while", "do", "with", "onevent", "if", "select", "try", "onerror"}
 
 
 def _children(n: Node):
@@ -739,6 +744,9 @@ def parse_program(text: str, source: str | None = None) -> ProgramText:
             if "\x00" in raw:
                 raise WspcError(Code.NOT_TEXT, "the program holds NUL bytes", line=i)
         prog = _parse(lines, source)
+    except RecursionError:
+        raise WspcError(Code.PROGRAM_SYNTAX, "blocks or expressions are nested too deeply to be read",
+                        file=source) from None
     except WspcError as err:
         raise err.with_source(file=source) from None
     return prog
@@ -791,11 +799,26 @@ def _fast_lines(lines: list[str]):
     """(text for the grammar, runs: run index -> Nodes)."""
     out, runs = [], []
     match = _FAST_RE.match
+    seen: dict = {}  # line text -> a Node read from it (identical text, identical statement)
+
+    def read(raw: str, line: int):
+        proto = seen.get(raw)
+        if proto is None:
+            m = match(raw) if "#" in raw else None
+            proto = (_fast_node(m, line, raw) if m else None) or False
+            if len(seen) < 100_000:
+                seen[raw] = proto
+            return proto or None
+        if proto is False:
+            return None
+        node = Node("command", line, proto.col, **proto.f)
+        node.text = proto.text
+        return node
+
     i, n = 0, len(lines)
     while i < n:
         raw = lines[i]
-        m = match(raw) if "#" in raw else None
-        node = _fast_node(m, i + 1, raw) if m else None
+        node = read(raw, i + 1)
         if node is None:
             out.append(raw)
             i += 1
@@ -803,8 +826,7 @@ def _fast_lines(lines: list[str]):
         run = [node]
         j = i + 1
         while j < n:
-            m = match(lines[j]) if "#" in lines[j] else None
-            nd = _fast_node(m, j + 1, lines[j]) if m else None
+            nd = read(lines[j], j + 1)
             if nd is None:
                 break
             run.append(nd)

@@ -709,11 +709,57 @@ class _Run:
     # -- statements ---------------------------------------------------------------------------------------------
     def block(self, stmts) -> None:
         chk, limit, run = self.chk, self.opts.max_statements, self.dispatch
-        for s in stmts:
+        i, n = 0, len(stmts)
+        while i < n:
+            s = stmts[i]
+            if s.kind == "command" and "fast" in s.f and s.name != "move":
+                j = self.straight_run(stmts, i)
+                if j > i:
+                    i = j
+                    continue
             chk.statements += 1
             if chk.statements > limit:
                 self.tick(s)
             run[s.kind](s)
+            i += 1
+
+    def straight_run(self, stmts, i: int) -> int:
+        """Consecutive simple absolute MOVES/MOVESKD of the robot (read by the parser's fast
+        path) queued at once: the same effect as one by one, without the per-statement work.
+        Returns the index after the run (``i`` when statement i does not qualify)."""
+        chk = self.chk
+        if self.with_stack or self.base_pose() is None or self.abs.get(Elem(chk.robot), True) is not True:
+            return i
+        names = {chk.robot.lower()} | ({chk.alias.lower()} if chk.alias else set())
+        sizes = chk.point_sizes
+        poses = chk.poses
+        j, n = i, len(stmts)
+        while j < n:
+            s = stmts[j]
+            f = s.f
+            if s.kind != "command" or "fast" not in f or s.name == "move" or f["args"][0][1] not in names:
+                break
+            if any(k.lower() in ("abs", "absolute") or v[1] <= 0 for k, v in f["nodal"]):
+                break
+            target = f["args"][1]
+            t = poses.get(id(target))
+            if t is None:
+                if len(target[1]) not in sizes or len(target[1]) != 6:
+                    break
+                t = poses[id(target)] = np.array([x[1] for x in target[1]], dtype=float)
+            if j == i:
+                self.need_attached(Elem(chk.robot), s)
+            self.pending.append((t, s, s.name == "moveskd"))
+            j += 1
+        k = j - i
+        if k:
+            chk.statements += k
+            self.checked += k
+            if chk.statements > self.opts.max_statements:
+                self.tick(stmts[j - 1])
+            if len(self.pending) >= self.opts.batch:
+                self.flush()
+        return j
 
     def x_program(self, s):
         pass
@@ -1449,6 +1495,9 @@ class _Checker:
         self.base_dir = Path(prog.source).parent if prog.source else Path(".")
         self.n_axes = _axis_count(cell, kin, start_joints)
         self.volatile = _volatile_names(prog)
+        self.event_reasons = _event_motions(prog)
+        self.motions_total = sum(1 for s in prog.walk() if s.kind == "command"
+                                 and s.name in mb.MOTION_COMMANDS)
         # A cell with a robot model: its Cartesian model is x, y, z, yaw, pitch, roll. A bare
         # workspace set may stand for an XYZ table or a SCARA (XYZR) as well.
         self.point_sizes = (6,) if cell.robot is not None else mb.POINT_SIZES
@@ -1634,8 +1683,12 @@ def check_program(cell, program, start_pose=None, start_joints=None, kinematics=
         else:
             assumptions.append("no start given and the first motion is not an absolute move to "
                                "a location: the TCP start is unknown")
-    refused, completed, reasons, n_paths = chk.run()
-    reasons = _event_motions(prog) + reasons
+    try:
+        refused, completed, reasons, n_paths = chk.run()
+    except RecursionError:
+        raise WspcError(Code.PROGRAM_SYNTAX, "blocks, calls or expressions are nested too deeply to be "
+                        "replayed", file=prog.source) from None
+    reasons = chk.event_reasons + reasons
     seen_r, uniq = set(), []
     for u in reasons:
         if (u.line, u.reason) not in seen_r:
@@ -1658,7 +1711,7 @@ def check_program(cell, program, start_pose=None, start_joints=None, kinematics=
                               "WSPC_DEACTIVATE") and main.ctrl.robot(cell.robot_name).enabled:
                 hint = " (the robot is enabled: rules 4 and 5)"
             warnings.append(f"line {c.line}: {c.function} returned {c.value} (failed){hint}")
-    total = sum(1 for s in prog.walk() if s.kind == "command" and s.name in mb.MOTION_COMMANDS)
+    total = chk.motions_total
     return CheckResult(
         verdict=verdict, first_refused=first, motions_checked=main.checked if main else 0,
         motions_total=total, undecided=uniq, calls=list(calls), assumptions=assumptions,

@@ -223,3 +223,70 @@ def test_regression_get_index_with_a_large_workspace_number_does_not_crash(tmp_p
     rc = main(["check", str(xml), str(p)])
     out, err = capsys.readouterr()
     assert rc == 2 and "internal error" not in err and "E202" in err, err
+
+
+# -- the grammar (issue 15): control flow, Subs, events, points; no input crashes the checker ------
+PROGRAMS = Path(__file__).resolve().parent / "programs"
+GRAMMAR_SNIPPETS = ["If ", " Then\n", "Else\n", "ElseIf x Then\n", "End If\n", "For i = 1 To 3\n",
+                    "Next i\n", " Step -1", "While ", "End While\n", "Do\n", "Loop Until ", "Sub s()\n",
+                    "End Sub\n", "Function f() as Long\n", "End Function\n", "Call s()\n", "s(1)\n",
+                    "Select Case x\n", "Case 1\n", "Case Else\n", "End Select\n", "With ROBOT\n",
+                    "End With\n", "Try\n", "Catch 3001\n", "Finally\n", "End Try\n", "OnEvent E = 1\n",
+                    "End OnEvent\n", "EventOn E\n", "x[", "]", ":", "System.DIn[1]", "A1.Abs = 0\n",
+                    "ROBOT.Abs = 0\n", "Moves #{1,2,3}\n", "Moves #{500,0,0,0}\n", "Circle Angle = 9e9 ",
+                    "CircleCenter = {5}\n", "Move A1 1e12\n", "Move A9 1\n", "Dim p As Generic Location\n",
+                    "Common Shared g as Long\n", "WSPC_FIND_ENTRY(ROBOT.ElementID, 1, 3, p)\n",
+                    "Moves ROBOT p\n", "While ROBOT.IsMoving\n", "Sleep 1\n", "Exit For\n", "Exit Sub\n",
+                    "x = 1 / 0\n", "x = 2 ^ 99999\n", "x = LEFT$(\"ab\", -3)\n", "x = SQRT(-1)\n",
+                    " And ", " Or ", " Not ", " Mod ", "<>", "<=", "\"", "?", ";", ","]
+
+
+@st.composite
+def mutated_task(draw):
+    base = draw(st.sampled_from(sorted(PROGRAMS.glob("*.prg")))).read_text()
+    s = base
+    for _ in range(draw(st.integers(1, 4))):
+        n = len(s)
+        pos = min(int(draw(st.floats(0, 1)) * n), max(n - 1, 0))
+        op = draw(st.sampled_from(["insert", "delete", "dup_line"]))
+        if op == "insert":
+            s = s[:pos] + draw(st.sampled_from(GRAMMAR_SNIPPETS + PROGRAM_SNIPPETS)) + s[pos:]
+        elif op == "delete":
+            s = s[:pos] + s[pos + draw(st.integers(1, 20)):]
+        else:
+            lines = s.split("\n")
+            i, j = (draw(st.integers(0, len(lines) - 1)) for _ in range(2))
+            lines.insert(j, lines[i])
+            s = "\n".join(lines)
+    return s
+
+
+@settings(max_examples=150, deadline=None)
+@given(mutated_task())
+def test_fuzz_grammar_and_control_flow(text):
+    out = _outcome(lambda: check_program(CELL, text, start_pose=[500, 0, 0, 0, 180, 0]))
+    if isinstance(out, CheckResult):
+        assert out.verdict in ("legal", "refused", "undecided")
+        assert out.legal == (out.verdict == "legal")
+        if out.verdict == "refused":
+            assert out.first_refused.line >= 1
+        if out.verdict == "undecided":
+            assert out.undecided and all(u.reason for u in out.undecided)
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.lists(st.sampled_from(GRAMMAR_SNIPPETS), min_size=1, max_size=12).map("".join))
+def test_fuzz_snippet_soup(text):
+    _outcome(lambda: check_program(CELL, "Program\nAttach ROBOT\n" + text + "\nDetach ROBOT\nEnd Program\n",
+                                   start_pose=[500, 0, 0, 0, 180, 0]))
+
+
+def test_regression_deep_nesting_is_bad_input_not_a_crash():
+    for text in ["If 1 Then\n" * 3000 + "Moves ROBOT #{500,0,0,0,0,0}\n" + "End If\n" * 3000,
+                 "x = 1" + " + 1" * 3000 + "\n", "x = " + "(" * 3000 + "1" + ")" * 3000 + "\n"]:
+        try:
+            out = check_program(CELL, text)
+        except WspcError as err:
+            assert err.code == 401 and "nested too deeply" in err.message
+        else:
+            assert out.verdict == "legal"
