@@ -22,7 +22,7 @@ CELLS = ("spec_example.xml", "intersecting.xml", "ur5_cell.toml", "intersecting_
          "ur5_cell_blocked.toml")
 ILLEGAL = ("Program\n Attach ROBOT\n Moves ROBOT #{500, 0, 0, 0, 0, 0}\n"
            " Moves ROBOT #{650, 150, 0, 0, 0, 0}\n Detach ROBOT\nEnd Program\n")
-BROKEN = "Program\n Moves ROBOT #{1,2,3}\nEnd Program\n"
+BROKEN = "Program\n Moves ROBOT #{1,2,3,4,5}\nEnd Program\n"  # 5 values: no robot model has them
 
 
 @pytest.fixture(scope="module")
