@@ -236,6 +236,12 @@ _SYSTEM = {"system", "sys", "task", "program", "thistask"}
 _POSE_PROPS = {"here", "setpoint", "setpointpos", "pos", "position"}
 
 
+#: Loop heads are compared with seen states only after this many rounds of one loop: short
+#: loops end by themselves, and merging at branch points does not need them; a loop that goes
+#: round in a repeating state is still caught (its state recurs a period later).
+_VISIT_AFTER = 32
+
+
 class _Fail(Exception):
     """Ends the current path: ``kind`` "refused", "prune", "budget", "end"."""
 
@@ -822,8 +828,11 @@ class _Run:
         sc = self.frames[-1] if self.frames and (s.var in self.frames[-1] or not self.scope_of(s.var)) \
             else (self.scope_of(s.var) or self.globals)
         sc[s.var] = start
+        rounds = 0
         while True:
-            self.visit(s)
+            rounds += 1
+            if rounds > _VISIT_AFTER:
+                self.visit(s)
             i = sc[s.var]
             if isinstance(i, Unknown) or isinstance(stop, Unknown) or isinstance(step, Unknown):
                 go = self.decide(s, f"For {s.orig}: whether the loop goes on (an unknown bound)")
@@ -841,8 +850,11 @@ class _Run:
             sc[s.var] = i if isinstance(i, Unknown) or isinstance(step, Unknown) else i + step
 
     def x_while(self, s):
+        rounds = 0
         while True:
-            self.visit(s)
+            rounds += 1
+            if rounds > _VISIT_AFTER:
+                self.visit(s)
             if not self.truth(s.cond, s):
                 break
             try:
@@ -853,8 +865,11 @@ class _Run:
                 raise
 
     def x_do(self, s):
+        rounds = 0
         while True:
-            self.visit(s)
+            rounds += 1
+            if rounds > _VISIT_AFTER:
+                self.visit(s)
             if s.pre:
                 t = self.truth(s.cond, s)
                 if (t if s.until == "while" else not t) is False:
