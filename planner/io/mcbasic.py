@@ -723,6 +723,8 @@ def _syntax_error(err, lines) -> WspcError:
             col = None
         elif tok.type == "_NL":
             msg = f"column {col}: the line ends too early"
+        elif str(tok) == _FAST_NAME:
+            msg = "a motion statement where the block above it is not complete"
         else:
             msg = f"column {col}: unexpected {str(tok).strip()!r}"
     elif isinstance(err, lark.UnexpectedEOF):

@@ -789,9 +789,6 @@ class _Run:
         scope = self.globals if (s.scope == "shared" or not self.frames) else self.frames[-1]
         typ = s.type
         for name, orig, dims in s.vars:
-            if self.element_or_none(orig) is not None and self.scope_of(name) is None and \
-                    name != self.chk.robot.lower():
-                pass
             if s.value is not None:
                 v = self.ev(s.value, s)
             elif dims:
@@ -1644,7 +1641,7 @@ def _first_motion_assumption(prog: mb.ProgramText):
             t = s.args[-1]
             if t[0] != "loc" or len(t[1]) != 6 or any(x[0] != "num" for x in t[1]):
                 return None
-            if any(n.lower() in ("abs", "absolute") and not (e == ("num", 1.0)) for n, e in s.nodal):
+            if any(n.lower() in ("abs", "absolute") and e != ("num", 1.0) for n, e in s.nodal):
                 return None
             return s, np.array([x[1] for x in t[1]], dtype=float)
         if s.kind in ("if", "for", "while", "do", "select", "try", "with"):

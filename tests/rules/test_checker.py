@@ -1,11 +1,12 @@
 """checker: programs replayed through the controller; the first refusal, calls, speed."""
 import importlib.util
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from planner.model.cell import Cell
-from planner.rules.checker import check_program
+from planner.rules.checker import CheckOptions, check_program
 from planner.model.errors import WspcError
 from wspc_fixtures import PATHS, SPEC_XML, FakeArm, spec_set
 
@@ -163,10 +164,6 @@ def test_real_ur5_cell_joints():
 
 
 # -- issue 15: three verdicts, control flow, real programs ------------------------------------------
-from pathlib import Path  # noqa: E402
-
-from planner.rules.checker import CheckOptions  # noqa: E402
-
 PROGRAMS = Path(__file__).resolve().parent / "programs"
 INSIDE = [500, 0, 0, 0, 180, 0]
 
