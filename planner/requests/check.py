@@ -29,15 +29,30 @@ _VERDICT_STATUS = {"legal": "ok", "refused": "refused", "undecided": "undecided"
 
 
 def check_status(result) -> str:
-    """The answer's status for a ``CheckResult``.
+    """The answer's status for a ``CheckResult`` (its verdict: legal, refused, undecided)."""
+    return _VERDICT_STATUS[result.verdict]
 
-    LEAD: developer h15 gives ``CheckResult`` a ``verdict`` in {"legal", "refused",
-    "undecided"}; until that lands the verdict is derived from ``result.legal`` here, in this
-    one place (never "undecided" then)."""
-    verdict = getattr(result, "verdict", None)
-    if verdict is None:
-        verdict = "legal" if result.legal else "refused"
-    return _VERDICT_STATUS[verdict]
+
+class _LazyKinematics:
+    """The cell's robot model, loaded on the first axis move or joint start that needs it: a
+    program of Cartesian moves is checked without paying for the robot (about a second)."""
+
+    def __init__(self, entry):
+        self._entry = entry
+
+    @property
+    def n_axes(self) -> int:
+        """The robot's axis count (A1..An) without loading it when the cell states its start
+        joints (the cell reader checks their number against the model on first load)."""
+        spec = self._entry.cell.robot
+        if spec is not None and spec.start_joints:
+            return len(spec.start_joints)
+        return self._entry.kinematics().robot.nq
+
+    def __getattr__(self, name):  # tcp_pose, tcp_positions, solve_ik
+        if name == "robot":  # the checker asks for ``robot.nq``: ``n_axes`` answers it lazily
+            raise AttributeError(name)
+        return getattr(self._entry.kinematics(), name)
 
 
 def check(req: CheckRequest, loader) -> Answer:
@@ -49,10 +64,11 @@ def check(req: CheckRequest, loader) -> Answer:
     if req.start is not None and req.joints is not None:
         raise WspcError(Code.CONFLICTING_OPTIONS, "give the start as a pose or as joints, not both")
     start = world_pose(cell, req.start, "start") if req.start is not None else None
-    q = kin = None
+    q = None
+    # A robot cell always has its model at hand (axis moves need it even from a --start pose).
+    kin = _LazyKinematics(entry) if cell.robot is not None else None
     if req.joints is not None:
         q = validators.joints(req.joints)
-        kin = entry.kinematics() if cell.robot is not None else None
     if req.program_text is not None:
         program = parse_program(req.program_text, source="<stdin>" if req.program == "-" else req.program)
     else:
@@ -60,8 +76,4 @@ def check(req: CheckRequest, loader) -> Answer:
     result = check_program(cell, program, start_pose=start, start_joints=q, kinematics=kin)
     body = result.to_json()
     status = check_status(result)
-    for key in ("verdict", "reasons"):
-        value = getattr(result, key, None)
-        if value is not None:
-            body[key] = list(value) if key == "reasons" else value
     return Answer("check", status, body, detail=result)

@@ -42,15 +42,21 @@ class LoadedCell:
             self.built += 1
         return self._kin
 
-    def context(self, margin_mm: float | None = None):
+    def context(self, margin_mm: float | None = None, velocity_mm_s: float | None = None):
         """The robot context (collision scene + kinematics) for a clearance margin (mm; None:
-        the default), built once per margin."""
+        the default), built once per margin; ``velocity_mm_s`` (None: the cell's robot default)
+        is the programmed TCP speed the speed check uses (same robot and scene)."""
         if margin_mm not in self._ctx:
             from planner.robot.context import make_context
 
             self._ctx[margin_mm] = make_context(self.valid(), robot_options(margin_mm))
             self.built += 1
-        return self._ctx[margin_mm]
+        ctx = self._ctx[margin_mm]
+        if velocity_mm_s is None:
+            return ctx
+        from dataclasses import replace
+
+        return replace(ctx, options=replace(ctx.options, velocity_mm_s=float(velocity_mm_s)))
 
 
 def robot_options(margin_mm: float | None):

@@ -155,7 +155,7 @@ def route(req: RouteRequest, loader) -> Answer:
             from planner.robot.kinematics import tcp_pose
             from planner.robot.verified_route import plan_verified_route
 
-            ctx = entry.context(req.margin)
+            ctx = entry.context(req.margin, req.velocity)
             q0 = at = None
             if req.joints is not None:
                 q0 = validators.joints(req.joints, ctx.robot.nq)

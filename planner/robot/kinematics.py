@@ -321,6 +321,10 @@ def load_robot(spec: RobotSpec | None = None, convention: str = geo.DEFAULT_CONV
         names = [f.name for f in model.frames if f.type == pin.FrameType.BODY]
         raise WspcError(Code.UNKNOWN_FRAME, f"tool frame {spec.tool_frame!r} is not in the robot model "
                              f"(body frames: {', '.join(names)})", file=str(path))
+    if spec.start_joints is not None and len(spec.start_joints) != model.nq:
+        # the checker names axes A1..An from this count before the model is loaded
+        raise WspcError(Code.CELL_BAD_VALUE, f"robot.start_joints has {len(spec.start_joints)} values, "
+                        f"the robot model has {model.nq} joints (after locked_joints)", file=spec.urdf)
     fid = model.getFrameId(spec.tool_frame)
     lo = np.degrees(model.lowerPositionLimit)
     hi = np.degrees(model.upperPositionLimit)
