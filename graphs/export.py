@@ -12,8 +12,10 @@ import networkx as nx
 
 __all__ = ["to_dot", "to_node_link_json", "from_node_link_json"]
 
-_EDGE_STYLE = {"transfer": 'style="solid", color="blue"', "crossing": 'style="dashed", color="darkgreen"',
-               "inside": 'color="gray40"'}
+# The hues of the pictures (planner.plot.figures.COLOURS: matplotlib's tab:orange, tab:purple,
+# tab:blue), so a DOT rendering and a PNG of the same graph agree; a test keeps them equal.
+_EDGE_STYLE = {"transfer": 'style="solid", color="#ff7f0e"', "crossing": 'style="dashed", color="#9467bd"',
+               "inside": 'color="#1f77b4"'}
 
 
 def _quote(value) -> str:
@@ -31,7 +33,17 @@ def _fmt(value) -> str:
     return _quote(value)
 
 
+def _dot_values(d: dict) -> dict:
+    """Graphviz's ``weight`` must be an integer (dot refuses a fraction): the rounded value,
+    at least 1, with the exact one kept as ``weight_exact``."""
+    w = d.get("weight")
+    if isinstance(w, float) and math.isfinite(w) and not w.is_integer():
+        d = {**d, "weight": max(1, round(w)), "weight_exact": w}
+    return d
+
+
 def _attrs(d: dict, extra: str = "") -> str:
+    d = _dot_values(d)
     parts = [f"{k}={_fmt(v)}" for k, v in d.items() if v is not None and not str(k).startswith("_")]
     if extra:
         parts.append(extra)
@@ -61,7 +73,7 @@ def to_dot(G: nx.Graph, name: str = "G") -> str:
     digraph "G" {
       "1" [label="1"];
       "2" [label="2"];
-      "1" -> "2" [kind="transfer", style="solid", color="blue"];
+      "1" -> "2" [kind="transfer", style="solid", color="#ff7f0e"];
     }
     """
     directed = G.is_directed()

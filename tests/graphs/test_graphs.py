@@ -214,3 +214,24 @@ def test_overlay_search_equals_dijkstra_on_the_union_and_leaves_G_unchanged(seed
         assert L == pytest.approx(ref, rel=1e-12)
         assert route_length(G, path, overlay=H) == pytest.approx(L)
     assert sorted(G.edges(data="weight")) == before and "s" not in G and "t" not in G
+
+
+def test_dot_uses_the_pictures_colours_and_integer_weights():
+    """Issue 18: a DOT rendering and the PNG of the same graph agree in colour, and dot gets
+    integer weights (it refuses fractions)."""
+    import re
+
+    from matplotlib.colors import to_hex
+
+    from graphs.export import to_dot
+    from planner.plot.figures import COLOURS
+
+    G = nx.DiGraph()
+    G.add_edge(1, 2, kind="transfer", weight=225.4)
+    G.add_edge(2, 3, kind="crossing", weight=7.0)
+    dot = to_dot(G)
+    for kind in ("transfer", "crossing"):
+        assert f'color="{to_hex(COLOURS[kind])}"' in dot
+    weights = re.findall(r'\bweight="([^"]+)"', dot)
+    assert weights == ["225", "7"]
+    assert 'weight_exact="225.4"' in dot
