@@ -55,7 +55,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from planner.io.atomic import check_output_target
+from planner.io.atomic import check_output_target, file_identity
 from planner.io.textfile import MAX_BYTES, MAX_LINE_CHARS, read_limited_text, split_lines
 from planner.model.errors import CODES, Code, WspcError
 from planner.batch.jobs import (JOB_KEYS, JOB_KINDS, BadLine, Job, cache_stats,
@@ -289,14 +289,6 @@ def _scan_done(data: bytes) -> tuple[set, int, list[str]]:
     return done, good, warnings
 
 
-def _identity(path) -> tuple[int, int] | None:
-    try:
-        st = os.stat(path)
-    except (OSError, ValueError):
-        return None
-    return st.st_dev, st.st_ino
-
-
 class _Results:
     """The results file, held for the whole run: opened once, locked, read, appended to.
 
@@ -314,8 +306,8 @@ class _Results:
 
     def __init__(self, out_path: Path, jobs_path: Path):
         self.name = str(out_path)
-        jobs_id = _identity(jobs_path)
-        if jobs_id is not None and _identity(out_path) == jobs_id:
+        jobs_id = file_identity(jobs_path)
+        if jobs_id is not None and file_identity(out_path) == jobs_id:
             raise WspcError(Code.BATCH_SAME_FILE, "the results file is the jobs file itself (the same "
                             "file, a link or a hard link): the results would be appended to the jobs",
                             file=self.name)

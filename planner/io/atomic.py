@@ -25,7 +25,7 @@ from pathlib import Path
 from planner.model.errors import Code, WspcError
 from planner.io.textfile import check_path
 
-__all__ = ["check_output_target", "atomic_write_text", "atomic_write_bytes", "MAX_LINK_HOPS",
+__all__ = ["check_output_target", "file_identity", "atomic_write_text", "atomic_write_bytes", "MAX_LINK_HOPS",
            "write_error"]
 
 #: Symbolic links followed before a chain counts as a loop (Linux's own limit is 40).
@@ -52,7 +52,9 @@ def _follow_links(name: str) -> str:
                     file=name)
 
 
-def _identity(path) -> tuple[int, int] | None:
+def file_identity(path) -> tuple[int, int] | None:
+    """(device, inode) of the file at ``path``, or None when it cannot be stat-ed: a file is the
+    same file under two names (a hard link) exactly when these are equal."""
     try:
         st = os.stat(path)
     except (OSError, ValueError):
@@ -104,7 +106,7 @@ def check_output_target(path, *, inputs=(), suffixes=None, what: str = "output")
                         "file: refused", file=name)
     if st is not None:
         for inp in inputs:
-            if inp is not None and _identity(inp) == (st.st_dev, st.st_ino):
+            if inp is not None and file_identity(inp) == (st.st_dev, st.st_ino):
                 raise WspcError(Code.OUTPUT_IS_INPUT, f"{what} {name} is the input {os.fspath(inp)} "
                                 "itself: refused (it would be overwritten)", file=name)
     folder = os.path.dirname(target) or "."
