@@ -268,8 +268,10 @@ def test_workers_are_capped_by_cores_and_memory(folder):
 
 # ---- kill -9 and SIGINT at random moments, repeatedly, on both engines -----------------------
 
-def _interrupt_repeatedly(folder: Path, engine: str, rounds: int, seed: int):
-    jobs = write(folder, route_lines(60, seed=seed), f"jobs_{engine}.jsonl")
+def _interrupt_repeatedly(folder: Path, engine: str, rounds: int, seed: int, n_jobs: int = 600):
+    # Enough jobs that no round can finish the file in its random wait (TCP-only routes take a
+    # few ms each): with 60, a fast round sometimes ended before its kill and the test flaked.
+    jobs = write(folder, route_lines(n_jobs, seed=seed), f"jobs_{engine}.jsonl")
     ref = folder / f"ref_{engine}.jsonl"
     run_batch(jobs, ref, workers=0)
     out = folder / f"out_{engine}.jsonl"
@@ -302,7 +304,7 @@ def _interrupt_repeatedly(folder: Path, engine: str, rounds: int, seed: int):
     assert interrupted >= rounds - 1
     final = _cli("batch", str(jobs), "--out", str(out), *extra)
     assert final.wait(timeout=300) == 0
-    assert sum(ids(out).values()) == 60 and set(ids(out).values()) == {1}
+    assert sum(ids(out).values()) == n_jobs and set(ids(out).values()) == {1}
     assert stripped(out) == stripped(ref)
 
 

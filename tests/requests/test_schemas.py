@@ -103,14 +103,14 @@ def test_no_nan_or_infinity_in_json():
 
 
 class _Result:
-    def __init__(self, legal, verdict=None):
+    def __init__(self, legal, verdict):
         self.legal = legal
-        if verdict is not None:
-            self.verdict = verdict
+        self.verdict = verdict
 
 
 def test_check_verdicts_map_to_status_and_exit_codes():
-    assert check_status(_Result(True)) == "ok" and check_status(_Result(False)) == "refused"
+    assert check_status(_Result(True, "legal")) == "ok"
+    assert check_status(_Result(False, "refused")) == "refused"
     assert check_status(_Result(False, "undecided")) == "undecided"
     codes = {s: Answer("check", s).exit_code for s in ("ok", "refused", "undecided", "error")}
     assert codes == {"ok": 0, "refused": 1, "undecided": 5, "error": 2}
