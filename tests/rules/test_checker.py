@@ -1,5 +1,4 @@
 """checker: programs replayed through the controller; the first refusal, calls, speed."""
-import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -149,7 +148,6 @@ def test_ten_thousand_moves(cell):
     assert not r.legal and r.first_refused.line == 9001
 
 
-@pytest.mark.skipif(importlib.util.find_spec("planner.robot.kinematics") is None, reason="no kinematics")
 def test_real_ur5_cell_joints():
     from pathlib import Path
 
