@@ -49,9 +49,7 @@ class _LazyKinematics:
             return len(spec.start_joints)
         return self._entry.kinematics().robot.nq
 
-    def __getattr__(self, name):  # tcp_pose, tcp_positions, solve_ik
-        if name == "robot":  # the checker asks for ``robot.nq``: ``n_axes`` answers it lazily
-            raise AttributeError(name)
+    def __getattr__(self, name):  # tcp_pose, tcp_positions, solve_ik, robot
         return getattr(self._entry.kinematics(), name)
 
 

@@ -837,14 +837,20 @@ class _Run:
                 go = i <= stop if step > 0 else i >= stop
             if not go:
                 break
-            try:
-                self.block(s.body)
-            except _Exit as x:
-                if x.what == "for":
-                    break
-                raise
+            if not self._body(s, "for"):
+                break
             i = sc[s.var]
             sc[s.var] = i if isinstance(i, Unknown) or isinstance(step, Unknown) else i + step
+
+    def _body(self, s, loop: str) -> bool:
+        """Run a loop's body once; False when an ``Exit <loop>`` in it left the loop."""
+        try:
+            self.block(s.body)
+        except _Exit as x:
+            if x.what == loop:
+                return False
+            raise
+        return True
 
     def x_while(self, s):
         rounds = 0
@@ -854,12 +860,8 @@ class _Run:
                 self.visit(s)
             if not self.truth(s.cond, s):
                 break
-            try:
-                self.block(s.body)
-            except _Exit as x:
-                if x.what == "while":
-                    break
-                raise
+            if not self._body(s, "while"):
+                break
 
     def x_do(self, s):
         rounds = 0
@@ -871,12 +873,8 @@ class _Run:
                 t = self.truth(s.cond, s)
                 if (t if s.until == "while" else not t) is False:
                     break
-            try:
-                self.block(s.body)
-            except _Exit as x:
-                if x.what == "do":
-                    break
-                raise
+            if not self._body(s, "do"):
+                break
             if not s.pre and s.cond is not None:
                 t = self.truth(s.cond, s, f"Loop {s.until.capitalize()} at line {s.line}")
                 if (t if s.until == "while" else not t) is False:
@@ -1581,12 +1579,12 @@ class _Checker:
 def _axis_count(cell: Cell, kin, start_joints) -> int:
     if start_joints is not None:
         return len(start_joints)
+    n = getattr(kin, "n_axes", None)  # first: a lazily loaded model answers it without loading
+    if isinstance(n, int):
+        return n
     nq = getattr(getattr(kin, "robot", None), "nq", None)
     if isinstance(nq, int):
         return nq
-    n = getattr(kin, "n_axes", None)
-    if isinstance(n, int):
-        return n
     return 6  # a bare workspace set: a six-axis robot is assumed for the names A1..A6
 
 
