@@ -201,7 +201,8 @@ def test_fuzz_program_files_via_cli(data):
         assert time.process_time() - t0 < PER_EXAMPLE_S
         text = out.getvalue() + err.getvalue()
         assert "Traceback" not in text and "internal error" not in text, text
-        assert rc in (0, 1, 2), (rc, text)
+        # check's documented answers: legal 0, refused 1, bad input 2, undecided 5 (issue 15)
+        assert rc in (0, 1, 2, 5), (rc, text)
         if rc == 2:
             code = int(err.getvalue().split(":")[0].removeprefix("error E"))
             assert code in CODES
