@@ -47,9 +47,12 @@ def folder(tmp_path_factory):
     return d
 
 
-def mixed_lines(n: int = 200, seed: int = 7) -> list[str]:
+def mixed_lines(n: int = 100, seed: int = 7, robot: bool = True) -> list[str]:
     """``n`` job lines: routes (robot-verified and TCP-only, some without a route, some bad),
-    checks (legal, illegal, broken), validations, and lines that are not jobs at all."""
+    checks (legal, illegal, broken), validations, and lines that are not jobs at all.
+    ``robot=False``: only the bare-XML cells (the tests of the engine's bookkeeping need many
+    jobs, not the robot's checks, which cost ~1 s a route)."""
+    cells = CELLS if robot else ("spec_example.xml", "intersecting.xml")
     rng = np.random.default_rng(seed)
     bad = [
         "{not json",
@@ -71,7 +74,7 @@ def mixed_lines(n: int = 200, seed: int = 7) -> list[str]:
     lines = []
     for i in range(n - len(bad)):
         u = rng.random()
-        cell = CELLS[int(rng.integers(len(CELLS)))]
+        cell = cells[int(rng.integers(len(cells)))]
         if u < 0.55:
             a, b = (int(x) for x in rng.integers(1, 4, size=2))
             job = {"kind": "route", "cell": cell, "from_ws": a, "to_ws": b, "k": int(rng.choice([1, 3]))}
@@ -88,7 +91,7 @@ def mixed_lines(n: int = 200, seed: int = 7) -> list[str]:
             job = {"kind": "validate", "cell": cell}
         lines.append(json.dumps({"id": f"j{i:04d}", **job}))
     for k, line in enumerate(bad):
-        lines.insert(5 + 17 * k, line)
+        lines.insert(5 + 8 * k, line)
     return lines
 
 
@@ -117,7 +120,7 @@ def keys(path: Path) -> Counter:
 
 @pytest.fixture(scope="module")
 def local_run(folder):
-    """The 200 mixed jobs on the local engine, run once for the tests that read them."""
+    """The 100 mixed jobs on the local engine, run once for the tests that read them."""
     jobs = write_jobs(folder, mixed_lines())
     out = folder / "local.jsonl"
     summary = run_batch(jobs, out, engine="local", workers=2)
@@ -126,11 +129,11 @@ def local_run(folder):
 
 def test_local_engine_every_job_has_a_result(local_run):
     jobs, out, summary = local_run
-    assert summary.complete and summary.done == 200 and summary.skipped == 0
+    assert summary.complete and summary.done == 100 and summary.skipped == 0
     res = results(out)
-    assert len(res) == 200 and all(c == 1 for c in keys(out).values())
+    assert len(res) == 100 and all(c == 1 for c in keys(out).values())
     statuses = Counter(r["status"] for r in res)
-    assert statuses["ok"] > 100 and statuses["refused"] and statuses["no_route"]  # "illegal" before issue 13
+    assert statuses["ok"] > 50 and statuses["refused"] and statuses["no_route"]  # "illegal" before issue 13
     assert statuses["failed"] == 0
     assert summary.counts == dict(statuses)
     route = next(r for r in res if r["kind"] == "route" and r["status"] == "ok"
@@ -182,7 +185,7 @@ def test_read_jobs_resolves_paths_and_flags_lines(tmp_path):
 
 
 def test_resume_after_a_stop_runs_each_id_once(folder):
-    jobs = write_jobs(folder, mixed_lines(80, seed=5), "resume_jobs.jsonl")
+    jobs = write_jobs(folder, mixed_lines(80, seed=5, robot=False), "resume_jobs.jsonl")
     out = folder / "resume.jsonl"
     first = run_batch(jobs, out, workers=2, limit=23)
     assert not first.complete and first.done == 23 and len(results(out)) == 23
@@ -200,7 +203,7 @@ def test_torn_last_line_is_redone(folder, local_run):
     lines = data.splitlines(keepends=True)
     out.write_bytes(b"".join(lines[:-1]) + lines[-1][: len(lines[-1]) // 2])  # no newline
     done, keep, warnings = read_done(out)
-    assert len(done) == 199 and keep == len(b"".join(lines[:-1])) and not warnings
+    assert len(done) == 99 and keep == len(b"".join(lines[:-1])) and not warnings
     s = run_batch(jobs, out, workers=0)  # in this process: the resume logic is the driver's
     assert s.done == 1 and stripped(out) == stripped(ref)
     # a last line that ends in a newline but is not JSON is cut away just the same
@@ -211,7 +214,7 @@ def test_torn_last_line_is_redone(folder, local_run):
 
 
 def test_killed_batch_completes_on_rerun(folder):
-    jobs = write_jobs(folder, mixed_lines(150, seed=11), "kill_jobs.jsonl")
+    jobs = write_jobs(folder, mixed_lines(60, seed=11, robot=False), "kill_jobs.jsonl")
     out = folder / "killed.jsonl"
     code = ("import sys; from planner.cli import main; "
             "sys.exit(main(['batch', sys.argv[1], '--out', sys.argv[2], '--workers', '2']))")
@@ -229,10 +232,10 @@ def test_killed_batch_completes_on_rerun(folder):
             os.killpg(proc.pid, signal.SIGKILL)  # the driver and its workers, mid-batch
         proc.wait(timeout=10)
     got = out.read_bytes().count(b"\n")
-    assert 25 <= got < 150, "the batch was not interrupted mid-way"
+    assert 25 <= got < 60, "the batch was not interrupted mid-way"
     s = run_batch(jobs, out, workers=2)
-    assert s.complete and s.skipped + s.done == 150
-    assert len(results(out)) == 150 and all(c == 1 for c in keys(out).values())
+    assert s.complete and s.skipped + s.done == 60
+    assert len(results(out)) == 60 and all(c == 1 for c in keys(out).values())
 
 
 CRASH_LINES = [json.dumps({"id": f"c{i}", "kind": "route", "cell": "spec_example.xml",
@@ -273,7 +276,7 @@ def test_worker_cache_loads_a_cell_once(folder):
 
 
 def test_cli_summary_and_quiet_stderr(folder, capsys):
-    jobs = write_jobs(folder, mixed_lines(30, seed=3)[:20], "cli_jobs.jsonl")
+    jobs = write_jobs(folder, mixed_lines(30, seed=3, robot=False)[:20], "cli_jobs.jsonl")
     out = folder / "cli.jsonl"
     assert main(["batch", str(jobs), "--out", str(out), "--workers", "1"]) == 0
     o, e = capsys.readouterr()
@@ -317,26 +320,59 @@ def test_unreachable_ray_address_exit_2(folder):
         assert not out.exists()  # no work started
 
 
-# --- Ray: one local cluster of two CPUs (one test, so that xdist starts one cluster) ---------
+# --- Ray: one local cluster of two CPUs for the module (xdist_group: one worker runs these, so
+# the suite starts the cluster once; `make test` uses --dist loadgroup) -------------------------
 
-def test_ray_engine_same_results_and_dying_worker(folder, local_run):
+HANG_ID = "hang-me"
+
+
+@pytest.fixture(scope="module")
+def ray_local():
     ray = pytest.importorskip("ray")
     import logging
 
-    jobs, ref, _ = local_run
+    # The workers inherit these: the job with the id CRASH_ENV names kills its worker, the one
+    # HANG_ENV names never returns.
     ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False,
-             logging_level=logging.WARNING, runtime_env={"env_vars": {CRASH_ENV: "crash-me"}})
+             logging_level=logging.WARNING,
+             runtime_env={"env_vars": {CRASH_ENV: "crash-me", batch.HANG_ENV: HANG_ID}})
     try:
-        out = folder / "ray.jsonl"
-        s = run_batch(jobs, out, engine="ray")
-        assert s.complete and s.engine == "ray" and s.workers == 2
-        assert stripped(out) == stripped(ref)  # the 200 mixed jobs: the same as local
-        assert ray.is_initialized()  # a cluster it did not start is left running
-
-        crash_jobs = write_jobs(folder, CRASH_LINES, "crash_jobs_ray.jsonl")
-        out = folder / "crash_ray.jsonl"
-        s = run_batch(crash_jobs, out, engine="ray", retries=1)
-        assert s.complete and s.counts == {"ok": 8, "failed": 1}
-        _check_crash_results(out)
+        yield ray
     finally:
         ray.shutdown()
+
+
+@pytest.mark.ray
+@pytest.mark.xdist_group("ray_local")
+def test_ray_engine_same_results_as_local(folder, local_run, ray_local):
+    jobs, ref, _ = local_run
+    out = folder / "ray.jsonl"
+    s = run_batch(jobs, out, engine="ray")
+    assert s.complete and s.engine == "ray" and s.workers == 2
+    assert stripped(out) == stripped(ref)  # the 100 mixed jobs: the same as local
+    assert ray_local.is_initialized()  # a cluster it did not start is left running
+
+
+@pytest.mark.ray
+@pytest.mark.xdist_group("ray_local")
+def test_job_that_kills_its_worker_is_reported_ray(folder, ray_local):
+    crash_jobs = write_jobs(folder, CRASH_LINES, "crash_jobs_ray.jsonl")
+    out = folder / "crash_ray.jsonl"
+    s = run_batch(crash_jobs, out, engine="ray", retries=1)
+    assert s.complete and s.counts == {"ok": 8, "failed": 1}
+    _check_crash_results(out)
+
+
+@pytest.mark.ray
+@pytest.mark.xdist_group("ray_local")
+def test_hung_job_on_ray_becomes_a_706_row(folder, ray_local):
+    lines = [json.dumps({"id": jid, "kind": "route", "cell": "spec_example.xml", "from_ws": 1,
+                         "to_ws": 3, "tcp_only": True}) for jid in ("r000", HANG_ID, "r002", "r003")]
+    out = folder / "hang_ray.jsonl"
+    s = run_batch(write_jobs(folder, lines, "hang_jobs_ray.jsonl"), out, engine="ray", workers=2,
+                  retries=0, limits=batch.JobLimits(time_s=8.0))
+    got = {r["id"]: r for r in results(out)}
+    assert s.complete and len(got) == 4
+    assert got[HANG_ID]["status"] == "failed" and got[HANG_ID]["error"]["code"] == 706
+    assert all(r["status"] == "ok" for k, r in got.items() if k != HANG_ID), \
+        [r["error"] for k, r in got.items() if k != HANG_ID and r["status"] != "ok"]

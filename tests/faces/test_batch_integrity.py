@@ -347,15 +347,4 @@ def test_batch_on_a_two_node_ray_cluster_matches_the_local_engine(folder):
         cluster.shutdown()
 
 
-@pytest.mark.ray
-def test_hung_job_on_ray_becomes_a_706_row(folder, monkeypatch):
-    pytest.importorskip("ray")
-    monkeypatch.setenv(HANG_ENV, "r001")  # inherited by the local cluster's workers
-    jobs = write(folder, route_lines(4))
-    out = folder / "out.jsonl"
-    s = run_batch(jobs, out, engine="ray", workers=2, retries=0, limits=JobLimits(time_s=8.0))
-    got = {r["id"]: r for r in results(out)}
-    assert s.complete and len(got) == 4
-    assert got["r001"]["status"] == "failed" and got["r001"]["error"]["code"] == 706
-    assert all(r["status"] == "ok" for k, r in got.items() if k != "r001"), \
-        [r["error"] for k, r in got.items() if k != "r001" and r["status"] != "ok"]
+# The hung job on Ray is in tests/faces/test_batch.py, on the module's one local cluster.
