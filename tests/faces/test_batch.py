@@ -321,7 +321,8 @@ def test_unreachable_ray_address_exit_2(folder):
 
 
 # --- Ray: one local cluster of two CPUs for the module (xdist_group: one worker runs these, so
-# the suite starts the cluster once; `make test` uses --dist loadgroup) -------------------------
+# the suite starts the cluster once; every test that starts Ray is in the group "ray", so no two
+# clusters start at once on 2 cores; `make test` uses --dist loadgroup) -------------------------
 
 HANG_ID = "hang-me"
 
@@ -343,7 +344,7 @@ def ray_local():
 
 
 @pytest.mark.ray
-@pytest.mark.xdist_group("ray_local")
+@pytest.mark.xdist_group("ray")
 def test_ray_engine_same_results_as_local(folder, local_run, ray_local):
     jobs, ref, _ = local_run
     out = folder / "ray.jsonl"
@@ -354,7 +355,7 @@ def test_ray_engine_same_results_as_local(folder, local_run, ray_local):
 
 
 @pytest.mark.ray
-@pytest.mark.xdist_group("ray_local")
+@pytest.mark.xdist_group("ray")
 def test_job_that_kills_its_worker_is_reported_ray(folder, ray_local):
     crash_jobs = write_jobs(folder, CRASH_LINES, "crash_jobs_ray.jsonl")
     out = folder / "crash_ray.jsonl"
@@ -364,7 +365,7 @@ def test_job_that_kills_its_worker_is_reported_ray(folder, ray_local):
 
 
 @pytest.mark.ray
-@pytest.mark.xdist_group("ray_local")
+@pytest.mark.xdist_group("ray")
 def test_hung_job_on_ray_becomes_a_706_row(folder, ray_local):
     lines = [json.dumps({"id": jid, "kind": "route", "cell": "spec_example.xml", "from_ws": 1,
                          "to_ws": 3, "tcp_only": True}) for jid in ("r000", HANG_ID, "r002", "r003")]

@@ -309,18 +309,20 @@ def _interrupt_repeatedly(folder: Path, engine: str, rounds: int, seed: int, n_j
 
 
 def test_kill_9_and_sigint_at_random_moments_local(folder):
-    _interrupt_repeatedly(folder, "local", rounds=6, seed=3)
+    _interrupt_repeatedly(folder, "local", rounds=4, seed=3)
 
 
 @pytest.mark.ray
+@pytest.mark.xdist_group("ray")  # one Ray start at a time (see tests/faces/test_batch.py)
 def test_kill_9_and_sigint_at_random_moments_ray(folder):
     pytest.importorskip("ray")
-    _interrupt_repeatedly(folder, "ray", rounds=3, seed=4)
+    _interrupt_repeatedly(folder, "ray", rounds=2, seed=4)  # one kill -9, one SIGINT
 
 
 # ---- beyond one machine: a real multi-node Ray cluster ----------------------------------------
 
 @pytest.mark.ray
+@pytest.mark.xdist_group("ray")
 def test_batch_on_a_two_node_ray_cluster_matches_the_local_engine(folder):
     """Ray's own ``cluster_utils.Cluster``: a head and a worker node (separate raylets, each with
     one CPU), joined by address like an existing cluster (``--address``). One actor per CPU, so

@@ -97,6 +97,7 @@ def test_batch_rows_are_the_cli_answers_local(setup, capsys):
 
 
 @pytest.mark.ray
+@pytest.mark.xdist_group("ray")  # one Ray start at a time (see tests/faces/test_batch.py)
 def test_batch_rows_are_the_cli_answers_ray(setup, capsys):
     pytest.importorskip("ray")  # a third-party engine, not our code
     tmp, pairs, jobs = setup

@@ -40,7 +40,9 @@ def test_same_bytes_in_one_process_and_in_fresh_ones(capsys, name):
     first = in_process(capsys, argv)
     assert first.startswith('{"kind"')
     assert [in_process(capsys, argv) for _ in range(2)] == [first] * 2
-    assert [fresh(argv) for _ in range(2)] == [first] * 2
+    # One fresh process against the in-process answers: nothing carried over from a process's
+    # history (three fresh ones agree on the blocked cell's detour below).
+    assert fresh(argv) == first
 
 
 def test_blocked_cell_query_gives_one_program_in_three_fresh_processes():
