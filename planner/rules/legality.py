@@ -27,61 +27,102 @@ from planner.model.workspace import WorkspaceSet
 from planner.rules import legality_kernel as kernel
 
 __all__ = [
+    "KIND_INSIDE",
+    "KIND_REFUSED",
+    "KIND_TRANSFER",
+    "StraightVerdicts",
     "active_mask",
+    "index_bitmask",
     "segments_inside",
     "segments_inside_reference",
-    "transfer_links",
     "straight_verdicts",
-    "StraightVerdicts",
-    "index_bitmask",
-    "KIND_INSIDE",
-    "KIND_TRANSFER",
-    "KIND_REFUSED",
+    "straight_verdicts_reference",
+    "transfer_links",
 ]
 
 KIND_REFUSED, KIND_INSIDE, KIND_TRANSFER = 0, 1, 2
 
 
 def active_mask(wset: WorkspaceSet, active=None) -> np.ndarray:
-    """bool (m,): ``active`` is None (all), a bool mask (m,), or an iterable of numbers."""
+    """bool (m,): ``active`` is None (all), a bool mask (m,), or an iterable of numbers
+    (numbers not in the set are ignored)."""
     m = len(wset)
     if active is None:
         return np.ones(m, dtype=bool)
-    arr = np.asarray(active)
-    if arr.dtype == bool and arr.shape == (m,):
-        return arr
-    wanted = set(int(a) for a in active)
-    return np.array([n in wanted for n in wset.numbers], dtype=bool)
+    if isinstance(active, (list, tuple, set, frozenset, range)):
+        vals = active  # numbers (the common case: skip numpy's conversion)
+    else:
+        arr = np.asarray(active)
+        if arr.dtype == bool and arr.shape == (m,):
+            return arr
+        vals = active if arr.dtype == object else arr.ravel()  # a generator: as given
+    index = wset._index  # number -> position: O(len(active)), not O(m), on large sets
+    out = np.zeros(m, dtype=bool)
+    for a in vals:
+        i = index.get(int(a))
+        if i is not None:
+            out[i] = True
+    return out
+
+
+class _SetCache:
+    """What the legality test needs of one frozen set, computed once per set and kept on the
+    set itself (never a module-level cache shared between sets)."""
+
+    __slots__ = ("all_active", "boxes", "links", "no_links")
+
+    def __init__(self, wset: WorkspaceSet):
+        self.boxes = kernel.pack_boxes(wset.origins, wset.rotations, wset.dims, wset.surface_eps,
+                                       wset.tolerances)
+        self.links = kernel.pack_links(*_all_link_arrays(wset))
+        self.no_links = self.links[:0]
+        self.all_active = np.ones(len(wset), dtype=bool)  # private: handed to the kernel only
+
+
+def _cache(wset: WorkspaceSet) -> _SetCache:
+    c = wset.__dict__.get("_legality_cache")
+    if c is None:
+        c = _SetCache(wset)
+        wset.__dict__["_legality_cache"] = c  # frozen dataclass: as functools.cached_property does
+    return c
 
 
 def _as_points(p, name: str) -> np.ndarray:
-    p = np.atleast_2d(np.asarray(p, dtype=float))
-    if p.ndim != 2 or p.shape[1] < 3:
-        raise ValueError(f"{name}: expected (n, 3) or (n, 6) points in mm, got shape {p.shape}")
-    return p[:, :3]
+    """(n, 3) float64 C-contiguous view (no copy when it already is one) of (n, 3+) points."""
+    if not (isinstance(p, np.ndarray) and p.dtype == np.float64 and p.ndim == 2
+            and p.shape[1] == 3 and p.flags.c_contiguous):
+        p = np.atleast_2d(np.asarray(p, dtype=float))
+        if p.ndim != 2 or p.shape[1] < 3:
+            raise ValueError(f"{name}: expected (n, 3) or (n, 6) points in mm, got shape {p.shape}")
+        p = np.ascontiguousarray(p[:, :3])
+    return p
+
+
+def _compiled(wset: WorkspaceSet, p0: np.ndarray, p1: np.ndarray, active, links: bool):
+    """int64 (2, n) (kind, link) from the compiled kernel, or None when the numpy reference
+    must answer (kernel not loaded and the work too small to load it, or non-finite input)."""
+    if not kernel.worth_it(len(p0) * len(wset)):
+        return None
+    c = _cache(wset)
+    mask = c.all_active if active is None else np.ascontiguousarray(active_mask(wset, active))
+    return kernel.straight_verdicts_compiled(p0, p1, c.boxes, mask,
+                                             c.links if links else c.no_links)
 
 
 def segments_inside(wset: WorkspaceSet, p0, p1, active=None) -> np.ndarray:
     """Does each straight segment p0[k] -> p1[k] stay inside the union of active workspaces?
 
     p0, p1 : (n, 3) float, mm (extra pose columns are ignored). Returns bool (n,).
-    Runs the compiled kernel (``planner.rules.legality_kernel``); ``segments_inside_reference``
-    is the numpy version it is compared with in the tests (0 differing verdicts).
+    Runs the compiled kernel (``planner.rules.legality_kernel``) once it is loaded;
+    ``segments_inside_reference`` is the numpy version it is compared with in the tests (0
+    differing verdicts) and the one that answers small calls in a process that has not loaded
+    numba (see ``legality_kernel.MIN_WORK_TO_LOAD``) and non-finite input.
     """
     p0, p1 = _as_points(p0, "p0"), _as_points(p1, "p1")
-    mask = active_mask(wset, active)
-    n_act = int(np.count_nonzero(mask))
-    if not n_act:
-        return np.zeros(len(p0), dtype=bool)
-    if kernel.worth_it(len(p0) * n_act) and np.isfinite(p0).all() and np.isfinite(p1).all():
-        if n_act == len(mask):  # all active: the set's own arrays, no copies
-            return kernel.segments_inside_compiled(p0, p1, wset.origins, wset.rotations,
-                                                   wset.dims, wset.surface_eps)
-        return kernel.segments_inside_compiled(p0, p1, wset.origins[mask], wset.rotations[mask],
-                                               wset.dims[mask], wset.surface_eps[mask])
-    # Small work in a process that has not loaded numba yet, or non-finite input (the kernel
-    # assumes finite numbers): the numpy reference, whose verdicts the kernel reproduces.
-    return segments_inside_reference(wset, p0, p1, mask)
+    res = _compiled(wset, p0, p1, active, links=False)
+    if res is not None:
+        return res[0] == KIND_INSIDE
+    return segments_inside_reference(wset, p0, p1, active)
 
 
 def segments_inside_reference(wset: WorkspaceSet, p0, p1, active=None) -> np.ndarray:
@@ -165,11 +206,26 @@ class StraightVerdicts:
 
 
 def straight_verdicts(wset: WorkspaceSet, p0, p1, active=None) -> StraightVerdicts:
-    """Rule 13 for straight moves, batched. See the module docstring."""
+    """Rule 13 for straight moves, batched. See the module docstring.
+
+    One compiled call per batch once the kernel is loaded (``straight_verdicts_reference``,
+    the numpy version, otherwise — same verdicts, tested)."""
     p0, p1 = _as_points(p0, "p0"), _as_points(p1, "p1")
     if p0.shape != p1.shape:
         raise ValueError(f"p0 and p1 must have the same shape, got {p0.shape} and {p1.shape}")
-    inside = segments_inside(wset, p0, p1, active)
+    res = _compiled(wset, p0, p1, active, links=True)
+    if res is not None:
+        return StraightVerdicts(kind=res[0], link=res[1])
+    return straight_verdicts_reference(wset, p0, p1, active)
+
+
+def straight_verdicts_reference(wset: WorkspaceSet, p0, p1, active=None) -> StraightVerdicts:
+    """The numpy version of ``straight_verdicts`` (reference inside test, then the link
+    scan of ``transfer_links``); the compiled kernel is tested against it."""
+    p0, p1 = _as_points(p0, "p0"), _as_points(p1, "p1")
+    if p0.shape != p1.shape:
+        raise ValueError(f"p0 and p1 must have the same shape, got {p0.shape} and {p1.shape}")
+    inside = segments_inside_reference(wset, p0, p1, active)
     link = np.full(len(p0), -1, dtype=int)
     rest = ~inside
     if rest.any():

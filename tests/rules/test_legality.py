@@ -263,3 +263,88 @@ def test_legality_kernel_loads_from_a_read_only_install(tmp_path):
     assert list(cache.rglob("*.nbi"))
     assert "data saved" in outs[0].stdout + outs[0].stderr
     assert "data loaded" in outs[1].stdout + outs[1].stderr
+
+
+def _transfer_segments(rng, wset, n):
+    """Segments from near an exit point to near its entry point: inside the tolerance, just
+    outside it (r (1 + 1e-6)), just inside (r (1 - 1e-6)), on the box face, and off the box
+    (the half-sphere's outer half), mixed with ends at other links' points."""
+    links = wset.links
+    k = rng.integers(0, len(links), n)
+    ex = np.array([links[i].exit_world for i in k])
+    en = np.array([links[i].entry_world for i in k])
+    r_src = np.array([wset[links[i].src].tolerance for i in k])
+    r_dst = np.array([wset[links[i].dst].tolerance for i in k])
+
+    def around(c, r):
+        d = rng.normal(size=(n, 3))
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        scale = rng.choice([0.0, 0.3, 0.9, 1.0 - 1e-6, 1.0 + 1e-6, 2.0], n)
+        return c + d * (scale * r)[:, None]
+
+    p0, p1 = around(ex, r_src), around(en, r_dst)
+    swap = rng.random(n) < 0.1  # the wrong direction: entry -> exit
+    p0[swap], p1[swap] = p1[swap].copy(), p0[swap].copy()
+    return p0, p1
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_legality_kernel_straight_verdicts_equal_reference_with_links(seed):
+    """The one compiled call (inside + transfer link) gives the reference's kind and link for
+    every segment: all active, a random bool mask, and a list of numbers (rules 3, 11, 13)."""
+    from planner.model.random_sets import random_workspace_set
+    from planner.rules import legality, legality_kernel
+
+    assert legality_kernel.warm()
+    rng = np.random.default_rng(100 + seed)
+    n_boxes = [2, 5, 16, 40][seed % 4]
+    wset = random_workspace_set(rng, n_boxes, rotated=seed % 2 == 0, axis_aligned=seed % 2 == 1,
+                                link_prob=0.8, intersect_prob=0.5, neighbours=4)
+    assert wset.links
+    h0, h1 = _hard_segments(rng, wset, 1500)
+    t0, t1 = _transfer_segments(rng, wset, 1500)
+    P0, P1 = np.vstack([h0, t0]), np.vstack([h1, t1])
+    mask = rng.random(len(wset)) < 0.7
+    numbers = [n for n, on in zip(wset.numbers, mask) if on]
+    kinds = set()
+    for active in (None, mask, numbers):
+        fast = legality.straight_verdicts(wset, P0, P1, active)
+        ref = legality.straight_verdicts_reference(wset, P0, P1, active)
+        assert np.array_equal(fast.kind, ref.kind)
+        assert np.array_equal(fast.link, ref.link)
+        kinds |= set(ref.kind.tolist())
+    assert kinds == {legality.KIND_REFUSED, legality.KIND_INSIDE, legality.KIND_TRANSFER}
+
+
+def test_legality_kernel_non_finite_input_answers_as_reference():
+    """A NaN or inf coordinate: the kernel declines and the reference answers (no exception,
+    the reference's verdict)."""
+    from planner.model.random_sets import random_workspace_set
+    from planner.rules import legality, legality_kernel
+
+    assert legality_kernel.warm()
+    rng = np.random.default_rng(3)
+    wset = random_workspace_set(rng, 6)
+    P0, P1 = _hard_segments(rng, wset, 50)
+    P0[7, 1] = np.nan
+    P1[9, 2] = np.inf
+    fast = legality.straight_verdicts(wset, P0, P1)
+    ref = legality.straight_verdicts_reference(wset, P0, P1)
+    assert np.array_equal(fast.kind, ref.kind) and np.array_equal(fast.link, ref.link)
+    assert not fast.legal[7] and not fast.legal[9]
+    assert np.array_equal(legality.segments_inside(wset, P0, P1),
+                          legality.segments_inside_reference(wset, P0, P1))
+
+
+def test_active_mask_accepts_every_form_of_numbers():
+    """Rule 3: None, a bool mask, and numbers given as list, tuple, set, generator or array
+    (unknown numbers ignored) all give the same mask."""
+    from planner.model.random_sets import random_workspace_set
+    from planner.rules.legality import active_mask
+
+    wset = random_workspace_set(np.random.default_rng(0), 7)
+    want = np.array([n in (2, 5, 7) for n in wset.numbers])
+    for form in ([2, 5, 7, 99], (7, 2, 5), {2, 5, 7}, (n for n in (5, 2, 7)),
+                 np.array([2, 5, 7]), want):
+        assert np.array_equal(active_mask(wset, form), want)
+    assert active_mask(wset, None).all() and active_mask(wset, []).sum() == 0
