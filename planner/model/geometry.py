@@ -12,6 +12,7 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
+from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 __all__ = [
@@ -165,6 +166,63 @@ def boxes_intersect(oa, Ra, da, ob, Rb, db, eps: float = 0.0) -> np.ndarray:
 
     Each argument is batched over k pairs: o (k, 3), R (k, 3, 3), d (k, 3). Returns bool (k,).
     ``eps`` (mm) grows both boxes, so near-touching pairs count as intersecting.
+    The 15 candidate axes are the 3 + 3 face normals and the 9 edge cross products (an axis
+    whose cross product is shorter than 1e-9 — parallel edges — is not an axis).
+
+    The answer is that of ``_boxes_intersect_world`` (the test in world coordinates) for every
+    pair: here the same test runs in box A's frame with batched matrix products (~20x faster
+    than the world-frame einsums), and a pair whose margin on some axis is within rounding
+    reach of 0 — touching faces, an axis at the parallel-edge threshold — is decided by the
+    world-frame test itself. Rounding differences between the two frames are ~1e-15 of the
+    coordinates (more for short cross products, hence the 1/norm term); the band is 1e-9.
+    """
+    oa, Ra, da, ob, Rb, db = (np.asarray(x, dtype=float) for x in (oa, Ra, da, ob, Rb, db))
+    oa, ob, da, db = (x.reshape(-1, 3) for x in (oa, ob, da, db))
+    Ra, Rb = Ra.reshape(-1, 3, 3), Rb.reshape(-1, 3, 3)
+    k = len(oa)
+    if k == 0:
+        return np.zeros(0, dtype=bool)
+    ha, hb = da / 2.0, db / 2.0
+    RaT = np.swapaxes(Ra, 1, 2)
+    ca = oa + (Ra @ ha[:, :, None])[:, :, 0]
+    cb = ob + (Rb @ hb[:, :, None])[:, :, 0]
+    C = RaT @ Rb  # column j: B's axis j in A's frame, (k, 3, 3)
+    t = (RaT @ (cb - ca)[:, :, None])[:, :, 0]  # centre offset in A's frame
+    L = np.zeros((k, 15, 3))
+    L[:, 0, 0] = L[:, 1, 1] = L[:, 2, 2] = 1.0  # A's face normals
+    L[:, 3:6, :] = np.swapaxes(C, 1, 2)  # B's face normals
+    for j in range(3):  # e_i x c_j for i = 0, 1, 2
+        c0, c1, c2 = C[:, 0, j], C[:, 1, j], C[:, 2, j]
+        r = 6 + j
+        L[:, r, 1], L[:, r, 2] = -c2, c1
+        L[:, r + 3, 0], L[:, r + 3, 2] = c2, -c0
+        L[:, r + 6, 0], L[:, r + 6, 1] = -c1, c0
+    norm = np.sqrt(L[..., 0] ** 2 + L[..., 1] ** 2 + L[..., 2] ** 2)  # (k, 15)
+    valid = norm > 1e-9
+    Ln = L / np.where(valid, norm, 1.0)[..., None]
+    ra = (np.abs(Ln) @ ha[:, :, None])[:, :, 0]
+    rb = (np.abs(Ln @ C) @ hb[:, :, None])[:, :, 0]
+    dist = np.abs((Ln @ t[:, :, None])[:, :, 0])
+    margin = dist - (ra + rb + 2.0 * eps)  # > 0: separated along that axis
+    scale = (np.abs(t).sum(axis=1) + ha.sum(axis=1) + hb.sum(axis=1) + abs(eps) + 1.0)[:, None]
+    band = 1e-9 * scale * (1.0 + 1e-6 / np.maximum(norm, 1e-300))
+    near_threshold = (norm > 0.5e-9) & (norm < 2e-9)
+    clear_sep = (valid & ~near_threshold & (margin > band)).any(axis=1)
+    unsure = ~clear_sep & ((valid | near_threshold) & (np.abs(margin) <= band)
+                           | near_threshold).any(axis=1)
+    out = ~clear_sep
+    if unsure.any():
+        u = np.flatnonzero(unsure)
+        out[u] = _boxes_intersect_world(oa[u], Ra[u], da[u], ob[u], Rb[u], db[u], eps)
+    return out
+
+
+def _boxes_intersect_world(oa, Ra, da, ob, Rb, db, eps: float = 0.0) -> np.ndarray:
+    """The separating-axis test in world coordinates: the definition ``boxes_intersect``
+    reproduces (closed; touching counts), and the decider of its near-touching pairs.
+
+    Each argument is batched over k pairs: o (k, 3), R (k, 3, 3), d (k, 3). Returns bool (k,).
+    ``eps`` (mm) grows both boxes, so near-touching pairs count as intersecting.
     The 15 candidate axes are the 3 + 3 face normals and the 9 edge cross products.
     """
     oa, Ra, da, ob, Rb, db = (np.asarray(x, dtype=float) for x in (oa, Ra, da, ob, Rb, db))
@@ -220,25 +278,51 @@ def boxes_aabb(o, R, d) -> tuple[np.ndarray, np.ndarray]:
 def aabb_overlap_pairs(lo, hi, eps: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Index pairs ``(a, b)``, a < b, of axis-aligned boxes that overlap (closed, grown by eps mm).
 
-    lo, hi (m, 3). Sort-and-sweep on x, vectorised: each box is compared only with the boxes
-    whose x-interval starts inside its own, so sparse scenes cost O(m log m + pairs), not the
-    O(m^2) double loop. A prefilter for the exact SAT test of ``boxes_intersect``.
+    lo, hi (m, 3). Returns int arrays (k,), sorted by (a, b).
+
+    Broad phase on a k-d tree of the box centres (Chebyshev metric): two boxes can overlap only
+    when their centres are within the sum of their largest half-extents ``key``. The boxes of
+    ordinary size (key <= 2x the median) are paired by one ``query_pairs`` at twice their
+    largest key; each larger box asks the tree for the boxes within twice its own key that are
+    not larger than it (so each pair is found once, by its larger box, and one huge box does
+    not make every small one search far). Then the exact closed-interval test on every axis.
+    O(m log m + candidates): at 10,000 sparse boxes tens of ms, where the sweep on one axis
+    it replaced compared every box with hundreds of others. A prefilter for the exact SAT test
+    of ``boxes_intersect``; tested against the all-pairs test (tests/model/test_geometry.py).
     """
     lo = np.asarray(lo, dtype=float).reshape(-1, 3)
     hi = np.asarray(hi, dtype=float).reshape(-1, 3)
     m = len(lo)
-    empty = np.zeros(0, dtype=int)
+    empty = np.zeros(0, dtype=np.int64)
     if m < 2:
         return empty, empty
-    order = np.argsort(lo[:, 0], kind="stable")
-    slo, shi = lo[order], hi[order]
-    end = np.searchsorted(slo[:, 0], shi[:, 0] + 2.0 * eps, side="right")
-    counts = np.maximum(end - np.arange(1, m + 1), 0)
-    total = int(counts.sum())
-    if total == 0:
-        return empty, empty
-    ii = np.repeat(np.arange(m), counts)
-    jj = ii + 1 + (np.arange(total) - np.repeat(np.cumsum(counts) - counts, counts))
-    ok = np.all((slo[jj] <= shi[ii] + 2.0 * eps) & (slo[ii] <= shi[jj] + 2.0 * eps), axis=1)
-    a, b = order[ii[ok]], order[jj[ok]]
-    return np.minimum(a, b), np.maximum(a, b)
+    centre = (lo + hi) / 2.0
+    key = ((hi - lo) / 2.0).max(axis=1) + eps
+
+    def reach(k):
+        # Twice the key, erring on the large side by far more than the rounding of centre and
+        # half-extent (~1e-16 relative): a candidate too many costs one exact test, one too
+        # few would lose a pair.
+        return 2.0 * k * (1.0 + 1e-9) + 1e-9 * (np.abs(centre).max() + key.max())
+
+    tree = cKDTree(centre)
+    big = key > 2.0 * np.median(key)
+    small = np.flatnonzero(~big)
+    parts = []
+    if len(small) > 1:
+        sub = small if len(small) < m else None
+        t = tree if sub is None else cKDTree(centre[small])
+        pq = t.query_pairs(float(reach(key[small].max())), p=np.inf, output_type="ndarray")
+        parts.append(pq if sub is None else sub[pq])
+    for i in np.flatnonzero(big):
+        jj = np.asarray(tree.query_ball_point(centre[i], float(reach(key[i])), p=np.inf),
+                        dtype=np.int64)
+        # Only partners smaller than i (ties: by index), so a pair of big boxes comes once.
+        jj = jj[(key[jj] < key[i]) | ((key[jj] == key[i]) & (jj < i))]
+        parts.append(np.column_stack([np.full(len(jj), i, dtype=np.int64), jj]))
+    cand = np.concatenate(parts).reshape(-1, 2).astype(np.int64) if parts else np.zeros((0, 2), np.int64)
+    ii, jj = cand[:, 0], cand[:, 1]
+    ok = np.all((lo[jj] <= hi[ii] + 2.0 * eps) & (lo[ii] <= hi[jj] + 2.0 * eps), axis=1)
+    a, b = np.minimum(ii[ok], jj[ok]), np.maximum(ii[ok], jj[ok])
+    order = np.lexsort((b, a))
+    return a[order], b[order]

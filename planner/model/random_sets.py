@@ -90,21 +90,82 @@ def random_workspace_set(rng: np.random.Generator, n: int, *, rotated: bool = Tr
         kq = min(neighbours + 1, n)
         _, nbr = cKDTree(centres).query(centres, k=kq)
         nbr = np.asarray(nbr).reshape(n, kq)
-        for i in range(n):
-            for j in nbr[i, 1:]:
-                j = int(j)
-                if j == i or rng.random() >= link_prob:
-                    continue
-                if any(p.ws_num == j + 1 for p in exits[i]):
-                    continue
-                exits[i].append(LinkPoint("exit", j + 1, random_point_on_surface(rng, dims[i])))
-                entries[j].append(LinkPoint("entry", i + 1, random_point_on_surface(rng, dims[j])))
+        links = _draw_links(rng, nbr, dims, link_prob)
+        for (i, j), ex, en in zip(links[0], links[1], links[2]):
+            exits[i].append(LinkPoint("exit", j + 1, ex))
+            entries[j].append(LinkPoint("entry", i + 1, en))
+    o_list, ypr_list, d_list = origins.tolist(), ypr.tolist(), dims.tolist()
     ws = tuple(
         Workspace(number=i + 1,
-                  origin=tuple(float(x) for x in (*origins[i], *ypr[i])),
-                  dimensions=tuple(float(x) for x in dims[i]),
+                  origin=(*o_list[i], *ypr_list[i]),
+                  dimensions=tuple(d_list[i]),
                   tolerance=float(tolerance_mm),
                   entry_points=tuple(entries[i]), exit_points=tuple(exits[i]),
                   name=f"ws{i + 1}")
         for i in range(n))
     return WorkspaceSet(ws, convention=convention, source=f"random(n={n})")
+
+
+#: Uniform doubles one accepted link consumes: the accept draw, then per end point the face
+#: draw (``rng.choice(3, p=...)`` takes one), three coordinates and the 0-or-d draw.
+_PER_LINK = 1 + 2 * 5
+
+
+def _draw_links(rng: np.random.Generator, nbr: np.ndarray, dims: np.ndarray, link_prob: float):
+    """The links and their points, drawn from ``rng`` exactly as the loop
+
+        for i: for j in nbr[i, 1:]:
+            if j == i or rng.random() >= link_prob: continue
+            exit point of i = random_point_on_surface(rng, dims[i])
+            entry point of j = random_point_on_surface(rng, dims[j])
+
+    draws them (same numbers, same generator state afterwards: every draw there is one uniform
+    double of the stream), but vectorised: the doubles are drawn in one block from a copy of
+    the generator's state, the loop only walks the accept draws, and the generator is then
+    advanced by exactly the number of doubles the loop would have used. Returns
+    ``(pairs [(i, j)], exit points, entry points)`` as lists (local mm tuples).
+    """
+    n, kq = nbr.shape
+    cand_i = np.repeat(np.arange(n), kq - 1)
+    cand_j = nbr[:, 1:].reshape(-1).astype(np.int64)
+    # An upper bound on the doubles used; drawn from a copy so ``rng`` is advanced exactly.
+    fork = np.random.Generator(type(rng.bit_generator)())
+    fork.bit_generator.state = rng.bit_generator.state
+    block = fork.random(len(cand_i) * _PER_LINK)
+    pos = 0
+    seen: set[tuple[int, int]] = set()
+    pairs, at = [], []
+    for i, j in zip(cand_i.tolist(), cand_j.tolist()):
+        if j == i:
+            continue  # no draw (the loop's short-circuit)
+        accept = block[pos] < link_prob
+        pos += 1
+        if not accept or (i, j) in seen:
+            continue
+        seen.add((i, j))
+        pairs.append((i, j))
+        at.append(pos)
+        pos += 2 * 5
+    rng.random(pos)  # what the loop would have drawn
+    if not pairs:
+        return [], [], []
+    at = np.asarray(at)
+    ii = np.array([p[0] for p in pairs])
+    jj = np.array([p[1] for p in pairs])
+    return pairs, _surface_points(block, at, dims[ii]), _surface_points(block, at + 5, dims[jj])
+
+
+def _surface_points(block: np.ndarray, at: np.ndarray, d: np.ndarray) -> list:
+    """``random_point_on_surface`` for k boxes d (k, 3) from the doubles block[at[k]:at[k] + 5]
+    (face draw, three coordinates, 0-or-d draw), the same arithmetic row by row."""
+    areas = np.stack([d[:, 1] * d[:, 2], d[:, 0] * d[:, 2], d[:, 0] * d[:, 1]], axis=1)
+    p = areas / areas.sum(axis=1, keepdims=True)
+    cdf = np.cumsum(p, axis=1)
+    cdf /= cdf[:, -1:]
+    # Generator.choice(3, p=p): the first index whose cdf exceeds the uniform draw.
+    axis = (cdf <= block[at][:, None]).sum(axis=1)
+    u = block[at[:, None] + np.arange(1, 4)] * d
+    top = block[at + 4] < 0.5
+    rows = np.arange(len(d))
+    u[rows, axis] = np.where(top, d[rows, axis], 0.0)
+    return [tuple(r) for r in np.round(u, 3).tolist()]

@@ -186,28 +186,47 @@ class WorkspaceSet:
     @cached_property
     def links(self) -> tuple[Link, ...]:
         """Every exit->entry path whose both ends exist, sorted by (src, dst)."""
-        out = []
-        for w in self.workspaces:
+        src, dst, ex_local, en_local = [], [], [], []
+        entries = [{p.ws_num: p for p in w.entry_points} for w in self.workspaces]
+        index = self._index
+        for i, w in enumerate(self.workspaces):
             for ex in w.exit_points:
-                if ex.ws_num not in self:
+                j = index.get(ex.ws_num)
+                if j is None:
                     continue
-                en = self[ex.ws_num].entry_from(w.number)
+                en = entries[j].get(w.number)
                 if en is None:
                     continue
-                out.append(Link(w.number, ex.ws_num, self.to_world(w.number, ex.local),
-                                self.to_world(ex.ws_num, en.local)))
+                src.append(i)
+                dst.append(j)
+                ex_local.append(ex.local)
+                en_local.append(en.local)
+        if not src:
+            return ()
+        # All points to world in two batched products (the same product as ``to_world``,
+        # u @ R.T + o, per point: tests/model/test_workspace.py compares them bit for bit).
+        si, di = np.array(src), np.array(dst)
+        ex_w = _to_world_rows(np.array(ex_local, dtype=float), self.origins[si], self.rotations[si])
+        en_w = _to_world_rows(np.array(en_local, dtype=float), self.origins[di], self.rotations[di])
+        nums = self.numbers
+        out = [Link(nums[a], nums[b], ex_w[k], en_w[k]) for k, (a, b) in enumerate(zip(src, dst))]
         return tuple(sorted(out, key=lambda k: (k.src, k.dst)))
 
     def link(self, src: int, dst: int) -> Link | None:
-        return next((k for k in self.links if k.src == src and k.dst == dst), None)
+        return self._link_index.get((src, dst))
+
+    @cached_property
+    def _link_index(self) -> dict[tuple[int, int], Link]:
+        return {(k.src, k.dst): k for k in self.links}
 
     @cached_property
     def intersecting_pairs(self) -> tuple[tuple[int, int], ...]:
-        """Pairs (a, b), a < b by number, of workspaces whose cuboids intersect (SAT)."""
+        """Pairs (a, b), a < b by number, of workspaces whose cuboids intersect (closed:
+        touching faces count; separating-axis test). Broad phase ``geo.aabb_overlap_pairs``
+        (k-d tree), exact SAT on its candidates in blocks; ~0.1 s at 10,000 sparse boxes."""
         m = len(self)
         if m < 2:
             return ()
-        # AABB sweep first (cheap, vectorised), exact SAT only on the overlapping candidates.
         ia, ib = geo.aabb_overlap_pairs(*geo.boxes_aabb(self.origins, self.rotations, self.dims))
         if not len(ia):
             return ()
@@ -220,11 +239,19 @@ class WorkspaceSet:
                                 self.rotations[ib[k:k + block]], self.dims[ib[k:k + block]])
             for k in range(0, len(ia), block)])
         nums = np.array(self.numbers)
-        pairs = [tuple(sorted((int(nums[a]), int(nums[b])))) for a, b in zip(ia[hit], ib[hit])]
-        return tuple(sorted(pairs))
+        na, nb = nums[ia[hit]], nums[ib[hit]]
+        a, b = np.minimum(na, nb), np.maximum(na, nb)
+        order = np.lexsort((b, a))
+        return tuple(zip(a[order].tolist(), b[order].tolist()))
 
     def with_workspace(self, ws: Workspace) -> "WorkspaceSet":
         """A new set with ``ws`` replacing the workspace of the same number (or added)."""
         rest = tuple(w for w in self.workspaces if w.number != ws.number)
         return WorkspaceSet(tuple(sorted(rest + (ws,), key=lambda w: w.number)), self.convention,
                             self.source)
+
+
+def _to_world_rows(u: np.ndarray, o: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """Row k: local point u[k] (3,) of the box (o[k], R[k]) in world mm, computed as
+    ``geo.local_to_world`` computes one point (u @ R.T + o), so the numbers are the same."""
+    return np.matmul(u[:, None, :], np.swapaxes(R, 1, 2))[:, 0, :] + o

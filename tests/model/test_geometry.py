@@ -191,3 +191,84 @@ def test_clip_segments_and_cover():
     assert not geo.intervals_cover(t_in, t_out)[0]
     t_in, t_out = geo.clip_segments([[1, 5, 5]], [[9, 5, 5]], o, R, d)
     assert geo.intervals_cover(t_in, t_out)[0]
+
+
+# ---------------------------------------------------------------------------------------------
+# Set scale (issue 17): the fast pair computations against brute force
+# ---------------------------------------------------------------------------------------------
+
+def _touching_pairs(rng, k, rotated):
+    """k pairs of boxes: B in A's frame, shifted by exactly one dimension of A (or of B) along
+    one local axis — faces touching — and slid sideways, half of them by more than the face."""
+    from planner.model import geometry as geo
+
+    ypr = rng.uniform(-180, 180, (k, 3)) if rotated else rng.choice([0.0, 90.0, -90.0, 180.0], (k, 3))
+    R = geo.rotation_from_euler(ypr)
+    da, db = rng.uniform(1, 200, (k, 3)).round(3), rng.uniform(1, 200, (k, 3)).round(3)
+    oa = rng.uniform(-300, 300, (k, 3)).round(3)
+    ax = rng.integers(0, 3, k)
+    rows = np.arange(k)
+    shift = rng.uniform(-1.5, 1.5, (k, 3)) * da
+    up = rng.random(k) < 0.5
+    shift[rows, ax] = np.where(up, da[rows, ax], -db[rows, ax])
+    ob = oa + np.einsum("kij,kj->ki", R, shift)
+    return oa, R, da, ob, R.copy(), db
+
+
+@pytest.mark.parametrize("rotated", [False, True])
+def test_boxes_intersect_equals_the_world_frame_test(rotated):
+    """The A-frame SAT with its near-touching fallback gives the world-frame test's answer on
+    every pair: random pairs, touching faces (same frame) and nearly parallel edges."""
+    from planner.model import geometry as geo
+
+    rng = np.random.default_rng(17 + rotated)
+    k = 6000
+    cases = [_touching_pairs(rng, k, rotated)]
+    Ra = geo.rotation_from_euler(rng.uniform(-180, 180, (k, 3)) if rotated else np.zeros((k, 3)))
+    Rb = geo.rotation_from_euler(rng.uniform(-180, 180, (k, 3)) if rotated else np.zeros((k, 3)))
+    oa = rng.uniform(-200, 200, (k, 3))
+    cases.append((oa, Ra, rng.uniform(1, 200, (k, 3)), oa + rng.uniform(-250, 250, (k, 3)), Rb,
+                  rng.uniform(1, 200, (k, 3))))
+    tilt = geo.rotation_from_euler(rng.normal(0, 1e-8, (k, 3)))
+    cases.append((oa, Ra, rng.uniform(1, 200, (k, 3)), oa + rng.uniform(-250, 250, (k, 3)),
+                  Ra @ tilt, rng.uniform(1, 200, (k, 3))))
+    for case in cases:
+        fast = geo.boxes_intersect(*case)
+        world = geo._boxes_intersect_world(*case)
+        assert np.array_equal(fast, world)
+        assert 0 < fast.sum() < k
+    # Grown by 1 um, every pair whose faces really touch (sideways overlap) meets.
+    oa, R, da, ob, _, db = cases[0]
+    side = np.einsum("kji,kj->ki", R, ob - oa)  # B's corner in A's frame
+    touching = np.all((side < da - 1e-6) & (side > -db + 1e-6)
+                      | (np.abs(side - da) < 1e-6) | (np.abs(side + db) < 1e-6), axis=1)
+    assert touching.sum() > k // 10
+    assert geo.boxes_intersect(*cases[0], eps=1e-3)[touching].all()
+
+
+def test_aabb_overlap_pairs_equal_all_pairs():
+    """The k-d tree broad phase finds exactly the overlapping pairs of the all-pairs test,
+    touching boxes included, with boxes of very different sizes (one huge, some tiny)."""
+    from planner.model import geometry as geo
+
+    rng = np.random.default_rng(5)
+    for trial in range(6):
+        m = [2, 30, 300, 800, 50, 400][trial]
+        lo = rng.uniform(0, 1500, (m, 3)).round(0 if trial % 2 else 3)
+        size = rng.uniform(1, 200, (m, 3)).round(0 if trial % 2 else 3)
+        if trial >= 3:
+            size[0] = 1200.0  # one box far larger than the rest
+            size[1:5] = 0.5
+        hi = lo + size
+        if trial % 2:  # touching on a face: integer coordinates, shared planes
+            hi[m // 2:] = lo[m // 2:] + np.round(size[m // 2:])
+        want = np.all((lo[:, None, :] <= hi[None, :, :]) & (lo[None, :, :] <= hi[:, None, :]), axis=2)
+        a, b = np.nonzero(np.triu(want, 1))
+        ga, gb = geo.aabb_overlap_pairs(lo, hi)
+        assert np.array_equal(ga, a) and np.array_equal(gb, b)
+        eps = 0.7
+        grown = np.all((lo[:, None, :] <= hi[None, :, :] + 2 * eps)
+                       & (lo[None, :, :] <= hi[:, None, :] + 2 * eps), axis=2)
+        a, b = np.nonzero(np.triu(grown, 1))
+        ga, gb = geo.aabb_overlap_pairs(lo, hi, eps)
+        assert np.array_equal(ga, a) and np.array_equal(gb, b)

@@ -111,3 +111,48 @@ def test_intersecting_pairs_equal_all_pairs_sat_on_random_sets():
         hit = geo.boxes_intersect(s.origins[ia], s.rotations[ia], s.dims[ia],
                                   s.origins[ib], s.rotations[ib], s.dims[ib])
         assert s.intersecting_pairs == tuple((int(a) + 1, int(b) + 1) for a, b in zip(ia[hit], ib[hit]))
+
+
+@pytest.mark.parametrize("rotated", [False, True])
+def test_intersecting_pairs_equal_brute_force_on_random_sets_with_touching_faces(rotated):
+    """Set scale (issue 17): the broad phase + A-frame SAT give exactly the all-pairs
+    world-frame SAT's pairs, on generated sets (axis-aligned and rotated) with touching
+    neighbours added in their frames."""
+    from planner.model import geometry as geo
+    from planner.model.random_sets import random_workspace_set
+
+    rng = np.random.default_rng(40 + rotated)
+    base = random_workspace_set(rng, 150, rotated=rotated, axis_aligned=not rotated,
+                                intersect_prob=0.4, spacing_mm=150.0)
+    ws = list(base.workspaces)
+    for k in range(60):  # a touching neighbour: the same frame, shifted by one dimension
+        w = ws[int(rng.integers(0, 150))]
+        ax = int(rng.integers(0, 3))
+        shift = np.zeros(3)
+        shift[ax] = w.dimensions[ax]
+        corner = base.to_world(w.number, shift)
+        ws.append(Workspace(151 + k, tuple(float(x) for x in corner) + w.origin[3:],
+                            tuple(float(x) for x in rng.uniform(10, 100, 3).round(3)), 1))
+    s = WorkspaceSet(tuple(ws))
+    m = len(s)
+    ia, ib = np.triu_indices(m, 1)
+    hit = geo._boxes_intersect_world(s.origins[ia], s.rotations[ia], s.dims[ia],
+                                     s.origins[ib], s.rotations[ib], s.dims[ib])
+    want = tuple(sorted((s.numbers[a], s.numbers[b]) for a, b in zip(ia[hit], ib[hit])))
+    assert s.intersecting_pairs == want
+    assert len(want) > 60
+
+
+def test_links_world_points_equal_to_world_bit_for_bit():
+    """The batched link computation gives the per-point ``to_world`` numbers exactly, and
+    ``link`` finds every link."""
+    from planner.model.random_sets import random_workspace_set
+
+    s = random_workspace_set(np.random.default_rng(8), 300, link_prob=0.6)
+    assert len(s.links) > 300
+    assert [(k.src, k.dst) for k in s.links] == sorted((k.src, k.dst) for k in s.links)
+    for k in s.links:
+        assert np.array_equal(k.exit_world, s.to_world(k.src, s[k.src].exit_to(k.dst).local))
+        assert np.array_equal(k.entry_world, s.to_world(k.dst, s[k.dst].entry_from(k.src).local))
+        assert s.link(k.src, k.dst) is k
+    assert s.link(1, 1) is None
