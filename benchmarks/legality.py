@@ -4,17 +4,26 @@
 before timing: its one-off load is ``legality_kernel_load_s``); the numpy reference it replaced
 is timed in the same run (``legality_reference_us_per_segment``) and compared verdict by
 verdict (``legality_kernel_disagreements``). ``legality_small_call_us``: one call with 8
-segments, as the router's re-check makes.
+segments, as the router's re-check makes; ``legality_small_verdicts_us`` the same through
+``straight_verdicts`` (inside + transfer links, what the router and the checker call).
+
+Set scale (issue 17, 16-workspace limit relaxed as the other scaling figures do):
+``set_pairs_ms_10000`` is ``WorkspaceSet.intersecting_pairs`` on a fresh 10,000-box random set
+(broad phase + exact SAT); its same-run baseline is the brute force, every pair through the
+exact SAT, at 1,000 boxes (``set_pairs_bruteforce_ms_1000``, against
+``set_pairs_ms_1000`` on the same set, with ``set_pairs_disagreements_1000``).
+``set_links_ms_10000`` is ``WorkspaceSet.links``, ``random_set_ms_10000`` the generator.
 """
 from __future__ import annotations
+
+import time
 
 import numpy as np
 
 from planner.model import geometry as geo
-import time
-
-from planner.rules import legality, legality_kernel
 from planner.model.random_sets import random_workspace_set
+from planner.model.workspace import WorkspaceSet
+from planner.rules import legality, legality_kernel
 
 from .harness import best_time
 
@@ -58,6 +67,8 @@ def run(quick: bool) -> dict:
     reps = 200 if quick else 2000
     t_small = best_time(lambda: [legality.segments_inside(wset, p0[:8], p1[:8]) for _ in range(reps)],
                         repeat=3) / reps
+    t_small_v = best_time(lambda: [legality.straight_verdicts(wset, p0[:8], p1[:8])
+                                   for _ in range(reps)], repeat=3) / reps
     t_small_ref = best_time(lambda: [legality.segments_inside_reference(wset, p0[:8], p1[:8])
                                      for _ in range(reps)], repeat=3) / reps
     n_dense = 1_000 if quick else 5_000
@@ -74,9 +85,64 @@ def run(quick: bool) -> dict:
         "legality_kernel_load_s": round(t_load, 2),
         "legality_small_call_us": round(t_small * 1e6, 1),
         "legality_small_call_reference_us": round(t_small_ref * 1e6, 1),
+        "legality_small_verdicts_us": round(t_small_v * 1e6, 1),
         "legality_dense_us_per_segment": round(us_dense, 1),
         "legality_speedup_vs_dense": round(us_dense / us_exact, 1),
         "legality_verdicts_compared": n_dense,
         "legality_verdict_disagreements": int((exact != dense).sum()),
         "legality_legal_fraction": round(float(exact.mean()), 3),
+        **set_scale(quick),
     }
+
+
+def _fresh(wset: WorkspaceSet) -> WorkspaceSet:
+    """The same workspaces in a new set object: nothing cached (pairs, links, arrays)."""
+    return WorkspaceSet(wset.workspaces, wset.convention)
+
+
+def _brute_force_pairs(wset: WorkspaceSet, block: int = 50_000) -> tuple:
+    """Every pair through the exact SAT ``geo.boxes_intersect`` (equal to the world-frame
+    definition on every pair, tests/model/test_geometry.py), in blocks: no broad phase."""
+    ia, ib = np.triu_indices(len(wset), 1)
+    o, R, d = wset.origins, wset.rotations, wset.dims
+    hit = np.concatenate([geo.boxes_intersect(o[ia[k:k + block]], R[ia[k:k + block]],
+                                              d[ia[k:k + block]], o[ib[k:k + block]],
+                                              R[ib[k:k + block]], d[ib[k:k + block]])
+                          for k in range(0, len(ia), block)])
+    nums = wset.numbers
+    return tuple(sorted((nums[a], nums[b]) for a, b in zip(ia[hit].tolist(), ib[hit].tolist())))
+
+
+def set_scale(quick: bool) -> dict:
+    """The set's own computations at 1,000 and 10,000 workspaces (see the module docstring)."""
+    rep = 2 if quick else 3
+    t_gen = best_time(lambda: random_workspace_set(np.random.default_rng(10), 10_000), repeat=rep)
+    big = random_workspace_set(np.random.default_rng(10), 10_000)
+    big.rotations  # the arrays are the set's, built once whatever asks first; not timed here
+    t_pairs = best_time(lambda: _fresh_arrays(big).intersecting_pairs, repeat=rep)
+    t_links = best_time(lambda: _fresh(big).links, repeat=rep)
+    small = random_workspace_set(np.random.default_rng(11), 1_000)
+    t_pairs_1k = best_time(lambda: _fresh_arrays(small).intersecting_pairs, repeat=rep)
+    t0 = time.perf_counter()
+    brute = _brute_force_pairs(small)
+    t_brute = time.perf_counter() - t0
+    fast = small.intersecting_pairs
+    return {
+        "set_pairs_ms_10000": round(t_pairs * 1e3, 1),
+        "set_pairs_count_10000": len(big.intersecting_pairs),
+        "set_pairs_ms_1000": round(t_pairs_1k * 1e3, 1),
+        "set_pairs_bruteforce_ms_1000": round(t_brute * 1e3, 1),
+        "set_pairs_speedup_vs_bruteforce_1000": round(t_brute / t_pairs_1k, 1),
+        "set_pairs_disagreements_1000": len(set(brute) ^ set(fast)),
+        "set_links_ms_10000": round(t_links * 1e3, 1),
+        "random_set_ms_10000": round(t_gen * 1e3, 1),
+    }
+
+
+def _fresh_arrays(wset: WorkspaceSet) -> WorkspaceSet:
+    """A fresh set that already holds ``wset``'s geometry arrays (origins, rotations, dims):
+    the pair computation is timed, not the Euler conversion every set does once."""
+    s = _fresh(wset)
+    for name in ("origins", "rotations", "dims"):
+        s.__dict__[name] = getattr(wset, name)
+    return s

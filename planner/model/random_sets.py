@@ -132,13 +132,14 @@ def _draw_links(rng: np.random.Generator, nbr: np.ndarray, dims: np.ndarray, lin
     fork = np.random.Generator(type(rng.bit_generator)())
     fork.bit_generator.state = rng.bit_generator.state
     block = fork.random(len(cand_i) * _PER_LINK)
+    accepted = (block < link_prob).tolist()  # only the walk below knows which draws decide
     pos = 0
     seen: set[tuple[int, int]] = set()
     pairs, at = [], []
     for i, j in zip(cand_i.tolist(), cand_j.tolist()):
         if j == i:
             continue  # no draw (the loop's short-circuit)
-        accept = block[pos] < link_prob
+        accept = accepted[pos]
         pos += 1
         if not accept or (i, j) in seen:
             continue

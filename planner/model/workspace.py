@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property
+from itertools import chain
 from typing import Iterator, Literal
 
 import numpy as np
@@ -69,7 +70,7 @@ class Workspace:
         return next((p for p in self.exit_points if p.ws_num == ws), None)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)  # slots: a 10,000-box set holds ~20,000 of them
 class Link:
     """The one path i -> j (rule 12): exit of ``src`` and entry of ``dst``, world mm."""
 
@@ -187,14 +188,15 @@ class WorkspaceSet:
     def links(self) -> tuple[Link, ...]:
         """Every exit->entry path whose both ends exist, sorted by (src, dst)."""
         src, dst, ex_local, en_local = [], [], [], []
-        entries = [{p.ws_num: p for p in w.entry_points} for w in self.workspaces]
         index = self._index
+        # (owner position, from number) -> entry point, one dict for the whole set.
+        entries = {(j, p.ws_num): p for j, w in enumerate(self.workspaces) for p in w.entry_points}
         for i, w in enumerate(self.workspaces):
             for ex in w.exit_points:
                 j = index.get(ex.ws_num)
                 if j is None:
                     continue
-                en = entries[j].get(w.number)
+                en = entries.get((j, w.number))
                 if en is None:
                     continue
                 src.append(i)
@@ -204,13 +206,18 @@ class WorkspaceSet:
         if not src:
             return ()
         # All points to world in two batched products (the same product as ``to_world``,
-        # u @ R.T + o, per point: tests/model/test_workspace.py compares them bit for bit).
+        # u @ R.T + o, per point: tests/model/test_workspace.py compares them bit for bit),
+        # and the (src, dst) order by one lexsort instead of a Python sort of Link objects.
+        k = len(src)
         si, di = np.array(src), np.array(dst)
-        ex_w = _to_world_rows(np.array(ex_local, dtype=float), self.origins[si], self.rotations[si])
-        en_w = _to_world_rows(np.array(en_local, dtype=float), self.origins[di], self.rotations[di])
-        nums = self.numbers
-        out = [Link(nums[a], nums[b], ex_w[k], en_w[k]) for k, (a, b) in enumerate(zip(src, dst))]
-        return tuple(sorted(out, key=lambda k: (k.src, k.dst)))
+        ex_u = np.fromiter(chain.from_iterable(ex_local), dtype=float, count=3 * k).reshape(k, 3)
+        en_u = np.fromiter(chain.from_iterable(en_local), dtype=float, count=3 * k).reshape(k, 3)
+        nums = np.array(self.numbers)
+        order = np.lexsort((nums[di], nums[si]))
+        si, di = si[order], di[order]
+        ex_w = _to_world_rows(ex_u[order], self.origins[si], self.rotations[si])
+        en_w = _to_world_rows(en_u[order], self.origins[di], self.rotations[di])
+        return tuple(map(Link, nums[si].tolist(), nums[di].tolist(), ex_w, en_w))
 
     def link(self, src: int, dst: int) -> Link | None:
         return self._link_index.get((src, dst))
