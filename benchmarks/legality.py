@@ -118,7 +118,7 @@ def set_scale(quick: bool) -> dict:
     rep = 2 if quick else 3
     t_gen = best_time(lambda: random_workspace_set(np.random.default_rng(10), 10_000), repeat=rep)
     big = random_workspace_set(np.random.default_rng(10), 10_000)
-    big.rotations  # the arrays are the set's, built once whatever asks first; not timed here
+    _ = big.rotations  # the arrays are the set's, built once whatever asks first; not timed here
     t_pairs = best_time(lambda: _fresh_arrays(big).intersecting_pairs, repeat=rep)
     t_links = best_time(lambda: _fresh(big).links, repeat=rep)
     small = random_workspace_set(np.random.default_rng(11), 1_000)

@@ -187,6 +187,15 @@ class WorkspaceSet:
     @cached_property
     def links(self) -> tuple[Link, ...]:
         """Every exit->entry path whose both ends exist, sorted by (src, dst)."""
+        pos_src, pos_dst, ex_w, en_w = self.link_arrays
+        nums = np.array(self.numbers, dtype=np.int64)
+        return tuple(map(Link, nums[pos_src].tolist(), nums[pos_dst].tolist(), ex_w, en_w))
+
+    @cached_property
+    def link_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The links as arrays, in the order of ``links``: (src positions int (L,), dst
+        positions int (L,), exit points (L, 3) world mm, entry points (L, 3) world mm).
+        Positions index ``workspaces`` (and ``origins``...), not numbers. Read-only."""
         src, dst, ex_local, en_local = [], [], [], []
         index = self._index
         # (owner position, from number) -> entry point, one dict for the whole set.
@@ -204,7 +213,8 @@ class WorkspaceSet:
                 ex_local.append(ex.local)
                 en_local.append(en.local)
         if not src:
-            return ()
+            none = np.zeros(0, dtype=np.int64)
+            return none, none.copy(), np.zeros((0, 3)), np.zeros((0, 3))
         # All points to world in two batched products (the same product as ``to_world``,
         # u @ R.T + o, per point: tests/model/test_workspace.py compares them bit for bit),
         # and the (src, dst) order by one lexsort instead of a Python sort of Link objects.
@@ -217,7 +227,10 @@ class WorkspaceSet:
         si, di = si[order], di[order]
         ex_w = _to_world_rows(ex_u[order], self.origins[si], self.rotations[si])
         en_w = _to_world_rows(en_u[order], self.origins[di], self.rotations[di])
-        return tuple(map(Link, nums[si].tolist(), nums[di].tolist(), ex_w, en_w))
+        out = (si.astype(np.int64), di.astype(np.int64), ex_w, en_w)
+        for a in out:
+            a.flags.writeable = False  # shared with the Link objects (their points are rows)
+        return out
 
     def link(self, src: int, dst: int) -> Link | None:
         return self._link_index.get((src, dst))

@@ -14,7 +14,17 @@ dimension) so that a move ending on a face — a corner of a route, an exit poin
 for floating-point noise. The router and the program checker both call this module, so what the
 router emits is legal by the checker's own test.
 
-Everything is vectorised over n segments x m boxes (x L links for transfers).
+Two implementations with the same verdicts (tests/rules/test_legality.py compares them on
+random and hard inputs: on faces, edges, tolerance edges, masks, NaN):
+
+* ``straight_verdicts`` / ``segments_inside``: one call of the compiled kernel
+  (``legality_kernel``, numba, one thread) per batch, on the set's packed arrays, which are
+  built once per set and kept on the set object itself (``_cache``).
+* ``straight_verdicts_reference`` / ``segments_inside_reference`` / ``transfer_links``: numpy,
+  vectorised over n segments x m boxes (x L links). They answer when the kernel is not loaded
+  yet and the call is small (a fresh process's one-off check: importing numba costs ~1 s, see
+  ``legality_kernel.MIN_WORK_TO_LOAD``; ``legality_kernel.warm()`` loads it up front), and for
+  non-finite input.
 """
 from __future__ import annotations
 
@@ -150,17 +160,9 @@ def _link_arrays(wset: WorkspaceSet, mask: np.ndarray):
 
 
 def _all_link_arrays(wset: WorkspaceSet):
-    """(src positions, dst positions, exit points, entry points) of every link, cached on the
-    frozen set (computed once per set, not once per query)."""
-    cached = wset.__dict__.get("_legality_links")
-    if cached is None:
-        links = wset.links
-        cached = (np.array([wset.position_of(k.src) for k in links], dtype=int),
-                  np.array([wset.position_of(k.dst) for k in links], dtype=int),
-                  np.array([k.exit_world for k in links], dtype=float).reshape(-1, 3),
-                  np.array([k.entry_world for k in links], dtype=float).reshape(-1, 3))
-        wset.__dict__["_legality_links"] = cached
-    return cached
+    """(src positions, dst positions, exit points, entry points) of every link, in the order
+    of ``wset.links``: the set's own cached arrays (``WorkspaceSet.link_arrays``, read-only)."""
+    return wset.link_arrays
 
 
 def _near_point(p: np.ndarray, c: np.ndarray, owner_idx: np.ndarray, wset: WorkspaceSet) -> np.ndarray:
