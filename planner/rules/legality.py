@@ -111,7 +111,7 @@ def _as_points(p, name: str) -> np.ndarray:
 def _compiled(wset: WorkspaceSet, p0: np.ndarray, p1: np.ndarray, active, links: bool):
     """int64 (2, n) (kind, link) from the compiled kernel, or None when the numpy reference
     must answer (kernel not loaded and the work too small to load it, or non-finite input)."""
-    if not kernel.worth_it(len(p0) * len(wset)):
+    if not kernel.loaded() and not kernel.worth_it(len(p0) * len(wset)):
         return None
     c = _cache(wset)
     mask = c.all_active if active is None else np.ascontiguousarray(active_mask(wset, active))
@@ -129,6 +129,8 @@ def segments_inside(wset: WorkspaceSet, p0, p1, active=None) -> np.ndarray:
     numba (see ``legality_kernel.MIN_WORK_TO_LOAD``) and non-finite input.
     """
     p0, p1 = _as_points(p0, "p0"), _as_points(p1, "p1")
+    if p0.shape != p1.shape:  # one end for many others: broadcast, as the reference does
+        p0, p1 = (np.ascontiguousarray(a) for a in np.broadcast_arrays(p0, p1))
     res = _compiled(wset, p0, p1, active, links=False)
     if res is not None:
         return res[0] == KIND_INSIDE

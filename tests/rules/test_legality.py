@@ -348,3 +348,19 @@ def test_active_mask_accepts_every_form_of_numbers():
                  np.array([2, 5, 7]), want):
         assert np.array_equal(active_mask(wset, form), want)
     assert active_mask(wset, None).all() and active_mask(wset, []).sum() == 0
+
+
+def test_segments_inside_broadcasts_one_end_like_the_reference():
+    """One start for many ends (shapes (1, 3) and (n, 3)): the kernel path broadcasts as the
+    numpy reference does instead of reading past the shorter array."""
+    from planner.model.random_sets import random_workspace_set
+    from planner.rules import legality, legality_kernel
+
+    assert legality_kernel.warm()
+    rng = np.random.default_rng(12)
+    wset = random_workspace_set(rng, 8)
+    _, P1 = _hard_segments(rng, wset, 300)
+    start = wset.centre(1)[None]
+    fast = legality.segments_inside(wset, start, P1)
+    assert np.array_equal(fast, legality.segments_inside_reference(wset, start, P1))
+    assert 0 < fast.sum() < len(P1)
