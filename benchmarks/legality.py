@@ -65,12 +65,14 @@ def run(quick: bool) -> dict:
     fast_all = legality.segments_inside(wset, p0, p1)
     ref_all = legality.segments_inside_reference(wset, p0, p1)
     reps = 200 if quick else 2000
+    # Best of 7: a small call is tens of us, so a busy moment of the shared machine is a
+    # large part of one round.
     t_small = best_time(lambda: [legality.segments_inside(wset, p0[:8], p1[:8]) for _ in range(reps)],
-                        repeat=3) / reps
+                        repeat=7) / reps
     t_small_v = best_time(lambda: [legality.straight_verdicts(wset, p0[:8], p1[:8])
-                                   for _ in range(reps)], repeat=3) / reps
+                                   for _ in range(reps)], repeat=7) / reps
     t_small_ref = best_time(lambda: [legality.segments_inside_reference(wset, p0[:8], p1[:8])
-                                     for _ in range(reps)], repeat=3) / reps
+                                     for _ in range(reps)], repeat=7) / reps
     n_dense = 1_000 if quick else 5_000
     t_dense = best_time(lambda: dense_inside(wset, p0[:n_dense], p1[:n_dense]), repeat=1 if quick else 3)
     exact = legality.segments_inside(wset, p0[:n_dense], p1[:n_dense])
@@ -85,6 +87,7 @@ def run(quick: bool) -> dict:
         "legality_kernel_load_s": round(t_load, 2),
         "legality_small_call_us": round(t_small * 1e6, 1),
         "legality_small_call_reference_us": round(t_small_ref * 1e6, 1),
+        "legality_small_call_speedup_vs_reference": round(t_small_ref / t_small, 1),
         "legality_small_verdicts_us": round(t_small_v * 1e6, 1),
         "legality_dense_us_per_segment": round(us_dense, 1),
         "legality_speedup_vs_dense": round(us_dense / us_exact, 1),
