@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property
+from itertools import chain
 from typing import Iterator, Literal
 
 import numpy as np
@@ -69,7 +70,7 @@ class Workspace:
         return next((p for p in self.exit_points if p.ws_num == ws), None)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)  # slots: a 10,000-box set holds ~20,000 of them
 class Link:
     """The one path i -> j (rule 12): exit of ``src`` and entry of ``dst``, world mm."""
 
@@ -186,28 +187,66 @@ class WorkspaceSet:
     @cached_property
     def links(self) -> tuple[Link, ...]:
         """Every exit->entry path whose both ends exist, sorted by (src, dst)."""
-        out = []
-        for w in self.workspaces:
+        pos_src, pos_dst, ex_w, en_w = self.link_arrays
+        nums = np.array(self.numbers, dtype=np.int64)
+        return tuple(map(Link, nums[pos_src].tolist(), nums[pos_dst].tolist(), ex_w, en_w))
+
+    @cached_property
+    def link_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The links as arrays, in the order of ``links``: (src positions int (L,), dst
+        positions int (L,), exit points (L, 3) world mm, entry points (L, 3) world mm).
+        Positions index ``workspaces`` (and ``origins``...), not numbers. Read-only."""
+        src, dst, ex_local, en_local = [], [], [], []
+        index = self._index
+        # (owner position, from number) -> entry point, one dict for the whole set.
+        entries = {(j, p.ws_num): p for j, w in enumerate(self.workspaces) for p in w.entry_points}
+        for i, w in enumerate(self.workspaces):
             for ex in w.exit_points:
-                if ex.ws_num not in self:
+                j = index.get(ex.ws_num)
+                if j is None:
                     continue
-                en = self[ex.ws_num].entry_from(w.number)
+                en = entries.get((j, w.number))
                 if en is None:
                     continue
-                out.append(Link(w.number, ex.ws_num, self.to_world(w.number, ex.local),
-                                self.to_world(ex.ws_num, en.local)))
-        return tuple(sorted(out, key=lambda k: (k.src, k.dst)))
+                src.append(i)
+                dst.append(j)
+                ex_local.append(ex.local)
+                en_local.append(en.local)
+        if not src:
+            none = np.zeros(0, dtype=np.int64)
+            return none, none.copy(), np.zeros((0, 3)), np.zeros((0, 3))
+        # All points to world in two batched products (the same product as ``to_world``,
+        # u @ R.T + o, per point: tests/model/test_workspace.py compares them bit for bit),
+        # and the (src, dst) order by one lexsort instead of a Python sort of Link objects.
+        k = len(src)
+        si, di = np.array(src), np.array(dst)
+        ex_u = np.fromiter(chain.from_iterable(ex_local), dtype=float, count=3 * k).reshape(k, 3)
+        en_u = np.fromiter(chain.from_iterable(en_local), dtype=float, count=3 * k).reshape(k, 3)
+        nums = np.array(self.numbers)
+        order = np.lexsort((nums[di], nums[si]))
+        si, di = si[order], di[order]
+        ex_w = _to_world_rows(ex_u[order], self.origins[si], self.rotations[si])
+        en_w = _to_world_rows(en_u[order], self.origins[di], self.rotations[di])
+        out = (si.astype(np.int64), di.astype(np.int64), ex_w, en_w)
+        for a in out:
+            a.flags.writeable = False  # shared with the Link objects (their points are rows)
+        return out
 
     def link(self, src: int, dst: int) -> Link | None:
-        return next((k for k in self.links if k.src == src and k.dst == dst), None)
+        return self._link_index.get((src, dst))
+
+    @cached_property
+    def _link_index(self) -> dict[tuple[int, int], Link]:
+        return {(k.src, k.dst): k for k in self.links}
 
     @cached_property
     def intersecting_pairs(self) -> tuple[tuple[int, int], ...]:
-        """Pairs (a, b), a < b by number, of workspaces whose cuboids intersect (SAT)."""
+        """Pairs (a, b), a < b by number, of workspaces whose cuboids intersect (closed:
+        touching faces count; separating-axis test). Broad phase ``geo.aabb_overlap_pairs``
+        (k-d tree), exact SAT on its candidates in blocks; ~0.1 s at 10,000 sparse boxes."""
         m = len(self)
         if m < 2:
             return ()
-        # AABB sweep first (cheap, vectorised), exact SAT only on the overlapping candidates.
         ia, ib = geo.aabb_overlap_pairs(*geo.boxes_aabb(self.origins, self.rotations, self.dims))
         if not len(ia):
             return ()
@@ -220,11 +259,19 @@ class WorkspaceSet:
                                 self.rotations[ib[k:k + block]], self.dims[ib[k:k + block]])
             for k in range(0, len(ia), block)])
         nums = np.array(self.numbers)
-        pairs = [tuple(sorted((int(nums[a]), int(nums[b])))) for a, b in zip(ia[hit], ib[hit])]
-        return tuple(sorted(pairs))
+        na, nb = nums[ia[hit]], nums[ib[hit]]
+        a, b = np.minimum(na, nb), np.maximum(na, nb)
+        order = np.lexsort((b, a))
+        return tuple(zip(a[order].tolist(), b[order].tolist()))
 
     def with_workspace(self, ws: Workspace) -> "WorkspaceSet":
         """A new set with ``ws`` replacing the workspace of the same number (or added)."""
         rest = tuple(w for w in self.workspaces if w.number != ws.number)
         return WorkspaceSet(tuple(sorted(rest + (ws,), key=lambda w: w.number)), self.convention,
                             self.source)
+
+
+def _to_world_rows(u: np.ndarray, o: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """Row k: local point u[k] (3,) of the box (o[k], R[k]) in world mm, computed as
+    ``geo.local_to_world`` computes one point (u @ R.T + o), so the numbers are the same."""
+    return np.matmul(u[:, None, :], np.swapaxes(R, 1, 2))[:, 0, :] + o
