@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import math
 import re
-import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
@@ -196,7 +195,6 @@ def _children(n: Node):
 
 # -- the parser ------------------------------------------------------------------------------------
 _PARSER = None
-_RUNS = threading.local()  # the fast runs of the text being parsed (per thread)
 
 
 def _parser():
@@ -314,9 +312,6 @@ def _make_build():
                     e = ("index", e, part[1])
             return e
 
-        def body(self, c):
-            return _splice(c)
-
         def type(self, c):
             return tuple(str(x).lower() for x in c if x is not None)
 
@@ -348,42 +343,54 @@ def _make_build():
         def case_else(self, c):
             return None
 
+        # the middles and ends of blocks (their bodies are joined by the block stack)
         def elseif(self, c):
-            return ("elseif", c[0], c[1])
+            return _Part("elseif", 0, (c[0],))
 
-        def else_part(self, c):
-            return ("else", c[0])
+        def else_line(self, c):
+            return _Part("else", 0, ())
 
         def case(self, c):
-            return (c[0], c[1])
+            return _Part("case", 0, (c[0],))
 
         def catch(self, c):
-            return ("catch", c[0], c[1])
+            return _Part("catch", 0, (c[0],))
 
         def catch_all(self, c):
-            return ("catch", None, c[-1])
+            return _Part("catch", 0, (None,))
 
-        def finally_part(self, c):
-            return ("finally", c[0])
+        def finally_line(self, c):
+            return _Part("finally", 0, ())
 
-        # statements
+        def next_line(self, c):
+            return _Part("next", 0, ())
+
+        def loop_plain(self, c):
+            return _Part("loop", 0, (None, None))
+
+        def loop_post(self, c):
+            return _Part("loop", 0, (str(c[0]).lower(), c[1]))
+
+        def end_line(self, c):
+            return _Part("end", 0, (c[0].type,))
+
+        # statements (one line each) and the heads of blocks
         program = stmt("program")
         end_program = stmt("end_program")
-        sub_def = stmt("sub_def")
-        function_def = stmt("function_def")
+        sub_head = stmt("sub_head")
+        function_head = stmt("function_head")
         dim = stmt("dim")
-        if_block = stmt("if_block")
+        if_head = stmt("if_head")
         if_line = stmt("if_line")
-        for_block = stmt("for_block")
-        while_block = stmt("while_block")
-        do_forever = stmt("do_forever")
-        do_post = stmt("do_post")
+        for_head = stmt("for_head")
+        while_head = stmt("while_head")
+        do_plain = stmt("do_plain")
         do_pre = stmt("do_pre")
-        select_block = stmt("select_block")
-        with_block = stmt("with_block")
-        try_block = stmt("try_block")
-        onerror_block = stmt("onerror_block")
-        onevent_block = stmt("onevent_block")
+        select_head = stmt("select_head")
+        with_head = stmt("with_head")
+        try_head = stmt("try_head")
+        onerror_head = stmt("onerror_head")
+        onevent_head = stmt("onevent_head")
         event_cmd = stmt("event_cmd")
         exit_stmt = stmt("exit_stmt")
         return_stmt = stmt("return_stmt")
@@ -400,13 +407,13 @@ def _make_build():
         def _end_program(self, m, c):
             return Node("end_program", m.line, m.column)
 
-        def _sub_def(self, m, c):
-            return Node("sub", m.line, m.column, name=str(c[-3]).lower(), orig=str(c[-3]),
-                        params=c[-2], body=c[-1], function=False, rtype=None)
+        def _sub_head(self, m, c):
+            return _Part("sub", m.column, dict(name=str(c[-2]).lower(), orig=str(c[-2]), params=c[-1],
+                                               function=False, rtype=None))
 
-        def _function_def(self, m, c):
-            return Node("sub", m.line, m.column, name=str(c[-4]).lower(), orig=str(c[-4]),
-                        params=c[-3], rtype=c[-2], body=c[-1], function=True)
+        def _function_head(self, m, c):
+            return _Part("sub", m.column, dict(name=str(c[-3]).lower(), orig=str(c[-3]), params=c[-2],
+                                               rtype=c[-1], function=True))
 
         def _dim(self, m, c):
             words = [str(x).lower() for x in c if _is_token(x) and x.type in _DIM_WORDS]
@@ -418,15 +425,8 @@ def _make_build():
             return Node("dim", m.line, m.column, scope=kind, vars=tuple(rest[:-1]), type=rest[-1],
                         value=value)
 
-        def _if_block(self, m, c):
-            branches = [(c[0], c[1])]
-            orelse = None
-            for x in c[2:]:
-                if x is not None and x[0] == "elseif":
-                    branches.append((x[1], x[2]))
-                elif x is not None:
-                    orelse = x[1]
-            return Node("if", m.line, m.column, branches=tuple(branches), orelse=orelse)
+        def _if_head(self, m, c):
+            return _Part("if", m.column, dict(cond=c[0]))
 
         def _if_line(self, m, c):
             cond, then = c[0], c[1]
@@ -434,42 +434,36 @@ def _make_build():
             return Node("if", m.line, m.column, branches=((cond, (then,)),),
                         orelse=(other,) if other is not None else None, one_line=True)
 
-        def _for_block(self, m, c):
-            name, _eq, start, stop, step, body, _next = c
-            return Node("for", m.line, m.column, var=str(name).lower(), orig=str(name), start=start,
-                        stop=stop, step=step, body=body)
+        def _for_head(self, m, c):
+            name, _eq, start, stop, step = c
+            return _Part("for", m.column, dict(var=str(name).lower(), orig=str(name), start=start,
+                                               stop=stop, step=step))
 
-        def _while_block(self, m, c):
-            return Node("while", m.line, m.column, cond=c[0], body=c[1])
+        def _while_head(self, m, c):
+            return _Part("while", m.column, dict(cond=c[0]))
 
-        def _do_forever(self, m, c):
-            return Node("do", m.line, m.column, body=c[0], until=None, cond=None, pre=False)
-
-        def _do_post(self, m, c):
-            return Node("do", m.line, m.column, body=c[0], until=str(c[1]).lower(), cond=c[2], pre=False)
+        def _do_plain(self, m, c):
+            return _Part("do", m.column, dict(until=None, cond=None, pre=False))
 
         def _do_pre(self, m, c):
-            return Node("do", m.line, m.column, until=str(c[0]).lower(), cond=c[1], body=c[2], pre=True)
+            return _Part("do", m.column, dict(until=str(c[0]).lower(), cond=c[1], pre=True))
 
-        def _select_block(self, m, c):
-            return Node("select", m.line, m.column, expr=c[0], cases=tuple(c[1:]))
+        def _select_head(self, m, c):
+            return _Part("select", m.column, dict(expr=c[0]))
 
-        def _with_block(self, m, c):
-            return Node("with", m.line, m.column, element=str(c[0]), body=c[1])
+        def _with_head(self, m, c):
+            return _Part("with", m.column, dict(element=str(c[0])))
 
-        def _try_block(self, m, c):
-            catches = tuple((x[1], x[2]) for x in c[1:] if x[0] == "catch")
-            final = next((x[1] for x in c[1:] if x[0] == "finally"), None)
-            return Node("try", m.line, m.column, body=c[0], catches=catches, final=final)
+        def _try_head(self, m, c):
+            return _Part("try", m.column, {})
 
-        def _onerror_block(self, m, c):
-            return Node("onerror", m.line, m.column, catches=tuple((x[1], x[2]) for x in c))
+        def _onerror_head(self, m, c):
+            return _Part("onerror", m.column, {})
 
-        def _onevent_block(self, m, c):
+        def _onevent_head(self, m, c):
             cond = c[2] if len(c) > 2 and _is_token(c[1]) and c[1].type == "EQ" else None
             rest = c[3:] if cond is not None else c[1:]
-            return Node("onevent", m.line, m.column, name=str(c[0]), cond=cond,
-                        options=tuple(rest[:-1]), body=rest[-1])
+            return _Part("onevent", m.column, dict(name=str(c[0]), cond=cond, options=tuple(rest)))
 
         def _event_cmd(self, m, c):
             return Node("event", m.line, m.column, on=str(c[0]).lower() == "eventon", name=str(c[1]))
@@ -497,8 +491,6 @@ def _make_build():
             return Node("assign", m.line, m.column, target=c[0], value=c[2])
 
         def _command(self, m, c):
-            if str(c[0]) == _FAST_NAME:
-                return _FastRun(_RUNS.runs[int(c[1][0][1])])
             return Node("command", m.line, m.column, name=str(c[0]).lower(), orig=str(c[0]),
                         args=c[1], nodal=tuple(c[2:]))
 
@@ -710,11 +702,13 @@ def _structure(prog: ProgramText) -> bool:
     return True
 
 
-def _syntax_error(err, lines) -> WspcError:
+def _syntax_error(err, raw_lines, line_no: int) -> WspcError:
+    """A lark error in one line's text (``raw_lines`` = [that line]) -> E401 at ``line_no``."""
     import lark
 
     line = getattr(err, "line", None)
     col = getattr(err, "column", None)
+    lines = raw_lines
     if isinstance(err, lark.UnexpectedCharacters):
         ch = lines[line - 1][col - 1] if line and col and line <= len(lines) and col <= len(lines[line - 1]) else "?"
         if ch == '"':
@@ -724,20 +718,16 @@ def _syntax_error(err, lines) -> WspcError:
     elif isinstance(err, lark.UnexpectedToken):
         tok = err.token
         if tok.type == "$END":
-            line = len(lines)
-            msg = "the program ends inside an unclosed block (If, For, While, Do, Select, With, Try, Sub, ...)"
-            col = None
+            msg = "the line ends too early"
         elif tok.type == "_NL":
             msg = f"column {col}: the line ends too early"
-        elif str(tok) == _FAST_NAME:
-            msg = "a motion statement where the block above it is not complete"
         else:
             msg = f"column {col}: unexpected {str(tok).strip()!r}"
     elif isinstance(err, lark.UnexpectedEOF):
-        line, msg = len(lines), "the program ends inside an unclosed block"
+        msg = "the line ends too early"
     else:
         msg = str(err).splitlines()[0]
-    return WspcError(Code.PROGRAM_SYNTAX, msg, line=line)
+    return WspcError(Code.PROGRAM_SYNTAX, msg, line=line_no)
 
 
 def parse_program(text: str, source: str | None = None) -> ProgramText:
@@ -763,8 +753,7 @@ def parse_program(text: str, source: str | None = None) -> ProgramText:
 # -- the fast path: simple motion lines --------------------------------------------------------------
 # Most lines of generated and long programs are ``Moves ROBOT #{x, y, z, yaw, pitch, roll}
 # VTran = 250``. Such a line is read by one regular expression into exactly the Node the grammar
-# gives (tests/io/test_mcbasic.py compares the two on random lines); a run of them stands in the
-# text given to lark as one placeholder statement followed by blank lines, so line numbers stay.
+# gives (tests/io/test_mcbasic.py compares the two on random lines), without lark.
 _N = r"[ \t]*[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?[ \t]*"
 _FAST_RE = re.compile(
     r"([ \t]*)(moves|moveskd|move)[ \t]+([a-z_][a-z0-9_]*)[ \t]*#[ \t]*\{((?:" + _N + r",){2,5}" + _N + r")\}"
@@ -777,7 +766,6 @@ _KEYWORDS = {"program", "end", "public", "sub", "function", "byval", "byref", "a
              "finally", "onerror", "onevent", "eventon", "eventoff", "exit", "return", "call", "goto",
              "gosub", "print", "mod", "shl", "shr", "or", "xor", "bor", "and", "band", "not", "bnot",
              "rem"}
-_FAST_NAME = "__fast_run__"
 
 
 def _fast_node(m, line: int, raw: str) -> Node | None:
@@ -803,94 +791,231 @@ def _fast_node(m, line: int, raw: str) -> Node | None:
     return node
 
 
-def _fast_lines(lines: list[str]):
-    """(text for the grammar, runs: run index -> Nodes)."""
-    out, runs = [], []
-    match = _FAST_RE.match
-    seen: dict = {}  # line text -> a Node read from it (identical text, identical statement)
+class _Part:
+    """A line that is part of a block: its head (``kind`` the block's Node kind, ``fields`` the
+    Node's fields but the bodies), a middle (elseif, else, case, catch, finally: ``fields`` a
+    tuple) or an end (next, loop, end). ``col`` is the head's first token's column (0 for
+    middles and ends: they begin at the line's first character)."""
 
-    def read(raw: str, line: int):
-        proto = seen.get(raw)
-        if proto is None:
-            m = match(raw) if "#" in raw else None
-            proto = (_fast_node(m, line, raw) if m else None) or False
-            if len(seen) < 100_000:
-                seen[raw] = proto
-            return proto or None
-        if proto is False:
-            return None
-        node = Node("command", line, proto.col, **proto.f)
-        node.text = proto.text
-        return node
+    __slots__ = ("kind", "col", "fields")
 
-    i, n = 0, len(lines)
-    while i < n:
-        raw = lines[i]
-        node = read(raw, i + 1)
-        if node is None:
-            out.append(raw)
-            i += 1
-            continue
-        run = [node]
-        j = i + 1
-        while j < n:
-            nd = read(lines[j], j + 1)
-            if nd is None:
-                break
-            run.append(nd)
-            j += 1
-        out.append(f"{_FAST_NAME} {len(runs)}")
-        out.extend([""] * (j - i - 1))
-        runs.append(tuple(run))
-        i = j
-    return out, runs
+    def __init__(self, kind: str, col: int, fields):
+        self.kind, self.col, self.fields = kind, col, fields
 
 
-class _FastRun(tuple):
-    """Statements read by the fast path, spliced into their block by the tree builder."""
+#: Which end line closes each block (the END_ token's type, or "next" / "loop").
+_END_OF = {"sub": ("END_SUB", "END_FUNCTION"), "if": ("END_IF",), "for": ("next",),
+           "while": ("END_WHILE",), "do": ("loop",), "select": ("END_SELECT",),
+           "with": ("END_WITH",), "try": ("END_TRY",), "onerror": ("END_ONERROR",),
+           "onevent": ("END_ONEVENT",)}
+_WORD_RE = re.compile(r"end[ \t]+[a-z]+|[a-z_][a-z0-9_]*\$?|\S", re.IGNORECASE)
 
 
-def _splice(items) -> tuple:
-    out = []
-    for x in items:
-        if isinstance(x, _FastRun):
-            out.extend(x)
-        elif x is not None:
-            out.append(x)
-    return tuple(out)
+class _Open:
+    """A block being read: its head, the line it began on, its parts so far (each a list of
+    statements), and where it is (``phase``: "body", "elseif", "else", "case", "catch",
+    "finally", or "none" before a Select's first Case / an OnError's first Catch)."""
+
+    __slots__ = ("head", "line", "text", "parts", "first", "body", "phase")
+
+    def __init__(self, head: _Part, line: int, text: str):
+        self.head, self.line, self.text = head, line, text
+        self.first: list = []  # the body after the head
+        self.body = self.first  # the body statements go to now
+        self.parts: list = []  # (middle Part, its body list)
+        self.phase = "none" if head.kind in ("select", "onerror") else "body"
+
+    def node(self, end: _Part) -> Node:
+        """The block's Node, with the same fields the whole-program grammar gave."""
+        h, f = self.head, dict(self.head.fields)
+        k = h.kind
+        body = tuple(self.first)
+        if k in ("sub", "for", "while", "with", "onevent"):
+            f["body"] = body
+        elif k == "do":
+            if end.fields[0] is not None:  # Loop Until/While <cond>
+                f["until"], f["cond"] = end.fields
+            f["body"] = body
+        elif k == "if":
+            branches = [(f.pop("cond"), body)]
+            orelse = None
+            for part, b in self.parts:
+                if part.kind == "elseif":
+                    branches.append((part.fields[0], tuple(b)))
+                else:
+                    orelse = tuple(b)
+            f["branches"], f["orelse"] = tuple(branches), orelse
+        elif k == "select":
+            f["cases"] = tuple((part.fields[0], tuple(b)) for part, b in self.parts)
+        elif k == "try":
+            f["body"] = body
+            f["catches"] = tuple((part.fields[0], tuple(b)) for part, b in self.parts
+                                 if part.kind == "catch")
+            f["final"] = next((tuple(b) for part, b in self.parts if part.kind == "finally"), None)
+        elif k == "onerror":
+            f["catches"] = tuple((part.fields[0], tuple(b)) for part, b in self.parts)
+        n = Node(k, self.line, h.col)
+        n.f = f
+        n.text = self.text
+        return n
 
 
-def _parse(lines: list[str], source: str | None, fast: bool = True) -> ProgramText:
+def _unexpected(raw: str, line: int, fast: bool = False) -> WspcError:
+    """The LALR parser's message for a line that cannot stand where it is."""
+    if fast:
+        return WspcError(Code.PROGRAM_SYNTAX, "a motion statement where the block above it is not complete",
+                         line=line)
+    col = len(raw) - len(raw.lstrip(" \t")) + 1
+    m = _WORD_RE.match(raw, col - 1)
+    return WspcError(Code.PROGRAM_SYNTAX, f"column {col}: unexpected {m.group(0) if m else ''!r}", line=line)
+
+
+class _Blocks:
+    """The line-level block stack: statements and block lines in source order -> the top-level
+    statements, every block a Node with its bodies (BLOCKS in mcbasic.lark)."""
+
+    def __init__(self):
+        self.top: list = []
+        self.stack: list[_Open] = []
+
+    def add(self, item, line: int, raw: str, stripped: str) -> None:
+        stack = self.stack
+        cur = stack[-1] if stack else None
+        if isinstance(item, Node):
+            if cur is not None:
+                if cur.phase == "none":
+                    raise _unexpected(raw, line, "fast" in item.f)
+                cur.body.append(item)
+            else:
+                self.top.append(item)
+            return
+        k = item.kind
+        if k in _END_OF:  # a head
+            if cur is not None and cur.phase == "none":
+                raise _unexpected(raw, line)
+            stack.append(_Open(item, line, stripped))
+            return
+        if cur is None:
+            raise _unexpected(raw, line)
+        ph, bk = cur.phase, cur.head.kind
+        if k in ("next", "loop", "end"):
+            want = item.fields[0] if k == "end" else k
+            ends = _END_OF[bk]
+            if bk == "sub":
+                ends = ("END_FUNCTION",) if cur.head.fields["function"] else ("END_SUB",)
+            if want not in ends:
+                raise _unexpected(raw, line)
+            if k == "loop" and item.fields[0] is not None and cur.head.fields["pre"]:
+                col = len(raw) - len(raw.lstrip(" \t")) + 1
+                m = re.compile(r"loop[ \t]*", re.IGNORECASE).match(raw, col - 1)
+                w = _WORD_RE.match(raw, m.end())
+                raise WspcError(Code.PROGRAM_SYNTAX, f"column {m.end() + 1}: unexpected {w.group(0)!r}",
+                                line=line)
+            stack.pop()
+            node = cur.node(item)
+            (stack[-1].body if stack else self.top).append(node)
+            return
+        ok = ((k == "elseif" or k == "else") and bk == "if" and ph in ("body", "elseif")
+              or k == "case" and bk == "select"
+              or k == "catch" and (bk == "onerror" or bk == "try" and ph in ("body", "catch"))
+              or k == "finally" and bk == "try" and ph in ("body", "catch"))
+        if not ok:
+            raise _unexpected(raw, line)
+        cur.phase = k
+        cur.body = []
+        cur.parts.append((item, cur.body))
+
+    def finish(self, n_lines: int) -> tuple:
+        if self.stack:
+            raise WspcError(Code.PROGRAM_SYNTAX, "the program ends inside an unclosed block (If, For, "
+                            "While, Do, Select, With, Try, Sub, ...)", line=n_lines)
+        return tuple(self.top)
+
+
+_BLANK_RE = re.compile(r"[ \t]*(?:'.*|rem(?![a-z0-9_$]).*)?\Z", re.IGNORECASE | re.DOTALL)
+
+
+def _relocate(item, line: int, text: str):
+    """A statement read from an identical line earlier in the same parse, placed at ``line``.
+    The fields are shared (they are never changed after parsing); a one-line If's statements
+    are Nodes of their own and are placed too."""
+    if not isinstance(item, Node):
+        return item
+    n = Node(item.kind, line, item.col)
+    n.text = text
+    if item.kind == "if":  # a one-line If: its then/else statements sit on the same line
+        f = dict(item.f)
+        (cond, then), = f["branches"]
+        f["branches"] = ((cond, (_relocate(then[0], line, text),)),)
+        if f["orelse"] is not None:
+            f["orelse"] = (_relocate(f["orelse"][0], line, text),)
+        n.f = f
+    else:
+        n.f = item.f
+    return n
+
+
+def _read_line(raw: str, line: int, parser, fast: bool):
+    """One line -> a Node, a _Part, or None (blank or a comment). Its line is ``line``."""
+    if fast and "#" in raw:
+        m = _FAST_RE.match(raw)
+        if m:
+            node = _fast_node(m, line, raw)
+            if node is not None:
+                return node
     import lark
 
-    text_lines, runs = _fast_lines(lines) if fast else (lines, [])
-    _RUNS.runs = runs
-    body = "\n".join(text_lines) + "\n"
     try:
-        tree = _parser().parse(body)
+        item = parser.parse(raw + "\n")
     except lark.exceptions.VisitError as e:  # an error raised by the tree builder
         inner = e.orig_exc
         if isinstance(inner, _Located):
-            raise WspcError(inner.code, inner.message, line=inner.line) from None
+            raise WspcError(inner.code, inner.message, line=line) from None
         raise
     except _Located as e:
-        raise WspcError(e.code, e.message, line=e.line) from None
+        raise WspcError(e.code, e.message, line=line) from None
     except lark.exceptions.LarkError as e:
-        raise _syntax_error(e, lines) from None
-    finally:
-        _RUNS.runs = []
-    stmts = _splice(x for x in tree.children if isinstance(x, (Node, _FastRun)))
+        raise _syntax_error(e, [raw], line) from None
+    item = item.children[0] if item.children else None
+    if isinstance(item, Node):
+        item = _relocate(item, line, raw.strip())
+    return item
+
+
+def _parse(lines: list[str], source: str | None, fast: bool = True) -> ProgramText:
+    """Read ``lines`` one by one (each with the one-line grammar; the fast path first for simple
+    motion lines when ``fast``) into the block stack. Identical lines are read once: the cache
+    lives for this call only."""
+    parser = _parser()
+    blocks = _Blocks()
+    add = blocks.add
+    blank = _BLANK_RE.match
+    cache: dict = {}
+    stripped = []
+    for i, raw in enumerate(lines, start=1):
+        text = raw.strip()
+        stripped.append(text)
+        item = cache.get(raw)
+        if item is None:
+            if blank(raw):
+                continue
+            item = _read_line(raw, i, parser, fast)
+            if item is None:
+                continue
+            if len(cache) < 100_000:
+                cache[raw] = item
+        else:
+            item = _relocate(item, i, text)
+        add(item, i, raw, text)
+    stmts = blocks.finish(len(lines))
     subs = {}
     for s in stmts:
         if s.kind == "sub":
             if s.name in subs:
                 raise _err(Code.PROGRAM_STRUCTURE, f"{s.orig} is defined twice (line {subs[s.name].line})", s)
             subs[s.name] = s
-    stripped = tuple(ln.strip() for ln in lines)
+    stripped = tuple(stripped)
     prog = ProgramText(stmts, subs, len(lines), source, False, stripped)
-    for n in prog.walk():
-        if "fast" not in n.f:
-            n.text = stripped[n.line - 1] if 0 < n.line <= len(stripped) else ""
     has_block = _structure(prog)
     _static_checks(prog)
     return ProgramText(stmts, subs, len(lines), source, has_block, stripped)
