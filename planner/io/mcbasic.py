@@ -624,12 +624,18 @@ def _known_calls(prog_subs: dict, e, node: Node) -> None:
 
 def _static_checks(prog: ProgramText) -> None:
     subs = prog.subs
+    done = set()  # the fields of statements checked: identical lines share them (see _relocate)
     for n in prog.walk():
-        if "fast" in n.f:
-            continue  # read by the fast path: a known command with literal numbers
+        f = n.f
+        if "fast" in f or id(f) in done:
+            continue  # read by the fast path (a known command with literal numbers), or the same
+            # statement as one checked above (its error, if any, was raised there: source order)
+        done.add(id(f))
         for e in _node_exprs(n):
-            _check_points(e, n)
-            _known_calls(subs, e, n)
+            if id(e) not in done:  # a block's expressions are shared by identical lines too
+                done.add(id(e))
+                _check_points(e, n)
+                _known_calls(subs, e, n)
         if n.kind == "goto":
             raise _err(Code.PROGRAM_UNKNOWN_STATEMENT, f"{n.word} {n.label}: jumps to labels are not "
                        "modelled (use Sub/Call, loops)", n)
@@ -654,14 +660,15 @@ def _static_checks(prog: ProgramText) -> None:
                            "in this program (libraries are not read)", n)
 
 
-def _structure(prog: ProgramText) -> bool:
-    """E409 for the Program block and a straight-line Attach/Detach balance inside it."""
+def _structure(prog: ProgramText, nested: Node | None) -> bool:
+    """E409 for the Program block and a straight-line Attach/Detach balance inside it.
+    ``nested``: the first Program / End Program statement inside a block (the block stack
+    notes it), or None."""
     top = prog.statements
     starts = [s for s in top if s.kind == "program"]
     ends = [s for s in top if s.kind == "end_program"]
-    for n in prog.walk():
-        if n.kind in ("program", "end_program") and n not in top:
-            raise _err(Code.PROGRAM_STRUCTURE, "Program / End Program inside a block", n)
+    if nested is not None:
+        raise _err(Code.PROGRAM_STRUCTURE, "Program / End Program inside a block", nested)
     if len(starts) > 1:
         raise _err(Code.PROGRAM_STRUCTURE, "a second Program block (one Program ... End Program per file)", starts[1])
     if not starts:
@@ -878,17 +885,11 @@ class _Blocks:
         self.top: list = []
         self.stack: list[_Open] = []
 
-    def add(self, item, line: int, raw: str, stripped: str) -> None:
+    def add(self, item: _Part, line: int, raw: str, stripped: str) -> None:
+        """A block's head, middle or end line (statements go into ``stack[-1].body``, or
+        ``top`` at the top level, directly: see _parse)."""
         stack = self.stack
         cur = stack[-1] if stack else None
-        if isinstance(item, Node):
-            if cur is not None:
-                if cur.phase == "none":
-                    raise _unexpected(raw, line, "fast" in item.f)
-                cur.body.append(item)
-            else:
-                self.top.append(item)
-            return
         k = item.kind
         if k in _END_OF:  # a head
             if cur is not None and cur.phase == "none":
@@ -935,14 +936,16 @@ class _Blocks:
 _BLANK_RE = re.compile(r"[ \t]*(?:'.*|rem(?![a-z0-9_$]).*)?\Z", re.IGNORECASE | re.DOTALL)
 
 
+_MISS = object()
+_new = object.__new__
+
+
 def _relocate(item, line: int, text: str):
     """A statement read from an identical line earlier in the same parse, placed at ``line``.
     The fields are shared (they are never changed after parsing); a one-line If's statements
     are Nodes of their own and are placed too."""
-    if not isinstance(item, Node):
-        return item
-    n = Node(item.kind, line, item.col)
-    n.text = text
+    n = _new(Node)
+    n.kind, n.line, n.col, n.text = item.kind, line, item.col, text
     if item.kind == "if":  # a one-line If: its then/else statements sit on the same line
         f = dict(item.f)
         (cond, then), = f["branches"]
@@ -977,7 +980,7 @@ def _read_line(raw: str, line: int, parser, fast: bool):
     except lark.exceptions.LarkError as e:
         raise _syntax_error(e, [raw], line) from None
     item = item.children[0] if item.children else None
-    if isinstance(item, Node):
+    if isinstance(item, Node):  # read as line 1 of its own text
         item = _relocate(item, line, raw.strip())
     return item
 
@@ -985,28 +988,38 @@ def _read_line(raw: str, line: int, parser, fast: bool):
 def _parse(lines: list[str], source: str | None, fast: bool = True) -> ProgramText:
     """Read ``lines`` one by one (each with the one-line grammar; the fast path first for simple
     motion lines when ``fast``) into the block stack. Identical lines are read once: the cache
-    lives for this call only."""
+    lives for this call only (no state is kept between parses)."""
     parser = _parser()
     blocks = _Blocks()
-    add = blocks.add
+    add, stack, top = blocks.add, blocks.stack, blocks.top
     blank = _BLANK_RE.match
-    cache: dict = {}
+    cache: dict = {}  # line text -> its statement or block part (None: blank or a comment)
     stripped = []
+    nested = None  # the first Program / End Program inside a block (E409 in _structure)
     for i, raw in enumerate(lines, start=1):
         text = raw.strip()
         stripped.append(text)
-        item = cache.get(raw)
-        if item is None:
-            if blank(raw):
-                continue
-            item = _read_line(raw, i, parser, fast)
-            if item is None:
-                continue
+        item = cache.get(raw, _MISS)
+        if item is _MISS:
+            item = None if blank(raw) else _read_line(raw, i, parser, fast)
             if len(cache) < 100_000:
                 cache[raw] = item
-        else:
+        elif item is not None and item.__class__ is Node:
             item = _relocate(item, i, text)
-        add(item, i, raw, text)
+        if item is None:
+            continue
+        if item.__class__ is Node:  # a statement: into the open block's body (inline: most lines)
+            if not stack:
+                top.append(item)
+                continue
+            cur = stack[-1]
+            if cur.phase == "none":
+                raise _unexpected(raw, i, "fast" in item.f)
+            cur.body.append(item)
+            if nested is None and item.kind in ("program", "end_program"):
+                nested = item
+        else:
+            add(item, i, raw, text)
     stmts = blocks.finish(len(lines))
     subs = {}
     for s in stmts:
@@ -1016,7 +1029,7 @@ def _parse(lines: list[str], source: str | None, fast: bool = True) -> ProgramTe
             subs[s.name] = s
     stripped = tuple(stripped)
     prog = ProgramText(stmts, subs, len(lines), source, False, stripped)
-    has_block = _structure(prog)
+    has_block = _structure(prog, nested)
     _static_checks(prog)
     return ProgramText(stmts, subs, len(lines), source, has_block, stripped)
 
