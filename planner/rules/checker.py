@@ -305,6 +305,7 @@ class _Run:
         self.stack_ids: tuple = ()
         self.conditions: tuple = ()
         self.dispatch = {k: getattr(self, "x_" + k) for k in mb.STATEMENT_KINDS}
+        self.compiled = chk.compiled
 
     # -- errors and reporting --------------------------------------------------------------------
     def err(self, code, msg, node) -> WspcError:
@@ -430,6 +431,16 @@ class _Run:
 
     # -- expressions -------------------------------------------------------------------------------------
     def ev(self, e, node):
+        """The value of expression ``e`` (in the statement ``node``): its compiled closure
+        (``_compile``, made once per expression per check)."""
+        c = self.compiled.get(id(e))
+        if c is None or c[0] is not e:
+            c = self.chk.compile(e)
+        return c[1](self, node)
+
+    def ev_generic(self, e, node):
+        """The reference evaluation of one expression node (what every compiled closure does,
+        the uncommon kinds by calling this)."""
         k = e[0]
         if k == "num":
             return e[1]
@@ -1488,6 +1499,99 @@ def _text(v, node, run) -> str:
     raise run.err(Code.PROGRAM_SYNTAX, f"expected a string, got {_show(v)}", node)
 
 
+# -- compiled expressions ----------------------------------------------------------------------------
+# Each expression tuple is turned once per check into a closure ``f(run, node) -> value`` that
+# does what ``_Run.ev_generic`` does for it: numbers and literal points are constants, variables
+# read the innermost frame or the globals directly, arithmetic and comparisons on two floats are
+# done inline; anything else (strings, points, unknowns, calls, properties...) goes to the same
+# methods as before, in the same order. tests/rules/test_checker_equivalence.py compares the
+# verdicts with the session-2 replay.
+def _compile(e, chk):
+    k = e[0]
+    if k == "num" or k == "str":
+        v = e[1]
+        return lambda run, node: v
+    if k == "var":
+        return _compile_var(e, chk)
+    if k == "bin":
+        return _compile_bin(e, chk)
+    if k == "loc" or k == "vec":
+        return _compile_point(e, chk)
+    return lambda run, node: run.ev_generic(e, node)
+
+
+def _sub(e, chk):
+    c = chk.compiled.get(id(e))
+    if c is None or c[0] is not e:
+        c = chk.compile(e)
+    return c[1]
+
+
+def _compile_var(e, chk):
+    name = e[1]
+    if name in chk.volatile:
+        return lambda run, node: run.read_var(e, node)
+
+    def var(run, node):
+        frames = run.frames
+        if frames:
+            fr = frames[-1]
+            if name in fr:
+                return fr[name]
+        g = run.globals
+        if name in g:
+            return g[name]
+        return run.read_var(e, node)
+    return var
+
+
+def _compile_bin(e, chk):
+    op, ca, cb = e[1], _sub(e[2], chk), _sub(e[3], chk)
+    fast = _FLOAT_OPS.get(op)
+    if fast is None:
+        return lambda run, node: run.binop(op, ca(run, node), cb(run, node), node)
+
+    def binop(run, node):
+        a = ca(run, node)
+        b = cb(run, node)
+        if a.__class__ is float and b.__class__ is float:
+            r = fast(a, b)
+            if r - r == 0.0:  # finite (inf - inf and nan - nan are nan): else the error path
+                return r
+        return run.binop(op, a, b, node)
+    return binop
+
+
+_FLOAT_OPS = {
+    "+": lambda a, b: a + b, "-": lambda a, b: a - b, "*": lambda a, b: a * b,
+    "=": lambda a, b: 1.0 if a == b else 0.0, "<>": lambda a, b: 1.0 if a != b else 0.0,
+    "<": lambda a, b: 1.0 if a < b else 0.0, ">": lambda a, b: 1.0 if a > b else 0.0,
+    "<=": lambda a, b: 1.0 if a <= b else 0.0, ">=": lambda a, b: 1.0 if a >= b else 0.0,
+}
+
+
+def _compile_point(e, chk):
+    k, items = e[0], e[1]
+    if all(x[0] == "num" for x in items):
+        pt = Pt(k, tuple(x[1] for x in items))
+        chk.consts[id(e)] = pt  # a literal: the same value every time
+        return lambda run, node: pt
+    subs = [_sub(x, chk) for x in items]
+
+    def point(run, node):
+        vals = []
+        for c in subs:
+            v = c(run, node)
+            if v.__class__ is not float:
+                if isinstance(v, Unknown):
+                    return Unknown(f"a point value: {v.why}")
+                if not isinstance(v, float):
+                    raise run.err(Code.BAD_LOCATION, f"a point holds {_show(v)}, not a number", node)
+            vals.append(v)
+        return Pt(k, tuple(vals))
+    return point
+
+
 # -- the search over paths ------------------------------------------------------------------------------
 class _Checker:
     def __init__(self, cell: Cell, prog: mb.ProgramText, kin, start_pose, start_joints,
@@ -1500,6 +1604,7 @@ class _Checker:
         self.controller_options = controller_options
         self.statements = 0
         self.seen: set = set()
+        self.compiled: dict = {}  # id(expression) -> (expression, closure(run, node))
         self.consts: dict = {}  # id(literal point expression) -> Pt
         self.poses: dict = {}  # id(literal 6-value location) -> its pose (6,)
         self.base_dir = Path(prog.source).parent if prog.source else Path(".")
@@ -1513,6 +1618,13 @@ class _Checker:
         self.point_sizes = (6,) if cell.robot is not None else mb.POINT_SIZES
         self.point_sizes_text = ("6 (x, y, z, yaw, pitch, roll) for this robot" if cell.robot is not None
                                  else "3 (XYZ), 4 (XYZR) or 6 (XYZ yaw pitch roll)")
+
+    def compile(self, e):
+        """(e, closure) for expression ``e``, kept for this check (the tuple ``e`` is kept
+        alive with it, so its id is not reused)."""
+        c = (e, _compile(e, self))
+        self.compiled[id(e)] = c
+        return c
 
     def new_controller(self) -> Controller:
         ctrl = Controller(**self.controller_options)
