@@ -647,6 +647,10 @@ def _static_checks(prog: ProgramText) -> None:
                     and name.upper() not in WSPC_FUNCTIONS:
                 raise _err(Code.PROGRAM_UNKNOWN_STATEMENT, f"unknown command {n.orig!r} (not a command the "
                            "checker models, nor a Sub of this program)", n)
+            if name.upper() in WSPC_FUNCTIONS and len(n.args) != WSPC_FUNCTIONS[name.upper()]:
+                # a bare ``WSPC_ACTIVATE_ALL`` once reached the replay without its argument
+                raise _err(Code.PROGRAM_SYNTAX, f"{n.orig} takes {WSPC_FUNCTIONS[name.upper()]} "
+                           f"arguments, got {len(n.args)}", n)
         if n.kind == "call":
             if n.name.upper().startswith("WSPC_"):
                 if n.name.upper() not in WSPC_FUNCTIONS:

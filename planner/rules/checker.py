@@ -230,6 +230,7 @@ class Elem:
     axis: int | None = None
 
 
+_WSPC_LOWER = {n.lower() for n in mb.WSPC_FUNCTIONS}
 _CONSTANTS = {"on": 1.0, "off": 0.0, "true": 1.0, "false": 0.0, "pi": math.pi}
 _LOC_FIELDS = {"x": 0, "y": 1, "z": 2, "yaw": 3, "pitch": 4, "roll": 5, "r": 3}
 _SYSTEM = {"system", "sys", "task", "program", "thistask"}
@@ -391,12 +392,17 @@ class _Run:
 
     # -- elements --------------------------------------------------------------------------------------
     def element_or_none(self, name: str, bind: bool = False) -> Elem | None:
-        low = name.lower()
         chk = self.chk
+        el = chk.elements.get(name)
+        if el is not None:
+            return el  # the robot, its alias or an axis, named the same way before
+        low = name.lower()
         if low == chk.robot.lower() or (chk.alias is not None and low == chk.alias.lower()):
-            return Elem(chk.robot)
+            el = chk.elements[name] = Elem(chk.robot)
+            return el
         if len(low) > 1 and low[0] == "a" and low[1:].isdigit():
-            return Elem(chk.robot, int(low[1:]))
+            el = chk.elements[name] = Elem(chk.robot, int(low[1:]))
+            return el
         if bind and chk.alias is None and low not in _SYSTEM:
             chk.alias = name
             return Elem(chk.robot)
@@ -729,15 +735,18 @@ class _Run:
         i, n = 0, len(stmts)
         while i < n:
             s = stmts[i]
-            if s.kind == "command" and "fast" in s.f and s.name != "move":
-                j = self.straight_run(stmts, i)
-                if j > i:
-                    i = j
-                    continue
+            kind = s.kind
+            if kind == "command":
+                f = s.f
+                if "fast" in f and f["name"] != "move":
+                    j = self.straight_run(stmts, i)
+                    if j > i:
+                        i = j
+                        continue
             chk.statements += 1
             if chk.statements > limit:
                 self.tick(s)
-            run[s.kind](s)
+            run[kind](s)
             i += 1
 
     def straight_run(self, stmts, i: int) -> int:
@@ -811,8 +820,9 @@ class _Run:
             scope[name] = v
 
     def x_assign(self, s):
-        target = s.target
-        value = self.ev(s.value, s)
+        f = s.f
+        target = f["target"]
+        value = self.ev(f["value"], s)
         if target[0] == "var" and self.frames and target[1] == self.frames[-1].get("__fn__"):
             self.frames[-1]["__ret__"] = value
             self.frames[-1][target[1]] = value
@@ -828,35 +838,38 @@ class _Run:
             self.block(s.orelse)
 
     def x_for(self, s):
-        start = _num(self.ev(s.start, s), "For's start", s, self)
-        stop = _num(self.ev(s.stop, s), "For's end", s, self)
-        step = _num(self.ev(s.step, s), "Step", s, self) if s.step is not None else 1.0
+        f = s.f
+        var = f["var"]
+        start = _num(self.ev(f["start"], s), "For's start", s, self)
+        stop = _num(self.ev(f["stop"], s), "For's end", s, self)
+        step = _num(self.ev(f["step"], s), "Step", s, self) if f["step"] is not None else 1.0
         if isinstance(step, float) and step == 0:
             raise self.err(Code.PROGRAM_SYNTAX, "For with Step 0 never ends", s)
-        sc = self.frames[-1] if self.frames and (s.var in self.frames[-1] or not self.scope_of(s.var)) \
-            else (self.scope_of(s.var) or self.globals)
-        sc[s.var] = start
+        sc = self.frames[-1] if self.frames and (var in self.frames[-1] or not self.scope_of(var)) \
+            else (self.scope_of(var) or self.globals)
+        sc[var] = start
+        known = not isinstance(stop, Unknown) and not isinstance(step, Unknown)
         rounds = 0
         while True:
             rounds += 1
             if rounds > _VISIT_AFTER:
                 self.visit(s)
-            i = sc[s.var]
-            if isinstance(i, Unknown) or isinstance(stop, Unknown) or isinstance(step, Unknown):
-                go = self.decide(s, f"For {s.orig}: whether the loop goes on (an unknown bound)")
+            i = sc[var]
+            if not known or isinstance(i, Unknown):
+                go = self.decide(s, f"For {f['orig']}: whether the loop goes on (an unknown bound)")
             else:
                 go = i <= stop if step > 0 else i >= stop
             if not go:
                 break
             if not self._body(s, "for"):
                 break
-            i = sc[s.var]
-            sc[s.var] = i if isinstance(i, Unknown) or isinstance(step, Unknown) else i + step
+            i = sc[var]
+            sc[var] = i if isinstance(i, Unknown) or isinstance(step, Unknown) else i + step
 
     def _body(self, s, loop: str) -> bool:
         """Run a loop's body once; False when an ``Exit <loop>`` in it left the loop."""
         try:
-            self.block(s.body)
+            self.block(s.f["body"])
         except _Exit as x:
             if x.what == loop:
                 return False
@@ -869,7 +882,7 @@ class _Run:
             rounds += 1
             if rounds > _VISIT_AFTER:
                 self.visit(s)
-            if not self.truth(s.cond, s):
+            if not self.truth(s.f["cond"], s):
                 break
             if not self._body(s, "while"):
                 break
@@ -949,12 +962,12 @@ class _Run:
             self.ev(e, s)  # a print may call a WSPC function
 
     def x_call(self, s):
-        name = s.name
-        if name.upper() in mb.WSPC_FUNCTIONS:
+        name = s.f["name"]
+        if name in _WSPC_LOWER:
             self.wspc(name.upper(), s.args, s)
             return
         if name in self.prog.subs:
-            self.call_sub(self.prog.subs[name], s.args, s)
+            self.call_sub(self.prog.subs[name], s.f["args"], s)
             return
         if name in mb.BUILTIN_FUNCTIONS:
             self.fcall(("call", name, s.args, s.orig), s)
@@ -962,26 +975,28 @@ class _Run:
         raise self.err(Code.PROGRAM_UNKNOWN_STATEMENT, f"Call {s.orig}: no Sub of that name", s)
 
     def call_sub(self, sub, args, node):
-        if len(args) != len(sub.params):
-            raise self.err(Code.PROGRAM_SYNTAX, f"{sub.orig} takes {len(sub.params)} argument(s), got "
+        sf = sub.f
+        params = sf["params"]
+        if len(args) != len(params):
+            raise self.err(Code.PROGRAM_SYNTAX, f"{sub.orig} takes {len(params)} argument(s), got "
                            f"{len(args)}", node)
         if len(self.frames) >= self.opts.max_depth:
             raise _Fail("budget", Undecided(node.line, f"calls nested deeper than {self.opts.max_depth} "
                                              "(recursion that does not end offline)"))
         frame = {}
         byref = []
-        for (mode, pname, _typ), a in zip(sub.params, args):
+        for (mode, pname, _typ), a in zip(params, args):
             frame[pname] = self.ev(a, node)
             if mode == "byref" and a[0] == "var":
                 byref.append((pname, a))
-        if sub.function:
+        if sf["function"]:
             frame["__fn__"] = sub.name
             frame[sub.name] = 0.0
         self.frames.append(frame)
         saved = self.stack_ids
         self.stack_ids = saved + (id(node),)
         try:
-            self.block(sub.body)
+            self.block(sf["body"])
         except _Exit as x:
             if x.what not in ("sub", "function"):
                 raise self.err(Code.PROGRAM_STRUCTURE, f"Exit {x.what} outside its loop", node)
@@ -991,10 +1006,10 @@ class _Run:
         for pname, a in byref:
             if self.scope_of(a[1]) is not None:
                 self.scope_of(a[1])[a[1]] = frame.get(pname)
-        return frame.get("__ret__", frame.get(sub.name, 0.0)) if sub.function else 0.0
+        return frame.get("__ret__", frame.get(sub.name, 0.0)) if sf["function"] else 0.0
 
     def x_command(self, s):
-        name = s.name
+        name = s.f["name"]
         if name in ("moves", "moveskd"):
             return self.straight(s)
         if name in mb.MOTION_COMMANDS:
@@ -1030,8 +1045,9 @@ class _Run:
     def split_motion(self, s):
         """(element, target expression or None, nodal dict lower -> (orig, expr))."""
         nodal = {}
-        args = s.args
-        if not s.nodal and len(args) == 2:
+        f = s.f
+        args = f["args"]
+        if not f["nodal"] and len(args) == 2:
             return self.element(args[0], s), args[1], nodal
         for n, e in s.nodal:
             k = n.lower()
@@ -1056,7 +1072,7 @@ class _Run:
     def need_attached(self, el: Elem, s) -> None:
         if not self.prog.has_program_block:
             return
-        robot = self.chk.robot.lower()
+        robot = self.chk.robot_low
         if robot in self.attached or (el.axis is not None and f"a{el.axis}" in self.attached):
             return
         what = self.chk.alias or self.chk.robot
@@ -1605,6 +1621,8 @@ class _Checker:
         self.statements = 0
         self.seen: set = set()
         self.compiled: dict = {}  # id(expression) -> (expression, closure(run, node))
+        self.elements: dict = {}  # a name as written -> the Elem it names (robot, alias, axis)
+        self.robot_low = self.robot.lower()
         self.consts: dict = {}  # id(literal point expression) -> Pt
         self.poses: dict = {}  # id(literal 6-value location) -> its pose (6,)
         self.base_dir = Path(prog.source).parent if prog.source else Path(".")

@@ -254,3 +254,10 @@ def test_fast_path_equals_the_grammar(lines):
     slow = mb._parse(text.split("\n")[:-1], None, fast=False)
     assert [_fields(a) for a in fast.statements] == [_fields(b) for b in slow.statements]
     assert all("fast" in n.f for n in fast.statements)
+
+
+def test_regression_wspc_command_without_its_arguments():
+    # Found by test_fuzz_arbitrary_text: the replay indexed the missing robot argument (a crash).
+    assert code_of("WSPC_ACTIVATE_ALL\n") == (401, 1)
+    assert code_of("Program\n  WSPC_ACTIVATE ROBOT.ElementID\nEnd Program\n") == (401, 2)
+    mb.parse_program("Program\n  WSPC_ACTIVATE_ALL ROBOT.ElementID\nEnd Program\n")
