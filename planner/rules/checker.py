@@ -1527,6 +1527,14 @@ def _compile(e, chk):
     if k == "num" or k == "str":
         v = e[1]
         return lambda run, node: v
+    slow = _compile_exact(e, chk)
+    if k != "var" and _is_float_expr(e, chk):
+        return _generate(e, chk, slow)
+    return slow
+
+
+def _compile_exact(e, chk):
+    k = e[0]
     if k == "var":
         return _compile_var(e, chk)
     if k == "bin":
@@ -1534,6 +1542,67 @@ def _compile(e, chk):
     if k == "loc" or k == "vec":
         return _compile_point(e, chk)
     return lambda run, node: run.ev_generic(e, node)
+
+
+# Expressions of numbers and variables joined by + - * and comparisons (most of a program's
+# arithmetic: 480 + j * dx, k < 3) are also generated as one Python function that computes the
+# value straight away when every variable holds a float and every intermediate result is finite;
+# otherwise (a variable not in scope, a string, a point, an unknown, an overflow) it returns what
+# the exact closures above return, by calling them.
+def _is_float_expr(e, chk) -> bool:
+    k = e[0]
+    if k == "num":
+        return True
+    if k == "var":
+        return e[1] not in chk.volatile
+    if k == "bin":
+        return e[1] in _FLOAT_OPS and _is_float_expr(e[2], chk) and _is_float_expr(e[3], chk)
+    return False
+
+
+_PY_OPS = {"+": "+", "-": "-", "*": "*", "=": "==", "<>": "!=", "<": "<", ">": ">", "<=": "<=",
+           ">=": ">="}
+
+
+def _generate(e, chk, slow):
+    names: list = []
+    lines: list = []
+    consts: dict = {}
+
+    def emit(x) -> str:
+        k = x[0]
+        if k == "num":
+            c = f"c{len(consts)}"
+            consts[c] = x[1]
+            return c
+        if k == "var":
+            if x[1] not in names:
+                names.append(x[1])
+                i = names.index(x[1])
+                lines.append(f"    v{i} = fr.get(n{i}, M)")
+                lines.append(f"    if v{i} is M: v{i} = g.get(n{i}, M)")
+                lines.append(f"    if v{i}.__class__ is not float: return slow(run, node)")
+            return f"v{names.index(x[1])}"
+        a, b = emit(x[2]), emit(x[3])
+        t = f"t{len(lines)}"
+        op = x[1]
+        if op in ("+", "-", "*"):
+            lines.append(f"    {t} = {a} {op} {b}")
+            lines.append(f"    if {t} - {t} != 0.0: return slow(run, node)")
+        else:
+            lines.append(f"    {t} = 1.0 if {a} {_PY_OPS[op]} {b} else 0.0")
+        return t
+
+    out = emit(e)
+    src = ("def f(run, node):\n    frames = run.frames\n    fr = frames[-1] if frames else E\n"
+           "    g = run.globals\n" + "\n".join(lines) + f"\n    return {out}\n")
+    env = {"slow": slow, "M": _MISSING, "E": {}, **consts,
+           **{f"n{i}": n for i, n in enumerate(names)}}
+    exec(compile(src, "<mc-basic expression>", "exec"), env)  # noqa: S102 - our own generated code
+    return env["f"]
+
+
+_MISSING = object()
 
 
 def _sub(e, chk):

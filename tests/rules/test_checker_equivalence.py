@@ -60,7 +60,8 @@ def test_the_benchmark_program_replays_the_same():
 # -- random programs: statements over x, k and unknown inputs, moves in and out of workspace 1 ----
 _EXPR = st.sampled_from(["1", "k", "x", "k + 1", "x * 2 - k", "k Mod 3", "(x + k) / 2", "-x", "Not k",
                          "k > 2", "x = k Or k < 1", "System.DIn[1]", "ABS(x - 7)", "INT(x / 3)",
-                         "Twice(k)", "a[k Mod 3]", "LEN(\"ab\") + k"])
+                         "Twice(k)", "a[k Mod 3]", "LEN(\"ab\") + k", "x * 1e308 * 10 > 1",
+                         "k * 1e308 - x * 1e308", "s + k", "y * 3 <= x - 1", "q + 1"])
 _X = st.sampled_from(["500", "520", "545", "560", "500 + x", "500 + k * 10", "480 + x * 5", "900"])
 
 
