@@ -433,7 +433,7 @@ class _Run:
     def default_element(self, node) -> Elem:
         if self.with_stack:
             return self.with_stack[-1]
-        return Elem(self.chk.robot)
+        return self.chk.robot_elem
 
     # -- expressions -------------------------------------------------------------------------------------
     def ev(self, e, node):
@@ -754,18 +754,22 @@ class _Run:
         path) queued at once: the same effect as one by one, without the per-statement work.
         Returns the index after the run (``i`` when statement i does not qualify)."""
         chk = self.chk
-        if self.with_stack or self.base_pose() is None or self.abs.get(Elem(chk.robot), True) is not True:
+        robot = chk.robot_elem
+        if self.with_stack or self.base_pose() is None or self.abs.get(robot, True) is not True:
             return i
-        names = {chk.robot.lower()} | ({chk.alias.lower()} if chk.alias else set())
+        low, alias = chk.robot_low, chk.alias.lower() if chk.alias else None
         sizes = chk.point_sizes
         poses = chk.poses
         j, n = i, len(stmts)
         while j < n:
             s = stmts[j]
             f = s.f
-            if s.kind != "command" or "fast" not in f or s.name == "move" or f["args"][0][1] not in names:
+            if s.kind != "command" or "fast" not in f or f["name"] == "move":
                 break
-            if any(k.lower() in ("abs", "absolute") or v[1] <= 0 for k, v in f["nodal"]):
+            name = f["args"][0][1]
+            if name != low and name != alias:
+                break
+            if f["nodal"] and any(k.lower() in ("abs", "absolute") or v[1] <= 0 for k, v in f["nodal"]):
                 break
             target = f["args"][1]
             t = poses.get(id(target))
@@ -774,7 +778,7 @@ class _Run:
                     break
                 t = poses[id(target)] = np.array([x[1] for x in target[1]], dtype=float)
             if j == i:
-                self.need_attached(Elem(chk.robot), s)
+                self.need_attached(robot, s)
             self.pending.append((t, s, s.name == "moveskd"))
             j += 1
         k = j - i
@@ -830,12 +834,14 @@ class _Run:
         self.assign(target, value, s)
 
     def x_if(self, s):
-        for cond, body in s.branches:
-            if self.truth(cond, s, None if len(s.branches) == 1 else f"ElseIf at line {s.line}"):
+        f = s.f
+        branches = f["branches"]
+        for cond, body in branches:
+            if self.truth(cond, s, None if len(branches) == 1 else f"ElseIf at line {s.line}"):
                 self.block(body)
                 return
-        if s.orelse:
-            self.block(s.orelse)
+        if f["orelse"]:
+            self.block(f["orelse"])
 
     def x_for(self, s):
         f = s.f
@@ -1692,14 +1698,20 @@ class _Checker:
         self.compiled: dict = {}  # id(expression) -> (expression, closure(run, node))
         self.elements: dict = {}  # a name as written -> the Elem it names (robot, alias, axis)
         self.robot_low = self.robot.lower()
+        self.robot_elem = Elem(self.robot)
         self.consts: dict = {}  # id(literal point expression) -> Pt
         self.poses: dict = {}  # id(literal 6-value location) -> its pose (6,)
         self.base_dir = Path(prog.source).parent if prog.source else Path(".")
         self.n_axes = _axis_count(cell, kin, start_joints)
-        self.volatile = _volatile_names(prog)
-        self.event_reasons = _event_motions(prog)
-        self.motions_total = sum(1 for s in prog.walk() if s.kind == "command"
-                                 and s.name in mb.MOTION_COMMANDS)
+        events, self.motions_total = [], 0
+        for s in prog.walk():  # one pass: the motions, the OnEvent / OnError blocks
+            if s.kind == "command":
+                if s.f["name"] in mb.MOTION_COMMANDS:
+                    self.motions_total += 1
+            elif s.kind == "onevent" or s.kind == "onerror":
+                events.append(s)
+        self.volatile = _volatile_names(events)
+        self.event_reasons = _event_motions(events)
         # A cell with a robot model: its Cartesian model is x, y, z, yaw, pitch, roll. A bare
         # workspace set may stand for an XYZ table or a SCARA (XYZR) as well.
         self.point_sizes = (6,) if cell.robot is not None else mb.POINT_SIZES
@@ -1787,10 +1799,11 @@ def _axis_count(cell: Cell, kin, start_joints) -> int:
     return 6  # a bare workspace set: a six-axis robot is assumed for the names A1..A6
 
 
-def _volatile_names(prog: mb.ProgramText) -> dict:
-    """Variables written inside OnEvent / OnError blocks: their value is never known."""
+def _volatile_names(events: list) -> dict:
+    """Variables written inside OnEvent / OnError blocks (``events``, in source order): their
+    value is never known."""
     out = {}
-    for s in prog.walk():
+    for s in events:
         if s.kind in ("onevent", "onerror"):
             inner = mb.ProgramText(tuple(s.body) if s.kind == "onevent" else
                                    tuple(x for _, b in s.catches for x in b), {}, 0)
@@ -1800,9 +1813,9 @@ def _volatile_names(prog: mb.ProgramText) -> dict:
     return out
 
 
-def _event_motions(prog: mb.ProgramText) -> list:
+def _event_motions(events: list) -> list:
     out = []
-    for s in prog.walk():
+    for s in events:
         if s.kind in ("onevent", "onerror"):
             body = tuple(s.body) if s.kind == "onevent" else tuple(x for _, b in s.catches for x in b)
             for n in mb.ProgramText(body, {}, 0).walk():
