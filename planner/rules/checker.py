@@ -1535,7 +1535,10 @@ def _compile(e, chk):
         return lambda run, node: v
     slow = _compile_exact(e, chk)
     if k != "var" and _is_float_expr(e, chk):
-        return _generate(e, chk, slow)
+        return _generate([e], chk, slow)
+    if (k == "loc" or k == "vec") and e[1] and all(_is_float_expr(x, chk) for x in e[1]) \
+            and not all(x[0] == "num" for x in e[1]):
+        return _generate(list(e[1]), chk, slow, point=k)
     return slow
 
 
@@ -1570,7 +1573,9 @@ _PY_OPS = {"+": "+", "-": "-", "*": "*", "=": "==", "<>": "!=", "<": "<", ">": "
            ">=": ">="}
 
 
-def _generate(e, chk, slow):
+def _generate(roots: list, chk, slow, point: str | None = None):
+    """One function computing ``roots[0]`` (or, with ``point`` "loc"/"vec", the point of the
+    ``roots``) on floats, calling ``slow`` (the exact closure) in every other case."""
     names: list = []
     lines: list = []
     consts: dict = {}
@@ -1599,10 +1604,11 @@ def _generate(e, chk, slow):
             lines.append(f"    {t} = 1.0 if {a} {_PY_OPS[op]} {b} else 0.0")
         return t
 
-    out = emit(e)
+    outs = [emit(x) for x in roots]
+    out = f"Pt({point!r}, ({', '.join(outs)},))" if point else outs[0]
     src = ("def f(run, node):\n    frames = run.frames\n    fr = frames[-1] if frames else E\n"
            "    g = run.globals\n" + "\n".join(lines) + f"\n    return {out}\n")
-    env = {"slow": slow, "M": _MISSING, "E": {}, **consts,
+    env = {"slow": slow, "M": _MISSING, "E": {}, "Pt": Pt, **consts,
            **{f"n{i}": n for i, n in enumerate(names)}}
     exec(compile(src, "<mc-basic expression>", "exec"), env)  # noqa: S102 - our own generated code
     return env["f"]
