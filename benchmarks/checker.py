@@ -8,12 +8,17 @@ Baselines, measured in the same run:
   a plain Python loop doing one dict update and one float add per statement (the floor of any
   Python interpreter of the program);
 * 1 MB parse: seconds, against splitting the same text into lines and matching each line with
-  one regular expression (what any line-oriented reader must at least do).
+  one regular expression (what any line-oriented reader must at least do);
+* both against the session-2 reader and replay (kept verbatim under tests/mcbasic_reference/
+  as the reference of the equivalence tests), on the same 10,000-line program: the speed-up
+  of this session's line-by-line reader and compiled replay, same input, same run.
 """
 from __future__ import annotations
 
 import re
+import time
 
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -102,6 +107,9 @@ def run(quick: bool) -> dict:
     res_l = check_program(cell, loops, start_pose=start)
     t_l = best_time(lambda: check_program(cell, loops, start_pose=start), repeat=1 if quick else 3)
     n_exec = res_l.statements
+    cpu = time.process_time()  # CPU time of one check: less sensitive to the shared machine's load
+    check_program(cell, loops, start_pose=start)
+    cpu = time.process_time() - cpu
 
     def floor():
         v = {"x": 0.0}
@@ -114,17 +122,35 @@ def run(quick: bool) -> dict:
     big = megabyte_program()
     mb.parse_program("Program\nEnd Program\n")  # the parser is built once per process
     t_parse = best_time(lambda: mb.parse_program(big), repeat=1 if quick else 2)
+    cpu_parse = time.process_time()
+    mb.parse_program(big)
+    cpu_parse = time.process_time() - cpu_parse
     line_re = re.compile(r"[ \t]*([A-Za-z_]+)[^\n]*")
     t_split = best_time(lambda: [line_re.match(x) for x in big.splitlines()], repeat=3)
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from mcbasic_reference import checker as ref_checker
+    from mcbasic_reference import parser as ref_parser
+
+    ref_parser.parse_program("Program\nEnd Program\n")
+    res_r = ref_checker.check_program(cell, loops, start_pose=start)
+    assert (res_r.verdict, res_r.statements) == (res_l.verdict, n_exec)
+    t_ref = best_time(lambda: ref_checker.check_program(cell, loops, start_pose=start), repeat=1)
+    t_ref_parse = best_time(lambda: ref_parser.parse_program(loops), repeat=1)
+    t_new_parse = best_time(lambda: mb.parse_program(loops), repeat=3)
     return {
         "check_loops_subs_us_per_statement": round(t_l / n_exec * 1e6, 2),
+        "check_loops_subs_cpu_us_per_statement": round(cpu / n_exec * 1e6, 2),
         "check_loops_subs_statements": n_exec,
         "check_loops_subs_verdict": res_l.verdict,
         "check_loops_subs_floor_us_per_statement": round(t_floor / n_exec * 1e6, 3),
         "check_loops_subs_ratio_to_floor": round(t_l / t_floor, 1),
+        "check_loops_subs_session2_us_per_statement": round(t_ref / n_exec * 1e6, 2),
+        "check_loops_subs_speedup_vs_session2": round(t_ref / t_l, 1),
         "parse_1mb_s": round(t_parse, 3),
+        "parse_1mb_cpu_s": round(cpu_parse, 3),
         "parse_1mb_bytes": len(big),
         "parse_1mb_ratio_to_line_regex": round(t_parse / t_split, 1),
+        "parse_10k_lines_speedup_vs_session2": round(t_ref_parse / t_new_parse, 1),
         "check_program_us_per_line": round(us, 2),
         "check_program_lines": n_lines,
         "check_program_legal": bool(res.legal),
