@@ -779,6 +779,61 @@ _KEYWORDS = {"program", "end", "public", "sub", "function", "byval", "byref", "a
              "rem"}
 
 
+# Other common lines, each read by one regular expression into exactly what the grammar gives
+# (tests/io/test_mcbasic.py compares the two on random lines and on every line of the test
+# programs): ``x = 5``, ``k = k + 1`` (one operator, a number on the right), ``Sleep 100``,
+# and the ends and middles of blocks (End If, End While, ..., Next [i], Loop, Else). These
+# Nodes carry no "fast" mark: they get the static checks like any statement.
+_NUMBER = r"(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?"
+_NAME = r"[a-z_][a-z0-9_]*\$?"
+_TAIL = r"[ \t]*(?:'.*)?\Z"
+_ASSIGN_RE = re.compile(r"([ \t]*" + _NAME + r"[ \t]*)=[ \t]*(?:([+-]?)[ \t]*(" + _NUMBER + r")|("
+                        + _NAME + r")[ \t]*([-+*/])[ \t]*(" + _NUMBER + r"))" + _TAIL, re.IGNORECASE | re.DOTALL)
+_SLEEP_RE = re.compile(r"([ \t]*)(sleep)[ \t]+(" + _NUMBER + r")" + _TAIL, re.IGNORECASE | re.DOTALL)
+_END_RE = re.compile(r"[ \t]*(?:end[ \t]+(sub|function|if|while|select|with|try|onerror|onevent)"
+                     r"(?![a-z0-9_$])|(next)(?:[ \t]+(" + _NAME + r"))?|(loop)|(else))" + _TAIL,
+                     re.IGNORECASE | re.DOTALL)
+
+
+def _fast_simple(raw: str, line: int):
+    """A Node or _Part for the lines above, or None (the grammar reads the line)."""
+    m = _END_RE.match(raw)
+    if m:
+        end, nxt, var, loop, other = m.groups()
+        if end:
+            return _Part("end", 0, ("END_" + end.upper(),))
+        if nxt:
+            return None if var is not None and var.lower() in _KEYWORDS else _Part("next", 0, ())
+        return _Part("loop", 0, (None, None)) if loop else _Part("else", 0, ())
+    m = _ASSIGN_RE.match(raw)
+    if m:
+        head, sign, num, left, op, num2 = m.groups()
+        name = head.strip()
+        if name.lower() in _KEYWORDS or (left and (left.lower() in _KEYWORDS or left.lower() in _NONFINITE)):
+            return None
+        v = float(num if num is not None else num2)
+        if not math.isfinite(v):
+            return None  # the grammar gives the error
+        if left is None:
+            value = ("num", -v if sign == "-" else v)
+        else:
+            value = ("bin", op, ("var", left.lower(), left), ("num", v))
+        # the grammar places an assignment at its '=' (its first kept token)
+        node = Node("assign", line, len(head) + 1, target=("var", name.lower(), name), value=value)
+        node.text = raw.strip()
+        return node
+    m = _SLEEP_RE.match(raw)
+    if m:
+        v = float(m.group(3))
+        if not math.isfinite(v):
+            return None
+        node = Node("command", line, len(m.group(1)) + 1, name="sleep", orig=m.group(2),
+                    args=(("num", v),), nodal=())
+        node.text = raw.strip()
+        return node
+    return None
+
+
 def _fast_node(m, line: int, raw: str) -> Node | None:
     indent, cmd, elem, nums, tail = m.groups()
     if elem.lower() in _KEYWORDS:
@@ -964,12 +1019,16 @@ def _relocate(item, line: int, text: str):
 
 def _read_line(raw: str, line: int, parser, fast: bool):
     """One line -> a Node, a _Part, or None (blank or a comment). Its line is ``line``."""
-    if fast and "#" in raw:
-        m = _FAST_RE.match(raw)
-        if m:
-            node = _fast_node(m, line, raw)
-            if node is not None:
-                return node
+    if fast:
+        if "#" in raw:
+            m = _FAST_RE.match(raw)
+            if m:
+                node = _fast_node(m, line, raw)
+                if node is not None:
+                    return node
+        item = _fast_simple(raw, line)
+        if item is not None:
+            return item
     import lark
 
     try:

@@ -261,3 +261,68 @@ def test_regression_wspc_command_without_its_arguments():
     assert code_of("WSPC_ACTIVATE_ALL\n") == (401, 1)
     assert code_of("Program\n  WSPC_ACTIVATE ROBOT.ElementID\nEnd Program\n") == (401, 2)
     mb.parse_program("Program\n  WSPC_ACTIVATE_ALL ROBOT.ElementID\nEnd Program\n")
+
+
+# -- the other fast lines read exactly what the grammar reads ----------------------------------------
+def _item(x):
+    if isinstance(x, mb.Node):
+        return ("node", x.kind, x.line, x.col, x.text, x.f)
+    if isinstance(x, mb._Part):
+        return ("part", x.kind, x.col, x.fields)
+    return x
+
+
+def _fast_and_grammar(raw):
+    """(the fast reader's item, the grammar's item or its error code) for one line."""
+    fast = mb._fast_simple(raw, 7)
+    try:
+        slow = mb._read_line(raw, 7, mb._parser(), fast=False)
+    except WspcError as e:
+        slow = e.code
+    return fast, slow
+
+
+@st.composite
+def simple_line(draw):
+    sp = st.sampled_from(["", " ", "  ", "\t"])
+    name = draw(st.sampled_from(["x", "k", "Speed_2", "s$", "ROBOT", "loop", "next", "If", "nan", "Mod"]))
+    num = draw(st.sampled_from(["1", "0", "2.5", "1e3", ".5", "5.", "1e999", "007", "3E-2"]))
+    form = draw(st.sampled_from(["assign", "op", "sleep", "end", "next", "loop", "else", "junk"]))
+    tail = draw(st.sampled_from(["", " ' note", "'x", " Rem r", " junk"]))
+    if form == "assign":
+        body = f"{name}{draw(sp)}={draw(sp)}{draw(st.sampled_from(['', '-', '+', '- ']))}{num}"
+    elif form == "op":
+        left = draw(st.sampled_from(["k", "x", "inf", "Then", "a$"]))
+        body = f"{name} = {left}{draw(sp)}{draw(st.sampled_from(['+', '-', '*', '/']))}{draw(sp)}{num}"
+    elif form == "sleep":
+        body = f"{draw(st.sampled_from(['Sleep', 'SLEEP', 'sleep']))} {draw(st.sampled_from(['', '-']))}{num}"
+    elif form == "end":
+        body = f"{draw(st.sampled_from(['End', 'END', 'end']))}{draw(st.sampled_from([' ', '  ', chr(9)]))}" + \
+            draw(st.sampled_from(["If", "While", "Sub", "Function", "Select", "With", "Try", "OnError",
+                                  "OnEvent", "Iffy", "Program"]))
+    elif form == "next":
+        body = "Next" + draw(st.sampled_from(["", " i", " If", " i j", " I$"]))
+    else:
+        body = {"loop": "Loop", "else": "Else", "junk": name}[form]
+    return draw(sp) + body + tail
+
+
+@settings(max_examples=300, deadline=None)
+@given(simple_line())
+def test_fast_simple_lines_equal_the_grammar(raw):
+    fast, slow = _fast_and_grammar(raw)
+    if fast is not None:  # read by the fast path: exactly what the grammar reads
+        assert _item(fast) == _item(slow), raw
+
+
+def test_fast_simple_lines_on_the_test_programs():
+    from pathlib import Path
+
+    n = 0
+    for path in sorted((Path(__file__).resolve().parents[1] / "rules" / "programs").glob("*.prg")):
+        for raw in path.read_text(encoding="utf-8").splitlines():
+            fast, slow = _fast_and_grammar(raw)
+            if fast is not None:
+                n += 1
+                assert _item(fast) == _item(slow), raw
+    assert n >= 10  # the forms are common in real programs (20 of the lines here)
