@@ -782,13 +782,15 @@ _KEYWORDS = {"program", "end", "public", "sub", "function", "byval", "byref", "a
 # Other common lines, each read by one regular expression into exactly what the grammar gives
 # (tests/io/test_mcbasic.py compares the two on random lines and on every line of the test
 # programs): ``x = 5``, ``k = k + 1`` (one operator, a number on the right), ``Sleep 100``,
-# and the ends and middles of blocks (End If, End While, ..., Next [i], Loop, Else). These
+# ``If k < 3 Then``, and the ends and middles of blocks (End If, End While, ..., Next [i], Loop, Else). These
 # Nodes carry no "fast" mark: they get the static checks like any statement.
 _NUMBER = r"(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?"
 _NAME = r"[a-z_][a-z0-9_]*\$?"
 _TAIL = r"[ \t]*(?:'.*)?\Z"
 _ASSIGN_RE = re.compile(r"([ \t]*" + _NAME + r"[ \t]*)=[ \t]*(?:([+-]?)[ \t]*(" + _NUMBER + r")|("
                         + _NAME + r")[ \t]*([-+*/])[ \t]*(" + _NUMBER + r"))" + _TAIL, re.IGNORECASE | re.DOTALL)
+_IF_RE = re.compile(r"([ \t]*)(if)[ \t]+(" + _NAME + r")[ \t]*(<>|<=|>=|=|<|>)[ \t]*(" + _NUMBER
+                    + r")[ \t]+then" + _TAIL, re.IGNORECASE | re.DOTALL)
 _SLEEP_RE = re.compile(r"([ \t]*)(sleep)[ \t]+(" + _NUMBER + r")" + _TAIL, re.IGNORECASE | re.DOTALL)
 _END_RE = re.compile(r"[ \t]*(?:end[ \t]+(sub|function|if|while|select|with|try|onerror|onevent)"
                      r"(?![a-z0-9_$])|(next)(?:[ \t]+(" + _NAME + r"))?|(loop)|(else))" + _TAIL,
@@ -822,6 +824,13 @@ def _fast_simple(raw: str, line: int):
         node = Node("assign", line, len(head) + 1, target=("var", name.lower(), name), value=value)
         node.text = raw.strip()
         return node
+    m = _IF_RE.match(raw)
+    if m:  # If k < 3 Then (a block's head)
+        indent, _kw, left, op, num = m.groups()
+        v = float(num)
+        if left.lower() in _KEYWORDS or left.lower() in _NONFINITE or not math.isfinite(v):
+            return None
+        return _Part("if", len(indent) + 1, {"cond": ("bin", op, ("var", left.lower(), left), ("num", v))})
     m = _SLEEP_RE.match(raw)
     if m:
         v = float(m.group(3))

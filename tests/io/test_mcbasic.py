@@ -287,7 +287,7 @@ def simple_line(draw):
     sp = st.sampled_from(["", " ", "  ", "\t"])
     name = draw(st.sampled_from(["x", "k", "Speed_2", "s$", "ROBOT", "loop", "next", "If", "nan", "Mod"]))
     num = draw(st.sampled_from(["1", "0", "2.5", "1e3", ".5", "5.", "1e999", "007", "3E-2"]))
-    form = draw(st.sampled_from(["assign", "op", "sleep", "end", "next", "loop", "else", "junk"]))
+    form = draw(st.sampled_from(["assign", "op", "sleep", "end", "next", "loop", "else", "junk", "if"]))
     tail = draw(st.sampled_from(["", " ' note", "'x", " Rem r", " junk"]))
     if form == "assign":
         body = f"{name}{draw(sp)}={draw(sp)}{draw(st.sampled_from(['', '-', '+', '- ']))}{num}"
@@ -300,6 +300,10 @@ def simple_line(draw):
         body = f"{draw(st.sampled_from(['End', 'END', 'end']))}{draw(st.sampled_from([' ', '  ', chr(9)]))}" + \
             draw(st.sampled_from(["If", "While", "Sub", "Function", "Select", "With", "Try", "OnError",
                                   "OnEvent", "Iffy", "Program"]))
+    elif form == "if":
+        body = (f"{draw(st.sampled_from(['If', 'IF', 'if']))} {name}{draw(sp)}"
+                f"{draw(st.sampled_from(['=', '<>', '<', '>', '<=', '>=', '=<']))}{draw(sp)}{num}"
+                f"{draw(st.sampled_from([' Then', ' then', '  THEN', ' Then x = 1', 'Then']))}")
     elif form == "next":
         body = "Next" + draw(st.sampled_from(["", " i", " If", " i j", " I$"]))
     else:
