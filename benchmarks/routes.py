@@ -1,15 +1,17 @@
 """Route search on random workspace sets (16 and 1,000 boxes), and the point-graph build.
 
-* **Search**: the router's search (A*, straight-distance heuristic, on the pruned point graph
-  plus the query's own overlay holding its start and goal; ``route_attach_ms_*`` is building
-  that overlay, timed apart) vs the baseline: networkx's plain Dijkstra
-  (``nx.dijkstra_path``) on the unpruned point graph (every pair of points in a workspace
-  joined) with the same start and goal. Queries join random points of two workspaces of the
+* **Search**: the router's search (A*, straight-distance heuristic, over the pruned point graph
+  as CSR arrays plus the query's start and goal, compiled by numba — ``fastsearch.warm()`` is
+  called first, as a long-running process would; ``route_attach_ms_*`` is attaching the start
+  and goal, timed apart) vs the baseline: networkx's plain Dijkstra (``nx.dijkstra_path``) on
+  the unpruned point graph (every pair of points in a workspace joined) with the same start
+  and goal. Queries join random points of two workspaces of the
   largest strongly connected part of the workspace graph, so every query has a route; the
   lengths must agree (counted: ``*_disagreements``).
 * **Build**: ``routing._build_route_graph`` on a fresh set (intersection test = AABB sweep +
-  SAT on the candidates, numpy clique edges, pruning) vs all-pairs SAT plus the Python double
-  loop that built the unpruned graph before.
+  SAT on the candidates, the set's links, crossing points, CSR clique edges with pruning; the
+  networkx form is not built) vs all-pairs SAT plus the Python double loop that built the
+  unpruned networkx graph before.
 * ``route_plan_ms_1000``: the whole ``plan_route`` (k=1: search, conic refinement of the
   crossing points, rounding, legality re-check) on the same queries.
 """
@@ -24,8 +26,8 @@ from dataclasses import replace
 import networkx as nx
 import numpy as np
 
-from graphs import search as gsearch
 from planner.model import geometry as geo
+from planner.routing import fastsearch
 from planner.routing import router as routing
 from planner.model.random_sets import random_point_inside, random_workspace_set
 from planner.model.workspace import WorkspaceSet
@@ -69,14 +71,13 @@ def naive_point_graph(points, memberships, transfers=(), kinds=None) -> nx.DiGra
 
 
 def _graph_inputs(wset: WorkspaceSet, rg: routing.RouteGraph):
-    """The arguments ``point_graph`` was given for ``rg`` (read back from the built graph)."""
-    G = rg.G
-    pos = {n: d["pos"] for n, d in G.nodes(data=True)}
-    mem = {n: d["workspaces"] for n, d in G.nodes(data=True)}
-    kinds = {n: d["kind"] for n, d in G.nodes(data=True)}
+    """The arguments ``point_graph`` is given for ``rg`` (read back from its arrays)."""
+    A = rg.A
+    pos = {n: tuple(float(c) for c in p) for n, p in zip(A.names, A.pos)}
+    mem = dict(zip(A.names, A.node_ws))
+    kinds = dict(zip(A.names, A.kinds))
     # Every active link; the naive builder keeps one whose ends share a workspace inside.
-    tr = [(f"ex:{k.src}>{k.dst}", f"en:{k.dst}<{k.src}", {"workspaces": (k.src, k.dst)})
-          for k in wset.links if f"ex:{k.src}>{k.dst}" in G and f"en:{k.dst}<{k.src}" in G]
+    tr = [(A.names[u], A.names[v], {"workspaces": ws}) for u, v, ws in rg.transfers]
     return pos, mem, tr, kinds
 
 
@@ -119,19 +120,19 @@ def _search_times(rg: routing.RouteGraph, queries, *, baseline: bool):
         gw = routing._containing(wset, g, rg.active)
         t0 = time.perf_counter()
         q = routing._attach(rg, s, g, sw, gw)
-        goal = tuple(g[:3])
         t_att = time.perf_counter()
-        path = gsearch.shortest_route(q.G, "start", "goal", q.search_weight(), overlay=q.H,
-                                      heuristic=lambda u, v: math.dist(q.pos(u), goal))
+        path = q.search()
         t1 = time.perf_counter()
         ours.append(t1 - t_att)
         attach.append(t_att - t0)
-        lengths.append(gsearch.route_length(q.G, path, overlay=q.H))
+        lengths.append(q.length(path))
     if baseline:
         for s, g in queries:
             sw = routing._containing(wset, s, rg.active)
             gw = routing._containing(wset, g, rg.active)
-            U = routing._attach(rg, s, g, sw, gw).materialise()
+            q = routing._attach(rg, s, g, sw, gw)
+            U = nx.compose(q.overlay(), rg.G)
+            U.add_edges_from(q.overlay().edges(data=True))
             t0 = time.perf_counter()
             L = nx.dijkstra_path_length(U, "start", "goal", weight="weight")
             base.append((time.perf_counter() - t0, L))
@@ -149,7 +150,7 @@ def measure(n: int, n_queries: int, *, seed: int = 11, build_repeat: int = 1,
     t_build = best_time(lambda: routing._build_route_graph(_fresh(wset), active, OPTIONS.inset_mm),
                         repeat=build_repeat)
     rg = routing._build_route_graph(wset, active, OPTIONS.inset_mm)
-    out = {"n": n, "nodes": rg.G.number_of_nodes(), "edges": rg.G.number_of_edges(),
+    out = {"n": n, "nodes": rg.A.n_nodes, "edges": rg.A.n_edges,
            "routable_workspaces": comp, "queries": len(queries),
            "build_ms": t_build * 1e3}
     ours, _, lengths, attach = _search_times(rg, queries, baseline=False)
@@ -164,7 +165,7 @@ def measure(n: int, n_queries: int, *, seed: int = 11, build_repeat: int = 1,
             return naive_point_graph(*inputs)
 
         t_naive = best_time(naive_build, repeat=build_repeat)
-        full = replace(rg, G=naive_point_graph(*inputs))
+        full = replace(rg, _lazy={"G": naive_point_graph(*inputs)})
         out["baseline_nodes"] = full.G.number_of_nodes()
         out["baseline_edges"] = full.G.number_of_edges()
         out["baseline_build_ms"] = t_naive * 1e3
@@ -189,6 +190,7 @@ def _plan_ms(n: int, n_queries: int, seed: int = 11) -> float:
 
 
 def run(quick: bool) -> dict:
+    fastsearch.warm()
     q = 30 if quick else 200
     small = measure(16, q, build_repeat=3 if quick else 10)
     large = measure(1000, q, build_repeat=1 if quick else 3)

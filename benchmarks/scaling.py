@@ -20,7 +20,7 @@ def _plot(table: dict, path: Path) -> None:
 
     n = [int(k) for k in table]
     fig, ax = plt.subplots(figsize=(6, 4), dpi=100)
-    ax.loglog(n, [table[k]["search_ms"] for k in table], "o-", label="A*, pruned graph (ours)")
+    ax.loglog(n, [table[k]["search_ms"] for k in table], "o-", label="A*, CSR arrays, compiled (ours)")
     ax.loglog(n, [table[k]["baseline_search_ms"] for k in table], "s--",
               label="nx.dijkstra_path, full graph (baseline)")
     ax.loglog(n, [table[k]["build_ms"] for k in table], "^:", label="graph build (ours)")
@@ -38,6 +38,9 @@ def _plot(table: dict, path: Path) -> None:
 
 
 def run(quick: bool) -> dict:
+    from planner.routing import fastsearch
+
+    fastsearch.warm()  # a long-running process; the compiled search
     table = {}
     for n in SIZES:
         r = measure(n, 20 if quick else 100, seed=23, build_repeat=1)

@@ -24,6 +24,7 @@ __all__ = [
     "shortest_route_length",
     "k_shortest_routes",
     "alternative_routes",
+    "alternative_paths",
     "route_length",
     "hide_edges",
 ]
@@ -318,12 +319,48 @@ def alternative_routes(G: nx.DiGraph, source, target, k: int, weight="weight", *
     """
     if k < 1:
         raise ValueError(f"k must be >= 1, got {k}")
-    first = shortest_route(G, source, target, weight, heuristic, overlay=overlay)
+
+    def search(h_edges, h_nodes):
+        w = hide_edges(weight, h_edges, nodes=h_nodes) if (h_edges or h_nodes) else weight
+        return shortest_route(G, source, target, w, heuristic, overlay=overlay)
+
+    return alternative_paths(search, lambda p: route_length(G, p, weight, overlay=overlay), k,
+                             pivots=pivots, key=key, max_searches=max_searches,
+                             is_edge=lambda item: _edge_data(G, overlay, *item) is not None)
+
+
+def alternative_paths(search: Callable, length: Callable[[list], float], k: int, *,
+                      pivots: Callable[[list], Iterable], key: Callable[[list], Hashable] | None = None,
+                      max_searches: int | None = None,
+                      is_edge: Callable[[tuple], bool] = lambda item: True) -> list[list]:
+    """``alternative_routes`` for any graph: the branching scheme over a search function.
+
+    Parameters
+    ----------
+    search : ``search(hidden_edges: frozenset, hidden_nodes: frozenset) -> path``, a shortest
+        path with those edges (and every edge into those nodes) hidden; raises
+        ``nx.NetworkXNoPath`` when none is left. Called first with nothing hidden.
+    length : ``length(path) -> float``, the ranking
+    k, pivots, key, max_searches : as in ``alternative_routes``
+    is_edge : for a 2-tuple pivot, whether it names an edge (else it is hidden as a node)
+
+    Examples
+    --------
+    >>> paths = {frozenset(): ["s", "a", "g"], frozenset({"a"}): ["s", "b", "g"]}
+    >>> def search(e, n):
+    ...     if frozenset(n) not in paths:
+    ...         raise nx.NetworkXNoPath("none")
+    ...     return paths[frozenset(n)]
+    >>> alternative_paths(search, len, 3, pivots=lambda p: p[1:-1])
+    [['s', 'a', 'g'], ['s', 'b', 'g']]
+    """
+    if k < 1:
+        raise ValueError(f"k must be >= 1, got {k}")
+    first = search(frozenset(), frozenset())
     key = key or (lambda p: tuple(pivots(p)))
     budget = max_searches if max_searches is not None else 10 * k + 10
     tie = count()
-    heap = [(route_length(G, first, weight, overlay=overlay), next(tie), first, frozenset(),
-             frozenset())]
+    heap = [(length(first), next(tie), first, frozenset(), frozenset())]
     out, seen, tried = [], set(), set()
     while heap and len(out) < k:
         _, _, path, h_edges, h_nodes = heapq.heappop(heap)
@@ -337,20 +374,18 @@ def alternative_routes(G: nx.DiGraph, source, target, k: int, weight="weight", *
         for item in pivots(path):
             if budget <= 0:
                 break
-            is_edge = isinstance(item, tuple) and len(item) == 2 and \
-                _edge_data(G, overlay, *item) is not None
-            e2 = h_edges | {item} if is_edge else h_edges
-            n2 = h_nodes if is_edge else h_nodes | {item}
+            edge = isinstance(item, tuple) and len(item) == 2 and is_edge(item)
+            e2 = h_edges | {item} if edge else h_edges
+            n2 = h_nodes if edge else h_nodes | {item}
             if (e2, n2) in tried:
                 continue
             tried.add((e2, n2))
             budget -= 1
             try:
-                p = shortest_route(G, source, target, hide_edges(weight, e2, nodes=n2), heuristic,
-                                   overlay=overlay)
+                p = search(e2, n2)
             except nx.NetworkXNoPath:
                 continue
-            heapq.heappush(heap, (route_length(G, p, weight, overlay=overlay), next(tie), p, e2, n2))
+            heapq.heappush(heap, (length(p), next(tie), p, e2, n2))
     return out
 
 

@@ -2,19 +2,23 @@
 
 A ``QueryGraph`` is the read-only union of
 
-* ``G`` — the cached point graph of a workspace set (shared by every query, every thread);
-* ``H`` — this query's overlay: the "start" and "goal" nodes and their edges, and the inside
-  edges a veto makes necessary again (``graphs.build.pruned_edges``);
+* the cached point graph of a workspace set as arrays (``graphs.arrays.PointArrays``, shared by
+  every query and thread; node ids ``0 .. n-1``);
+* this query's "start" (id n) and "goal" (id n + 1) and their edges: inside edges to every
+  point of their workspaces, transfers when the start is at an exit / the goal at an entry;
 * ``moved`` — crossing points this query has moved onto the conic solver's optimum (the
   alternation of search and corner solve, ``router._alternate``). A moved point keeps only the
   workspaces (shrunk by the router's inset) that still contain it, so every edge through it
-  stays a straight move inside one box; its edges' lengths follow the new position.
+  stays a straight move inside one box; edge lengths follow the positions (weights are never
+  stored: every weight is the distance of the edge's ends).
 
-``nodes[n]`` and ``edges[u, v]`` read like networkx (attribute dicts: ``pos``, ``kind``,
-``workspaces``, ``weight``); ``weight(u, v, d)`` is the search's weight callable (None hides an
-edge whose moved end left every shared workspace) and ``heuristic(u, goal_pos)`` the straight
-distance (admissible and consistent: every weight is a straight length of the same positions).
-All of it lives in the query object: answers are pure functions of the query's inputs.
+``nodes[name]`` and ``edges[u, v]`` read like networkx (attribute dicts: ``pos``, ``kind``,
+``workspaces``, ``weight``), by node *name* (``"start"``, ``"x:3&7"`` ...). ``search(hidden
+edges, hidden nodes)`` is the compiled A* (``planner.routing.fastsearch``). A search that hides
+an inside edge switches this query to the unpruned arrays (``graphs.build.point_graph`` Notes:
+a pruned edge is unneeded only because a bypass exists, which a veto may hide), so vetoed
+searches stay exact. All of it lives in the query object: answers are pure functions of the
+query's inputs.
 """
 from __future__ import annotations
 
@@ -23,23 +27,23 @@ import math
 import networkx as nx
 import numpy as np
 
-__all__ = ["QueryGraph"]
+from planner.routing import fastsearch
+
+__all__ = ["QueryGraph", "inside_shrunk"]
+
 
 
 class _Nodes:
     def __init__(self, q: QueryGraph):
         self._q = q
 
-    def __getitem__(self, n):
+    def __getitem__(self, name):
         q = self._q
-        d = q.node_data(n)
-        m = q.moved.get(n)
-        if m is None:
-            return d
-        return {**d, "pos": m[0], "workspaces": m[1]}
+        i = q.id(name)
+        return {"pos": q.pos(name), "workspaces": q.ws(i), "kind": q.kind(i)}
 
-    def __contains__(self, n) -> bool:
-        return n in self._q.H or n in self._q.G
+    def __contains__(self, name) -> bool:
+        return name in self._q._ids or name in ("start", "goal")
 
 
 class _Edges:
@@ -52,78 +56,234 @@ class _Edges:
         d = q.raw_edge(u, v)
         if d is None:
             raise KeyError(f"no edge {u!r} -> {v!r}")
-        if not q.moved or (u not in q.moved and v not in q.moved):
+        if not q.moved:
             return d
-        ws = tuple(d["workspaces"])
+        iu, iv = q.id(u), q.id(v)
+        if iu not in q.moved and iv not in q.moved:
+            return d
+        ws = d["workspaces"]
         if d["kind"] == "inside":
-            for n in (u, v):
-                if n in q.moved:
-                    keep = set(q.moved[n][1])
+            for i in (iu, iv):
+                if i in q.moved:
+                    keep = set(q.moved[i][1])
                     ws = tuple(w for w in ws if w in keep)
         return {**d, "workspaces": ws, "weight": math.dist(q.pos(u), q.pos(v))}
 
 
 class QueryGraph:
-    """Union of the cached graph ``G`` and the query's overlay ``H`` (module docstring)."""
+    """The cached arrays plus one query's start, goal and moved points (module docstring).
 
-    def __init__(self, G: nx.DiGraph, H: nx.DiGraph, positions: dict | None = None):
-        self.G = G
-        self.H = H
-        #: node -> pos of the cached graph (read-only, shared; built once per graph)
-        self._pos = positions if positions is not None else {}
-        #: node -> (pos (3,) tuple mm, workspaces still containing it)
+    Parameters
+    ----------
+    rg : the router's ``RouteGraph`` (``A`` = pruned arrays, ``full_arrays()``, lazy ``G``)
+    start, goal : (3,) mm
+    start_ws, goal_ws : workspaces containing them
+    s_tr : {entry node id: (src, dst)} transfers out of a start at an exit point
+    g_tr : {exit node id: (src, dst)} transfers into a goal at an entry point
+    direct : ("inside" | "transfer", workspaces) of an edge start -> goal, or None
+    """
+
+    def __init__(self, rg, start, goal, start_ws, goal_ws, s_tr=None, g_tr=None, direct=None):
+        self.rg = rg
+        A = rg.A
+        self.A = A
+        self.n = n = A.n_nodes
+        self._ids = A.index
+        self.start_ws = tuple(start_ws)
+        self.goal_ws = tuple(goal_ws)
+        self._end_pos = np.array([start, goal], dtype=float).reshape(2, 3)
+        self.s_tr = dict(s_tr or {})
+        self.g_tr = dict(g_tr or {})
+        self.direct = direct
+        s_in = [A.members(w) for w in self.start_ws]
+        self.s_inside = np.unique(np.concatenate(s_in)) if s_in else np.zeros(0, np.int64)
+        g_in = np.zeros(n, dtype=bool)
+        for w in self.goal_ws:
+            g_in[A.members(w)] = True
+        self.g_inside = g_in.copy()
+        s_set = set(self.s_inside.tolist())
+        self.s_tr = {v: ws for v, ws in self.s_tr.items() if v not in s_set}
+        self.g_tr = {u: ws for u, ws in self.g_tr.items() if not g_in[u]}
+        self._s_set = s_set | set(self.s_tr)
+        self.s_nbr = np.array(sorted(self._s_set), dtype=np.int64)
+        for u in self.g_tr:
+            g_in[u] = True
+        self.g_in = g_in
+        #: node id -> (pos tuple mm, workspaces still containing it)
         self.moved: dict = {}
+        #: True once an inside edge was hidden: search the unpruned arrays (module docstring)
+        self.unpruned = False
         self.nodes = _Nodes(self)
         self.edges = _Edges(self)
 
-    def node_data(self, n) -> dict:
-        """The node's own attributes: the overlay's for its own nodes (start, goal), else the
-        cached graph's (an overlay edge into a cached node adds that node bare to ``H``)."""
-        d = self.H._node.get(n)
-        if d:
-            return d
-        if n in self.G:
-            return self.G._node[n]
-        raise KeyError(f"node {n!r} is not in the graph")
+    # -- names, nodes ------------------------------------------------------------------------
+    def id(self, name) -> int:
+        if name == "start":
+            return self.n
+        if name == "goal":
+            return self.n + 1
+        try:
+            return self._ids[name]
+        except KeyError:
+            raise KeyError(f"node {name!r} is not in the graph") from None
 
-    def raw_edge(self, u, v):
-        d = self.H._succ.get(u, {}).get(v)
-        return d if d is not None else self.G._succ.get(u, {}).get(v)
+    def name(self, i: int):
+        return "start" if i == self.n else "goal" if i == self.n + 1 else self.A.names[i]
 
-    def pos(self, n) -> tuple:
-        m = self.moved.get(n)
+    def ws(self, i: int) -> tuple:
+        if i == self.n:
+            return self.start_ws
+        if i == self.n + 1:
+            return self.goal_ws
+        m = self.moved.get(i)
+        return m[1] if m is not None else self.A.node_ws[i]
+
+    def kind(self, i: int) -> str:
+        if i >= self.n:
+            return "start" if i == self.n else "goal"
+        return self.A.kinds[i]
+
+    def pos(self, name) -> tuple:
+        i = self.id(name) if not isinstance(name, (int, np.integer)) else int(name)
+        if i >= self.n:
+            return tuple(float(c) for c in self._end_pos[i - self.n])
+        m = self.moved.get(i)
         if m is not None:
             return m[0]
-        p = self._pos.get(n)
-        return p if p is not None else self.node_data(n)["pos"]
-
-    def search_weight(self):
-        """The weight for a search now: the stored lengths while nothing has moved (fast),
-        else ``self.weight`` (lengths of the moved positions)."""
-        return self.weight if self.moved else "weight"
+        return tuple(float(c) for c in self.A.pos[i])
 
     def move(self, node, pos, workspaces) -> None:
         """Put crossing point ``node`` at ``pos`` (mm) for the rest of this query; it stays in
         ``workspaces`` (those of its own that still contain the new position)."""
-        self.moved[node] = (tuple(float(c) for c in pos), tuple(workspaces))
+        self.moved[self.id(node)] = (tuple(float(c) for c in pos), tuple(workspaces))
 
-    def weight(self, u, v, d):
-        """Search weight: straight length; None hides an inside edge left without a workspace."""
-        if self.moved and (u in self.moved or v in self.moved):
-            e = self.edges[u, v]
-            if e["kind"] == "inside" and not e["workspaces"]:
+    # -- edges -------------------------------------------------------------------------------
+    def _arrays(self):
+        return self.rg.full_arrays() if self.unpruned else self.A
+
+    def raw_edge(self, u, v):
+        """The edge's attributes as built (ignoring moves), or None."""
+        iu, iv = self.id(u), self.id(v)
+        n = self.n
+        if iu == n and iv == n + 1:
+            if self.direct is None:
                 return None
-            return e["weight"]
-        return d["weight"]
+            kind, ws = self.direct
+            return {"kind": kind, "workspaces": tuple(ws), "weight": math.dist(self.pos(u), self.pos(v))}
+        if iu == n:
+            if iv in self.s_tr:
+                kind, ws = "transfer", self.s_tr[iv]
+            elif iv in self._s_set:
+                kind, ws = "inside", tuple(w for w in self.A.node_ws[iv] if w in self.start_ws)
+            else:
+                return None
+        elif iv == n + 1:
+            if iu in self.g_tr:
+                kind, ws = "transfer", self.g_tr[iu]
+            elif iu < n and self.g_inside[iu]:
+                kind, ws = "inside", tuple(w for w in self.A.node_ws[iu] if w in self.goal_ws)
+            else:
+                return None
+        elif iu >= n or iv >= n:
+            return None
+        else:
+            A = self._arrays()
+            e = A.edge_id(iu, iv)
+            if e < 0:
+                return None
+            kind = "transfer" if A.transfer[e] else "inside"
+            ws = A.edge_workspaces(iu, iv)
+        return {"kind": kind, "workspaces": ws,
+                "weight": float(np.linalg.norm(np.subtract(self._raw_pos(iv), self._raw_pos(iu))))}
+
+    def _raw_pos(self, i):
+        return self._end_pos[i - self.n] if i >= self.n else self.A.pos[i]
+
+    def length(self, path) -> float:
+        """Length (mm) of a path of names at the current positions."""
+        return float(sum(math.dist(self.pos(a), self.pos(b)) for a, b in zip(path, path[1:])))
+
+    # -- search ------------------------------------------------------------------------------
+    def search(self, hidden_edges=(), hidden_nodes=()) -> list:
+        """Names of a shortest start -> goal path with ``hidden_edges`` ((u, v) name pairs) and
+        every edge into ``hidden_nodes`` hidden, at the current positions.
+
+        Raises nx.NetworkXNoPath when none is left."""
+        n = self.n
+        hidden = [(self.id(u), self.id(v)) for u, v in hidden_edges]
+        if not self.unpruned:
+            for u, v in hidden_edges:
+                d = self.raw_edge(u, v)
+                if d is not None and d["kind"] == "inside":
+                    self.unpruned = True
+                    break
+        A = self._arrays()
+        blocked_e = np.zeros(A.n_edges, dtype=bool)
+        blocked_n = np.zeros(n + 2, dtype=bool)
+        for name in hidden_nodes:
+            blocked_n[self.id(name)] = True
+        s_drop, g_in, direct = set(), self.g_in.copy(), self.direct is not None
+        for iu, iv in hidden:
+            if iu == n and iv == n + 1:
+                direct = False
+            elif iu == n:
+                s_drop.add(iv)
+            elif iv == n + 1:
+                g_in[iu] = False
+            elif iu < n and iv < n:
+                e = A.edge_id(iu, iv)
+                if e >= 0:
+                    blocked_e[e] = True
+        P = np.vstack([A.pos, self._end_pos])
+        if self.moved:
+            rev_ptr, rev_src, rev_eid = A.reverse()
+            for m, (p, keep) in self.moved.items():
+                P[m] = p
+                keep = set(keep)
+                lo, hi = A.indptr[m], A.indptr[m + 1]
+                for e, v in zip(range(lo, hi), A.indices[lo:hi].tolist()):
+                    if not A.transfer[e] and keep.isdisjoint(A.node_ws[v]):
+                        blocked_e[e] = True
+                lo, hi = rev_ptr[m], rev_ptr[m + 1]
+                for e, u in zip(rev_eid[lo:hi].tolist(), rev_src[lo:hi].tolist()):
+                    if not A.transfer[e] and keep.isdisjoint(A.node_ws[u]):
+                        blocked_e[e] = True
+                if m in self._s_set and m not in self.s_tr and keep.isdisjoint(self.start_ws):
+                    s_drop.add(m)
+                if g_in[m] and m not in self.g_tr and keep.isdisjoint(self.goal_ws):
+                    g_in[m] = False
+        s_nbr = self.s_nbr if not s_drop else \
+            np.array([v for v in self.s_nbr.tolist() if v not in s_drop], dtype=np.int64)
+        path = fastsearch.search(A.indptr, A.indices, P, blocked_e, blocked_n, s_nbr, g_in,
+                                 direct, lists=self.rg.lists(A))
+        if not path:
+            raise nx.NetworkXNoPath("no route from 'start' to 'goal'")
+        return [self.name(i) for i in path]
+
+    # -- networkx forms (tests, baselines, display) -------------------------------------------
+    def overlay(self) -> nx.DiGraph:
+        """The start, goal and their edges as a small networkx graph (as the router once built)."""
+        H = nx.DiGraph()
+        H.add_node("start", pos=self.pos("start"), workspaces=self.start_ws, kind="start")
+        H.add_node("goal", pos=self.pos("goal"), workspaces=self.goal_ws, kind="goal")
+        for v in self.s_nbr.tolist():
+            H.add_edge("start", self.name(v), **self.raw_edge("start", self.name(v)))
+        for u in np.flatnonzero(self.g_in).tolist():
+            H.add_edge(self.name(u), "goal", **self.raw_edge(self.name(u), "goal"))
+        if self.direct is not None:
+            H.add_edge("start", "goal", **self.raw_edge("start", "goal"))
+        return H
 
     def materialise(self) -> nx.DiGraph:
         """A plain networkx copy of the union (tests and baselines; copies the whole graph)."""
-        U = nx.compose(self.H, self.G)  # the cached graph's node attributes win over bare ones
-        U.add_edges_from(self.H.edges(data=True))  # the overlay's edges win
-        for n in self.moved:
-            U.nodes[n].update(pos=self.moved[n][0], workspaces=self.moved[n][1])
+        H = self.overlay()
+        U = nx.compose(H, self.rg.G)
+        U.add_edges_from(H.edges(data=True))
+        for i, (p, ws) in self.moved.items():
+            U.nodes[self.name(i)].update(pos=p, workspaces=ws)
+        moved = {self.name(i) for i in self.moved}
         for u, v in list(U.edges):
-            if u in self.moved or v in self.moved:
+            if u in moved or v in moved:
                 U.edges[u, v].update(self.edges[u, v])
         return U
 

@@ -61,7 +61,9 @@ from typing import Callable, Literal, Sequence
 
 import networkx as nx
 import numpy as np
+import scipy.sparse as sp
 
+from graphs import arrays as garrays
 from graphs import build as gbuild
 from graphs import search as gsearch
 
@@ -115,14 +117,18 @@ class RouteOptions:
 # The prepared graph (no start/goal), cached per (set, active, inset)
 # ---------------------------------------------------------------------------------------------
 
-@dataclass
+@dataclass(eq=False)
 class RouteGraph:
-    """The point graph of one workspace set without a query, and what is needed to use it."""
+    """The point graph of one workspace set without a query, and what is needed to use it.
+
+    ``A`` is the graph the search runs on (arrays, ``graphs.arrays``); ``G``, the same graph
+    in networkx form (export, ``wspc graph``, tests), is built on first use only.
+    """
 
     wset: WorkspaceSet
     active: np.ndarray          # bool (m,)
     inset: float
-    G: nx.DiGraph
+    A: garrays.PointArrays
     #: Active links as arrays (src, dst numbers; exit, entry world points; their radii R), so a
     #: query tests "start at an exit / goal at an entry" without a Python loop over links.
     link_src: np.ndarray = field(default=None, repr=False)
@@ -131,17 +137,50 @@ class RouteGraph:
     link_entry: np.ndarray = field(default=None, repr=False)
     link_r_src: np.ndarray = field(default=None, repr=False)
     link_r_dst: np.ndarray = field(default=None, repr=False)
-    #: Condensation of the workspace graph (links + intersections): a query whose goal
-    #: workspaces are unreachable from its start workspaces there has no route in the point
-    #: graph either (every point-graph edge stays in one workspace or follows a link), so it
-    #: fails in microseconds instead of exhausting the point graph.
-    reach: nx.DiGraph = field(default=None, repr=False)
-    #: node -> position (mm) of every node of G, for the search heuristic (read-only).
-    positions: dict = field(default=None, repr=False)
+    #: The workspace graph (links + intersections) as a sparse (m, m) matrix over positions in
+    #: the set: a query whose goal workspaces are unreachable from its start workspaces there
+    #: has no route in the point graph either (every point-graph edge stays in one workspace or
+    #: follows a link), so it fails at once instead of exhausting the point graph.
+    reach: "sp.csr_matrix" = field(default=None, repr=False)
+    #: (src node id, dst node id, (src, dst) numbers) of every active link's transfer
+    transfers: list = field(default_factory=list, repr=False)
+    _lazy: dict = field(default_factory=dict, repr=False)
 
     @property
     def active_numbers(self) -> tuple[int, ...]:
         return tuple(n for n, a in zip(self.wset.numbers, self.active) if a)
+
+    def _once(self, key, make):
+        with _CACHE_LOCK:
+            hit = self._lazy.get(key)
+        if hit is None:
+            hit = make()
+            with _CACHE_LOCK:
+                hit = self._lazy.setdefault(key, hit)
+        return hit
+
+    @property
+    def G(self) -> nx.DiGraph:
+        """The pruned point graph as ``graphs.build.point_graph`` builds it (lazy, cached)."""
+        def make():
+            A = self.A
+            G = gbuild.point_graph(dict(zip(A.names, A.pos)), dict(zip(A.names, A.node_ws)),
+                                   [(A.names[u], A.names[v], {"workspaces": ws})
+                                    for u, v, ws in self.transfers],
+                                   dict(zip(A.names, A.kinds)))
+            G.graph["inset_mm"] = self.inset
+            return G
+        return self._once("G", make)
+
+    def full_arrays(self) -> garrays.PointArrays:
+        """The unpruned arrays (every ordered pair of a workspace's points), for vetoed searches."""
+        A = self.A
+        return self._once("full", lambda: garrays.point_arrays(
+            A.names, A.pos, A.node_ws, A.kinds, self.transfers, prune=False))
+
+    def lists(self, A: garrays.PointArrays):
+        """(indptr, indices) of ``A`` as Python lists, for the interpreted search (cached)."""
+        return self._once(("lists", A.pruned), lambda: (A.indptr.tolist(), A.indices.tolist()))
 
 
 def _nudge(wset: WorkspaceSet, number: int, local, inset: float) -> np.ndarray:
@@ -151,6 +190,16 @@ def _nudge(wset: WorkspaceSet, number: int, local, inset: float) -> np.ndarray:
     lo = np.minimum(inset, d / 2.0)
     u = np.clip(np.asarray(local, dtype=float), lo, d - lo)
     return wset.to_world(number, u)
+
+
+def _nudge_many(wset: WorkspaceSet, idx: np.ndarray, world: np.ndarray, inset: float) -> np.ndarray:
+    """Points (k, 3) of boxes ``idx`` (positions), each clamped into its box shrunk by inset."""
+    if not len(idx):
+        return np.zeros((0, 3))
+    o, R, d = wset.origins[idx], wset.rotations[idx], wset.dims[idx]
+    u = np.einsum("kj,kji->ki", world - o, R)
+    lo = np.minimum(inset, d / 2.0)
+    return o + np.einsum("kij,kj->ki", R, np.clip(u, lo, d - lo))
 
 
 def _intersection_points(wset: WorkspaceSet, pairs, inset: float, iters: int = 300):
@@ -167,32 +216,40 @@ def _intersection_points(wset: WorkspaceSet, pairs, inset: float, iters: int = 3
     lo_b, hi_b = np.minimum(inset, db / 2), db - np.minimum(inset, db / 2)
 
     def proj(x, o_, R_, lo, hi):
-        u = np.einsum("kj,kji->ki", x - o_, R_)
-        return o_ + np.einsum("kij,kj->ki", R_, np.clip(u, lo, hi))
+        # (x - o) @ R per pair, clipped, back: matmul on (k, 1, 3) @ (k, 3, 3) (faster than einsum)
+        u = np.matmul((x - o_)[:, None, :], R_)[:, 0]
+        return o_ + np.matmul(R_, np.clip(u, lo, hi)[:, :, None])[:, :, 0]
 
-    ca = oa + np.einsum("kij,kj->ki", Ra, da / 2)
-    cb = ob + np.einsum("kij,kj->ki", Rb, db / 2)
+    ca = oa + np.matmul(Ra, (da / 2)[:, :, None])[:, :, 0]
+    cb = ob + np.matmul(Rb, (db / 2)[:, :, None])[:, :, 0]
     x = (ca + cb) / 2.0
+    # Iterate only the pairs not yet converged (most take a few steps; thin or slanted
+    # intersections take hundreds): the same fixed point, far fewer operations.
+    todo = np.arange(len(pairs))
     for _ in range(iters):
-        x_new = proj(proj(x, oa, Ra, lo_a, hi_a), ob, Rb, lo_b, hi_b)
-        if np.max(np.abs(x_new - x)) < 1e-10:
-            x = x_new
+        if not len(todo):
             break
-        x = x_new
+        xt = x[todo]
+        x_new = proj(proj(xt, oa[todo], Ra[todo], lo_a[todo], hi_a[todo]),
+                     ob[todo], Rb[todo], lo_b[todo], hi_b[todo])
+        moving = np.max(np.abs(x_new - xt), axis=1) >= 1e-10
+        x[todo] = x_new
+        todo = todo[moving]
     # x is in shrunk b exactly; accept if (almost) in shrunk a too.
     u = np.einsum("kj,kji->ki", x - oa, Ra)
     viol = np.maximum(lo_a - u, u - hi_a).max(axis=1)
     return x, viol <= 1e-7
 
 
-def _in_shrunk(wset: WorkspaceSet, pts: np.ndarray, inset: float, active: np.ndarray) -> np.ndarray:
-    """bool (n, m): point in box shrunk by inset (1e-9 mm slack for float noise), active only."""
-    if not len(pts):
-        return np.zeros((0, len(wset)), dtype=bool)
-    inside = np.zeros((len(pts), len(wset)), dtype=bool)
+def _in_shrunk_pairs(wset: WorkspaceSet, pts: np.ndarray, inset: float,
+                     active: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(point index (h,), box position (h,)) of every point in an active box shrunk by inset
+    (1e-9 mm slack for float noise). Sparse: a dense points x boxes matrix is ~500 MB at
+    10,000 boxes."""
+    none = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
     idx = np.flatnonzero(active)
-    if not len(idx):
-        return inside
+    if not len(pts) or not len(idx):
+        return none
     # Candidates by a KD-tree on the box centres: a point of a box is within its half-diagonal
     # of the centre, so a ball of the largest half-diagonal finds every box that may hold it
     # (O(n log m), not n x m); the exact test below decides.
@@ -204,70 +261,68 @@ def _in_shrunk(wset: WorkspaceSet, pts: np.ndarray, inset: float, active: np.nda
     hits = cKDTree(centres).query_ball_point(pts, radius)
     counts = np.fromiter((len(h) for h in hits), dtype=np.int64, count=len(pts))
     if not counts.sum():
-        return inside
+        return none
     pi = np.repeat(np.arange(len(pts)), counts)
     g = idx[np.concatenate([np.asarray(h, dtype=np.int64) for h in hits if h])]
-    u = np.einsum("nk,nkj->nj", pts[pi] - wset.origins[g], wset.rotations[g])
+    u = np.matmul((pts[pi] - wset.origins[g])[:, None, :], wset.rotations[g])[:, 0]
     d = wset.dims[g]
     lo_i = np.minimum(inset, d / 2)
     ok = np.all((u >= lo_i - 1e-9) & (u <= d - lo_i + 1e-9), axis=1)
-    inside[pi[ok], g[ok]] = True
-    return inside
+    return pi[ok], g[ok]
 
 
 def _build_route_graph(wset: WorkspaceSet, active: np.ndarray, inset: float) -> RouteGraph:
-    act = {n for n, a in zip(wset.numbers, active) if a}
-    pos, kinds, transfers, own = {}, {}, [], {}
-    for link in wset.links:
-        if link.src not in act or link.dst not in act:
-            continue
-        ex = wset[link.src].exit_to(link.dst)
-        en = wset[link.dst].entry_from(link.src)
-        u, v = f"ex:{link.src}>{link.dst}", f"en:{link.dst}<{link.src}"
-        pos[u] = _nudge(wset, link.src, ex.local, inset)
-        pos[v] = _nudge(wset, link.dst, en.local, inset)
-        kinds[u], kinds[v] = "exit", "entry"
-        own[u], own[v] = (link.src,), (link.dst,)
-        transfers.append((u, v, {"workspaces": (link.src, link.dst)}))
-    pairs = [(a, b) for a, b in wset.intersecting_pairs if a in act and b in act]
-    xs, ok = _intersection_points(wset, pairs, inset)
-    for (a, b), x, good in zip(pairs, xs, ok):
-        if good:
-            name = f"x:{a}&{b}"
-            pos[name] = x
-            kinds[name] = "crossing"
-            own[name] = (a, b)
-    names = list(pos)
-    P = np.array([pos[n] for n in names]).reshape(-1, 3)
-    inside = _in_shrunk(wset, P, inset, active)
     nums = np.array(wset.numbers)
-    memberships = {}
-    for r, n in enumerate(names):
-        ws = set(int(w) for w in nums[inside[r]]) | set(own[n])
-        memberships[n] = ws
-    G = gbuild.point_graph(pos, memberships, transfers, kinds)
-    G.graph["inset_mm"] = inset
     src_p, dst_p, ex_w, en_w = legality._all_link_arrays(wset)
     on = active[src_p] & active[dst_p] if len(src_p) else np.zeros(0, dtype=bool)
-    W = nx.DiGraph()
-    W.add_nodes_from(act)
-    W.add_edges_from((int(nums[a]), int(nums[b])) for a, b in zip(src_p[on], dst_p[on]))
-    W.add_edges_from(pair for a, b in pairs for pair in ((a, b), (b, a)))
-    return RouteGraph(wset, active, inset, G, link_src=nums[src_p[on]], link_dst=nums[dst_p[on]],
+    ls, ld = src_p[on], dst_p[on]
+    names, own, kinds = [], [], []
+    for a, b in zip(nums[ls].tolist(), nums[ld].tolist()):
+        names += [f"ex:{a}>{b}", f"en:{b}<{a}"]
+        own += [(a,), (b,)]
+        kinds += ["exit", "entry"]
+    pts = [np.stack([_nudge_many(wset, ls, ex_w[on], inset),
+                     _nudge_many(wset, ld, en_w[on], inset)], axis=1).reshape(-1, 3)]
+    act = set(nums[active].tolist())
+    pairs = [(a, b) for a, b in wset.intersecting_pairs if a in act and b in act]
+    xs, ok = _intersection_points(wset, pairs, inset)
+    for (a, b), good in zip(pairs, ok.tolist()):
+        if good:
+            names.append(f"x:{a}&{b}")
+            own.append((a, b))
+            kinds.append("crossing")
+    pts.append(xs[ok].reshape(-1, 3))
+    P = np.concatenate(pts).reshape(-1, 3)
+    rows, cols = _in_shrunk_pairs(wset, P, inset, active)
+    ws_of = [set(o) for o in own]
+    for r, c in zip(rows.tolist(), nums[cols].tolist()):
+        ws_of[r].add(c)
+    node_ws = [tuple(sorted(ws)) for ws in ws_of]
+    k = np.arange(len(ls))
+    transfers = list(zip((2 * k).tolist(), (2 * k + 1).tolist(),
+                         zip(nums[ls].tolist(), nums[ld].tolist())))
+    A = garrays.point_arrays(names, P, node_ws, kinds, transfers)
+    # The workspace graph (links + intersections both ways) as a sparse matrix over positions.
+    pa = np.array([wset.position_of(a) for a, _ in pairs], dtype=np.int64).reshape(-1)
+    pb = np.array([wset.position_of(b) for _, b in pairs], dtype=np.int64).reshape(-1)
+    src, dst = np.concatenate([ls, pa, pb]), np.concatenate([ld, pb, pa])
+    m = len(wset)
+    W = sp.csr_matrix((np.ones(len(src), dtype=np.int8), (src, dst)), shape=(m, m))
+    return RouteGraph(wset, active, inset, A, link_src=nums[ls], link_dst=nums[ld],
                       link_exit=ex_w[on], link_entry=en_w[on],
-                      link_r_src=wset.tolerances[src_p[on]], link_r_dst=wset.tolerances[dst_p[on]],
-                      reach=nx.condensation(W),
-                      positions={n: d["pos"] for n, d in G.nodes(data=True)})
+                      link_r_src=wset.tolerances[ls], link_r_dst=wset.tolerances[ld],
+                      reach=W, transfers=transfers)
 
 
 def _reachable(rg: RouteGraph, start_ws, goal_ws) -> bool:
     """Can any goal workspace be reached from any start workspace (workspace graph)?"""
-    C = rg.reach
-    m = C.graph["mapping"]
-    goals = {m[w] for w in goal_ws}
+    from scipy.sparse.csgraph import breadth_first_order
+
+    goals = {rg.wset.position_of(w) for w in goal_ws}
     for w in start_ws:
-        c = m[w]
-        if c in goals or goals & nx.descendants(C, c):
+        seen = breadth_first_order(rg.reach, rg.wset.position_of(w), directed=True,
+                                   return_predecessors=False)
+        if goals.intersection(seen.tolist()):
             return True
     return False
 
@@ -363,10 +418,10 @@ def _containing(wset: WorkspaceSet, p, active: np.ndarray) -> tuple[int, ...]:
 
 def _attach(rg: RouteGraph, start: np.ndarray, goal: np.ndarray, start_ws, goal_ws) -> QueryGraph:
     """This query's view of the prepared graph: "start"/"goal" and their edges live in the
-    query's own overlay; the cached graph is not touched (no lock, safe across threads and
+    query object; the cached graph is not touched (no lock, safe across threads and
     across robot-check callbacks)."""
-    G = rg.G
-    s_tr, g_tr, direct = [], [], []
+    A = rg.A
+    s_tr, g_tr, direct = {}, {}, []
     if len(rg.link_src):
         # Rule 11: closer than R and inside the point's own workspace (the half-sphere).
         at_exit = (np.linalg.norm(rg.link_exit - start[:3], axis=1) < rg.link_r_src) & \
@@ -376,27 +431,14 @@ def _attach(rg: RouteGraph, start: np.ndarray, goal: np.ndarray, start_ws, goal_
         for i in np.flatnonzero(at_exit | at_entry).tolist():
             src, dst, a, b = int(rg.link_src[i]), int(rg.link_dst[i]), at_exit[i], at_entry[i]
             if a:
-                s_tr.append((f"en:{dst}<{src}", {"workspaces": (src, dst)}))
+                s_tr.setdefault(A.index[f"en:{dst}<{src}"], (src, dst))
             if b:
-                g_tr.append((f"ex:{src}>{dst}", {"workspaces": (src, dst)}))
+                g_tr.setdefault(A.index[f"ex:{src}>{dst}"], (src, dst))
             if a and b:
                 direct.append((src, dst))
-    H = nx.DiGraph()
-    H.add_node("start", pos=tuple(start[:3]), workspaces=start_ws, kind="start")
-    H.add_node("goal", pos=tuple(goal[:3]), workspaces=goal_ws, kind="goal")
-    H.add_edges_from(gbuild.attach_point(G, "start", start[:3], start_ws, outgoing=True,
-                                         transfers=s_tr))
-    H.add_edges_from(gbuild.attach_point(G, "goal", goal[:3], goal_ws, outgoing=False,
-                                         transfers=g_tr))
-    length = float(np.linalg.norm(goal[:3] - start[:3]))
     common = sorted(set(start_ws) & set(goal_ws))
-    if common:
-        H.add_edge("start", "goal", weight=length, kind="inside", workspaces=tuple(common))
-    elif direct:  # start at an exit point, goal at its linked entry point
-        H.add_edge("start", "goal", weight=length, kind="transfer", workspaces=direct[0])
-    if rg.positions is None:  # a RouteGraph made by hand (benchmark baselines)
-        rg.positions = {n: d["pos"] for n, d in G.nodes(data=True)}
-    return QueryGraph(G, H, rg.positions)
+    edge = ("inside", tuple(common)) if common else ("transfer", direct[0]) if direct else None
+    return QueryGraph(rg, start[:3], goal[:3], start_ws, goal_ws, s_tr, g_tr, edge)
 
 
 @contextmanager
@@ -673,20 +715,15 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
     vetoed: set = set()
     last_reason = None
     q = _attach(rg, start, goal, start_ws, goal_ws)
-    restore = _restorer(q)
-    goal_xyz = tuple(goal[:3])
-
-    def heuristic(u, _v):
-        return math.dist(q.pos(u), goal_xyz)
 
     for attempt in range(options.max_reroutes + 1):
-        restore(vetoed)
-        weight = gsearch.hide_edges(q.search_weight(), vetoed) if vetoed else q.search_weight()
+        def search(h_edges, h_nodes):
+            return q.search(vetoed | h_edges, h_nodes)
+
         try:
-            paths = gsearch.alternative_routes(
-                q.G, "start", "goal", options.k, weight, pivots=lambda p: _pivots(q, p),
-                key=lambda p: _label(q, p)[1], max_searches=options.max_candidates,
-                heuristic=heuristic, overlay=q.H)
+            paths = gsearch.alternative_paths(
+                search, q.length, options.k, pivots=lambda p: _pivots(q, p),
+                key=lambda p: _label(q, p)[1], max_searches=options.max_candidates)
         except nx.NetworkXNoPath:
             if last_reason is None:
                 raise NoRoute(f"no legal route from workspace(s) {list(start_ws)} to "
@@ -696,7 +733,7 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
         found = [_realise(rg, q, p, start, goal, options, robot) for p in paths]
         found.sort(key=lambda ro: ro[0].length_mm)
         if options.refine:
-            found[0] = _alternate(rg, q, found[0], vetoed, heuristic, start, goal, options, robot)
+            found[0] = _alternate(rg, q, found[0], vetoed, start, goal, options, robot)
             found.sort(key=lambda ro: ro[0].length_mm)
         if leg_check is None:
             return [_with_notes(r, notes, "") if notes else r for r, _, _ in found]
@@ -723,7 +760,7 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
 MAX_ALTERNATIONS = 8
 
 
-def _alternate(rg: RouteGraph, q: QueryGraph, found, vetoed, heuristic, start, goal,
+def _alternate(rg: RouteGraph, q: QueryGraph, found, vetoed, start, goal,
                options: RouteOptions, robot: str):
     """Alternate the search and the corner solve until the path stops changing.
 
@@ -740,10 +777,9 @@ def _alternate(rg: RouteGraph, q: QueryGraph, found, vetoed, heuristic, start, g
         if not corners:
             break
         for node, x in corners.items():
-            q.move(node, x, inside_shrunk(rg.wset, x, q.G.nodes[node]["workspaces"], rg.inset))
-        weight = gsearch.hide_edges(q.weight, vetoed) if vetoed else q.weight
+            q.move(node, x, inside_shrunk(rg.wset, x, q.A.node_ws[q.id(node)], rg.inset))
         try:
-            new_path = gsearch.shortest_route(q.G, "start", "goal", weight, heuristic, overlay=q.H)
+            new_path = q.search(vetoed)
         except nx.NetworkXNoPath:  # pragma: no cover - the old path is still in the graph
             break
         if new_path == path:
@@ -753,27 +789,6 @@ def _alternate(rg: RouteGraph, q: QueryGraph, found, vetoed, heuristic, start, g
             break
         (route, origin, corners), path = cand, new_path
     return route, origin, corners
-
-
-def _restorer(q: QueryGraph):
-    """``restore(vetoed)``: before a search that hides inside edges, add back the edges the
-    point graph pruned in those edges' workspaces (``graphs.build.point_graph``, Notes: a pruned
-    edge is only ever unneeded because a bypass edge exists; a veto can hide the bypass). They
-    go into the query's overlay: the cached graph stays as it is."""
-    done: set = set()
-
-    def restore(vetoed) -> None:
-        todo = set()
-        for u, v in vetoed:
-            d = q.raw_edge(u, v)
-            if d is not None and d["kind"] == "inside":
-                todo.update(w for w in d["workspaces"] if w not in done)
-        if todo:
-            done.update(todo)
-            q.H.add_edges_from(e for e in gbuild.pruned_edges(q.G, sorted(todo))
-                               if not q.H.has_edge(e[0], e[1]))
-
-    return restore
 
 
 def _with_notes(route: Route, notes: Sequence[str], prefix: str = "") -> Route:

@@ -1,0 +1,116 @@
+"""The router's array search (planner.routing.query / fastsearch) against the networkx
+reference: Dijkstra on the query's graph materialised as one plain networkx graph (unpruned,
+every pair of a workspace's points joined), with vetoes and moved points; and the compiled
+search against the interpreted one (same source, same paths)."""
+import math
+
+import networkx as nx
+import numpy as np
+import pytest
+
+from benchmarks.routes import _graph_inputs, _queries, naive_point_graph
+from graphs import search as gsearch
+from planner.model.random_sets import random_workspace_set
+from planner.routing import fastsearch
+from planner.routing import router as routing
+from planner.routing.query import inside_shrunk
+
+
+def _case(seed, n):
+    rng = np.random.default_rng(seed)
+    wset = random_workspace_set(rng, n)
+    rg = routing._build_route_graph(wset, np.ones(len(wset), dtype=bool), 0.01)
+    queries, _ = _queries(wset, rng, 6)
+    return wset, rg, queries
+
+
+def _reference_graph(wset, rg, q):
+    """The query's graph in networkx, every pair of a workspace's points joined (no pruning)."""
+    full = naive_point_graph(*_graph_inputs(wset, rg))
+    U = nx.compose(q.overlay(), full)
+    U.add_edges_from(q.overlay().edges(data=True))
+    return U
+
+
+@pytest.mark.parametrize("seed,n", [(1, 16), (2, 40), (3, 120)])
+def test_search_is_dijkstra_on_the_full_graph(seed, n):
+    wset, rg, queries = _case(seed, n)
+    for s, g in queries:
+        sw = routing._containing(wset, s, rg.active)
+        gw = routing._containing(wset, g, rg.active)
+        q = routing._attach(rg, s, g, sw, gw)
+        U = _reference_graph(wset, rg, q)
+        ref = nx.dijkstra_path_length(U, "start", "goal")
+        path = q.search()
+        assert q.length(path) == pytest.approx(ref, rel=1e-9)
+        assert all(q.raw_edge(a, b) is not None for a, b in zip(path, path[1:]))
+        # Veto the path's middle edge (an inside edge: the search switches to the unpruned
+        # arrays) and compare with networkx's search hiding the same edge.
+        mid = len(path) // 2
+        veto = {(path[mid - 1], path[mid])}
+        try:
+            ref2 = nx.dijkstra_path_length(U, "start", "goal",
+                                           weight=gsearch.hide_edges("weight", veto))
+        except nx.NetworkXNoPath:
+            ref2 = None
+        try:
+            got2 = q.length(q.search(veto))
+        except nx.NetworkXNoPath:
+            got2 = None
+        assert (got2 is None) == (ref2 is None)
+        if ref2 is not None:
+            assert got2 == pytest.approx(ref2, rel=1e-9)
+
+
+def test_moved_points_search_the_moved_graph():
+    """Crossing points moved (as the alternation does) keep only the workspaces that still
+    hold them: the search equals Dijkstra on the materialised moved graph with the edges left
+    without a workspace removed."""
+    wset, rg, queries = _case(7, 60)
+    rng = np.random.default_rng(0)
+    for s, g in queries:
+        sw = routing._containing(wset, s, rg.active)
+        gw = routing._containing(wset, g, rg.active)
+        q = routing._attach(rg, s, g, sw, gw)
+        crossings = [i for i, k in enumerate(rg.A.kinds) if k == "crossing"]
+        for i in rng.choice(crossings, min(15, len(crossings)), replace=False).tolist():
+            name = rg.A.names[i]
+            x = rg.A.pos[i] + rng.normal(0, 5.0, 3)
+            q.move(name, x, inside_shrunk(wset, x, rg.A.node_ws[i], rg.inset))
+        U = q.materialise()
+        U.remove_edges_from([(a, b) for a, b, d in U.edges(data=True)
+                             if d["kind"] == "inside" and not d["workspaces"]])
+        try:
+            ref = nx.dijkstra_path_length(U, "start", "goal")
+        except nx.NetworkXNoPath:
+            ref = None
+        try:
+            got = q.length(q.search())
+        except nx.NetworkXNoPath:
+            got = None
+        assert (got is None) == (ref is None)
+        if ref is not None:
+            assert got == pytest.approx(ref, rel=1e-9)
+
+
+def test_compiled_search_equals_interpreted():
+    if not fastsearch.warm():  # pragma: no cover - numba is a dependency
+        pytest.skip("numba not importable")
+    wset, rg, queries = _case(4, 200)
+    A = rg.A
+    rng = np.random.default_rng(1)
+    for s, g in queries:
+        sw = routing._containing(wset, s, rg.active)
+        gw = routing._containing(wset, g, rg.active)
+        q = routing._attach(rg, s, g, sw, gw)
+        P = np.vstack([A.pos, [s[:3], g[:3]]])
+        for frac in (0.0, 0.3):
+            blocked = rng.random(A.n_edges) < frac
+            args = (A.indptr, A.indices, P, blocked, np.zeros(A.n_nodes + 2, dtype=bool),
+                    q.s_nbr, q.g_in, q.direct is not None)
+            a = fastsearch.search(*args, compiled=True)
+            b = fastsearch.search(*args, compiled=False)
+            assert a == b
+            if frac == 0.0:
+                assert a and math.isclose(q.length([q.name(i) for i in a]),
+                                          q.length(q.search()), rel_tol=1e-12)
