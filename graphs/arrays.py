@@ -17,6 +17,7 @@ the sources and ``rev_eid`` the edge ids.
 """
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -95,10 +96,16 @@ def _sorted_unique(a: np.ndarray) -> np.ndarray:
     return a[np.r_[True, a[1:] != a[:-1]]] if len(a) else a
 
 
+def ptr_of_nodes(node_ws: Sequence[tuple]) -> np.ndarray:
+    """(n + 1,) offsets of each node's workspaces in the flattened memberships."""
+    return np.r_[0, np.cumsum(np.fromiter(map(len, node_ws), dtype=np.int64, count=len(node_ws)))]
+
+
 def _members(node_ws: Sequence[tuple], n: int):
     """Workspace -> node CSR: (keys, ptr, nodes)."""
-    counts = np.fromiter((len(ws) for ws in node_ws), dtype=np.int64, count=n)
-    flat_ws = np.fromiter((w for ws in node_ws for w in ws), dtype=np.int64, count=int(counts.sum()))
+    counts = np.fromiter(map(len, node_ws), dtype=np.int64, count=n)
+    flat_ws = np.fromiter(itertools.chain.from_iterable(node_ws), dtype=np.int64,
+                          count=int(counts.sum()))
     flat_n = np.repeat(np.arange(n, dtype=np.int64), counts)
     order = np.argsort(flat_ws, kind="stable")
     flat_ws, flat_n = flat_ws[order], flat_n[order]
@@ -135,7 +142,7 @@ def point_arrays(names: Sequence, pos, node_ws: Sequence[tuple], kinds: Sequence
     node_ws = tuple(tuple(ws) for ws in node_ws)
     kinds = tuple(kinds)
     keys, ptr, flat = _members(node_ws, n)
-    single = np.fromiter((len(ws) == 1 for ws in node_ws), dtype=bool, count=n)
+    single = np.diff(ptr_of_nodes(node_ws)) == 1
     kind_arr = np.array(kinds, dtype=object) if n else np.zeros(0, dtype=object)
     if prune and n:
         leave = ~(single & (kind_arr == "exit"))

@@ -100,37 +100,39 @@ def shortest_polyline(points, free, halfspaces, *, max_iter: int = 100) -> Polyl
     nt = len(segs)
     nvar = nx_ + nt
 
-    rows, cols, vals, b = [], [], [], []
-    r = 0
-    for k in np.flatnonzero(free):
-        A, bk = halfspaces[k]
-        A = np.asarray(A, dtype=float)
+    # The constraint matrix, dense then CSC in one C call (a few hundred rows: cheaper than
+    # assembling COO triplets in Python). Rows: the half-spaces of each free corner, then per
+    # segment s = b - A z = (t, x_{k+1} - x_k) for its second-order cone.
+    fk = np.flatnonzero(free)
+    As = [np.asarray(halfspaces[k][0], dtype=float) for k in fk]
+    bs = [np.asarray(halfspaces[k][1], dtype=float) for k in fk]
+    h_rows = [len(Ak) for Ak in As]
+    n_half = int(sum(h_rows))
+    r = n_half + 4 * nt
+    A = np.zeros((r, nvar))
+    b = np.zeros(r)
+    row = 0
+    for j, (Ak, bk) in enumerate(zip(As, bs)):
+        h = len(Ak)
+        A[row:row + h, 3 * j:3 * j + 3] = Ak
         # Tightened by TIGHTEN_MM of distance (rows of A need not be unit normals).
-        bk = np.asarray(bk, dtype=float) - A @ shift - TIGHTEN_MM * np.linalg.norm(A, axis=1)
-        h = len(A)
-        rr, cc = np.nonzero(A)
-        rows.extend((rr + r).tolist())
-        cols.extend((3 * var[k] + cc).tolist())
-        vals.extend(A[rr, cc].tolist())
-        b.extend(bk.tolist())
-        r += h
-    n_half = r
+        b[row:row + h] = bk - Ak @ shift - TIGHTEN_MM * np.linalg.norm(Ak, axis=1)
+        row += h
+    eye = np.eye(3)
     for i, k in enumerate(segs):
-        # s = b - A z = (t, x_{k+1} - x_k)
-        rows.append(r); cols.append(nx_ + i); vals.append(-1.0); b.append(0.0)
-        for c in range(3):
-            const = 0.0
-            if free[k + 1]:
-                rows.append(r + 1 + c); cols.append(3 * var[k + 1] + c); vals.append(-1.0)
-            else:
-                const += P[k + 1, c]
-            if free[k]:
-                rows.append(r + 1 + c); cols.append(3 * var[k] + c); vals.append(1.0)
-            else:
-                const -= P[k, c]
-            b.append(const)
-        r += 4
-    A = sp.csc_matrix((vals, (rows, cols)), shape=(r, nvar))
+        A[row, nx_ + i] = -1.0
+        const = np.zeros(3)
+        if free[k + 1]:
+            A[row + 1:row + 4, 3 * var[k + 1]:3 * var[k + 1] + 3] = -eye
+        else:
+            const += P[k + 1]
+        if free[k]:
+            A[row + 1:row + 4, 3 * var[k]:3 * var[k] + 3] += eye
+        else:
+            const -= P[k]
+        b[row + 1:row + 4] = const
+        row += 4
+    A = sp.csc_matrix(A)
     q = np.concatenate([np.zeros(nx_), np.ones(nt)])
     Pm = sp.csc_matrix((nvar, nvar))
     cones = ([clarabel.NonnegativeConeT(n_half)] if n_half else []) + \
@@ -142,7 +144,7 @@ def shortest_polyline(points, free, halfspaces, *, max_iter: int = 100) -> Polyl
     settings.tol_gap_abs = 1e-10
     settings.tol_gap_rel = 1e-10
     try:
-        sol = clarabel.DefaultSolver(Pm, q, A, np.asarray(b, dtype=float), cones, settings).solve()
+        sol = clarabel.DefaultSolver(Pm, q, A, b, cones, settings).solve()
     except Exception as exc:  # a solver crash must not lose the (feasible) graph route
         return PolylineResult(P0.copy(), start_len, False, f"fallback: solver error {exc}")
     status = str(sol.status)

@@ -53,6 +53,7 @@ The 16-workspace limit is the controller's (rule 1): ``RouteOptions.max_workspac
 """
 from __future__ import annotations
 
+import itertools
 import math
 import threading
 from contextlib import contextmanager
@@ -250,20 +251,20 @@ def _in_shrunk_pairs(wset: WorkspaceSet, pts: np.ndarray, inset: float,
     idx = np.flatnonzero(active)
     if not len(pts) or not len(idx):
         return none
-    # Candidates by a KD-tree on the box centres: a point of a box is within its half-diagonal
-    # of the centre, so a ball of the largest half-diagonal finds every box that may hold it
-    # (O(n log m), not n x m); the exact test below decides.
+    # Candidates by a KD-tree on the points: a point of a box is within the box's
+    # half-diagonal of its centre, so one ball per box (its own radius) finds every point it
+    # may hold (O(m log n), no points x boxes matrix); the exact test below decides.
     from scipy.spatial import cKDTree
 
     d_act = wset.dims[idx]
     centres = wset.origins[idx] + np.einsum("kij,kj->ki", wset.rotations[idx], d_act / 2)
-    radius = float(np.linalg.norm(d_act, axis=1).max()) / 2 + 1e-6
-    hits = cKDTree(centres).query_ball_point(pts, radius)
-    counts = np.fromiter((len(h) for h in hits), dtype=np.int64, count=len(pts))
+    radius = np.linalg.norm(d_act, axis=1) / 2 + 1e-6
+    hits = cKDTree(pts).query_ball_point(centres, radius)
+    counts = np.fromiter(map(len, hits), dtype=np.int64, count=len(idx))
     if not counts.sum():
         return none
-    pi = np.repeat(np.arange(len(pts)), counts)
-    g = idx[np.concatenate([np.asarray(h, dtype=np.int64) for h in hits if h])]
+    g = np.repeat(idx, counts)
+    pi = np.fromiter(itertools.chain.from_iterable(hits), dtype=np.int64, count=int(counts.sum()))
     u = np.matmul((pts[pi] - wset.origins[g])[:, None, :], wset.rotations[g])[:, 0]
     d = wset.dims[g]
     lo_i = np.minimum(inset, d / 2)
@@ -271,33 +272,47 @@ def _in_shrunk_pairs(wset: WorkspaceSet, pts: np.ndarray, inset: float,
     return pi[ok], g[ok]
 
 
+def _memberships(n: int, own_rows, own_ws, rows, ws) -> list[tuple[int, ...]]:
+    """Per node, the sorted tuple of its workspace numbers (own + containing), vectorised."""
+    r = np.concatenate([np.asarray(own_rows, dtype=np.int64), rows])
+    w = np.concatenate([np.asarray(own_ws, dtype=np.int64), ws])
+    order = np.lexsort((w, r))
+    r, w = r[order], w[order]
+    keep = np.r_[True, (r[1:] != r[:-1]) | (w[1:] != w[:-1])] if len(r) else np.zeros(0, bool)
+    r, w = r[keep], w[keep]
+    bounds = np.searchsorted(r, np.arange(n + 1)).tolist()
+    wl = w.tolist()
+    return [tuple(wl[a:b]) for a, b in zip(bounds[:-1], bounds[1:])]
+
+
 def _build_route_graph(wset: WorkspaceSet, active: np.ndarray, inset: float) -> RouteGraph:
     nums = np.array(wset.numbers)
     src_p, dst_p, ex_w, en_w = legality._all_link_arrays(wset)
     on = active[src_p] & active[dst_p] if len(src_p) else np.zeros(0, dtype=bool)
     ls, ld = src_p[on], dst_p[on]
-    names, own, kinds = [], [], []
+    names, kinds = [], []
     for a, b in zip(nums[ls].tolist(), nums[ld].tolist()):
         names += [f"ex:{a}>{b}", f"en:{b}<{a}"]
-        own += [(a,), (b,)]
         kinds += ["exit", "entry"]
+    # Each node's own workspaces (its box; both boxes of a crossing), as (row, number) pairs.
+    own_r = [np.arange(2 * len(ls), dtype=np.int64)]
+    own_w = [np.stack([nums[ls], nums[ld]], axis=1).reshape(-1)]
     pts = [np.stack([_nudge_many(wset, ls, ex_w[on], inset),
                      _nudge_many(wset, ld, en_w[on], inset)], axis=1).reshape(-1, 3)]
     act = set(nums[active].tolist())
     pairs = [(a, b) for a, b in wset.intersecting_pairs if a in act and b in act]
     xs, ok = _intersection_points(wset, pairs, inset)
-    for (a, b), good in zip(pairs, ok.tolist()):
-        if good:
-            names.append(f"x:{a}&{b}")
-            own.append((a, b))
-            kinds.append("crossing")
+    good = [ab for ab, g in zip(pairs, ok.tolist()) if g]
+    names += [f"x:{a}&{b}" for a, b in good]
+    kinds += ["crossing"] * len(good)
+    first = 2 * len(ls)
+    own_r.append(np.repeat(np.arange(first, first + len(good), dtype=np.int64), 2))
+    own_w.append(np.asarray(good, dtype=np.int64).reshape(-1))
     pts.append(xs[ok].reshape(-1, 3))
     P = np.concatenate(pts).reshape(-1, 3)
     rows, cols = _in_shrunk_pairs(wset, P, inset, active)
-    ws_of = [set(o) for o in own]
-    for r, c in zip(rows.tolist(), nums[cols].tolist()):
-        ws_of[r].add(c)
-    node_ws = [tuple(sorted(ws)) for ws in ws_of]
+    node_ws = _memberships(len(names), np.concatenate(own_r), np.concatenate(own_w), rows,
+                           nums[cols])
     k = np.arange(len(ls))
     transfers = list(zip((2 * k).tolist(), (2 * k + 1).tolist(),
                          zip(nums[ls].tolist(), nums[ld].tolist())))
