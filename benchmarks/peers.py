@@ -67,6 +67,10 @@ OUT = HERE / "out"
 RESULTS = OUT / "results.json"
 PNG = OUT / "peers.png"
 SIZES = (8, 16, 64, 256, 1000)
+#: The full run (not --quick) adds this size, one seed: ours, and fpp in a worker process killed
+#: after FPP_CAP_S (its preprocessing took ~1 min at 1,000 boxes); GCS is skipped there.
+LARGE = 10_000
+FPP_CAP_S = 600.0
 K = 3
 GCS_SCALE = 1e-3  # mm -> m for Drake
 GCS_ROUNDED_PATHS = 5
@@ -124,17 +128,21 @@ def solve_ours(problem: pp.PeerProblem, k: int, repeat: int = 1) -> dict:
 # ---------------------------------------------------------------------------------------------
 
 def solve_fpp(problem: pp.PeerProblem, repeat: int = 1) -> dict:
+    return _fpp_solve(problem.lo, problem.hi, problem.start, problem.goal, repeat)
+
+
+def _fpp_solve(lo, hi, start, goal, repeat: int = 1) -> dict:
     import fastpathplanning as fpp
     from fastpathplanning.polygonal import iterative_planner
 
-    t_pre, S = _best(lambda: fpp.SafeSet(problem.lo, problem.hi, verbose=False), repeat)
+    t_pre, S = _best(lambda: fpp.SafeSet(lo, hi, verbose=False), repeat)
 
     def query():
-        planner, _ = S.G.shortest_path(problem.goal)
-        seq, _, _ = planner(problem.start)
+        planner, _ = S.G.shortest_path(goal)
+        seq, _, _ = planner(start)
         if seq is None:
             raise RuntimeError("fpp's discrete planner found no box sequence")
-        return iterative_planner(S.B, problem.start, problem.goal, seq, verbose=False)
+        return iterative_planner(S.B, start, goal, seq, verbose=False)
 
     try:
         t_query, (seq, traj, length, _) = _best(query, repeat)
@@ -184,35 +192,38 @@ def _gcs_solve(lo, hi, start, goal) -> dict:
             "length": pp.polyline_length(P), "edges": len(boxes.Edges())}
 
 
-def _gcs_worker(conn) -> None:  # pragma: no cover - runs in the worker process
-    import logging
+def _gcs_worker(conn, solve=None) -> None:  # pragma: no cover - runs in the worker process
+    if solve is None:
+        import logging
 
-    import pydrake.common  # noqa: F401  (installs the logging bridge first)
+        import pydrake.common  # noqa: F401  (installs the logging bridge first)
 
-    logging.getLogger("drake").setLevel(logging.WARNING)
+        logging.getLogger("drake").setLevel(logging.WARNING)
+    solve = solve or _gcs_solve
     while True:
         job = conn.recv()
         if job is None:
             return
         try:
-            conn.send(_gcs_solve(*job))
+            conn.send(solve(*job))
         except Exception as exc:
             conn.send({"ok": False, "error": f"{type(exc).__name__}: {exc}"})
 
 
 class GcsRunner:
-    """One worker process running Drake; a job over the cap kills it (by its own pid) and the
-    next job starts a new one."""
+    """One worker process running Drake (or ``solve``, e.g. ``_fpp_solve``); a job over the
+    cap kills it (by its own pid) and the next job starts a new one."""
 
-    def __init__(self, cap_s: float):
+    def __init__(self, cap_s: float, solve=None):
         self.cap_s = cap_s
+        self.solve_fn = solve
         self.ctx = mp.get_context("spawn")
         self.proc = None
         self.conn = None
 
     def _start(self) -> None:
         parent, child = self.ctx.Pipe()
-        self.proc = self.ctx.Process(target=_gcs_worker, args=(child,), daemon=True)
+        self.proc = self.ctx.Process(target=_gcs_worker, args=(child, self.solve_fn), daemon=True)
         self.proc.start()
         self.conn = parent
         # Warm up (imports, first solve) outside the timed jobs.
@@ -264,7 +275,11 @@ def _check(problem: pp.PeerProblem, res: dict) -> dict:
 
 
 def _warm_up() -> None:
-    """First calls pay imports and cvxpy/Clarabel set-up: spend them outside the timings."""
+    """First calls pay imports and cvxpy/Clarabel set-up: spend them outside the timings (and
+    numba's start-up for our compiled search, as a long-running planning process would)."""
+    from planner.routing import fastsearch
+
+    fastsearch.warm()
     p = pp.make_problem(8, 999)
     solve_ours(p, K)
     solve_fpp(p)
@@ -280,7 +295,9 @@ def _r(x, nd=3):
 
 
 def run(quick: bool, log=print, png: Path = PNG) -> dict:
-    seeds = {n: (2 if quick else 5) for n in SIZES}
+    sizes = SIZES if quick else SIZES + (LARGE,)
+    seeds = {n: (2 if quick else 5) for n in sizes}
+    seeds[LARGE] = 1
     if quick:
         seeds[1000] = 1
     cap = 30.0 if quick else 60.0
@@ -296,7 +313,7 @@ def run(quick: bool, log=print, png: Path = PNG) -> dict:
                                       "solver": "Clarabel", "units": "m",
                                       "cap_s": cap}}
     try:
-        for n in SIZES:
+        for n in sizes:
             rows = []
             for seed in range(seeds[n]):
                 prob = pp.make_problem(n, seed)
@@ -304,7 +321,16 @@ def run(quick: bool, log=print, png: Path = PNG) -> dict:
                 row = {"seed": seed, "component": prob.component, "hops": prob.hops}
                 row["ours"] = _check(prob, solve_ours(prob, K, rep))
                 row["ours_k1"] = _check(prob, solve_ours(prob, 1, rep))
-                row["fpp"] = _check(prob, solve_fpp(prob, rep))
+                if n == LARGE:  # in a worker, killed at its cap (its own pid)
+                    runner = GcsRunner(FPP_CAP_S, _fpp_solve)
+                    try:
+                        row["fpp"] = _check(prob, runner.solve(prob))
+                    finally:
+                        runner.close(kill=True)
+                    if gcs_skip is None:
+                        gcs_skip = f"not run at n={n} (ours and fpp only at this size)"
+                else:
+                    row["fpp"] = _check(prob, solve_fpp(prob, rep))
                 if gcs_skip is None:
                     row["gcs"] = _check(prob, gcs.solve(prob))
                     if row["gcs"].get("timeout"):

@@ -57,6 +57,14 @@ class PolylineResult:
     status: str
 
 
+def _csc(A: np.ndarray) -> sp.csc_matrix:
+    """Dense (r, c) -> CSC straight from its non-zeros, column by column (scipy's dense
+    constructor goes through COO and costs several times more on these small matrices)."""
+    c, r = np.nonzero(A.T)
+    ptr = np.searchsorted(c, np.arange(A.shape[1] + 1)).astype(np.int32)
+    return sp.csc_matrix((A.T[c, r], r.astype(np.int32), ptr), shape=A.shape, copy=False)
+
+
 def _length(p: np.ndarray) -> float:
     return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) if len(p) > 1 else 0.0
 
@@ -132,9 +140,10 @@ def shortest_polyline(points, free, halfspaces, *, max_iter: int = 100) -> Polyl
             const -= P[k]
         b[row + 1:row + 4] = const
         row += 4
-    A = sp.csc_matrix(A)
+    A = _csc(A)
     q = np.concatenate([np.zeros(nx_), np.ones(nt)])
-    Pm = sp.csc_matrix((nvar, nvar))
+    Pm = sp.csc_matrix((np.zeros(0), np.zeros(0, dtype=np.int32), np.zeros(nvar + 1, dtype=np.int32)),
+                       shape=(nvar, nvar), copy=False)
     cones = ([clarabel.NonnegativeConeT(n_half)] if n_half else []) + \
         [clarabel.SecondOrderConeT(4) for _ in segs]
     settings = clarabel.DefaultSettings()
