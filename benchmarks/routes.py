@@ -150,7 +150,7 @@ def measure(n: int, n_queries: int, *, seed: int = 11, build_repeat: int = 1,
     t_build = best_time(lambda: routing._build_route_graph(_fresh(wset), active, OPTIONS.inset_mm),
                         repeat=build_repeat)
     rg = routing._build_route_graph(wset, active, OPTIONS.inset_mm)
-    out = {"n": n, "nodes": rg.A.n_nodes, "edges": rg.A.n_edges,
+    out = {"n": n, "nodes": rg.A.n_nodes, "edges": len(rg.A.edges()[0]),
            "routable_workspaces": comp, "queries": len(queries),
            "build_ms": t_build * 1e3}
     ours, _, lengths, attach = _search_times(rg, queries, baseline=False)

@@ -1,25 +1,29 @@
-"""The point graph as arrays (CSR), built with numpy: what the route search runs on.
+"""The point graph as arrays, built with numpy: what the route search runs on.
 
 Same nodes and edges as ``graphs.build.point_graph`` (which stays the networkx form, for
-export, plots and tests), without a Python object per edge: on a large set the workspaces are
-cliques of points (47k edges at 1,000 boxes, ~1M at 10,000) and creating networkx edges was
-most of the build time.
+export, plots and tests), but the clique edges are never materialised: on a large set every
+workspace is a clique of points (47k edges at 1,000 random boxes, 2.4M at 10,000 overlapping
+ones) and creating them was most of the build time. What is stored instead:
 
-Nodes are integers ``0 .. n-1`` (``names[i]`` is the networkx name). Edge ``e`` of node ``u`` is
-``indices[e]`` for ``indptr[u] <= e < indptr[u + 1]``, targets sorted per row; ``transfer[e]``
-says whether it is an exit -> entry edge (else an inside edge). No weights are stored: every
-edge's weight is the straight distance between its ends (mm), which the search computes from
+* memberships both ways — node -> workspace slots (``nw_ptr``, ``nw_slot``) and workspace slot
+  -> nodes (``ws_ptr``, ``ws_nodes``; ``ws_keys[slot]`` is the workspace number), and
+  ``nw_pos[j]``: where node-major entry j sits in ``ws_nodes`` (so a query can hide one
+  membership in both directions);
+* the pruning as two node masks: an inside edge ``u -> v`` exists iff ``u != v``,
+  ``leave[u]``, ``arrive[v]`` and the two share a workspace (``point_graph`` Notes: out of a
+  sealed exit / into a sealed entry nothing is needed); ``unpruned()`` sets both to True;
+* transfers as a small CSR (``t_ptr``, ``t_dst``; exit -> entry pairs sharing no workspace).
+
+Nodes are integers ``0 .. n-1`` (``names[i]`` is the networkx name). No weights are stored:
+every edge's weight is the straight distance of its ends (mm), which the search computes from
 the positions — so a query that moves a point (the corner solve) needs no weight update.
-An inside edge's workspaces are the workspaces both ends lie in (``edge_workspaces``).
-
-``reverse`` gives the incoming edges: for node v, ``rev_src[rev_ptr[v]:rev_ptr[v + 1]]`` are
-the sources and ``rev_eid`` the edge ids.
+``edges()`` materialises the edge list (tests, baselines).
 """
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass, field
-from typing import Sequence
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -28,36 +32,34 @@ __all__ = ["PointArrays", "point_arrays"]
 
 @dataclass(frozen=True, eq=False)
 class PointArrays:
-    """A point graph in CSR form (module docstring). Read-only once built."""
+    """A point graph by memberships (module docstring). Read-only once built."""
 
     names: tuple                   # (n,) node names
     pos: np.ndarray                # (n, 3) float mm
     node_ws: tuple                 # (n,) sorted tuples of workspace numbers
     kinds: tuple                   # (n,) "exit" | "entry" | "crossing" | ...
-    indptr: np.ndarray             # (n + 1,) int64
-    indices: np.ndarray            # (E,) int64, sorted within each row
-    transfer: np.ndarray           # (E,) bool
-    transfer_ws: dict              # (u, v) index pair -> (src, dst) workspace numbers
+    leave: np.ndarray              # (n,) bool: inside edges may leave the node
+    arrive: np.ndarray             # (n,) bool: inside edges may arrive at the node
+    nw_ptr: np.ndarray             # (n + 1,) int64
+    nw_slot: np.ndarray            # (M,) workspace slot of each node-major membership entry
+    nw_pos: np.ndarray             # (M,) position of that entry in ws_nodes
     ws_keys: np.ndarray            # (W,) workspace numbers holding a node, sorted
     ws_ptr: np.ndarray             # (W + 1,) int64
-    ws_nodes: np.ndarray           # members of ws_keys[k]: ws_nodes[ws_ptr[k]:ws_ptr[k + 1]]
+    ws_nodes: np.ndarray           # (M,) members of ws_keys[k]: ws_nodes[ws_ptr[k]:ws_ptr[k + 1]]
+    t_ptr: np.ndarray              # (n + 1,) int64, transfers out of each node
+    t_dst: np.ndarray              # (T,) int64
+    transfer_ws: dict              # (u, v) index pair -> (src, dst) workspace numbers
     pruned: bool
     index: dict = field(repr=False, default=None)  # name -> node id
-    _rev: list = field(repr=False, default_factory=list)
+    _cache: dict = field(repr=False, default_factory=dict)
 
     @property
     def n_nodes(self) -> int:
         return len(self.names)
 
     @property
-    def n_edges(self) -> int:
-        return len(self.indices)
-
-    def edge_id(self, u: int, v: int) -> int:
-        """The id of edge u -> v, or -1."""
-        lo, hi = int(self.indptr[u]), int(self.indptr[u + 1])
-        k = lo + int(np.searchsorted(self.indices[lo:hi], v))
-        return k if k < hi and int(self.indices[k]) == v else -1
+    def n_memberships(self) -> int:
+        return len(self.ws_nodes)
 
     def members(self, w) -> np.ndarray:
         """Node ids lying in workspace w (empty if none)."""
@@ -66,28 +68,55 @@ class PointArrays:
             return self.ws_nodes[self.ws_ptr[k]:self.ws_ptr[k + 1]]
         return self.ws_nodes[:0]
 
+    def is_transfer(self, u: int, v: int) -> bool:
+        return (u, v) in self.transfer_ws
+
+    def has_edge(self, u: int, v: int) -> bool:
+        """Is u -> v an edge (a transfer, or an inside edge allowed by the pruning)?"""
+        if (u, v) in self.transfer_ws:
+            return True
+        return (u != v and bool(self.leave[u]) and bool(self.arrive[v])
+                and not set(self.node_ws[u]).isdisjoint(self.node_ws[v]))
+
     def edge_workspaces(self, u: int, v: int) -> tuple:
         """Workspaces of edge u -> v: (src, dst) for a transfer, else those holding both ends."""
         t = self.transfer_ws.get((u, v))
         if t is not None:
             return t
-        a = self.node_ws[u]
         b = set(self.node_ws[v])
-        return tuple(w for w in a if w in b)
+        return tuple(w for w in self.node_ws[u] if w in b)
 
-    def reverse(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(rev_ptr (n + 1,), rev_src (E,), rev_eid (E,)): incoming edges per node (cached)."""
-        if not self._rev:
-            src = np.repeat(np.arange(self.n_nodes, dtype=np.int64), np.diff(self.indptr))
-            order = np.argsort(self.indices, kind="stable")
-            ptr = np.searchsorted(self.indices[order], np.arange(self.n_nodes + 1))
-            self._rev.append((ptr.astype(np.int64), src[order], order.astype(np.int64)))
-        return self._rev[0]
+    def unpruned(self) -> PointArrays:
+        """The same graph with every inside edge (both masks True); cached."""
+        if not self.pruned:
+            return self
+        hit = self._cache.get("unpruned")
+        if hit is None:
+            ones = np.ones(self.n_nodes, dtype=bool)
+            hit = replace(self, leave=ones, arrive=ones, pruned=False, _cache={})
+            self._cache["unpruned"] = hit
+        return hit
 
-    def edges(self):
-        """(u (E,), v (E,)) node ids of every edge."""
-        u = np.repeat(np.arange(self.n_nodes, dtype=np.int64), np.diff(self.indptr))
-        return u, self.indices
+    def edges(self) -> tuple[np.ndarray, np.ndarray]:
+        """(u (E,), v (E,)) node ids of every edge, sorted by (u, v) — materialised (tests)."""
+        n = self.n_nodes
+        grp = np.repeat(np.arange(len(self.ws_keys), dtype=np.int64), np.diff(self.ws_ptr))
+        flat = self.ws_nodes
+        # Source entry i of workspace k is repeated once per destination of k.
+        lv = self.leave[flat]
+        s_ent, s_grp = flat[lv], grp[lv]
+        d_mask = self.arrive[flat]
+        d_flat = flat[d_mask]
+        nd = np.bincount(grp[d_mask], minlength=len(self.ws_keys)).astype(np.int64)
+        dptr = np.r_[0, np.cumsum(nd)].astype(np.int64)
+        rep = nd[s_grp]
+        u = np.repeat(s_ent, rep)
+        offs = np.arange(len(u), dtype=np.int64) - np.repeat(np.cumsum(rep) - rep, rep)
+        v = d_flat[np.repeat(dptr[s_grp], rep) + offs]
+        keep = u != v
+        t_src = np.repeat(np.arange(n, dtype=np.int64), np.diff(self.t_ptr))
+        key = _sorted_unique(np.concatenate([u[keep] * n + v[keep], t_src * n + self.t_dst]))
+        return (key // n, key % n) if n else (key, key)
 
 
 def _sorted_unique(a: np.ndarray) -> np.ndarray:
@@ -96,28 +125,9 @@ def _sorted_unique(a: np.ndarray) -> np.ndarray:
     return a[np.r_[True, a[1:] != a[:-1]]] if len(a) else a
 
 
-def ptr_of_nodes(node_ws: Sequence[tuple]) -> np.ndarray:
-    """(n + 1,) offsets of each node's workspaces in the flattened memberships."""
-    return np.r_[0, np.cumsum(np.fromiter(map(len, node_ws), dtype=np.int64, count=len(node_ws)))]
-
-
-def _members(node_ws: Sequence[tuple], n: int):
-    """Workspace -> node CSR: (keys, ptr, nodes)."""
-    counts = np.fromiter(map(len, node_ws), dtype=np.int64, count=n)
-    flat_ws = np.fromiter(itertools.chain.from_iterable(node_ws), dtype=np.int64,
-                          count=int(counts.sum()))
-    flat_n = np.repeat(np.arange(n, dtype=np.int64), counts)
-    order = np.argsort(flat_ws, kind="stable")
-    flat_ws, flat_n = flat_ws[order], flat_n[order]
-    first = np.r_[True, flat_ws[1:] != flat_ws[:-1]] if len(flat_ws) else np.zeros(0, bool)
-    keys = flat_ws[first]
-    ptr = np.r_[np.flatnonzero(first), len(flat_ws)].astype(np.int64)
-    return keys, ptr, flat_n
-
-
 def point_arrays(names: Sequence, pos, node_ws: Sequence[tuple], kinds: Sequence[str],
                  transfers: Sequence[tuple] = (), *, prune: bool = True) -> PointArrays:
-    """Build the CSR point graph.
+    """Build the point graph's arrays.
 
     Parameters
     ----------
@@ -133,45 +143,44 @@ def point_arrays(names: Sequence, pos, node_ws: Sequence[tuple], kinds: Sequence
     ...                  [(1,), (1, 2), (2,)], ["point"] * 3)
     >>> [(int(u), int(v)) for u, v in zip(*A.edges())]
     [(0, 1), (1, 0), (1, 2), (2, 1)]
-    >>> A.edge_workspaces(1, 2)
-    (2,)
+    >>> A.edge_workspaces(1, 2), A.has_edge(0, 2)
+    ((2,), False)
     """
     names = tuple(names)
     n = len(names)
     P = np.asarray(pos, dtype=float).reshape(n, 3)
-    node_ws = tuple(tuple(ws) for ws in node_ws)
+    node_ws = tuple(node_ws)
     kinds = tuple(kinds)
-    keys, ptr, flat = _members(node_ws, n)
-    single = np.diff(ptr_of_nodes(node_ws)) == 1
-    kind_arr = np.array(kinds, dtype=object) if n else np.zeros(0, dtype=object)
+    counts = np.fromiter(map(len, node_ws), dtype=np.int64, count=n)
+    nw_ptr = np.r_[0, np.cumsum(counts)].astype(np.int64)
+    flat_ws = np.fromiter(itertools.chain.from_iterable(node_ws), dtype=np.int64,
+                          count=int(counts.sum()))
+    flat_n = np.repeat(np.arange(n, dtype=np.int64), counts)
+    perm = np.argsort(flat_ws, kind="stable")  # workspace-major order of the entries
+    sorted_ws = flat_ws[perm]
+    first = np.r_[True, sorted_ws[1:] != sorted_ws[:-1]] if len(sorted_ws) else np.zeros(0, bool)
+    ws_keys = sorted_ws[first]
+    ws_ptr = np.r_[np.flatnonzero(first), len(sorted_ws)].astype(np.int64)
+    ws_nodes = flat_n[perm]
+    nw_pos = np.empty(len(perm), dtype=np.int64)
+    nw_pos[perm] = np.arange(len(perm), dtype=np.int64)
+    nw_slot = np.searchsorted(ws_keys, flat_ws).astype(np.int64)
     if prune and n:
+        single = counts == 1
+        kind_arr = np.array(kinds, dtype=object)
         leave = ~(single & (kind_arr == "exit"))
         arrive = ~(single & (kind_arr == "entry"))
     else:
         leave = arrive = np.ones(n, dtype=bool)
-    # Every (source, destination) pair of each workspace's points, without a Python loop:
-    # source entry i of group k is repeated once per destination of k.
-    grp = np.repeat(np.arange(len(keys), dtype=np.int64), np.diff(ptr))
-    s_ent, d_ent = flat[leave[flat]], arrive[flat]
-    s_grp = grp[leave[flat]]
-    d_flat = flat[d_ent]
-    nd = np.bincount(grp[d_ent], minlength=len(keys)).astype(np.int64)
-    dptr = np.r_[0, np.cumsum(nd)].astype(np.int64)
-    rep = nd[s_grp]
-    u = np.repeat(s_ent, rep)
-    offs = np.arange(len(u), dtype=np.int64) - np.repeat(np.cumsum(rep) - rep, rep)
-    v = d_flat[np.repeat(dptr[s_grp], rep) + offs]
-    keep = u != v
-    key = u[keep] * n + v[keep]
     tws = {}
-    t_keys = []
     for u, v, ws in transfers:
         if set(node_ws[u]).isdisjoint(node_ws[v]):  # else an inside edge (maybe pruned)
             tws[(int(u), int(v))] = tuple(ws)
-            t_keys.append(int(u) * n + int(v))
-    key = _sorted_unique(np.concatenate([key, np.asarray(t_keys, dtype=np.int64)]))
-    uu, vv = key // n if n else key, key % n if n else key
-    is_t = np.isin(key, np.asarray(t_keys, dtype=np.int64))
-    indptr = np.searchsorted(uu, np.arange(n + 1)).astype(np.int64)
-    return PointArrays(names, P, node_ws, kinds, indptr, vv.astype(np.int64), is_t, tws,
-                       keys, ptr, flat, bool(prune), {nm: i for i, nm in enumerate(names)})
+    t_pairs = sorted(tws)
+    t_src = np.array([u for u, _ in t_pairs], dtype=np.int64)
+    t_dst = np.array([v for _, v in t_pairs], dtype=np.int64)
+    t_ptr = np.searchsorted(t_src, np.arange(n + 1)).astype(np.int64)
+    return PointArrays(names, P, node_ws, kinds, np.asarray(leave, dtype=bool),
+                       np.asarray(arrive, dtype=bool), nw_ptr, nw_slot, nw_pos, ws_keys, ws_ptr,
+                       ws_nodes, t_ptr, t_dst, tws, bool(prune),
+                       {nm: i for i, nm in enumerate(names)})

@@ -1,32 +1,38 @@
-"""A* over a CSR point graph plus a query's start and goal, weights = straight distances.
+"""A* over a point graph given by memberships (``graphs.arrays``) plus a query's start and goal;
+weights = straight distances.
 
-One source for two runtimes: ``astar_csr`` is plain Python over indexable sequences (lists or
-numpy arrays) and is also the function ``planner.routing.fastsearch`` compiles with numba —
+One source for two runtimes: ``astar_members`` is plain Python over indexable sequences (lists
+or numpy arrays) and is also the function ``planner.routing.fastsearch`` compiles with numba —
 so the interpreted and the compiled search are the same algorithm, with the same tie-breaking
 (heap items ``(f, node)``: equal f, the smaller node id first), and give the same path.
 
-Nodes ``0 .. n-1`` are the graph's; ``n`` is the start, ``n + 1`` the goal. Positions
-``px, py, pz`` hold ``n + 2`` coordinates (mm) each. The weight of an edge is the distance of
-its ends, the heuristic the distance to the goal: admissible and consistent (triangle
-inequality), so the first time the goal is popped its path is shortest.
+The neighbours of a node u are found, not stored: the members v of each workspace of u
+(``u != v``, ``leave[u]``, ``arrive[v]``; memberships hidden by ``nw_ok`` / ``wn_ok`` are
+skipped — a point moved out of a workspace), then u's transfers. A node met through two
+workspaces is relaxed twice, harmlessly. Nodes ``0 .. n-1`` are the graph's; ``n`` is the start,
+``n + 1`` the goal. The weight of an edge is the distance of its ends, the heuristic the
+distance to the goal: admissible and consistent (triangle inequality), so the first time the
+goal is popped its path is shortest.
 """
 from __future__ import annotations
 
 import heapq
 import math
 
-__all__ = ["astar_csr"]
+__all__ = ["astar_members"]
 
 
-def astar_csr(indptr, indices, px, py, pz, blocked_e, blocked_n, s_nbr, g_in, direct, n,
-              dist, parent, closed):
+def astar_members(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arrive, t_ptr, t_dst,
+                  px, py, pz, hidden_keys, blocked_n, s_nbr, g_in, direct, n,
+                  dist, parent, closed):
     """Shortest path start -> goal; returns the number of nodes on it (0: none).
 
     Parameters
     ----------
-    indptr, indices : CSR of the graph (n + 1,), (E,)
-    px, py, pz : (n + 2,) float, node positions (start at n, goal at n + 1)
-    blocked_e : (E,) bool, hidden edges
+    nw_ptr, nw_slot, ws_ptr, ws_nodes, leave, arrive, t_ptr, t_dst : ``PointArrays`` fields
+    nw_ok, wn_ok : (M,) bool, which memberships count (node-major, workspace-major order)
+    px, py, pz : (n + 2,) float, node positions mm (start at n, goal at n + 1)
+    hidden_keys : sorted int keys ``u * (n + 2) + v`` of hidden edges between graph nodes
     blocked_n : (n + 2,) bool, hidden nodes (every edge into them is hidden)
     s_nbr : node ids the start has an edge to
     g_in : (n,) bool, which nodes have an edge to the goal
@@ -37,6 +43,9 @@ def astar_csr(indptr, indices, px, py, pz, blocked_e, blocked_n, s_nbr, g_in, di
     """
     start = n
     goal = n + 1
+    m2 = n + 2
+    nh = len(hidden_keys)
+    any_hidden = nh > 0
     gx = px[goal]
     gy = py[goal]
     gz = pz[goal]
@@ -78,10 +87,49 @@ def astar_csr(indptr, indices, px, py, pz, blocked_e, blocked_n, s_nbr, g_in, di
                     parent[goal] = u
                     heapq.heappush(heap, (nd, goal))
             continue
-        for e in range(indptr[u], indptr[u + 1]):
-            v = indices[e]
-            if blocked_e[e] or blocked_n[v] or closed[v]:
+        if leave[u]:
+            for j in range(nw_ptr[u], nw_ptr[u + 1]):
+                if not nw_ok[j]:
+                    continue
+                k = nw_slot[j]
+                for i in range(ws_ptr[k], ws_ptr[k + 1]):
+                    v = ws_nodes[i]
+                    if v == u or not wn_ok[i] or not arrive[v] or blocked_n[v] or closed[v]:
+                        continue
+                    if any_hidden:  # binary search of u -> v in the sorted hidden keys
+                        key = u * m2 + v
+                        lo = 0
+                        hi = nh
+                        while lo < hi:
+                            mid = (lo + hi) // 2
+                            if hidden_keys[mid] < key:
+                                lo = mid + 1
+                            else:
+                                hi = mid
+                        if lo < nh and hidden_keys[lo] == key:
+                            continue
+                    nd = du + math.sqrt((px[v] - ux) ** 2 + (py[v] - uy) ** 2 + (pz[v] - uz) ** 2)
+                    if nd < dist[v]:
+                        dist[v] = nd
+                        parent[v] = u
+                        h = math.sqrt((px[v] - gx) ** 2 + (py[v] - gy) ** 2 + (pz[v] - gz) ** 2)
+                        heapq.heappush(heap, (nd + h, v))
+        for e in range(t_ptr[u], t_ptr[u + 1]):
+            v = t_dst[e]
+            if blocked_n[v] or closed[v]:
                 continue
+            if any_hidden:  # binary search of u -> v in the sorted hidden keys
+                key = u * m2 + v
+                lo = 0
+                hi = nh
+                while lo < hi:
+                    mid = (lo + hi) // 2
+                    if hidden_keys[mid] < key:
+                        lo = mid + 1
+                    else:
+                        hi = mid
+                if lo < nh and hidden_keys[lo] == key:
+                    continue
             nd = du + math.sqrt((px[v] - ux) ** 2 + (py[v] - uy) ** 2 + (pz[v] - uz) ** 2)
             if nd < dist[v]:
                 dist[v] = nd

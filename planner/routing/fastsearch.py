@@ -1,4 +1,4 @@
-"""Run ``graphs.astar.astar_csr``: compiled by numba on large graphs, interpreted on small ones.
+"""Run ``graphs.astar.astar_members``: compiled by numba on large graphs, interpreted on small ones.
 
 Both runtimes execute the same source (``graphs/astar.py``), so they return the same path
 (tested in ``tests/routing/test_fastsearch.py``). numba is imported lazily: loading it and the
@@ -13,12 +13,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from graphs.astar import astar_csr
+from graphs.astar import astar_members
 
-__all__ = ["search", "warm", "MIN_EDGES_TO_LOAD"]
+__all__ = ["MIN_EDGES_TO_LOAD", "as_lists", "search", "warm"]
 
-#: Graph size (edges) from which a search loads the compiled kernel even in a fresh process.
-MIN_EDGES_TO_LOAD = 300_000
+#: Graph size (memberships) from which a search loads the compiled kernel even in a fresh
+#: process (~10,000 random boxes).
+MIN_EDGES_TO_LOAD = 100_000
 
 _KERNEL = None
 _FAILED = False
@@ -33,13 +34,14 @@ def _build():
     except ImportError:  # a dependency; without it the interpreted search is used
         _FAILED = True
         return None
-    kern = numba.njit(cache=True, nogil=True)(astar_csr)
-    z = np.zeros(1, dtype=np.int64)
-    f = np.zeros(3)
-    kern(np.zeros(2, dtype=np.int64), z[:0], f, f, f, np.zeros(0, dtype=np.bool_),
-         np.zeros(3, dtype=np.bool_), z[:0], np.zeros(1, dtype=np.bool_), True, 1,
-         np.full(3, np.inf), np.full(3, -1, dtype=np.int64), np.zeros(3, dtype=np.bool_))
+    kern = numba.njit(cache=True, nogil=True)(astar_members)
     _KERNEL = kern
+    # One tiny search loads the cached machine code (or compiles it, once after an install).
+    from graphs.arrays import point_arrays
+
+    search(point_arrays(["a"], [(0.0, 0.0, 0.0)], [(1,)], ["point"]),
+           np.zeros((3, 3)), None, None, np.zeros(3, dtype=bool), np.zeros(1, dtype=np.int64),
+           np.ones(1, dtype=bool), False, compiled=True)
     return kern
 
 
@@ -49,39 +51,52 @@ def warm() -> bool:
     return _build() is not None
 
 
-def search(indptr, indices, P, blocked_e, blocked_n, s_nbr, g_in, direct: bool, *,
+def search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct: bool, hidden_keys=None, *,
            lists=None, compiled: bool | None = None) -> list[int]:
     """Node ids of the shortest start -> goal path (start = n, goal = n + 1), [] if none.
 
-    P : (n + 2, 3) float mm; the other arguments as in ``graphs.astar.astar_csr``.
-    lists : optional (indptr, indices) as Python lists (cached by the caller) for the
+    A : ``graphs.arrays.PointArrays`` (its pruning masks decide the inside edges)
+    P : (n + 2, 3) float mm; nw_ok, wn_ok : (M,) bool or None (every membership counts);
+    hidden_keys : sorted int64 keys ``u * (n + 2) + v`` of hidden edges, or None; the other
+    arguments as in ``graphs.astar.astar_members``.
+    lists : optional dict of ``A``'s arrays as Python lists (cached by the caller) for the
         interpreted runtime. compiled : force a runtime (tests); default chooses (module doc).
     """
-    n = len(indptr) - 1
+    n = A.n_nodes
+    M = A.n_memberships
     if compiled is None:
-        compiled = _KERNEL is not None or (len(indices) >= MIN_EDGES_TO_LOAD and _build() is not None)
+        compiled = _KERNEL is not None or (M >= MIN_EDGES_TO_LOAD and _build() is not None)
+    ones = None
+    if nw_ok is None or wn_ok is None:
+        ones = np.ones(M, dtype=np.bool_)
+    nw_ok = ones if nw_ok is None else nw_ok
+    wn_ok = ones if wn_ok is None else wn_ok
+    hidden_keys = np.zeros(0, dtype=np.int64) if hidden_keys is None else hidden_keys
     dist = np.full(n + 2, np.inf)
     parent = np.full(n + 2, -1, dtype=np.int64)
     closed = np.zeros(n + 2, dtype=np.bool_)
     P = np.ascontiguousarray(P, dtype=np.float64)
+    c = np.ascontiguousarray
     if compiled:
         kern = _build()
         if kern is None:
             raise RuntimeError("numba is not available")
-        count = kern(indptr, indices, P[:, 0].copy(), P[:, 1].copy(), P[:, 2].copy(),
-                     np.ascontiguousarray(blocked_e, dtype=np.bool_),
-                     np.ascontiguousarray(blocked_n, dtype=np.bool_),
-                     np.ascontiguousarray(s_nbr, dtype=np.int64),
-                     np.ascontiguousarray(g_in, dtype=np.bool_), bool(direct), n,
-                     dist, parent, closed)
+        count = kern(A.nw_ptr, A.nw_slot, c(nw_ok, dtype=np.bool_), A.ws_ptr, A.ws_nodes,
+                     c(wn_ok, dtype=np.bool_), A.leave, A.arrive, A.t_ptr, A.t_dst,
+                     P[:, 0].copy(), P[:, 1].copy(), P[:, 2].copy(), c(hidden_keys, dtype=np.int64),
+                     c(blocked_n, dtype=np.bool_), c(s_nbr, dtype=np.int64),
+                     c(g_in, dtype=np.bool_), bool(direct), n, dist, parent, closed)
         par = parent
     else:
-        ip, ix = lists if lists is not None else (indptr.tolist(), indices.tolist())
+        L = lists if lists is not None else as_lists(A)
         par = parent.tolist()
-        count = astar_csr(ip, ix, P[:, 0].tolist(), P[:, 1].tolist(), P[:, 2].tolist(),
-                          np.asarray(blocked_e).tolist(), np.asarray(blocked_n).tolist(),
-                          np.asarray(s_nbr).tolist(), np.asarray(g_in).tolist(), bool(direct), n,
-                          dist.tolist(), par, closed.tolist())
+        count = astar_members(L["nw_ptr"], L["nw_slot"], np.asarray(nw_ok).tolist(), L["ws_ptr"],
+                              L["ws_nodes"], np.asarray(wn_ok).tolist(), L["leave"], L["arrive"],
+                              L["t_ptr"], L["t_dst"], P[:, 0].tolist(), P[:, 1].tolist(),
+                              P[:, 2].tolist(), np.asarray(hidden_keys).tolist(),
+                              np.asarray(blocked_n).tolist(), np.asarray(s_nbr).tolist(),
+                              np.asarray(g_in).tolist(), bool(direct), n, dist.tolist(), par,
+                              closed.tolist())
     if not count:
         return []
     path = [n + 1]
@@ -89,3 +104,9 @@ def search(indptr, indices, P, blocked_e, blocked_n, s_nbr, g_in, direct: bool, 
         path.append(int(par[path[-1]]))
     path.reverse()
     return path
+
+
+def as_lists(A) -> dict:
+    """``A``'s arrays as Python lists, for the interpreted runtime (fast scalar indexing)."""
+    return {k: getattr(A, k).tolist() for k in ("nw_ptr", "nw_slot", "ws_ptr", "ws_nodes",
+                                                  "leave", "arrive", "t_ptr", "t_dst")}

@@ -75,7 +75,7 @@ class QueryGraph:
 
     Parameters
     ----------
-    rg : the router's ``RouteGraph`` (``A`` = pruned arrays, ``full_arrays()``, lazy ``G``)
+    rg : the router's ``RouteGraph`` (``A`` = the arrays, ``lists(A)``, lazy ``G``)
     start, goal : (3,) mm
     start_ws, goal_ws : workspaces containing them
     s_tr : {entry node id: (src, dst)} transfers out of a start at an exit point
@@ -159,7 +159,7 @@ class QueryGraph:
 
     # -- edges -------------------------------------------------------------------------------
     def _arrays(self):
-        return self.rg.full_arrays() if self.unpruned else self.A
+        return self.A.unpruned() if self.unpruned else self.A
 
     def raw_edge(self, u, v):
         """The edge's attributes as built (ignoring moves), or None."""
@@ -188,10 +188,9 @@ class QueryGraph:
             return None
         else:
             A = self._arrays()
-            e = A.edge_id(iu, iv)
-            if e < 0:
+            if not A.has_edge(iu, iv):
                 return None
-            kind = "transfer" if A.transfer[e] else "inside"
+            kind = "transfer" if A.is_transfer(iu, iv) else "inside"
             ws = A.edge_workspaces(iu, iv)
         return {"kind": kind, "workspaces": ws,
                 "weight": float(np.linalg.norm(np.subtract(self._raw_pos(iv), self._raw_pos(iu))))}
@@ -218,11 +217,11 @@ class QueryGraph:
                     self.unpruned = True
                     break
         A = self._arrays()
-        blocked_e = np.zeros(A.n_edges, dtype=bool)
         blocked_n = np.zeros(n + 2, dtype=bool)
         for name in hidden_nodes:
             blocked_n[self.id(name)] = True
         s_drop, g_in, direct = set(), self.g_in.copy(), self.direct is not None
+        keys = []
         for iu, iv in hidden:
             if iu == n and iv == n + 1:
                 direct = False
@@ -231,31 +230,31 @@ class QueryGraph:
             elif iv == n + 1:
                 g_in[iu] = False
             elif iu < n and iv < n:
-                e = A.edge_id(iu, iv)
-                if e >= 0:
-                    blocked_e[e] = True
+                keys.append(iu * (n + 2) + iv)
+        hidden_keys = np.unique(np.asarray(keys, dtype=np.int64)) if keys else None
         P = np.vstack([A.pos, self._end_pos])
+        nw_ok = wn_ok = None
         if self.moved:
-            rev_ptr, rev_src, rev_eid = A.reverse()
+            # A moved point leaves the workspaces that no longer hold it, in both directions
+            # of the memberships; its edges to the start and goal follow.
+            nw_ok = np.ones(A.n_memberships, dtype=bool)
+            wn_ok = np.ones(A.n_memberships, dtype=bool)
             for m, (p, keep) in self.moved.items():
                 P[m] = p
                 keep = set(keep)
-                lo, hi = A.indptr[m], A.indptr[m + 1]
-                for e, v in zip(range(lo, hi), A.indices[lo:hi].tolist()):
-                    if not A.transfer[e] and keep.isdisjoint(A.node_ws[v]):
-                        blocked_e[e] = True
-                lo, hi = rev_ptr[m], rev_ptr[m + 1]
-                for e, u in zip(rev_eid[lo:hi].tolist(), rev_src[lo:hi].tolist()):
-                    if not A.transfer[e] and keep.isdisjoint(A.node_ws[u]):
-                        blocked_e[e] = True
+                lo, hi = int(A.nw_ptr[m]), int(A.nw_ptr[m + 1])
+                for j, w in zip(range(lo, hi), A.node_ws[m]):
+                    if w not in keep:
+                        nw_ok[j] = False
+                        wn_ok[A.nw_pos[j]] = False
                 if m in self._s_set and m not in self.s_tr and keep.isdisjoint(self.start_ws):
                     s_drop.add(m)
                 if g_in[m] and m not in self.g_tr and keep.isdisjoint(self.goal_ws):
                     g_in[m] = False
         s_nbr = self.s_nbr if not s_drop else \
             np.array([v for v in self.s_nbr.tolist() if v not in s_drop], dtype=np.int64)
-        path = fastsearch.search(A.indptr, A.indices, P, blocked_e, blocked_n, s_nbr, g_in,
-                                 direct, lists=self.rg.lists(A))
+        path = fastsearch.search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct, hidden_keys,
+                                 lists=self.rg.lists(A))
         if not path:
             raise nx.NetworkXNoPath("no route from 'start' to 'goal'")
         return [self.name(i) for i in path]

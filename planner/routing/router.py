@@ -70,6 +70,7 @@ from graphs import search as gsearch
 
 from planner.model import geometry as geo
 from planner.rules import legality
+from planner.routing import fastsearch
 from planner.routing.crossing import box_halfspaces, shortest_polyline
 from planner.model.errors import Code, WspcError
 from planner.routing.query import QueryGraph, inside_shrunk
@@ -173,15 +174,9 @@ class RouteGraph:
             return G
         return self._once("G", make)
 
-    def full_arrays(self) -> garrays.PointArrays:
-        """The unpruned arrays (every ordered pair of a workspace's points), for vetoed searches."""
-        A = self.A
-        return self._once("full", lambda: garrays.point_arrays(
-            A.names, A.pos, A.node_ws, A.kinds, self.transfers, prune=False))
-
-    def lists(self, A: garrays.PointArrays):
-        """(indptr, indices) of ``A`` as Python lists, for the interpreted search (cached)."""
-        return self._once(("lists", A.pruned), lambda: (A.indptr.tolist(), A.indices.tolist()))
+    def lists(self, A: garrays.PointArrays) -> dict:
+        """``A``'s arrays as Python lists, for the interpreted search (cached)."""
+        return self._once(("lists", A.pruned), lambda: fastsearch.as_lists(A))
 
 
 def _nudge(wset: WorkspaceSet, number: int, local, inset: float) -> np.ndarray:

@@ -50,16 +50,21 @@ def test_point_arrays_is_point_graph(seed, prune):
     assert got == set(G.edges)
     for u, v in zip(U.tolist(), V.tolist()):
         d = G.edges[names[u], names[v]]
+        assert A.has_edge(u, v)
         assert A.edge_workspaces(u, v) == d["workspaces"]
-        assert bool(A.transfer[A.edge_id(u, v)]) == (d["kind"] == "transfer")
+        assert A.is_transfer(u, v) == (d["kind"] == "transfer")
         assert math.isclose(math.dist(A.pos[u], A.pos[v]), d["weight"], rel_tol=1e-12)
-    assert A.edge_id(0, 0) == -1
-    # The reverse index lists exactly the incoming edges.
-    ptr, src, eid = A.reverse()
-    for v in range(A.n_nodes):
-        ins = sorted(src[ptr[v]:ptr[v + 1]].tolist())
-        assert ins == sorted(A.index[u] for u in G.predecessors(names[v]))
-        assert all(A.indices[e] == v for e in eid[ptr[v]:ptr[v + 1]])
+    missing = [(u, v) for u in range(A.n_nodes) for v in range(A.n_nodes)
+               if not G.has_edge(names[u], names[v])]
+    assert not any(A.has_edge(u, v) for u, v in missing)
+    # The two membership orders index the same entries.
+    for j in range(A.n_memberships):
+        assert A.ws_nodes[A.nw_pos[j]] == np.searchsorted(A.nw_ptr, j, side="right") - 1
+        assert A.ws_keys[A.nw_slot[j]] in A.node_ws[A.ws_nodes[A.nw_pos[j]]]
+    if prune:
+        U2, V2 = A.unpruned().edges()
+        G2 = _as_networkx(*inputs, prune=False)
+        assert {(names[u], names[v]) for u, v in zip(U2.tolist(), V2.tolist())} == set(G2.edges)
 
 
 def _query(rng, A):
@@ -71,11 +76,16 @@ def _query(rng, A):
     return s_nbr, g_in, P
 
 
-def _nx_reference(A, s_nbr, g_in, P, direct, blocked_e, blocked_n):
+def _nx_reference(A, s_nbr, g_in, P, direct, hidden, blocked_n, gone):
+    """Dijkstra on the materialised edges, minus hidden edges and memberships ``gone``."""
     G = nx.DiGraph()
     n = A.n_nodes
     U, V = A.edges()
-    edges = [(u, v) for e, (u, v) in enumerate(zip(U.tolist(), V.tolist())) if not blocked_e[e]]
+    ws = [set(w) for w in A.node_ws]
+    for i, w in gone:
+        ws[i].discard(w)
+    edges = [(u, v) for u, v in zip(U.tolist(), V.tolist()) if (u, v) not in hidden
+             and (A.is_transfer(u, v) or ws[u] & ws[v])]
     edges += [(n, v) for v in s_nbr.tolist()] + [(u, n + 1) for u in np.flatnonzero(g_in).tolist()]
     if direct:
         edges.append((n, n + 1))
@@ -88,21 +98,34 @@ def _nx_reference(A, s_nbr, g_in, P, direct, blocked_e, blocked_n):
 
 
 @pytest.mark.parametrize("seed", range(20))
-def test_astar_csr_finds_the_dijkstra_length(seed):
+def test_astar_members_finds_the_dijkstra_length(seed):
     rng = np.random.default_rng(100 + seed)
     A = ga.point_arrays(*_random_inputs(rng, n=60, m=8))
     s_nbr, g_in, P = _query(rng, A)
     n = A.n_nodes
-    blocked_e = rng.random(A.n_edges) < 0.2
+    U, V = A.edges()
+    pick = rng.random(len(U)) < 0.2
+    hidden = set(zip(U[pick].tolist(), V[pick].tolist()))
+    keys = sorted(u * (n + 2) + v for u, v in hidden)
     blocked_n = np.zeros(n + 2, dtype=bool)
     blocked_n[rng.choice(n, 3, replace=False)] = True
+    # Some memberships hidden (a moved point), in both orders.
+    nw_ok = np.ones(A.n_memberships, dtype=bool)
+    wn_ok = np.ones(A.n_memberships, dtype=bool)
+    gone = []
+    for j in rng.choice(A.n_memberships, 6, replace=False).tolist():
+        nw_ok[j] = wn_ok[A.nw_pos[j]] = False
+        gone.append((int(A.ws_nodes[A.nw_pos[j]]), int(A.ws_keys[A.nw_slot[j]])))
     direct = bool(seed % 5 == 0)
     dist, parent, closed = [math.inf] * (n + 2), [-1] * (n + 2), [False] * (n + 2)
-    count = gastar.astar_csr(A.indptr.tolist(), A.indices.tolist(), P[:, 0].tolist(),
-                             P[:, 1].tolist(), P[:, 2].tolist(), blocked_e.tolist(),
-                             blocked_n.tolist(), s_nbr.tolist(), g_in.tolist(), direct, n,
-                             dist, parent, closed)
-    ref = _nx_reference(A, s_nbr, g_in, P, direct, blocked_e, blocked_n)
+    L = {k: getattr(A, k).tolist() for k in ("nw_ptr", "nw_slot", "ws_ptr", "ws_nodes",
+                                               "leave", "arrive", "t_ptr", "t_dst")}
+    count = gastar.astar_members(L["nw_ptr"], L["nw_slot"], nw_ok.tolist(), L["ws_ptr"],
+                                 L["ws_nodes"], wn_ok.tolist(), L["leave"], L["arrive"],
+                                 L["t_ptr"], L["t_dst"], P[:, 0].tolist(), P[:, 1].tolist(),
+                                 P[:, 2].tolist(), keys, blocked_n.tolist(), s_nbr.tolist(),
+                                 g_in.tolist(), direct, n, dist, parent, closed)
+    ref = _nx_reference(A, s_nbr, g_in, P, direct, hidden, blocked_n, gone)
     if ref is None:
         assert count == 0
         return
@@ -113,10 +136,8 @@ def test_astar_csr_finds_the_dijkstra_length(seed):
     assert count == len(path) and path[0] == n
     length = sum(math.dist(P[a], P[b]) for a, b in zip(path, path[1:]))
     assert length == pytest.approx(ref, rel=1e-12, abs=1e-9)
-    # Every step is an edge that is not hidden.
-    for a, b in zip(path[1:-2], path[2:-1]):
-        e = A.edge_id(a, b)
-        assert e >= 0 and not blocked_e[e] and not blocked_n[b]
+    for a, b in zip(path[1:-2], path[2:-1]):  # every step an edge, not hidden
+        assert A.has_edge(a, b) and (a, b) not in hidden and not blocked_n[b]
 
 
 def test_alternative_paths_is_alternative_routes():

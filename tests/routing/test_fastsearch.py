@@ -99,15 +99,19 @@ def test_compiled_search_equals_interpreted():
     wset, rg, queries = _case(4, 200)
     A = rg.A
     rng = np.random.default_rng(1)
+    n = A.n_nodes
     for s, g in queries:
         sw = routing._containing(wset, s, rg.active)
         gw = routing._containing(wset, g, rg.active)
         q = routing._attach(rg, s, g, sw, gw)
         P = np.vstack([A.pos, [s[:3], g[:3]]])
         for frac in (0.0, 0.3):
-            blocked = rng.random(A.n_edges) < frac
-            args = (A.indptr, A.indices, P, blocked, np.zeros(A.n_nodes + 2, dtype=bool),
-                    q.s_nbr, q.g_in, q.direct is not None)
+            U, V = A.edges()
+            pick = rng.random(len(U)) < frac
+            keys = np.unique(U[pick] * (n + 2) + V[pick])
+            ok = rng.random(A.n_memberships) >= frac / 3
+            args = (A, P, ok, ok[np.argsort(A.nw_pos)], np.zeros(n + 2, dtype=bool), q.s_nbr,
+                    q.g_in, q.direct is not None, keys)
             a = fastsearch.search(*args, compiled=True)
             b = fastsearch.search(*args, compiled=False)
             assert a == b
