@@ -5,18 +5,21 @@ route is a polyline whose corners are the start, exit/entry points, crossing poi
 intersections of workspaces, and the goal; between corners the move is either inside one
 workspace, or an exit -> linked entry transfer (rule 13.2).
 
-1. **Point graph** (``graphs.build.point_graph``): nodes = every exit and entry point of the
-   active links, one representative point per intersecting pair of active workspaces, plus the
-   query's start and goal; every two nodes in a common workspace are joined, each exit to its
-   linked entry (minus the edges no shortest route needs: ``point_graph`` Notes; a veto of an
-   inside edge adds them back for its workspaces first, so vetoed searches stay exact). Weights
-   are straight lengths, mm. A query whose goal workspaces cannot be reached from its start
-   workspaces in the workspace graph fails at once (``RouteGraph.reach``). The graph without
-   start/goal is built once per (set, active, inset) and cached; a query adds its two nodes
-   and removes them afterwards.
+1. **Point graph** (``graphs.arrays.point_arrays``; the same graph as networkx,
+   ``graphs.build.point_graph``, is built lazily as ``RouteGraph.G``): nodes = every exit and
+   entry point of the active links, one representative point per intersecting pair of active
+   workspaces, plus the query's start and goal; every two nodes in a common workspace are
+   joined, each exit to its linked entry (minus the edges no shortest route needs:
+   ``point_graph`` Notes; a veto of an inside edge switches the query to the unpruned masks, so
+   vetoed searches stay exact). Stored as memberships, the clique edges are never built.
+   Weights are straight lengths, mm. A query whose goal workspaces cannot be reached from its
+   start workspaces in the workspace graph fails at once (``RouteGraph.reach``). The graph
+   without start/goal is built once per (set, active, inset) and cached; a query's start,
+   goal, moved points and vetoes live in its ``QueryGraph``.
 2. **Search**: A* with the straight distance to the goal as heuristic (admissible: every edge
-   weight is a straight length) (``graphs.search``); with ``k > 1`` alternatives by branching
-   on the route's pivots (its transfers and crossing points, ``alternative_routes``),
+   weight is a straight length) (``graphs.astar``, compiled or interpreted by
+   ``planner.routing.fastsearch``); with ``k > 1`` alternatives by branching on the route's
+   pivots (its transfers and crossing points, ``graphs.search.alternative_paths``),
    deduplicated by workspace sequence — Yen's k shortest simple paths drown in detour
    variants on large graphs (minutes at 1,000 workspaces).
 3. **Refine**: the crossing points of each candidate are free corners; ``planner.routing.crossing``
