@@ -13,6 +13,14 @@
   FCL scene (``make_context``, a URDF load) are built once per cell and timed apart
   (``robot_context_ms``). Baseline: ``plan_route`` and the naive leg check on each of its
   moves, joints chained (moves it refuses are counted, ``route_full_naive_moves_refused``).
+* ``route_verify_ms_mesh`` / ``route_verify_ms_capsule`` / ``route_verify_ms_dense``: the
+  robot checks alone (IK along the move + the collision check) of the moves of those verified
+  routes, per route (median over the ordered pairs): the real-mesh check of the product, the
+  capsule check it replaced (``baselines/capsule_check.py``, 357bc88) and the naive dense check
+  (cold IK every 1 mm / 1 deg, exact mesh distances at every sample), on the same legs, the
+  three interleaved in one run. ``mesh_over_capsule`` is their ratio (target <= 2), and
+  ``route_full_ms_capsule`` / ``route_full_mesh_over_capsule`` the same end to end: the same
+  ``plan_verified_route`` with the capsule check swapped in for the run.
 """
 from __future__ import annotations
 
@@ -30,6 +38,7 @@ from planner.robot.collision import clearance
 from planner.routing.program import emit_program
 from planner.robot.context import make_context, start_joints, verify_leg
 
+from .baselines import capsule_check
 from .harness import best_time
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -197,6 +206,7 @@ def run(quick: bool) -> dict:
     wset = ctx.cell.workspaces
     pairs = [(a, b) for a in wset.numbers for b in wset.numbers if a != b]
     t_full, _ = _end_to_end(CELL, ctx, pairs, naive=False)
+    mesh_vs_capsule = _mesh_vs_capsule(ctx, pairs, rounds=1 if quick else 3)
     t_full_naive, naive_refused = _end_to_end(CELL, ctx, pairs[:2] if quick else pairs, naive=True)
     return {
         "ik_us_per_sample": round(us_ik, 1),
@@ -214,4 +224,53 @@ def run(quick: bool) -> dict:
         "route_full_speedup_vs_naive": round(t_full_naive / t_full, 1),
         "route_full_naive_moves_refused": naive_refused,
         "route_full_uses": "plan_verified_route",
+        **mesh_vs_capsule,
+    }
+
+
+def _mesh_vs_capsule(ctx, pairs, rounds: int) -> dict:
+    """The mesh check against the capsule check it replaced and the naive dense check, on the
+    same moves, interleaved (module doc)."""
+    from planner.robot.verified_route import plan_verified_route
+
+    wset = ctx.cell.workspaces
+    per = {"mesh": [], "capsule": [], "dense": [], "full_mesh": [], "full_capsule": []}
+    for _ in range(rounds):
+        for a, b in pairs:
+            s, g = np.r_[wset.centre(a), DOWN], np.r_[wset.centre(b), DOWN]
+            routing._CACHE.clear()
+            t0 = time.perf_counter()
+            vr = plan_verified_route(ctx.cell, s, g, routing.RouteOptions(), ctx=ctx)
+            per["full_mesh"].append(time.perf_counter() - t0)
+            with capsule_check.capsule_checks(ctx) as cap:
+                routing._CACHE.clear()
+                t0 = time.perf_counter()
+                plan_verified_route(ctx.cell, s, g, routing.RouteOptions(), ctx=cap)
+                per["full_capsule"].append(time.perf_counter() - t0)
+            legs = [(np.asarray(m.start), np.asarray(m.end), leg.q_path[0])
+                    for m, leg in zip(vr.route.moves, vr.legs)]
+            t0 = time.perf_counter()
+            for pa, pb, q0 in legs:
+                verify_leg(ctx, pa, pb, q0)
+            per["mesh"].append(time.perf_counter() - t0)
+            with capsule_check.capsule_checks(ctx) as cap:
+                t0 = time.perf_counter()
+                for pa, pb, q0 in legs:
+                    verify_leg(cap, pa, pb, q0)
+                per["capsule"].append(time.perf_counter() - t0)
+            if len(per["dense"]) < len(pairs):  # the dense check is slow: one round
+                t0 = time.perf_counter()
+                for pa, pb, q0 in legs:
+                    naive_verify(ctx, pa, pb, q0)
+                per["dense"].append(time.perf_counter() - t0)
+    med = {k: statistics.median(v) * 1e3 for k, v in per.items()}
+    return {
+        "route_verify_ms_mesh": round(med["mesh"], 1),
+        "route_verify_ms_capsule": round(med["capsule"], 1),
+        "route_verify_ms_dense": round(med["dense"], 1),
+        "mesh_over_capsule": round(med["mesh"] / med["capsule"], 2),
+        "dense_over_mesh": round(med["dense"] / med["mesh"], 1),
+        "route_full_ms_mesh": round(med["full_mesh"], 1),
+        "route_full_ms_capsule": round(med["full_capsule"], 1),
+        "route_full_mesh_over_capsule": round(med["full_mesh"] / med["full_capsule"], 2),
     }
