@@ -457,6 +457,119 @@ def _interval_bound(Da, Db, delta):
     return np.where(delta <= np.abs(Da - Db), np.minimum(Da, Db), (Da + Db - delta) / 2)
 
 
+#: mm of travel per unit of a prismatic joint's q (metres inside Pinocchio)
+_PRISMATIC_MM = 1000.0
+
+
+class _Path:
+    """The evaluated points of a joint path, sorted by path parameter, as arrays (m points):
+    ``w`` (m,), ``Q`` (m, nq) rad, part placements ``R`` (m, nparts, 3, 3), ``t``, ``c`` (centres)
+    (m, nparts, 3) mm, ``rho`` (m, nparts, nq) mm/rad: the distance bound of every point of a part
+    from each joint's axis at that configuration (module doc), and per pair ``D`` (m, npairs) a
+    lower bound of the distance, ``X`` whether it is exact, ``H`` the hull distance (nan: not
+    computed). The pieces are the intervals between consecutive points."""
+
+    def __init__(self, scene: Scene, robot: RobotModel, Q: np.ndarray, w: np.ndarray):
+        self.scene, self.robot = scene, robot
+        self.st = _static(scene)
+        self.axes = kin.joint_axes(robot)
+        self.w, self.Q = w, Q
+        self.R, self.t, self.c, self.rho, ball = self._place(Q)
+        self.D, self.X, self.H = ball, np.zeros(ball.shape, bool), np.full(ball.shape, np.nan)
+        self.computed = np.zeros(len(w), bool)  # a distance was computed there (``checks``)
+        self.evaluations = 0
+
+    def _place(self, Q):
+        st, scene = self.st, self.scene
+        Rj, tj = kin.joint_transforms_many(self.robot, np.degrees(Q))
+        J, fixed = st["joint"], st["fixed"]
+        RJ = Rj[:, J]
+        R = RJ @ st["R"]
+        t = np.einsum("mnij,nj->mni", RJ, st["t"]) + tj[:, J]
+        R[:, fixed], t[:, fixed] = st["R"][fixed], st["t"][fixed]
+        c = np.einsum("mnij,nj->mni", R, st["centre"]) + t
+        reach = scene.reach
+        if self.axes is None:  # a joint kind without a known axis: the global bound
+            rho = np.broadcast_to(reach, (len(Q),) + reach.shape).copy()
+        else:
+            qj, axis, prismatic = self.axes
+            wax = np.einsum("mqij,qj->mqi", Rj[:, qj], axis)  # (m, nq, 3) world axes
+            rel = c[:, :, None, :] - tj[:, qj][:, None, :, :]  # (m, nparts, nq, 3)
+            rho = np.linalg.norm(np.cross(wax[:, None], rel), axis=-1) + st["radius"][None, :, None]
+            rho[..., prismatic] = _PRISMATIC_MM
+            rho = np.minimum(rho, reach)  # zero where the joint does not carry the part
+        ball = np.linalg.norm(c[:, scene.pa] - c[:, scene.pb], axis=-1) - st["radius"][scene.pa] - st["radius"][scene.pb]
+        return R, t, c, rho, ball
+
+    def delta(self, i0: np.ndarray, i1: np.ndarray) -> np.ndarray:
+        """(len(i0), npairs) mm: how much each pair's distance can change along the pieces
+        between points i0 and i1 (both parts' motion bounds)."""
+        reach = self.scene.reach
+        dq = np.abs(self.Q[i1] - self.Q[i0])  # (p, nq)
+        rw = reach[None] * dq[:, None, :]  # (p, nparts, nq)
+        # motion of a part relative to joint j's frame: the joints after j (further down the chain)
+        A = np.cumsum(rw[:, :, ::-1], axis=2)[:, :, ::-1] - rw
+        r0, r1 = self.rho[i0], self.rho[i1]
+        up = np.where(np.abs(r0 - r1) <= A, (r0 + r1 + A) / 2, np.minimum(r0, r1) + A)
+        d = np.einsum("pbq,pq->pb", np.minimum(up, reach[None]), dq)
+        return d[:, self.scene.pa] + d[:, self.scene.pb]
+
+    def bounds(self, mask=None) -> np.ndarray:
+        """(m - 1, npairs) lower bounds of every pair on every piece (+inf outside ``mask``)."""
+        i = np.arange(len(self.w) - 1)
+        L = _interval_bound(self.D[i], self.D[i + 1], self.delta(i, i + 1))
+        return L if mask is None else np.where(mask[None], L, np.inf)
+
+    def evaluate(self, need: np.ndarray, thr: np.ndarray) -> None:
+        """For (point, pair) in ``need`` (m, npairs) bool: the exact distance when it is below
+        ``thr`` (npairs,) (then ``X``), else a lower bound >= ``thr`` (hull or ball)."""
+        parts, pa, pb = self.scene.parts, self.scene.pa, self.scene.pb
+        for i in np.flatnonzero(need.any(axis=1)):
+            self.computed[i] = True
+            self.evaluations += 1
+            placed = set()
+            D, X, H = self.D[i], self.X[i], self.H[i]
+            for k in np.flatnonzero(need[i]):
+                a, b = pa[k], pb[k]
+                for n in (a, b):
+                    if n not in placed and parts[n].joint >= 0:
+                        tf = fcl.Transform(self.R[i, n], self.t[i, n])
+                        parts[n].exact.setTransform(tf)
+                        if parts[n].hull is not None:
+                            parts[n].hull.setTransform(tf)
+                        placed.add(n)
+                A, B = parts[a], parts[b]
+                if A.hull is not None or B.hull is not None:
+                    if np.isnan(H[k]):
+                        H[k] = _fcl_distance(A.hull or A.exact, B.hull or B.exact)
+                    if H[k] >= thr[k]:
+                        D[k] = max(D[k], H[k])
+                        continue
+                D[k] = _fcl_distance(A.exact, B.exact)
+                X[k] = True
+
+    def split(self, pieces: np.ndarray) -> None:
+        """Insert the midpoints of ``pieces`` (indices of their first points): new points with
+        the ball bound or the bound carried from the piece's ends, whichever is larger."""
+        if not len(pieces):
+            return
+        i0, i1 = pieces, pieces + 1
+        carried = np.maximum(self.D[i0], self.D[i1]) - self.delta(i0, i1) / 2
+        Qm = (self.Q[i0] + self.Q[i1]) / 2
+        R, t, c, rho, ball = self._place(Qm)
+        at = i1
+        self.w = np.insert(self.w, at, (self.w[i0] + self.w[i1]) / 2)
+        self.Q = np.insert(self.Q, at, Qm, axis=0)
+        self.R = np.insert(self.R, at, R, axis=0)
+        self.t = np.insert(self.t, at, t, axis=0)
+        self.c = np.insert(self.c, at, c, axis=0)
+        self.rho = np.insert(self.rho, at, rho, axis=0)
+        self.D = np.insert(self.D, at, np.maximum(ball, carried), axis=0)
+        self.X = np.insert(self.X, at, False, axis=0)
+        self.H = np.insert(self.H, at, np.nan, axis=0)
+        self.computed = np.insert(self.computed, at, False)
+
+
 def check_leg(scene: Scene, robot: RobotModel, q_path, margin_mm: float | None = None,
               options: CollisionOptions | None = None) -> LegCollision:
     """Continuous check of the joint path ``q_path`` (k, n) degrees (linear between samples).
@@ -465,6 +578,10 @@ def check_leg(scene: Scene, robot: RobotModel, q_path, margin_mm: float | None =
     margin (obstacles: ``margin_mm``, default ``options.margin_mm``; self pairs:
     ``options.self_margin_mm``) by more than ``options.tolerance_mm``. Accepted legs carry the
     honest clearance figures (module doc). Returns a ``LegCollision``.
+
+    Branch and bound over the pieces between evaluated points, all pieces at once per round: a
+    piece whose bound is too low first gets better distances at its ends (ball -> hull -> exact,
+    only for the pairs concerned), and is bisected only when its ends are already exact.
     """
     options = options or scene.options
     obst_margin = options.margin_mm if margin_mm is None else float(margin_mm)
@@ -472,161 +589,109 @@ def check_leg(scene: Scene, robot: RobotModel, q_path, margin_mm: float | None =
     k = len(Q)
     if k == 0 or scene.empty:
         return LegCollision(True, math.inf)
+    if k == 1:  # one configuration: the degenerate piece from it to itself
+        Q = np.vstack([Q, Q])
     M = np.where(scene.is_self, options.self_margin_mm, obst_margin)
     tol = np.where(M > 0, np.minimum(options.tolerance_mm, np.maximum(M, 0.0)), options.tolerance_mm)
-    # Exact below margin + lookahead for obstacle pairs; self pairs (mesh against mesh, ~100x
-    # dearer) exactly only below their margin: above it their hull distance is the bound.
+    # Exact below margin + lookahead for obstacle pairs (fewer bisections near the margin); self
+    # pairs (mesh against mesh, ~100x dearer) only below their margin.
     upto = M + np.where(scene.is_self, 0.0, options.lookahead_mm)
-    reach = scene.reach
-    pa, pb = scene.pa, scene.pb
     span = max(k - 1, 1)
-    checks = [0]
-    exact_min = np.full(len(pa), np.inf)  # smallest exact distance seen, per pair
-    exact_at = np.zeros(len(pa))
+    path = _Path(scene, robot, Q, np.arange(len(Q)) / span if k > 1 else np.zeros(2))
+    min_len = (1.0 / span) / 2.0 ** options.max_depth
 
-    def pair_delta(qa, qb):
-        d = reach @ np.abs(qb - qa)
-        return d[pa] + d[pb]
+    def known(thr):  # (m, npairs): the pair's value needs no computing for threshold thr
+        return path.X | (path.D >= thr[None])
 
-    def evaluate(q, w, need=None, prev=None, thr=upto):
-        L, X = _evaluate(scene, robot, q, thr, need, prev)
-        checks[0] += 1
-        better = X & (L < exact_min)
-        exact_min[better] = L[better]
-        exact_at[better] = w
-        return L, X
+    def ends_of(pieces_pairs):  # (m-1, npairs) -> (m, npairs): the pieces' two end points
+        e = np.zeros(path.D.shape, bool)
+        e[:-1] |= pieces_pairs
+        e[1:] |= pieces_pairs
+        return e
 
-    def violation(L, X, where):
-        bad = X & (L < M)
-        j = int(np.flatnonzero(bad)[np.argmin((L - M)[bad])])
-        d = float(L[j])
+    def violation():
+        bad = path.X & (path.D < M[None])
+        if not bad.any():
+            return None
+        i = int(np.flatnonzero(bad.any(axis=1))[0])  # the first along the path
+        j = int(np.flatnonzero(bad[i])[np.argmin((path.D[i] - M)[bad[i]])])
+        d, where = float(path.D[i, j]), float(path.w[i])
         other, body = scene.pair_names(j)
         what = ("self-collision" if scene.is_self[j] else "collision") if d <= 0 else \
             f"clearance {d:.1f} mm < margin {M[j]:g} mm"
-        kind = "self" if scene.is_self[j] else ""
-        return LegCollision(False, d, where,
-                            (other, body), f"{what}: {body} vs {other} at {100 * where:.1f}% of the leg",
-                            checks[0], d, d if kind else math.inf, where if kind else None,
-                            (other, body) if kind else None)
+        is_self = bool(scene.is_self[j])
+        return LegCollision(False, d, where, (other, body),
+                            f"{what}: {body} vs {other} at {100 * where:.1f}% of the leg",
+                            int(path.computed.sum()), d, d if is_self else math.inf,
+                            where if is_self else None, (other, body) if is_self else None)
 
-    # -- safety pass: the continuous check against the margins. A point is (w, q, D, X): path
-    # parameter, joints (rad), per-pair distance lower bounds, which of them are exact.
-    D, X = evaluate(Q[0], 0.0)
-    if (X & (D < M)).any():
-        return violation(D, X, 0.0)
-    a = (0.0, Q[0], D, X)
-    leaves = []  # accepted pieces (point a, point b)
-    for s in range(k - 1):
-        # Pairs whose lower bound at the previous sample exceeds the whole step's motion bound by
-        # the margin need no fresh distance: carry the (still proven) lower bound D_a - delta.
-        w = (s + 1) / span
-        carry = a[2] - pair_delta(a[1], Q[s + 1])
-        need = carry < M
+    # -- safety pass: every piece's bound at least margin - tolerance, or a violation
+    while True:
+        low = path.bounds()
+        loose = low < (M - tol)[None]
+        if not loose.any():
+            break
+        need = ends_of(loose) & ~known(upto)
         if need.any():
-            D, X = evaluate(Q[s + 1], w, need, carry)
-            if (X & (D < M)).any():
-                return violation(D, X, w)
-        else:
-            D, X = carry, np.zeros(len(pa), bool)
-        b = (w, Q[s + 1], D, X)
-        stack = [(a, b, 0)]
-        while stack:
-            pa_, pb_, depth = stack.pop()
-            delta = pair_delta(pa_[1], pb_[1])
-            lower = _interval_bound(pa_[2], pb_[2], delta)
-            uncertain = lower < M - tol
-            if not uncertain.any():
-                leaves.append((pa_, pb_))
-                continue
-            wm = (pa_[0] + pb_[0]) / 2
-            if depth >= options.max_depth:
-                j = int(np.argmin(lower - M))
-                return LegCollision(False, float(lower[j]), wm, scene.pair_names(j),
-                                    "continuous check did not converge (bisection depth limit)",
-                                    checks[0], float(lower[j]))
-            qm = (pa_[1] + pb_[1]) / 2
-            Dm, Xm = evaluate(qm, wm, uncertain, np.maximum(pa_[2], pb_[2]) - delta / 2)
-            if (Xm & (Dm < M)).any():
-                return violation(Dm, Xm, wm)
-            m = (wm, qm, Dm, Xm)
-            stack.append((m, pb_, depth + 1))
-            stack.append((pa_, m, depth + 1))
-        a = b
-    if k == 1:
-        leaves.append((a, a))
+            path.evaluate(need, upto)
+            v = violation()
+            if v is not None:
+                return v
+            continue
+        pieces = np.flatnonzero(loose.any(axis=1))
+        short = (path.w[pieces + 1] - path.w[pieces]) < min_len
+        if short.any():  # a safety net: the bound terminates long before
+            i = int(pieces[short][0])
+            j = int(np.argmin(low[i] - M))
+            return LegCollision(False, float(low[i, j]), float(path.w[i]), scene.pair_names(j),
+                                "continuous check did not converge (bisection depth limit)",
+                                int(path.computed.sum()), float(low[i, j]))
+        path.split(pieces)
 
-    # -- report pass: tighten the bound of each class (obstacles, self) to the exact minimum
-    def bound(p0, p1, mask):
-        return float(np.min(np.where(mask, _interval_bound(p0[2], p1[2], pair_delta(p0[1], p1[1])), np.inf)))
+    # -- report pass: tighten the bound of a class of pairs to within report_gap of the exact
+    # minimum found (branch and bound: only pieces and pairs whose bound is below it)
+    gap = options.report_gap_mm
 
-    settled: dict = {}  # w -> the point as settled last (pieces share their ends)
-
-    def settle(p, mask, E, gap):
-        """The point with its loose bounds (not exact, below E - gap) replaced by distances
-        that are exact below E (or a bound >= E)."""
-        p = settled.get(p[0], p)
-        need = mask & ~p[3] & (p[2] < E - gap)
-        if not need.any():
-            return p
-        thr = np.where(need, E, np.inf)
-        D, X = evaluate(p[1], p[0], need, p[2], thr)
-        p = (p[0], p[1], D, p[3] | X | (need & (D >= E - gap)))
-        settled[p[0]] = p
-        return p
-
-    def report(mask: np.ndarray, tighten: bool = True):
+    def report(mask: np.ndarray, cap: float = math.inf):
+        """(value, where, which) over the pairs in ``mask``: a proven lower bound within ``gap``
+        of the smallest exact distance found, or, when that exceeds ``cap``, a proven bound of
+        at least ``cap - gap``."""
         if not mask.any():
             return math.inf, None, None
-        gap = options.report_gap_mm
-        lows = [bound(p0, p1, mask) for p0, p1 in leaves]
-        i0 = int(np.argmin(lows))
-        p0, p1 = leaves[i0]
-        Lb = np.where(mask, _interval_bound(p0[2], p1[2], pair_delta(p0[1], p1[1])), np.inf)
-        j = int(np.argmin(Lb))
-        if not tighten:  # the proven bound of the safety pass as it stands
-            return lows[i0], (p0[0] + p1[0]) / 2, scene.pair_names(j)
-        E = float(np.min(np.where(mask, exact_min, np.inf)))
-        if not math.isfinite(E):  # nothing exact yet: the closest pair where it is closest
-            one = np.zeros(len(pa), bool)
-            one[j] = True
-            p = p0 if p0[2][j] <= p1[2][j] else p1
-            evaluate(p[1], p[0], one, None, np.full(len(pa), np.inf))
-            E = float(np.min(np.where(mask, exact_min, np.inf)))
-        heap = [(v, i, p0, p1, 0) for i, (v, (p0, p1)) in enumerate(zip(lows, leaves))]
-        heapq.heapify(heap)
-        final = math.inf
-        counter = len(heap)
-        while heap:
-            v, _, p0, p1, depth = heapq.heappop(heap)
-            if v >= E - gap:  # the heap's smallest: every other piece is at least as clear
-                final = min(final, v)
+        ex = np.where(path.X & mask[None], path.D, np.inf)
+        if not np.isfinite(ex).any() and not math.isfinite(cap):
+            # nothing exact yet: the closest pair where it is closest
+            i, j = np.unravel_index(int(np.argmin(np.where(mask[None], path.D, np.inf))), path.D.shape)
+            one = np.zeros(path.D.shape, bool)
+            one[i, j] = True
+            path.evaluate(one, np.full(len(M), np.inf))
+        while True:
+            ex = np.where(path.X & mask[None], path.D, np.inf)
+            E = min(float(ex.min()), cap)
+            low = path.bounds(mask)
+            loose = low < E - gap
+            lengths = path.w[1:] - path.w[:-1]
+            loose &= (lengths >= min_len)[:, None]  # the safety net: keep a (valid) bound
+            if not loose.any():
                 break
-            if depth >= options.max_depth:  # a safety net: keep its (valid) bound
-                final = min(final, v)
+            need = ends_of(loose) & ~(path.X | (path.D >= E - gap))
+            if need.any():
+                path.evaluate(need, np.where(mask, E, np.inf))
                 continue
-            # first make the ends' bounds exact where they matter, then bisect if still loose
-            q0_, q1_ = settle(p0, mask, E, gap), settle(p1, mask, E, gap)
-            E = float(np.min(np.where(mask, exact_min, np.inf)))
-            v = bound(q0_, q1_, mask)
-            if v < E - gap:
-                delta = pair_delta(q0_[1], q1_[1])
-                lb = np.where(mask, _interval_bound(q0_[2], q1_[2], delta), np.inf)
-                need = lb < E - gap
-                qm, wm = (q0_[1] + q1_[1]) / 2, (q0_[0] + q1_[0]) / 2
-                Dm, Xm = evaluate(qm, wm, need, np.maximum(q0_[2], q1_[2]) - delta / 2,
-                                  np.where(need, E, np.inf))
-                E = float(np.min(np.where(mask, exact_min, np.inf)))
-                m = (wm, qm, Dm, Xm | (need & (Dm >= E - gap)))
-                children = ((q0_, m), (m, q1_))
-            else:
-                children = ((q0_, q1_),)
-            for c0, c1 in children:
-                counter += 1
-                heapq.heappush(heap, (bound(c0, c1, mask), counter, c0, c1, depth + 1))
-        value = min(final, E)
-        j = int(np.argmin(np.where(mask, exact_min, np.inf)))
-        return value, float(exact_at[j]), scene.pair_names(j)
+            path.split(np.flatnonzero(loose.any(axis=1)))
+        value = min(float(low.min()), float(ex.min()))
+        if np.isfinite(ex).any() and float(ex.min()) <= cap:
+            i, j = np.unravel_index(int(np.argmin(ex)), ex.shape)
+            return value, float(path.w[i]), scene.pair_names(int(j))
+        i, j = np.unravel_index(int(np.argmin(low)), low.shape)  # where the bound is lowest
+        return value, float((path.w[i] + path.w[i + 1]) / 2), scene.pair_names(int(j))
 
     d_o, w_o, which_o = report(~scene.is_self)
-    d_s, w_s, which_s = report(scene.is_self, tighten=False)
-    return LegCollision(True, d_o, w_o, which_o, "", checks[0], d_o, d_s, w_s, which_s)
+    v = violation()  # an exact distance under the margin found while tightening: refused too
+    if v is not None:
+        return v
+    # Self pairs (mesh against mesh, ~100x dearer) are not tightened: the figure is the safety
+    # pass's proven bound (at least self margin - tolerance). Tightening them to 1 mm costs ~4x
+    # the whole check on the example route even when capped at 12 mm (measured; README).
+    d_s, w_s, which_s = report(scene.is_self, options.self_margin_mm)
+    return LegCollision(True, d_o, w_o, which_o, "", int(path.computed.sum()), d_o, d_s, w_s, which_s)

@@ -42,7 +42,9 @@ __all__ = [
     "ik_along_segment",
     "ik_solutions",
     "joint_positions",
+    "joint_axes",
     "joint_transforms",
+    "joint_transforms_many",
     "load_robot",
     "manipulability",
     "segment_samples",
@@ -454,6 +456,105 @@ def joint_transforms(robot: RobotModel, q_deg) -> tuple[np.ndarray, np.ndarray]:
         M = robot.base * robot.data.oMi[j]
         R[j] = M.rotation
         t[j] = M.translation
+    return R, t / _MM
+
+
+@dataclass(frozen=True, eq=False)
+class _Chain:
+    """The model's kinematic tree as arrays, for FK in numpy: per joint j >= 1 its parent, its
+    placement in the parent (``R`` (nj, 3, 3), ``t`` (nj, 3) m), its unit ``axis`` (nj, 3) in
+    its own frame, whether it is ``prismatic`` and its q index ``iq``; ``K``, ``K2`` (nj, 3, 3)
+    the axis' cross-product matrix and its square (Rodrigues: Rz = I + sin K + (1 - cos) K2)."""
+
+    parents: np.ndarray
+    R: np.ndarray
+    t: np.ndarray
+    axis: np.ndarray
+    prismatic: np.ndarray
+    iq: np.ndarray
+    K: np.ndarray
+    K2: np.ndarray
+
+
+_CHAINS: dict = {}
+
+
+def _chain(robot: RobotModel) -> _Chain | None:
+    """The robot's chain (cached per model), or None when a joint is neither a revolute nor a
+    prismatic joint about an axis through its origin (then FK stays with Pinocchio)."""
+    hit = _CHAINS.get(id(robot.model))
+    if hit is not None and hit[0] is robot.model:
+        return hit[1]
+    model = robot.model
+    data = model.createData()
+    pin.computeJointJacobians(model, data, pin.neutral(model))
+    nj = model.njoints
+    R, t = np.zeros((nj, 3, 3)), np.zeros((nj, 3))
+    axis, prismatic, iq = np.zeros((nj, 3)), np.zeros(nj, bool), np.zeros(nj, int)
+    chain: _Chain | None = None
+    ok = True
+    for j in range(1, nj):
+        jm = model.joints[j]
+        if jm.nq != 1 or jm.nv != 1:
+            ok = False
+            break
+        S = pin.getJointJacobian(model, data, j, pin.LOCAL)[:, jm.idx_v]  # (v, w) in its frame
+        v, w = S[:3], S[3:]
+        if abs(np.linalg.norm(w) - 1) < 1e-9 and np.linalg.norm(v) < 1e-9:
+            axis[j] = w
+        elif np.linalg.norm(w) < 1e-9 and abs(np.linalg.norm(v) - 1) < 1e-9:
+            axis[j], prismatic[j] = v, True
+        else:
+            ok = False
+            break
+        M = model.jointPlacements[j]
+        R[j], t[j], iq[j] = M.rotation, M.translation, jm.idx_q
+    if ok:
+        K = np.zeros((nj, 3, 3))
+        K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -axis[:, 2], axis[:, 1], -axis[:, 0]
+        K -= K.transpose(0, 2, 1)
+        chain = _Chain(np.asarray(model.parents, int), R, t, axis, prismatic, iq, K, K @ K)
+    _CHAINS[id(model)] = (model, chain)
+    return chain
+
+
+def joint_axes(robot: RobotModel) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Per q index: ``(joint index (nq,), unit axis in that joint's frame (nq, 3), prismatic
+    (nq,) bool)``; None when the model has a joint of another kind (see ``_chain``)."""
+    ch = _chain(robot)
+    if ch is None:
+        return None
+    order = np.argsort(ch.iq[1:]) + 1
+    return order, ch.axis[order], ch.prismatic[order]
+
+
+def joint_transforms_many(robot: RobotModel, Q_deg) -> tuple[np.ndarray, np.ndarray]:
+    """``joint_transforms`` for many configurations at once: Q_deg (k, n) (the same angle
+    convention as ``joint_transforms``) -> ``R`` (k, njoints, 3, 3), ``t`` (k, njoints, 3) mm,
+    world frame. numpy over the k configurations (Rodrigues per joint); Pinocchio per
+    configuration when the model has a joint that ``_chain`` does not cover."""
+    Q = np.radians(np.atleast_2d(np.asarray(Q_deg, dtype=float)))
+    if Q.ndim != 2 or Q.shape[1] != robot.nq:
+        raise WspcError(Code.BAD_JOINTS, f"joint vectors must have {robot.nq} values, got shape {Q.shape}")
+    ch = _chain(robot)
+    k, nj = len(Q), robot.model.njoints
+    if ch is None:
+        out = [joint_transforms(robot, np.degrees(q)) for q in Q]
+        return np.stack([o[0] for o in out]).reshape(k, nj, 3, 3), np.stack([o[1] for o in out]).reshape(k, nj, 3)
+    R = np.empty((k, nj, 3, 3))
+    t = np.empty((k, nj, 3))
+    R[:, 0] = robot.base.rotation
+    t[:, 0] = robot.base.translation
+    for j in range(1, nj):
+        p, th = ch.parents[j], Q[:, ch.iq[j]]
+        Rp = R[:, p] @ ch.R[j]
+        t[:, j] = R[:, p] @ ch.t[j] + t[:, p]
+        if ch.prismatic[j]:
+            R[:, j] = Rp
+            t[:, j] += (Rp @ ch.axis[j]) * th[:, None]
+        else:  # Rp @ (I + sin K + (1 - cos) K2), without forming the rotation
+            s, c = np.sin(th)[:, None, None], (1 - np.cos(th))[:, None, None]
+            R[:, j] = Rp + s * (Rp @ ch.K[j]) + c * (Rp @ ch.K2[j])
     return R, t / _MM
 
 
