@@ -58,13 +58,28 @@ class MeshOracle:
             out.append((joint, m.copy().apply_transform(T)))
         return out
 
+    def _transforms(self, q_deg):
+        """[(joint, mesh in its own frame, world <- mesh (4, 4) mm)] at q (degrees)."""
+        pin.updateGeometryPlacements(self.model, self.data, self.geom, self.gdata, np.radians(q_deg))
+        out = []
+        for (joint, m), M in zip(self.meshes, self.gdata.oMg):
+            W = self.base * M
+            T = np.eye(4)
+            T[:3, :3], T[:3, 3] = W.rotation, W.translation * 1000
+            out.append((joint, m, T))
+        return out
+
     def sphere_distance(self, q_deg, centre, radius) -> float:
-        """Smallest distance (mm) from any moving link mesh to a sphere; 0 on contact."""
+        """Smallest distance (mm) from any moving link mesh to a sphere; 0 on contact. The
+        sphere's centre is taken into each mesh's own frame (distances are invariant under the
+        rigid placement), so the meshes are not copied per configuration."""
         best = np.inf
-        for _, m in self.placed(q_deg):
-            c = np.asarray(centre, float)[None]
-            _, d, _ = trimesh.proximity.closest_point(m, c)
-            inside = m.is_watertight and m.contains(c)[0]
+        for joint, m, T in self._transforms(q_deg):
+            if joint == 0:
+                continue
+            c = (np.asarray(centre, float) - T[:3, 3]) @ T[:3, :3]  # R^T (c - t)
+            _, d, _ = trimesh.proximity.closest_point(m, c[None])
+            inside = m.is_watertight and m.contains(c[None])[0]
             best = min(best, 0.0 if inside else max(float(d[0]) - radius, 0.0))
         return best
 

@@ -109,7 +109,7 @@ def test_recover_refuses_a_start_with_the_spindle_in_the_forearm():
     assert e.value.code == 603
 
 
-def test_camera_above_the_transfer_is_refused():
+def test_camera_above_the_transfer_is_refused(oracle):
     """configs/ur5_camera_above_transfer.toml: the real forearm reaches into the camera half way
     along the only transfer 2 -> 3 (the oracle confirms the contact); the route is refused."""
     cell = load_cell(CONFIGS / "ur5_camera_above_transfer.toml")
@@ -120,7 +120,7 @@ def test_camera_above_the_transfer_is_refused():
     vr = plan_verified_route(free, start, goal)  # without the camera: the transfer is fine
     i = [k for k, m in enumerate(vr.route.moves) if m.kind == "transfer"][0]
     leg = vr.legs[i]
-    true = min(MeshOracle().sphere_distance(q, cam.pose.as_tuple()[:3], cam.size[0]) for q in leg.q_path)
+    true = min(oracle.sphere_distance(q, cam.pose.as_tuple()[:3], cam.size[0]) for q in leg.q_path)
     assert true == 0.0  # contact with the real forearm
     with pytest.raises(NoRoute) as e:
         plan_verified_route(cell, start, goal)
