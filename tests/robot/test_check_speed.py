@@ -1,0 +1,107 @@
+"""The fast continuous check (branch and bound, batched FK, per-configuration motion bound)
+against what it replaced and against things independent of it: the old check kept as a
+reference (reference_check.py), Pinocchio's own FK, and vertex displacements of the real meshes.
+"""
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from planner.model.cell import Cell, Pose, RobotSpec, Shape
+from planner.model.workspace import WorkspaceSet
+from planner.robot import collision as col
+from planner.robot import kinematics as kin
+from planner.robot import meshes
+from planner.robot.collision import CollisionOptions, check_leg, make_scene
+from planner.rules.validation import load_cell
+
+from reference_check import reference_check_leg  # tests/robot
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+
+
+@pytest.fixture(scope="module")
+def ur5():
+    return kin.load_robot(RobotSpec())
+
+
+@pytest.mark.parametrize("name", ["ur5_cell.toml", "ur10_cell.toml", "panda_cell.toml"])
+def test_batched_fk_equals_pinocchio(name):
+    robot = kin.load_robot(load_cell(CONFIGS / name).robot)
+    Q = np.random.default_rng(3).uniform(-180, 180, (20, robot.nq))
+    R, t = kin.joint_transforms_many(robot, Q)
+    for i, q in enumerate(Q):
+        Rp, tp = kin.joint_transforms(robot, q)
+        assert np.abs(R[i] - Rp).max() < 1e-9 and np.abs(t[i] - tp).max() < 1e-6
+
+
+def test_motion_bound_encloses_every_mesh_vertex_displacement(ur5):
+    """The per-piece bound ``_Path.delta`` (per part; here link against a fixed point) is at least
+    the largest displacement of any vertex of the link's real mesh between any two
+    configurations on the piece (dense samples), on random pieces of up to 30 deg per joint."""
+    cell = Cell(WorkspaceSet(()), robot=RobotSpec(), obstacles=(Shape("sphere", (1.0,), Pose(5000, 0, 0), "far"),))
+    scene = make_scene(cell, ur5)
+    lm = meshes.link_meshes(ur5)
+    rng = np.random.default_rng(7)
+    obst = [k for k in range(len(scene.pa)) if not scene.is_self[k]]
+    worst = 0.0
+    for _ in range(8):
+        qa = rng.uniform(-170, 170, 6)
+        qb = qa + rng.uniform(-30, 30, 6)
+        path = col._Path(scene, ur5, np.radians(np.stack([qa, qb])), np.array([0.0, 1.0]))
+        delta = path.delta(np.array([0]), np.array([1]))[0]
+        S = np.linspace(qa, qb, 25)
+        R, t = kin.joint_transforms_many(ur5, S)
+        for k in obst:
+            part = scene.parts[scene.pa[k]]
+            V = next(m for m in lm if m.name == part.name).vertices
+            P = np.einsum("sij,nj->sni", R[:, part.joint], V) + t[:, part.joint][:, None]
+            moved = max(np.linalg.norm(P - P[0], axis=-1).max(), np.linalg.norm(P - P[-1], axis=-1).max())
+            assert moved <= delta[k] + 1e-6, (part.name, moved, delta[k])
+            worst = max(worst, moved / delta[k])
+    assert worst > 0.3  # the bound is not vacuous: within ~3x of the real motion somewhere
+
+
+def _random_cells(ur5, rng, n):
+    """Cells with a sphere obstacle near a random joint of the arm at a start pose that is clear
+    of itself and of the floor (the start of a planned leg always is)."""
+    free = make_scene(Cell(WorkspaceSet(()), robot=RobotSpec(), obstacles=(
+        Shape("box", (900, 900, 20), Pose(0, 0, -30), "floor"),)), ur5)
+    done = 0
+    while done < n:
+        q = rng.uniform(-150, 150, 6)
+        if col.conflict(free, ur5, q) is not None:
+            continue
+        done += 1
+        p = kin.joint_transforms(ur5, q)[1][rng.integers(2, 7)]
+        r = float(rng.uniform(10, 50))
+        u = rng.normal(size=3)
+        centre = p + u / np.linalg.norm(u) * (r + rng.uniform(50, 130))  # near the arm's shell
+        yield q, Cell(WorkspaceSet(()), robot=RobotSpec(), obstacles=(
+            Shape("sphere", (r,), Pose(*centre), "ball"), Shape("box", (900, 900, 20), Pose(0, 0, -30), "floor")))
+
+
+def test_same_verdicts_and_figures_as_the_reference_check(ur5):
+    """Random legs and obstacles: the new check and the old one refuse and accept alike
+    (outside the tolerance band, where either answer is allowed), and their obstacle figures
+    differ by at most the report gap (each is within it of the true minimum, from below);
+    the new check never reports more than an exact distance it or the reference found."""
+    rng = np.random.default_rng(21)
+    opts = CollisionOptions()
+    compared = refused = 0
+    for q, cell in _random_cells(ur5, rng, 14):
+        scene = make_scene(cell, ur5, opts)
+        path = np.linspace(q, q + rng.uniform(-12, 12, 6), 6)
+        new = check_leg(scene, ur5, path, options=opts)
+        ref = reference_check_leg(scene, ur5, path, options=opts)
+        if new.ok != ref.ok:  # allowed only when the figure sits in the tolerance band
+            d = min(new.min_clearance_mm, ref.min_clearance_mm)
+            assert opts.margin_mm - opts.tolerance_mm - opts.report_gap_mm <= d < opts.margin_mm + opts.report_gap_mm
+            continue
+        compared += 1
+        if not new.ok:
+            refused += 1
+            continue
+        assert abs(new.min_clearance_mm - ref.min_clearance_mm) <= opts.report_gap_mm + 1e-6
+        assert new.self_clearance_mm >= opts.self_margin_mm - opts.tolerance_mm - 1e-9
+    assert compared >= 10 and refused >= 1 and compared - refused >= 3
