@@ -114,6 +114,10 @@ class Part:
     hull: fcl.CollisionObject | None
     exact: fcl.CollisionObject
     reach_radius: float = 0.0
+    #: what the support function (``_support``) of the part needs, in its own frame: the hull's
+    #: vertices (nv, 3) mm of a mesh, or the primitive's (kind, size)
+    hull_vertices: np.ndarray | None = None
+    primitive: tuple | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -231,11 +235,12 @@ def _shape_part(sh: Shape, kind: str, index: int, joint: int, R: np.ndarray, t: 
         V, F = meshes.load_mesh(sh.file, sh.scale, unit_mm=1.0)
         centre, radius, hull, exact, HV = _mesh_levels(V, F)
         part = Part(name, kind, joint, "", R, t, centre, radius, fcl.CollisionObject(hull),
-                    fcl.CollisionObject(exact))
+                    fcl.CollisionObject(exact), hull_vertices=HV)
         part.reach_radius = float(np.linalg.norm(HV @ R.T + t, axis=1).max())
         return part
     g, brad = shape_geometry(sh)
-    part = Part(name, kind, joint, "", R, t, np.zeros(3), brad, None, fcl.CollisionObject(g))
+    part = Part(name, kind, joint, "", R, t, np.zeros(3), brad, None, fcl.CollisionObject(g),
+                primitive=(sh.kind, tuple(float(x) for x in sh.size)))
     part.reach_radius = float(np.linalg.norm(t)) + brad
     return part
 
@@ -247,12 +252,12 @@ def _link_parts(robot: RobotModel) -> list[Part]:
             V, F = meshes.load_mesh(g.mesh_path, g.scale)
             centre, radius, hull, exact, HV = _mesh_levels(V, F)
             part = Part(lm.name, "link", g.joint, g.link, g.R, g.t, centre, radius,
-                        fcl.CollisionObject(hull), fcl.CollisionObject(exact))
+                        fcl.CollisionObject(hull), fcl.CollisionObject(exact), hull_vertices=HV)
             part.reach_radius = float(np.linalg.norm(HV @ g.R.T + g.t, axis=1).max())
         else:
             geom, brad = _primitive(g.kind, g.size)
             part = Part(lm.name, "link", g.joint, g.link, g.R, g.t, np.zeros(3), brad, None,
-                        fcl.CollisionObject(geom))
+                        fcl.CollisionObject(geom), primitive=(g.kind, tuple(float(x) for x in g.size)))
             part.reach_radius = float(np.linalg.norm(g.t)) + brad
         out.append(part)
     return out
@@ -452,6 +457,51 @@ def conflict(scene: Scene, robot: RobotModel, q_deg, margins: np.ndarray | None 
             else f"{what}: {body} touches {other}")
 
 
+def _support(part: Part, U: np.ndarray, R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Support function of a placed part: ``max over its points x of u . x`` for directions
+    ``U`` (r, d, 3) (unit, world) at placements ``R`` (r, 3, 3), ``t`` (r, 3) mm -> (r, d) mm.
+    Exact for primitives; for a mesh over its hull's vertices (the hull holds the mesh)."""
+    ul = np.einsum("rji,rdj->rdi", R, U)  # R^T u: the directions in the part's frame
+    base = np.einsum("rdj,rj->rd", U, t)
+    if part.hull_vertices is not None:
+        return (ul @ part.hull_vertices.T).max(axis=-1) + base
+    kind, size = part.primitive
+    if kind == "box":
+        return np.abs(ul) @ (np.asarray(size) / 2) + base
+    if kind == "sphere":
+        return size[0] + base
+    if kind == "cylinder":
+        return size[0] * np.hypot(ul[..., 0], ul[..., 1]) + size[1] / 2 * np.abs(ul[..., 2]) + base
+    if kind == "capsule":
+        return size[0] + size[1] / 2 * np.abs(ul[..., 2]) + base
+    raise ValueError(kind)  # pragma: no cover - shape_geometry admits only these
+
+
+def _separation(scene: Scene, R, t, c, I: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """A lower bound (N,) mm of the distance of pairs ``K`` at points ``I`` (placements ``R``,
+    ``t``, centres ``c`` indexed [point, part]): the widest gap between the two parts' projections
+    onto a few directions (the centre-to-centre line and the axes of the second part, e.g. a
+    box's face normals). Projection onto a line shortens distances, so each gap is a bound; for
+    convex shapes the best direction gives the distance itself (separating plane)."""
+    A, B = scene.pa[K], scene.pb[K]
+    ca, cb = c[I, A], c[I, B]
+    v = cb - ca
+    n = np.linalg.norm(v, axis=1)
+    u0 = np.where(n[:, None] > 1e-9, v / np.maximum(n, 1e-9)[:, None], [0.0, 0.0, 1.0])
+    E = R[I, B].transpose(0, 2, 1)  # rows: the second part's axes in the world
+    sign = np.where(np.einsum("nij,nj->ni", E, v) < 0, -1.0, 1.0)
+    U = np.concatenate([u0[:, None], E * sign[..., None]], axis=1)  # (N, 4, 3), from A towards B
+    gap = np.empty((len(K), 4))
+    hA = np.empty_like(gap)
+    hB = np.empty_like(gap)
+    for side, idx, out, sgn in (("a", A, hA, 1.0), ("b", B, hB, -1.0)):
+        for part in np.unique(idx):
+            rows = np.flatnonzero(idx == part)
+            out[rows] = _support(scene.parts[part], sgn * U[rows], R[I[rows], part], t[I[rows], part])
+    gap = -hB - hA  # min over B of u.y  minus  max over A of u.x
+    return gap.max(axis=1)
+
+
 # -- the continuous check ------------------------------------------------------------------------
 def _interval_bound(Da, Db, delta):
     return np.where(delta <= np.abs(Da - Db), np.minimum(Da, Db), (Da + Db - delta) / 2)
@@ -524,8 +574,15 @@ class _Path:
         """For (point, pair) in ``need`` (m, npairs) bool: the exact distance when it is below
         ``thr`` (npairs,) (then ``X``), else a lower bound >= ``thr`` (hull or ball)."""
         parts, pa, pb = self.scene.parts, self.scene.pa, self.scene.pb
+        # first the projections (vectorised): pairs they show to be clear of thr need no FCL
+        I, K = np.nonzero(need)
+        if len(I):
+            self.computed[I] = True
+            gap = _separation(self.scene, self.R, self.t, self.c, I, K)
+            self.D[I, K] = np.maximum(self.D[I, K], gap)
+            need = need.copy()
+            need[I, K] = gap < thr[K]
         for i in np.flatnonzero(need.any(axis=1)):
-            self.computed[i] = True
             self.evaluations += 1
             placed = set()
             D, X, H = self.D[i], self.X[i], self.H[i]
@@ -658,13 +715,21 @@ def check_leg(scene: Scene, robot: RobotModel, q_path, margin_mm: float | None =
         at least ``cap - gap``."""
         if not mask.any():
             return math.inf, None, None
-        ex = np.where(path.X & mask[None], path.D, np.inf)
-        if not np.isfinite(ex).any() and not math.isfinite(cap):
-            # nothing exact yet: the closest pair where it is closest
-            i, j = np.unravel_index(int(np.argmin(np.where(mask[None], path.D, np.inf))), path.D.shape)
-            one = np.zeros(path.D.shape, bool)
-            one[i, j] = True
-            path.evaluate(one, np.full(len(M), np.inf))
+        if not math.isfinite(cap):
+            # A first exact distance where the (cheap, tight) projection bound is lowest: the
+            # minimum is most likely there, and every piece clear of it is then left alone.
+            loose = mask[None] & ~path.X
+            I, K = np.nonzero(loose)
+            if len(I):
+                gap_ = _separation(scene, path.R, path.t, path.c, I, K)
+                path.D[I, K] = np.maximum(path.D[I, K], gap_)
+            ex = np.where(path.X & mask[None], path.D, np.inf)
+            cand = np.where(loose, path.D, np.inf)
+            i, j = np.unravel_index(int(np.argmin(cand)), cand.shape)
+            if cand[i, j] < ex.min():
+                one = np.zeros(path.D.shape, bool)
+                one[i, j] = True
+                path.evaluate(one, np.full(len(M), np.inf))
         while True:
             ex = np.where(path.X & mask[None], path.D, np.inf)
             E = min(float(ex.min()), cap)
