@@ -528,6 +528,8 @@ class _Path:
         self.D, self.X, self.H = ball, np.zeros(ball.shape, bool), np.full(ball.shape, np.nan)
         self.computed = np.zeros(len(w), bool)  # a distance was computed there (``checks``)
         self.evaluations = 0
+        i = np.arange(len(w) - 1)
+        self.pdelta = self.delta(i, i + 1)  # (m - 1, npairs): each piece's motion bound
 
     def _place(self, Q):
         st, scene = self.st, self.scene
@@ -566,8 +568,7 @@ class _Path:
 
     def bounds(self, mask=None) -> np.ndarray:
         """(m - 1, npairs) lower bounds of every pair on every piece (+inf outside ``mask``)."""
-        i = np.arange(len(self.w) - 1)
-        L = _interval_bound(self.D[i], self.D[i + 1], self.delta(i, i + 1))
+        L = _interval_bound(self.D[:-1], self.D[1:], self.pdelta)
         return L if mask is None else np.where(mask[None], L, np.inf)
 
     def evaluate(self, need: np.ndarray, thr: np.ndarray) -> None:
@@ -611,7 +612,7 @@ class _Path:
         if not len(pieces):
             return
         i0, i1 = pieces, pieces + 1
-        carried = np.maximum(self.D[i0], self.D[i1]) - self.delta(i0, i1) / 2
+        carried = np.maximum(self.D[i0], self.D[i1]) - self.pdelta[pieces] / 2
         Qm = (self.Q[i0] + self.Q[i1]) / 2
         R, t, c, rho, ball = self._place(Qm)
         at = i1
@@ -625,6 +626,11 @@ class _Path:
         self.X = np.insert(self.X, at, False, axis=0)
         self.H = np.insert(self.H, at, np.nan, axis=0)
         self.computed = np.insert(self.computed, at, False)
+        # the split pieces' halves: the left one in the old row, the right one inserted after it
+        new = at + np.arange(len(at))  # the midpoints' indices now
+        self.pdelta = np.insert(self.pdelta, at, 0.0, axis=0)
+        self.pdelta[new - 1] = self.delta(new - 1, new)
+        self.pdelta[new] = self.delta(new, new + 1)
 
 
 def check_leg(scene: Scene, robot: RobotModel, q_path, margin_mm: float | None = None,
@@ -718,13 +724,16 @@ def check_leg(scene: Scene, robot: RobotModel, q_path, margin_mm: float | None =
         if not math.isfinite(cap):
             # A first exact distance where the (cheap, tight) projection bound is lowest: the
             # minimum is most likely there, and every piece clear of it is then left alone.
+            # (at up to 16 points along the path: the seed only has to be good, not best)
             loose = mask[None] & ~path.X
-            I, K = np.nonzero(loose)
+            some = np.zeros(len(path.w), bool)
+            some[np.linspace(0, len(path.w) - 1, min(16, len(path.w))).round().astype(int)] = True
+            I, K = np.nonzero(loose & some[:, None])
             if len(I):
                 gap_ = _separation(scene, path.R, path.t, path.c, I, K)
                 path.D[I, K] = np.maximum(path.D[I, K], gap_)
             ex = np.where(path.X & mask[None], path.D, np.inf)
-            cand = np.where(loose, path.D, np.inf)
+            cand = np.where(loose & some[:, None], path.D, np.inf)
             i, j = np.unravel_index(int(np.argmin(cand)), cand.shape)
             if cand[i, j] < ex.min():
                 one = np.zeros(path.D.shape, bool)
