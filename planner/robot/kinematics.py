@@ -345,6 +345,13 @@ def _velocity_limits(model) -> np.ndarray:
     return np.where((v > 0) & np.isfinite(v) & (v < 1e12), v, np.inf)
 
 
+def _is_prismatic(joint_model) -> bool:
+    """Pinocchio names an axis-aligned prismatic joint JointModelPX/PY/PZ (e.g. the Panda's
+    first finger) and any other JointModelPrismaticUnaligned."""
+    name = joint_model.shortname()
+    return name in ("JointModelPX", "JointModelPY", "JointModelPZ") or "Prismatic" in name
+
+
 def _lock_joints(model, gmodel, locked: dict, path: Path):
     """Pinocchio's reduced model with ``locked`` joints (name -> deg, or mm when prismatic)."""
     q_ref = pin.neutral(model)
@@ -358,8 +365,7 @@ def _lock_joints(model, gmodel, locked: dict, path: Path):
         if j.nq != 1:
             raise WspcError(Code.URDF_LOAD, f"locked joint {name!r}: only 1-dof joints can be locked",
                             file=str(path))
-        prismatic = "Prismatic" in j.shortname()
-        q_ref[j.idx_q] = float(value) * (_MM if prismatic else math.pi / 180)
+        q_ref[j.idx_q] = float(value) * (_MM if _is_prismatic(j) else math.pi / 180)
         ids.append(jid)
     return pin.buildReducedModel(model, gmodel, ids, q_ref)
 
@@ -429,7 +435,8 @@ def reach_bounds(model, joints, radii) -> np.ndarray:
         # walk up the chain: the distance from joint i's origin grows by each placement passed
         while j > 0:
             iq, nqj = model.joints[j].idx_q, model.joints[j].nq
-            out[k, iq:iq + nqj] = acc
+            # a prismatic joint moves every point by exactly its travel (1000 mm per metre)
+            out[k, iq:iq + nqj] = 1 / _MM if _is_prismatic(model.joints[j]) else acc
             acc += float(np.linalg.norm(model.jointPlacements[j].translation)) / _MM
             j = model.parents[j]
     return out

@@ -105,3 +105,24 @@ def test_same_verdicts_and_figures_as_the_reference_check(ur5):
         assert abs(new.min_clearance_mm - ref.min_clearance_mm) <= opts.report_gap_mm + 1e-6
         assert new.self_clearance_mm >= opts.self_margin_mm - opts.tolerance_mm - 1e-9
     assert compared >= 10 and refused >= 1 and compared - refused >= 3
+
+
+@pytest.mark.parametrize("name", ["ur5_cell.toml", "ur5_camera_above_transfer.toml", "panda_cell.toml"])
+def test_projection_bound_never_exceeds_the_exact_distance(name):
+    """The vectorised projection bound that spares FCL calls (``_separation``) is a lower bound
+    of FCL's exact distance for every pair (obstacles, self, tool) at random configurations, and
+    close to it for some (it is tight for convex parts seen along the right axis)."""
+    cell = load_cell(CONFIGS / name)
+    from planner.robot.context import make_context
+
+    ctx = make_context(cell)
+    scene, robot = ctx.scene, ctx.robot
+    Q = np.radians(np.random.default_rng(4).uniform(-170, 170, (6, robot.nq)))
+    path = col._Path(scene, robot, Q, np.linspace(0, 1, len(Q)))
+    I, K = np.nonzero(np.ones(path.D.shape, bool))
+    gap = col._separation(scene, path.R, path.t, path.c, I, K)
+    path.evaluate(np.ones(path.D.shape, bool), np.full(len(scene.pa), np.inf))
+    exact = path.D[I, K]
+    assert path.X.all()
+    assert (gap <= exact + 1e-6).all(), np.max(gap - exact)
+    assert (np.abs(gap - exact) < 1.0).sum() >= 3  # not vacuous

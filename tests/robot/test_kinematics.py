@@ -95,3 +95,22 @@ def test_warm_start_path_is_continuous_and_on_the_line(robot):
     assert np.allclose(jp.q[0], q, atol=1e-3)
     dp, da = _pose_error(robot, jp.q_end, b)
     assert dp < 1e-2 and da < 1e-2
+
+
+def test_locked_prismatic_fingers_of_the_panda_are_in_mm_both_of_them():
+    """The Panda's finger 1 is a JointModelPY, finger 2 a JointModelPrismaticUnaligned: both
+    locked at 20 mm must put the fingers 40 mm apart (finger 1 was once taken as 20 degrees,
+    i.e. 349 mm out of the hand)."""
+    from pathlib import Path
+
+    from planner.robot import meshes
+    from planner.rules.validation import load_cell
+
+    cell = load_cell(Path(__file__).resolve().parents[2] / "configs" / "panda_cell.toml")
+    robot = load_robot(cell.robot)
+    placed = {m.name: m.vertices.mean(axis=0) for m in meshes.placed_link_meshes(robot, robot.start_joints)}
+    left, right = placed["panda_leftfinger#0"], placed["panda_rightfinger#0"]
+    tcp = tcp_pose(robot, robot.start_joints)[:3]  # panda_hand_tcp: between the fingertips
+    # symmetric about the TCP: the pads' centres 77 mm apart (40 mm + the pads' own offsets)
+    assert abs(np.linalg.norm(left - tcp) - np.linalg.norm(right - tcp)) < 1.0
+    assert 60.0 < np.linalg.norm(left - right) < 90.0
