@@ -77,6 +77,7 @@ CODES: dict[int, tuple[str, str]] = {
     602: ("unknown-frame", "the tool frame does not exist in the robot model"),
     603: ("start-in-collision", "the start configuration collides with the cell"),
     604: ("unreachable", "the robot cannot reach a pose (inverse kinematics found no solution)"),
+    605: ("base-in-collision", "an obstacle is within the margin of a link fixed to the robot's base (no motion can clear it)"),
     701: ("batch-bad-job", "a batch job line is not a valid job"),
     702: ("batch-worker-crash", "the worker running the job died"),
     703: ("batch-engine", "the batch engine cannot start or reach its cluster"),

@@ -18,8 +18,9 @@ pair, the exact distance when it is below a threshold ``upto`` and otherwise a l
 is at least ``upto`` (usually from the ball or the hull, at 1 and ~12 us instead of ~100 us).
 
 Pairs. Obstacle pairs: every moving part (links on a moving joint, tool shapes) against every
-obstacle, with ``margin_mm``. Links on the fixed base (joint 0) are not checked against obstacles:
-they never move, and a mount or table touching the base is the robot's stand, not a collision.
+obstacle, with ``margin_mm``. Links on the fixed base (joint 0) never move: they are checked
+against the obstacles once, when the scene is built (E605 when one is within ``margin_mm``;
+an obstacle entirely below the base plane is the robot's stand and exempt).
 Self pairs, with ``self_margin_mm``: every two links except those on the same joint or on
 adjacent joints (parent and child in the kinematic tree) and those the SRDF disables; every tool
 shape against every link except those on the joint the tool is mounted on.
@@ -314,6 +315,7 @@ def make_scene(cell: Cell, robot: RobotModel, options: CollisionOptions | None =
             # the moving one first (a part on joint 0 never moves)
             first, second = (a, b) if A.joint != 0 else (b, a)
             pa.append(first), pb.append(second), margin.append(options.self_margin_mm), is_self.append(True)
+    _check_fixed_links(parts, n_moving, robot, options)
     reach = np.zeros((len(parts), robot.nq))
     mov = [i for i, p in enumerate(parts) if p.joint > 0]
     if mov:
@@ -321,6 +323,37 @@ def make_scene(cell: Cell, robot: RobotModel, options: CollisionOptions | None =
                                       [parts[i].reach_radius for i in mov])
     return Scene(tuple(parts), np.array(pa, int), np.array(pb, int), np.array(margin, float),
                  np.array(is_self, bool), reach, np.arange(n_moving), options)
+
+
+#: An obstacle whose highest point is at most this far above the base plane is the robot's stand.
+_STAND_TOL_MM = 0.5
+
+
+def _check_fixed_links(parts, n_moving: int, robot: RobotModel, options: CollisionOptions) -> None:
+    """Links fixed to the base never move, so they are checked once per cell, not per move: an
+    obstacle within ``margin_mm`` of one is E605 (no motion can clear it). Exempt: an obstacle
+    entirely below the base plane (z <= 0 in the base frame: the stand or table the robot is
+    mounted on, which touches the base's underside by design)."""
+    fixed = [p for p in parts[:n_moving] if p.joint == 0]
+    obstacles = parts[n_moving:]
+    if not fixed or not obstacles:
+        return
+    Rj, tj = kin.joint_transforms_many(robot, np.zeros((1, robot.nq)))
+    Rb, tb = Rj[0, 0], tj[0, 0]
+    up = Rb[:, 2]
+    for link in fixed:
+        tf = fcl.Transform(Rb @ link.R, Rb @ link.t + tb)
+        link.exact.setTransform(tf)
+        for o in obstacles:
+            top = float(_support(o, up[None, None], o.R[None], o.t[None])[0, 0] - up @ tb)
+            if top <= _STAND_TOL_MM:
+                continue
+            d = _fcl_distance(link.exact, o.exact)
+            if d < options.margin_mm:
+                raise WspcError(Code.BASE_IN_COLLISION,
+                                f"obstacle {o.name!r} is {d:.1f} mm from {link.name}, which is fixed to the "
+                                f"robot's base (margin {options.margin_mm:g} mm): no motion can clear it. Move "
+                                f"the obstacle; the robot's stand must stay below the base plane")
 
 
 def _pose_Rt(pose: Pose, convention: str) -> tuple[np.ndarray, np.ndarray]:

@@ -126,3 +126,31 @@ def test_projection_bound_never_exceeds_the_exact_distance(name):
     assert path.X.all()
     assert (gap <= exact + 1e-6).all(), np.max(gap - exact)
     assert (np.abs(gap - exact) < 1.0).sum() >= 3  # not vacuous
+
+
+def test_fixed_base_links_against_obstacles_E605(ur5):
+    """The base link never moves: an obstacle within the margin of it is refused once, when the
+    scene is built (E605, naming both); a stand under the base plane touching it is not; the
+    true distance (trimesh, the base mesh) decides which side a nearby box is on."""
+    import trimesh
+
+    from planner.model.errors import WspcError
+
+    base = next(m for m in meshes.link_meshes(ur5) if m.joint == 0)
+    cm = trimesh.collision.CollisionManager()
+    cm.add_object("base", trimesh.Trimesh(base.vertices, base.faces))
+    v = base.vertices[np.argmax(base.vertices[:, 0])]  # the base's outermost point along x
+    for gap, refused in ((2.0, True), (9.0, False)):  # margin 5
+        centre = (v[0] + gap + 20.0, v[1], max(v[2], 21.0))  # the box's face gap mm beyond it
+        box = Shape("box", (40.0, 40.0, 40.0), Pose(*centre), "clamp")
+        true = cm.min_distance_single(trimesh.creation.box(extents=(40, 40, 40)).apply_translation(centre))
+        assert (true < 5.0) == refused, true
+        cell = Cell(WorkspaceSet(()), robot=RobotSpec(), obstacles=(box,))
+        if refused:
+            with pytest.raises(WspcError) as e:
+                make_scene(cell, ur5)
+            assert e.value.code == 605 and "clamp" in str(e.value) and "base_link" in str(e.value)
+        else:
+            make_scene(cell, ur5)
+    stand = Shape("box", (300.0, 300.0, 100.0), Pose(0.0, 0.0, -50.0), "stand")  # top at z = 0
+    make_scene(Cell(WorkspaceSet(()), robot=RobotSpec(), obstacles=(stand,)), ur5)
