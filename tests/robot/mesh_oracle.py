@@ -84,7 +84,9 @@ class MeshOracle:
         return best
 
     def collides_with_boxes(self, q_deg, boxes) -> bool:
-        """Any moving link mesh in contact with any box ((sx, sy, sz), centre (3,)) — axis-aligned."""
+        """Any moving link mesh in contact with any box ((sx, sy, sz), centre (3,)) — axis-aligned.
+        Two trimesh collision managers: the boxes (built once per set of boxes) and the link
+        meshes (built once, moved to each configuration by their transforms)."""
         key = tuple((tuple(map(float, s)), tuple(map(float, c))) for s, c in boxes)
         cm = self._managers.get(key)
         if cm is None:
@@ -93,7 +95,16 @@ class MeshOracle:
                 T = np.eye(4)
                 T[:3, 3] = centre
                 cm.add_object(f"b{i}", trimesh.creation.box(extents=size), T)
-        return any(cm.in_collision_single(m) for _, m in self.placed(q_deg))
+        links = self._managers.get("links")
+        if links is None:
+            links = self._managers["links"] = trimesh.collision.CollisionManager()
+            for i, (joint, m) in enumerate(self.meshes):
+                if joint != 0:
+                    links.add_object(f"l{i}", m)
+        for i, (joint, _, T) in enumerate(self._transforms(q_deg)):
+            if joint != 0:
+                links.set_transform(f"l{i}", T)
+        return links.in_collision_other(cm)
 
     def self_contact(self, q_deg, skip_pairs=()) -> bool:
         """Two links in contact, other than ones on the same or adjacent joints and ``skip_pairs``
