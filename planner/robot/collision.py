@@ -27,24 +27,34 @@ shape against every link except those on the joint the tool is mounted on.
 
 Continuous check of a joint path (``check_leg``): conservative advancement with a proven bound.
 Between two samples the joints move linearly. Joint j turning by |dq_j| (rad) moves any point of
-a part by at most |dq_j| * r_jb, where r_jb bounds the distance of the part's points from joint
-j's axis over every configuration (``kinematics.reach_bounds``). So along a step every point of
-part a moves at most ``delta_a = sum_j |dq_j| r_ja`` and a pair's distance changes by at most
-``delta_a + delta_b`` (0 for an obstacle). Distance is 1-Lipschitz in the displacement, so with
-(lower bounds of the) distances d_a, d_b at the ends the distance anywhere on the step is at
-least ``min(d_a, d_b)`` if ``delta <= |d_a - d_b|``, else ``(d_a + d_b - delta) / 2``.
+a part by at most |dq_j| * rho_jb, where rho_jb bounds the distance of the part's points from
+joint j's axis *on that piece*: the distance of the part's bounding ball from the axis at the
+piece's two ends plus what the joints further down the chain can add during the piece
+(``sum_{i>j} |dq_i| r_ib``), capped by r_jb, the bound over every configuration
+(``kinematics.reach_bounds``); a prismatic joint moves every point by its travel. So along a
+piece every point of part a moves at most ``delta_a = sum_j |dq_j| rho_ja`` and a pair's
+distance changes by at most ``delta_a + delta_b`` (0 for an obstacle). Distance is 1-Lipschitz
+in the displacement, so with (lower bounds of the) distances d_a, d_b at the ends the distance
+anywhere on the piece is at least ``min(d_a, d_b)`` if ``delta <= |d_a - d_b|``, else
+``(d_a + d_b - delta) / 2``.
 
-* **Safety**: a step whose bound is below the pair's margin minus ``tolerance_mm`` is bisected
-  (new distances at the midpoint) until the bound clears or a configuration violates the margin.
-* **Honest figure** (obstacle pairs): then a best-first bisection over the accepted steps tightens the lower bound
-  until it is within ``report_gap_mm`` of the smallest exact distance found on the path. The
-  reported clearance is that lower bound: never above the true minimum over the whole
-  (linearly interpolated) joint path, and at most ``report_gap_mm`` below it. Obstacle and self
-  clearances are reported separately, each with its pair and the path parameter.
+Branch and bound over all pieces of the path at once (``_Path``): a piece whose bound is too low
+first gets better distances at its ends, level by level and only for the pairs concerned (ball,
+then the vectorised projection bound ``_separation``, then the hull, then the exact shape), and
+is bisected only when its ends are exact.
+
+* **Safety**: until every piece's bound clears the pair's margin minus ``tolerance_mm``, or an
+  exact distance violates the margin (refused).
+* **Honest figure** (obstacle pairs): then until every piece's bound is within ``report_gap_mm``
+  of the smallest exact distance found on the path (seeded where the projection bound is
+  lowest). The reported clearance is the smallest piece bound: never above the true minimum over
+  the whole (linearly interpolated) joint path, and at most ``report_gap_mm`` below it. An exact
+  distance under the margin found meanwhile refuses the move. Self pairs are not tightened: their
+  figure is the safety pass's bound. Obstacle and self clearances are reported separately, each
+  with its pair and the path parameter.
 """
 from __future__ import annotations
 
-import heapq
 import math
 from dataclasses import dataclass, field
 
@@ -524,10 +534,9 @@ def _separation(scene: Scene, R, t, c, I: np.ndarray, K: np.ndarray) -> np.ndarr
     E = R[I, B].transpose(0, 2, 1)  # rows: the second part's axes in the world
     sign = np.where(np.einsum("nij,nj->ni", E, v) < 0, -1.0, 1.0)
     U = np.concatenate([u0[:, None], E * sign[..., None]], axis=1)  # (N, 4, 3), from A towards B
-    gap = np.empty((len(K), 4))
-    hA = np.empty_like(gap)
-    hB = np.empty_like(gap)
-    for side, idx, out, sgn in (("a", A, hA, 1.0), ("b", B, hB, -1.0)):
+    hA = np.empty((len(K), 4))
+    hB = np.empty_like(hA)
+    for idx, out, sgn in ((A, hA, 1.0), (B, hB, -1.0)):
         for part in np.unique(idx):
             rows = np.flatnonzero(idx == part)
             out[rows] = _support(scene.parts[part], sgn * U[rows], R[I[rows], part], t[I[rows], part])
