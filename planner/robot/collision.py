@@ -786,15 +786,18 @@ def check_leg(scene: Scene, robot: RobotModel, q_path, margin_mm: float | None =
             E = min(float(ex.min()), cap)
             low = path.bounds(mask)
             loose = low < E - gap
-            lengths = path.w[1:] - path.w[:-1]
-            loose &= (lengths >= min_len)[:, None]  # the safety net: keep a (valid) bound
             if not loose.any():
                 break
             need = ends_of(loose) & ~(path.X | (path.D >= E - gap))
             if need.any():
                 path.evaluate(need, np.where(mask, E, np.inf))
                 continue
-            path.split(np.flatnonzero(loose.any(axis=1)))
+            pieces = np.flatnonzero(loose.any(axis=1))
+            # the safety net (and a single configuration's zero-length piece): keep a valid bound
+            pieces = pieces[(path.w[pieces + 1] - path.w[pieces]) >= min_len]
+            if not len(pieces):
+                break
+            path.split(pieces)
         value = min(float(low.min()), float(ex.min()))
         if np.isfinite(ex).any() and float(ex.min()) <= cap:
             i, j = np.unravel_index(int(np.argmin(ex)), ex.shape)

@@ -154,3 +154,15 @@ def test_fixed_base_links_against_obstacles_E605(ur5):
             make_scene(cell, ur5)
     stand = Shape("box", (300.0, 300.0, 100.0), Pose(0.0, 0.0, -50.0), "stand")  # top at z = 0
     make_scene(Cell(WorkspaceSet(()), robot=RobotSpec(), obstacles=(stand,)), ur5)
+
+
+def test_a_single_configuration_gets_its_exact_clearance():
+    """A path of one configuration is the zero-length piece from it to itself: its figure is
+    FCL's exact clearance there (within the report gap, from below), not a ball bound."""
+    from planner.robot.context import make_context
+
+    ctx = make_context(load_cell(CONFIGS / "ur5_cell.toml"))
+    for q in (ctx.robot.start_joints, ctx.robot.start_joints + np.array([30.0, 10, -20, 5, 40, 0])):
+        lc = check_leg(ctx.scene, ctx.robot, [q])
+        d = col.clearance(ctx.scene, ctx.robot, q)
+        assert lc.ok and d - ctx.options.collision.report_gap_mm - 1e-9 <= lc.min_clearance_mm <= d + 1e-6
