@@ -230,6 +230,7 @@ class Elem:
     axis: int | None = None
 
 
+_WSPC_LOWER = {n.lower() for n in mb.WSPC_FUNCTIONS}
 _CONSTANTS = {"on": 1.0, "off": 0.0, "true": 1.0, "false": 0.0, "pi": math.pi}
 _LOC_FIELDS = {"x": 0, "y": 1, "z": 2, "yaw": 3, "pitch": 4, "roll": 5, "r": 3}
 _SYSTEM = {"system", "sys", "task", "program", "thistask"}
@@ -305,6 +306,7 @@ class _Run:
         self.stack_ids: tuple = ()
         self.conditions: tuple = ()
         self.dispatch = {k: getattr(self, "x_" + k) for k in mb.STATEMENT_KINDS}
+        self.compiled = chk.compiled
 
     # -- errors and reporting --------------------------------------------------------------------
     def err(self, code, msg, node) -> WspcError:
@@ -390,12 +392,17 @@ class _Run:
 
     # -- elements --------------------------------------------------------------------------------------
     def element_or_none(self, name: str, bind: bool = False) -> Elem | None:
-        low = name.lower()
         chk = self.chk
+        el = chk.elements.get(name)
+        if el is not None:
+            return el  # the robot, its alias or an axis, named the same way before
+        low = name.lower()
         if low == chk.robot.lower() or (chk.alias is not None and low == chk.alias.lower()):
-            return Elem(chk.robot)
+            el = chk.elements[name] = Elem(chk.robot)
+            return el
         if len(low) > 1 and low[0] == "a" and low[1:].isdigit():
-            return Elem(chk.robot, int(low[1:]))
+            el = chk.elements[name] = Elem(chk.robot, int(low[1:]))
+            return el
         if bind and chk.alias is None and low not in _SYSTEM:
             chk.alias = name
             return Elem(chk.robot)
@@ -426,10 +433,20 @@ class _Run:
     def default_element(self, node) -> Elem:
         if self.with_stack:
             return self.with_stack[-1]
-        return Elem(self.chk.robot)
+        return self.chk.robot_elem
 
     # -- expressions -------------------------------------------------------------------------------------
     def ev(self, e, node):
+        """The value of expression ``e`` (in the statement ``node``): its compiled closure
+        (``_compile``, made once per expression per check)."""
+        c = self.compiled.get(id(e))
+        if c is None or c[0] is not e:
+            c = self.chk.compile(e)
+        return c[1](self, node)
+
+    def ev_generic(self, e, node):
+        """The reference evaluation of one expression node (what every compiled closure does,
+        the uncommon kinds by calling this)."""
         k = e[0]
         if k == "num":
             return e[1]
@@ -718,15 +735,18 @@ class _Run:
         i, n = 0, len(stmts)
         while i < n:
             s = stmts[i]
-            if s.kind == "command" and "fast" in s.f and s.name != "move":
-                j = self.straight_run(stmts, i)
-                if j > i:
-                    i = j
-                    continue
+            kind = s.kind
+            if kind == "command":
+                f = s.f
+                if "fast" in f and f["name"] != "move":
+                    j = self.straight_run(stmts, i)
+                    if j > i:
+                        i = j
+                        continue
             chk.statements += 1
             if chk.statements > limit:
                 self.tick(s)
-            run[s.kind](s)
+            run[kind](s)
             i += 1
 
     def straight_run(self, stmts, i: int) -> int:
@@ -734,18 +754,22 @@ class _Run:
         path) queued at once: the same effect as one by one, without the per-statement work.
         Returns the index after the run (``i`` when statement i does not qualify)."""
         chk = self.chk
-        if self.with_stack or self.base_pose() is None or self.abs.get(Elem(chk.robot), True) is not True:
+        robot = chk.robot_elem
+        if self.with_stack or self.base_pose() is None or self.abs.get(robot, True) is not True:
             return i
-        names = {chk.robot.lower()} | ({chk.alias.lower()} if chk.alias else set())
+        low, alias = chk.robot_low, chk.alias.lower() if chk.alias else None
         sizes = chk.point_sizes
         poses = chk.poses
         j, n = i, len(stmts)
         while j < n:
             s = stmts[j]
             f = s.f
-            if s.kind != "command" or "fast" not in f or s.name == "move" or f["args"][0][1] not in names:
+            if s.kind != "command" or "fast" not in f or f["name"] == "move":
                 break
-            if any(k.lower() in ("abs", "absolute") or v[1] <= 0 for k, v in f["nodal"]):
+            name = f["args"][0][1]
+            if name != low and name != alias:
+                break
+            if f["nodal"] and any(k.lower() in ("abs", "absolute") or v[1] <= 0 for k, v in f["nodal"]):
                 break
             target = f["args"][1]
             t = poses.get(id(target))
@@ -754,7 +778,7 @@ class _Run:
                     break
                 t = poses[id(target)] = np.array([x[1] for x in target[1]], dtype=float)
             if j == i:
-                self.need_attached(Elem(chk.robot), s)
+                self.need_attached(robot, s)
             self.pending.append((t, s, s.name == "moveskd"))
             j += 1
         k = j - i
@@ -800,8 +824,9 @@ class _Run:
             scope[name] = v
 
     def x_assign(self, s):
-        target = s.target
-        value = self.ev(s.value, s)
+        f = s.f
+        target = f["target"]
+        value = self.ev(f["value"], s)
         if target[0] == "var" and self.frames and target[1] == self.frames[-1].get("__fn__"):
             self.frames[-1]["__ret__"] = value
             self.frames[-1][target[1]] = value
@@ -809,43 +834,48 @@ class _Run:
         self.assign(target, value, s)
 
     def x_if(self, s):
-        for cond, body in s.branches:
-            if self.truth(cond, s, None if len(s.branches) == 1 else f"ElseIf at line {s.line}"):
+        f = s.f
+        branches = f["branches"]
+        for cond, body in branches:
+            if self.truth(cond, s, None if len(branches) == 1 else f"ElseIf at line {s.line}"):
                 self.block(body)
                 return
-        if s.orelse:
-            self.block(s.orelse)
+        if f["orelse"]:
+            self.block(f["orelse"])
 
     def x_for(self, s):
-        start = _num(self.ev(s.start, s), "For's start", s, self)
-        stop = _num(self.ev(s.stop, s), "For's end", s, self)
-        step = _num(self.ev(s.step, s), "Step", s, self) if s.step is not None else 1.0
+        f = s.f
+        var = f["var"]
+        start = _num(self.ev(f["start"], s), "For's start", s, self)
+        stop = _num(self.ev(f["stop"], s), "For's end", s, self)
+        step = _num(self.ev(f["step"], s), "Step", s, self) if f["step"] is not None else 1.0
         if isinstance(step, float) and step == 0:
             raise self.err(Code.PROGRAM_SYNTAX, "For with Step 0 never ends", s)
-        sc = self.frames[-1] if self.frames and (s.var in self.frames[-1] or not self.scope_of(s.var)) \
-            else (self.scope_of(s.var) or self.globals)
-        sc[s.var] = start
+        sc = self.frames[-1] if self.frames and (var in self.frames[-1] or not self.scope_of(var)) \
+            else (self.scope_of(var) or self.globals)
+        sc[var] = start
+        known = not isinstance(stop, Unknown) and not isinstance(step, Unknown)
         rounds = 0
         while True:
             rounds += 1
             if rounds > _VISIT_AFTER:
                 self.visit(s)
-            i = sc[s.var]
-            if isinstance(i, Unknown) or isinstance(stop, Unknown) or isinstance(step, Unknown):
-                go = self.decide(s, f"For {s.orig}: whether the loop goes on (an unknown bound)")
+            i = sc[var]
+            if not known or isinstance(i, Unknown):
+                go = self.decide(s, f"For {f['orig']}: whether the loop goes on (an unknown bound)")
             else:
                 go = i <= stop if step > 0 else i >= stop
             if not go:
                 break
             if not self._body(s, "for"):
                 break
-            i = sc[s.var]
-            sc[s.var] = i if isinstance(i, Unknown) or isinstance(step, Unknown) else i + step
+            i = sc[var]
+            sc[var] = i if isinstance(i, Unknown) or isinstance(step, Unknown) else i + step
 
     def _body(self, s, loop: str) -> bool:
         """Run a loop's body once; False when an ``Exit <loop>`` in it left the loop."""
         try:
-            self.block(s.body)
+            self.block(s.f["body"])
         except _Exit as x:
             if x.what == loop:
                 return False
@@ -858,7 +888,7 @@ class _Run:
             rounds += 1
             if rounds > _VISIT_AFTER:
                 self.visit(s)
-            if not self.truth(s.cond, s):
+            if not self.truth(s.f["cond"], s):
                 break
             if not self._body(s, "while"):
                 break
@@ -938,12 +968,12 @@ class _Run:
             self.ev(e, s)  # a print may call a WSPC function
 
     def x_call(self, s):
-        name = s.name
-        if name.upper() in mb.WSPC_FUNCTIONS:
+        name = s.f["name"]
+        if name in _WSPC_LOWER:
             self.wspc(name.upper(), s.args, s)
             return
         if name in self.prog.subs:
-            self.call_sub(self.prog.subs[name], s.args, s)
+            self.call_sub(self.prog.subs[name], s.f["args"], s)
             return
         if name in mb.BUILTIN_FUNCTIONS:
             self.fcall(("call", name, s.args, s.orig), s)
@@ -951,26 +981,28 @@ class _Run:
         raise self.err(Code.PROGRAM_UNKNOWN_STATEMENT, f"Call {s.orig}: no Sub of that name", s)
 
     def call_sub(self, sub, args, node):
-        if len(args) != len(sub.params):
-            raise self.err(Code.PROGRAM_SYNTAX, f"{sub.orig} takes {len(sub.params)} argument(s), got "
+        sf = sub.f
+        params = sf["params"]
+        if len(args) != len(params):
+            raise self.err(Code.PROGRAM_SYNTAX, f"{sub.orig} takes {len(params)} argument(s), got "
                            f"{len(args)}", node)
         if len(self.frames) >= self.opts.max_depth:
             raise _Fail("budget", Undecided(node.line, f"calls nested deeper than {self.opts.max_depth} "
                                              "(recursion that does not end offline)"))
         frame = {}
         byref = []
-        for (mode, pname, _typ), a in zip(sub.params, args):
+        for (mode, pname, _typ), a in zip(params, args):
             frame[pname] = self.ev(a, node)
             if mode == "byref" and a[0] == "var":
                 byref.append((pname, a))
-        if sub.function:
+        if sf["function"]:
             frame["__fn__"] = sub.name
             frame[sub.name] = 0.0
         self.frames.append(frame)
         saved = self.stack_ids
         self.stack_ids = saved + (id(node),)
         try:
-            self.block(sub.body)
+            self.block(sf["body"])
         except _Exit as x:
             if x.what not in ("sub", "function"):
                 raise self.err(Code.PROGRAM_STRUCTURE, f"Exit {x.what} outside its loop", node)
@@ -980,10 +1012,10 @@ class _Run:
         for pname, a in byref:
             if self.scope_of(a[1]) is not None:
                 self.scope_of(a[1])[a[1]] = frame.get(pname)
-        return frame.get("__ret__", frame.get(sub.name, 0.0)) if sub.function else 0.0
+        return frame.get("__ret__", frame.get(sub.name, 0.0)) if sf["function"] else 0.0
 
     def x_command(self, s):
-        name = s.name
+        name = s.f["name"]
         if name in ("moves", "moveskd"):
             return self.straight(s)
         if name in mb.MOTION_COMMANDS:
@@ -1019,8 +1051,9 @@ class _Run:
     def split_motion(self, s):
         """(element, target expression or None, nodal dict lower -> (orig, expr))."""
         nodal = {}
-        args = s.args
-        if not s.nodal and len(args) == 2:
+        f = s.f
+        args = f["args"]
+        if not f["nodal"] and len(args) == 2:
             return self.element(args[0], s), args[1], nodal
         for n, e in s.nodal:
             k = n.lower()
@@ -1045,7 +1078,7 @@ class _Run:
     def need_attached(self, el: Elem, s) -> None:
         if not self.prog.has_program_block:
             return
-        robot = self.chk.robot.lower()
+        robot = self.chk.robot_low
         if robot in self.attached or (el.axis is not None and f"a{el.axis}" in self.attached):
             return
         what = self.chk.alias or self.chk.robot
@@ -1488,6 +1521,174 @@ def _text(v, node, run) -> str:
     raise run.err(Code.PROGRAM_SYNTAX, f"expected a string, got {_show(v)}", node)
 
 
+# -- compiled expressions ----------------------------------------------------------------------------
+# Each expression tuple is turned once per check into a closure ``f(run, node) -> value`` that
+# does what ``_Run.ev_generic`` does for it: numbers and literal points are constants, variables
+# read the innermost frame or the globals directly, arithmetic and comparisons on two floats are
+# done inline; anything else (strings, points, unknowns, calls, properties...) goes to the same
+# methods as before, in the same order. tests/rules/test_checker_equivalence.py compares the
+# verdicts with the session-2 replay.
+def _compile(e, chk):
+    k = e[0]
+    if k == "num" or k == "str":
+        v = e[1]
+        return lambda run, node: v
+    slow = _compile_exact(e, chk)
+    if k != "var" and _is_float_expr(e, chk):
+        return _generate([e], chk, slow)
+    if (k == "loc" or k == "vec") and e[1] and all(_is_float_expr(x, chk) for x in e[1]) \
+            and not all(x[0] == "num" for x in e[1]):
+        return _generate(list(e[1]), chk, slow, point=k)
+    return slow
+
+
+def _compile_exact(e, chk):
+    k = e[0]
+    if k == "var":
+        return _compile_var(e, chk)
+    if k == "bin":
+        return _compile_bin(e, chk)
+    if k == "loc" or k == "vec":
+        return _compile_point(e, chk)
+    return lambda run, node: run.ev_generic(e, node)
+
+
+# Expressions of numbers and variables joined by + - * and comparisons (most of a program's
+# arithmetic: 480 + j * dx, k < 3) are also generated as one Python function that computes the
+# value straight away when every variable holds a float and every intermediate result is finite;
+# otherwise (a variable not in scope, a string, a point, an unknown, an overflow) it returns what
+# the exact closures above return, by calling them.
+def _is_float_expr(e, chk) -> bool:
+    k = e[0]
+    if k == "num":
+        return True
+    if k == "var":
+        return e[1] not in chk.volatile
+    if k == "bin":
+        return e[1] in _FLOAT_OPS and _is_float_expr(e[2], chk) and _is_float_expr(e[3], chk)
+    return False
+
+
+_PY_OPS = {"+": "+", "-": "-", "*": "*", "=": "==", "<>": "!=", "<": "<", ">": ">", "<=": "<=",
+           ">=": ">="}
+
+
+def _generate(roots: list, chk, slow, point: str | None = None):
+    """One function computing ``roots[0]`` (or, with ``point`` "loc"/"vec", the point of the
+    ``roots``) on floats, calling ``slow`` (the exact closure) in every other case."""
+    names: list = []
+    lines: list = []
+    consts: dict = {}
+
+    def emit(x) -> str:
+        k = x[0]
+        if k == "num":
+            c = f"c{len(consts)}"
+            consts[c] = x[1]
+            return c
+        if k == "var":
+            if x[1] not in names:
+                names.append(x[1])
+                i = names.index(x[1])
+                lines.append(f"    v{i} = fr.get(n{i}, M)")
+                lines.append(f"    if v{i} is M: v{i} = g.get(n{i}, M)")
+                lines.append(f"    if v{i}.__class__ is not float: return slow(run, node)")
+            return f"v{names.index(x[1])}"
+        a, b = emit(x[2]), emit(x[3])
+        t = f"t{len(lines)}"
+        op = x[1]
+        if op in ("+", "-", "*"):
+            lines.append(f"    {t} = {a} {op} {b}")
+            lines.append(f"    if {t} - {t} != 0.0: return slow(run, node)")
+        else:
+            lines.append(f"    {t} = 1.0 if {a} {_PY_OPS[op]} {b} else 0.0")
+        return t
+
+    outs = [emit(x) for x in roots]
+    out = f"Pt({point!r}, ({', '.join(outs)},))" if point else outs[0]
+    src = ("def f(run, node):\n    frames = run.frames\n    fr = frames[-1] if frames else E\n"
+           "    g = run.globals\n" + "\n".join(lines) + f"\n    return {out}\n")
+    env = {"slow": slow, "M": _MISSING, "E": {}, "Pt": Pt, **consts,
+           **{f"n{i}": n for i, n in enumerate(names)}}
+    exec(compile(src, "<mc-basic expression>", "exec"), env)  # noqa: S102 - our own generated code
+    return env["f"]
+
+
+_MISSING = object()
+
+
+def _sub(e, chk):
+    c = chk.compiled.get(id(e))
+    if c is None or c[0] is not e:
+        c = chk.compile(e)
+    return c[1]
+
+
+def _compile_var(e, chk):
+    name = e[1]
+    if name in chk.volatile:
+        return lambda run, node: run.read_var(e, node)
+
+    def var(run, node):
+        frames = run.frames
+        if frames:
+            fr = frames[-1]
+            if name in fr:
+                return fr[name]
+        g = run.globals
+        if name in g:
+            return g[name]
+        return run.read_var(e, node)
+    return var
+
+
+def _compile_bin(e, chk):
+    op, ca, cb = e[1], _sub(e[2], chk), _sub(e[3], chk)
+    fast = _FLOAT_OPS.get(op)
+    if fast is None:
+        return lambda run, node: run.binop(op, ca(run, node), cb(run, node), node)
+
+    def binop(run, node):
+        a = ca(run, node)
+        b = cb(run, node)
+        if a.__class__ is float and b.__class__ is float:
+            r = fast(a, b)
+            if r - r == 0.0:  # finite (inf - inf and nan - nan are nan): else the error path
+                return r
+        return run.binop(op, a, b, node)
+    return binop
+
+
+_FLOAT_OPS = {
+    "+": lambda a, b: a + b, "-": lambda a, b: a - b, "*": lambda a, b: a * b,
+    "=": lambda a, b: 1.0 if a == b else 0.0, "<>": lambda a, b: 1.0 if a != b else 0.0,
+    "<": lambda a, b: 1.0 if a < b else 0.0, ">": lambda a, b: 1.0 if a > b else 0.0,
+    "<=": lambda a, b: 1.0 if a <= b else 0.0, ">=": lambda a, b: 1.0 if a >= b else 0.0,
+}
+
+
+def _compile_point(e, chk):
+    k, items = e[0], e[1]
+    if all(x[0] == "num" for x in items):
+        pt = Pt(k, tuple(x[1] for x in items))
+        chk.consts[id(e)] = pt  # a literal: the same value every time
+        return lambda run, node: pt
+    subs = [_sub(x, chk) for x in items]
+
+    def point(run, node):
+        vals = []
+        for c in subs:
+            v = c(run, node)
+            if v.__class__ is not float:
+                if isinstance(v, Unknown):
+                    return Unknown(f"a point value: {v.why}")
+                if not isinstance(v, float):
+                    raise run.err(Code.BAD_LOCATION, f"a point holds {_show(v)}, not a number", node)
+            vals.append(v)
+        return Pt(k, tuple(vals))
+    return point
+
+
 # -- the search over paths ------------------------------------------------------------------------------
 class _Checker:
     def __init__(self, cell: Cell, prog: mb.ProgramText, kin, start_pose, start_joints,
@@ -1500,19 +1701,35 @@ class _Checker:
         self.controller_options = controller_options
         self.statements = 0
         self.seen: set = set()
+        self.compiled: dict = {}  # id(expression) -> (expression, closure(run, node))
+        self.elements: dict = {}  # a name as written -> the Elem it names (robot, alias, axis)
+        self.robot_low = self.robot.lower()
+        self.robot_elem = Elem(self.robot)
         self.consts: dict = {}  # id(literal point expression) -> Pt
         self.poses: dict = {}  # id(literal 6-value location) -> its pose (6,)
         self.base_dir = Path(prog.source).parent if prog.source else Path(".")
         self.n_axes = _axis_count(cell, kin, start_joints)
-        self.volatile = _volatile_names(prog)
-        self.event_reasons = _event_motions(prog)
-        self.motions_total = sum(1 for s in prog.walk() if s.kind == "command"
-                                 and s.name in mb.MOTION_COMMANDS)
+        events, self.motions_total = [], 0
+        for s in prog.walk():  # one pass: the motions, the OnEvent / OnError blocks
+            if s.kind == "command":
+                if s.f["name"] in mb.MOTION_COMMANDS:
+                    self.motions_total += 1
+            elif s.kind == "onevent" or s.kind == "onerror":
+                events.append(s)
+        self.volatile = _volatile_names(events)
+        self.event_reasons = _event_motions(events)
         # A cell with a robot model: its Cartesian model is x, y, z, yaw, pitch, roll. A bare
         # workspace set may stand for an XYZ table or a SCARA (XYZR) as well.
         self.point_sizes = (6,) if cell.robot is not None else mb.POINT_SIZES
         self.point_sizes_text = ("6 (x, y, z, yaw, pitch, roll) for this robot" if cell.robot is not None
                                  else "3 (XYZ), 4 (XYZR) or 6 (XYZ yaw pitch roll)")
+
+    def compile(self, e):
+        """(e, closure) for expression ``e``, kept for this check (the tuple ``e`` is kept
+        alive with it, so its id is not reused)."""
+        c = (e, _compile(e, self))
+        self.compiled[id(e)] = c
+        return c
 
     def new_controller(self) -> Controller:
         ctrl = Controller(**self.controller_options)
@@ -1588,10 +1805,11 @@ def _axis_count(cell: Cell, kin, start_joints) -> int:
     return 6  # a bare workspace set: a six-axis robot is assumed for the names A1..A6
 
 
-def _volatile_names(prog: mb.ProgramText) -> dict:
-    """Variables written inside OnEvent / OnError blocks: their value is never known."""
+def _volatile_names(events: list) -> dict:
+    """Variables written inside OnEvent / OnError blocks (``events``, in source order): their
+    value is never known."""
     out = {}
-    for s in prog.walk():
+    for s in events:
         if s.kind in ("onevent", "onerror"):
             inner = mb.ProgramText(tuple(s.body) if s.kind == "onevent" else
                                    tuple(x for _, b in s.catches for x in b), {}, 0)
@@ -1601,9 +1819,9 @@ def _volatile_names(prog: mb.ProgramText) -> dict:
     return out
 
 
-def _event_motions(prog: mb.ProgramText) -> list:
+def _event_motions(events: list) -> list:
     out = []
-    for s in prog.walk():
+    for s in events:
         if s.kind in ("onevent", "onerror"):
             body = tuple(s.body) if s.kind == "onevent" else tuple(x for _, b in s.catches for x in b)
             for n in mb.ProgramText(body, {}, 0).walk():
