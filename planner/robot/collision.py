@@ -18,32 +18,43 @@ pair, the exact distance when it is below a threshold ``upto`` and otherwise a l
 is at least ``upto`` (usually from the ball or the hull, at 1 and ~12 us instead of ~100 us).
 
 Pairs. Obstacle pairs: every moving part (links on a moving joint, tool shapes) against every
-obstacle, with ``margin_mm``. Links on the fixed base (joint 0) are not checked against obstacles:
-they never move, and a mount or table touching the base is the robot's stand, not a collision.
+obstacle, with ``margin_mm``. Links on the fixed base (joint 0) never move: they are checked
+against the obstacles once, when the scene is built (E605 when one is within ``margin_mm``;
+an obstacle entirely below the base plane is the robot's stand and exempt).
 Self pairs, with ``self_margin_mm``: every two links except those on the same joint or on
 adjacent joints (parent and child in the kinematic tree) and those the SRDF disables; every tool
 shape against every link except those on the joint the tool is mounted on.
 
 Continuous check of a joint path (``check_leg``): conservative advancement with a proven bound.
 Between two samples the joints move linearly. Joint j turning by |dq_j| (rad) moves any point of
-a part by at most |dq_j| * r_jb, where r_jb bounds the distance of the part's points from joint
-j's axis over every configuration (``kinematics.reach_bounds``). So along a step every point of
-part a moves at most ``delta_a = sum_j |dq_j| r_ja`` and a pair's distance changes by at most
-``delta_a + delta_b`` (0 for an obstacle). Distance is 1-Lipschitz in the displacement, so with
-(lower bounds of the) distances d_a, d_b at the ends the distance anywhere on the step is at
-least ``min(d_a, d_b)`` if ``delta <= |d_a - d_b|``, else ``(d_a + d_b - delta) / 2``.
+a part by at most |dq_j| * rho_jb, where rho_jb bounds the distance of the part's points from
+joint j's axis *on that piece*: the distance of the part's bounding ball from the axis at the
+piece's two ends plus what the joints further down the chain can add during the piece
+(``sum_{i>j} |dq_i| r_ib``), capped by r_jb, the bound over every configuration
+(``kinematics.reach_bounds``); a prismatic joint moves every point by its travel. So along a
+piece every point of part a moves at most ``delta_a = sum_j |dq_j| rho_ja`` and a pair's
+distance changes by at most ``delta_a + delta_b`` (0 for an obstacle). Distance is 1-Lipschitz
+in the displacement, so with (lower bounds of the) distances d_a, d_b at the ends the distance
+anywhere on the piece is at least ``min(d_a, d_b)`` if ``delta <= |d_a - d_b|``, else
+``(d_a + d_b - delta) / 2``.
 
-* **Safety**: a step whose bound is below the pair's margin minus ``tolerance_mm`` is bisected
-  (new distances at the midpoint) until the bound clears or a configuration violates the margin.
-* **Honest figure** (obstacle pairs): then a best-first bisection over the accepted steps tightens the lower bound
-  until it is within ``report_gap_mm`` of the smallest exact distance found on the path. The
-  reported clearance is that lower bound: never above the true minimum over the whole
-  (linearly interpolated) joint path, and at most ``report_gap_mm`` below it. Obstacle and self
-  clearances are reported separately, each with its pair and the path parameter.
+Branch and bound over all pieces of the path at once (``_Path``): a piece whose bound is too low
+first gets better distances at its ends, level by level and only for the pairs concerned (ball,
+then the vectorised projection bound ``_separation``, then the hull, then the exact shape), and
+is bisected only when its ends are exact.
+
+* **Safety**: until every piece's bound clears the pair's margin minus ``tolerance_mm``, or an
+  exact distance violates the margin (refused).
+* **Honest figure** (obstacle pairs): then until every piece's bound is within ``report_gap_mm``
+  of the smallest exact distance found on the path (seeded where the projection bound is
+  lowest). The reported clearance is the smallest piece bound: never above the true minimum over
+  the whole (linearly interpolated) joint path, and at most ``report_gap_mm`` below it. An exact
+  distance under the margin found meanwhile refuses the move. Self pairs are not tightened: their
+  figure is the safety pass's bound. Obstacle and self clearances are reported separately, each
+  with its pair and the path parameter.
 """
 from __future__ import annotations
 
-import heapq
 import math
 from dataclasses import dataclass, field
 
@@ -114,6 +125,10 @@ class Part:
     hull: fcl.CollisionObject | None
     exact: fcl.CollisionObject
     reach_radius: float = 0.0
+    #: what the support function (``_support``) of the part needs, in its own frame: the hull's
+    #: vertices (nv, 3) mm of a mesh, or the primitive's (kind, size)
+    hull_vertices: np.ndarray | None = None
+    primitive: tuple | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -231,11 +246,12 @@ def _shape_part(sh: Shape, kind: str, index: int, joint: int, R: np.ndarray, t: 
         V, F = meshes.load_mesh(sh.file, sh.scale, unit_mm=1.0)
         centre, radius, hull, exact, HV = _mesh_levels(V, F)
         part = Part(name, kind, joint, "", R, t, centre, radius, fcl.CollisionObject(hull),
-                    fcl.CollisionObject(exact))
+                    fcl.CollisionObject(exact), hull_vertices=HV)
         part.reach_radius = float(np.linalg.norm(HV @ R.T + t, axis=1).max())
         return part
     g, brad = shape_geometry(sh)
-    part = Part(name, kind, joint, "", R, t, np.zeros(3), brad, None, fcl.CollisionObject(g))
+    part = Part(name, kind, joint, "", R, t, np.zeros(3), brad, None, fcl.CollisionObject(g),
+                primitive=(sh.kind, tuple(float(x) for x in sh.size)))
     part.reach_radius = float(np.linalg.norm(t)) + brad
     return part
 
@@ -247,12 +263,12 @@ def _link_parts(robot: RobotModel) -> list[Part]:
             V, F = meshes.load_mesh(g.mesh_path, g.scale)
             centre, radius, hull, exact, HV = _mesh_levels(V, F)
             part = Part(lm.name, "link", g.joint, g.link, g.R, g.t, centre, radius,
-                        fcl.CollisionObject(hull), fcl.CollisionObject(exact))
+                        fcl.CollisionObject(hull), fcl.CollisionObject(exact), hull_vertices=HV)
             part.reach_radius = float(np.linalg.norm(HV @ g.R.T + g.t, axis=1).max())
         else:
             geom, brad = _primitive(g.kind, g.size)
             part = Part(lm.name, "link", g.joint, g.link, g.R, g.t, np.zeros(3), brad, None,
-                        fcl.CollisionObject(geom))
+                        fcl.CollisionObject(geom), primitive=(g.kind, tuple(float(x) for x in g.size)))
             part.reach_radius = float(np.linalg.norm(g.t)) + brad
         out.append(part)
     return out
@@ -309,6 +325,7 @@ def make_scene(cell: Cell, robot: RobotModel, options: CollisionOptions | None =
             # the moving one first (a part on joint 0 never moves)
             first, second = (a, b) if A.joint != 0 else (b, a)
             pa.append(first), pb.append(second), margin.append(options.self_margin_mm), is_self.append(True)
+    _check_fixed_links(parts, n_moving, robot, options)
     reach = np.zeros((len(parts), robot.nq))
     mov = [i for i, p in enumerate(parts) if p.joint > 0]
     if mov:
@@ -316,6 +333,37 @@ def make_scene(cell: Cell, robot: RobotModel, options: CollisionOptions | None =
                                       [parts[i].reach_radius for i in mov])
     return Scene(tuple(parts), np.array(pa, int), np.array(pb, int), np.array(margin, float),
                  np.array(is_self, bool), reach, np.arange(n_moving), options)
+
+
+#: An obstacle whose highest point is at most this far above the base plane is the robot's stand.
+_STAND_TOL_MM = 0.5
+
+
+def _check_fixed_links(parts, n_moving: int, robot: RobotModel, options: CollisionOptions) -> None:
+    """Links fixed to the base never move, so they are checked once per cell, not per move: an
+    obstacle within ``margin_mm`` of one is E605 (no motion can clear it). Exempt: an obstacle
+    entirely below the base plane (z <= 0 in the base frame: the stand or table the robot is
+    mounted on, which touches the base's underside by design)."""
+    fixed = [p for p in parts[:n_moving] if p.joint == 0]
+    obstacles = parts[n_moving:]
+    if not fixed or not obstacles:
+        return
+    Rj, tj = kin.joint_transforms_many(robot, np.zeros((1, robot.nq)))
+    Rb, tb = Rj[0, 0], tj[0, 0]
+    up = Rb[:, 2]
+    for link in fixed:
+        tf = fcl.Transform(Rb @ link.R, Rb @ link.t + tb)
+        link.exact.setTransform(tf)
+        for o in obstacles:
+            top = float(_support(o, up[None, None], o.R[None], o.t[None])[0, 0] - up @ tb)
+            if top <= _STAND_TOL_MM:
+                continue
+            d = _fcl_distance(link.exact, o.exact)
+            if d < options.margin_mm:
+                raise WspcError(Code.BASE_IN_COLLISION,
+                                f"obstacle {o.name!r} is {d:.1f} mm from {link.name}, which is fixed to the "
+                                f"robot's base (margin {options.margin_mm:g} mm): no motion can clear it. Move "
+                                f"the obstacle; the robot's stand must stay below the base plane")
 
 
 def _pose_Rt(pose: Pose, convention: str) -> tuple[np.ndarray, np.ndarray]:
@@ -452,9 +500,179 @@ def conflict(scene: Scene, robot: RobotModel, q_deg, margins: np.ndarray | None 
             else f"{what}: {body} touches {other}")
 
 
+def _support(part: Part, U: np.ndarray, R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Support function of a placed part: ``max over its points x of u . x`` for directions
+    ``U`` (r, d, 3) (unit, world) at placements ``R`` (r, 3, 3), ``t`` (r, 3) mm -> (r, d) mm.
+    Exact for primitives; for a mesh over its hull's vertices (the hull holds the mesh)."""
+    ul = np.einsum("rji,rdj->rdi", R, U)  # R^T u: the directions in the part's frame
+    base = np.einsum("rdj,rj->rd", U, t)
+    if part.hull_vertices is not None:
+        return (ul @ part.hull_vertices.T).max(axis=-1) + base
+    kind, size = part.primitive
+    if kind == "box":
+        return np.abs(ul) @ (np.asarray(size) / 2) + base
+    if kind == "sphere":
+        return size[0] + base
+    if kind == "cylinder":
+        return size[0] * np.hypot(ul[..., 0], ul[..., 1]) + size[1] / 2 * np.abs(ul[..., 2]) + base
+    if kind == "capsule":
+        return size[0] + size[1] / 2 * np.abs(ul[..., 2]) + base
+    raise ValueError(kind)  # pragma: no cover - shape_geometry admits only these
+
+
+def _separation(scene: Scene, R, t, c, I: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """A lower bound (N,) mm of the distance of pairs ``K`` at points ``I`` (placements ``R``,
+    ``t``, centres ``c`` indexed [point, part]): the widest gap between the two parts' projections
+    onto a few directions (the centre-to-centre line and the axes of the second part, e.g. a
+    box's face normals). Projection onto a line shortens distances, so each gap is a bound; for
+    convex shapes the best direction gives the distance itself (separating plane)."""
+    A, B = scene.pa[K], scene.pb[K]
+    ca, cb = c[I, A], c[I, B]
+    v = cb - ca
+    n = np.linalg.norm(v, axis=1)
+    u0 = np.where(n[:, None] > 1e-9, v / np.maximum(n, 1e-9)[:, None], [0.0, 0.0, 1.0])
+    E = R[I, B].transpose(0, 2, 1)  # rows: the second part's axes in the world
+    sign = np.where(np.einsum("nij,nj->ni", E, v) < 0, -1.0, 1.0)
+    U = np.concatenate([u0[:, None], E * sign[..., None]], axis=1)  # (N, 4, 3), from A towards B
+    hA = np.empty((len(K), 4))
+    hB = np.empty_like(hA)
+    for idx, out, sgn in ((A, hA, 1.0), (B, hB, -1.0)):
+        for part in np.unique(idx):
+            rows = np.flatnonzero(idx == part)
+            out[rows] = _support(scene.parts[part], sgn * U[rows], R[I[rows], part], t[I[rows], part])
+    gap = -hB - hA  # min over B of u.y  minus  max over A of u.x
+    return gap.max(axis=1)
+
+
 # -- the continuous check ------------------------------------------------------------------------
 def _interval_bound(Da, Db, delta):
     return np.where(delta <= np.abs(Da - Db), np.minimum(Da, Db), (Da + Db - delta) / 2)
+
+
+#: mm of travel per unit of a prismatic joint's q (metres inside Pinocchio)
+_PRISMATIC_MM = 1000.0
+
+
+class _Path:
+    """The evaluated points of a joint path, sorted by path parameter, as arrays (m points):
+    ``w`` (m,), ``Q`` (m, nq) rad, part placements ``R`` (m, nparts, 3, 3), ``t``, ``c`` (centres)
+    (m, nparts, 3) mm, ``rho`` (m, nparts, nq) mm/rad: the distance bound of every point of a part
+    from each joint's axis at that configuration (module doc), and per pair ``D`` (m, npairs) a
+    lower bound of the distance, ``X`` whether it is exact, ``H`` the hull distance (nan: not
+    computed). The pieces are the intervals between consecutive points."""
+
+    def __init__(self, scene: Scene, robot: RobotModel, Q: np.ndarray, w: np.ndarray):
+        self.scene, self.robot = scene, robot
+        self.st = _static(scene)
+        self.axes = kin.joint_axes(robot)
+        self.w, self.Q = w, Q
+        self.R, self.t, self.c, self.rho, ball = self._place(Q)
+        self.D, self.X, self.H = ball, np.zeros(ball.shape, bool), np.full(ball.shape, np.nan)
+        self.computed = np.zeros(len(w), bool)  # a distance was computed there (``checks``)
+        self.evaluations = 0
+        i = np.arange(len(w) - 1)
+        self.pdelta = self.delta(i, i + 1)  # (m - 1, npairs): each piece's motion bound
+
+    def _place(self, Q):
+        st, scene = self.st, self.scene
+        Rj, tj = kin.joint_transforms_many(self.robot, np.degrees(Q))
+        J, fixed = st["joint"], st["fixed"]
+        RJ = Rj[:, J]
+        R = RJ @ st["R"]
+        t = np.einsum("mnij,nj->mni", RJ, st["t"]) + tj[:, J]
+        R[:, fixed], t[:, fixed] = st["R"][fixed], st["t"][fixed]
+        c = np.einsum("mnij,nj->mni", R, st["centre"]) + t
+        reach = scene.reach
+        if self.axes is None:  # a joint kind without a known axis: the global bound
+            rho = np.broadcast_to(reach, (len(Q),) + reach.shape).copy()
+        else:
+            qj, axis, prismatic = self.axes
+            wax = np.einsum("mqij,qj->mqi", Rj[:, qj], axis)  # (m, nq, 3) world axes
+            rel = c[:, :, None, :] - tj[:, qj][:, None, :, :]  # (m, nparts, nq, 3)
+            rho = np.linalg.norm(np.cross(wax[:, None], rel), axis=-1) + st["radius"][None, :, None]
+            rho[..., prismatic] = _PRISMATIC_MM
+            rho = np.minimum(rho, reach)  # zero where the joint does not carry the part
+        ball = np.linalg.norm(c[:, scene.pa] - c[:, scene.pb], axis=-1) - st["radius"][scene.pa] - st["radius"][scene.pb]
+        return R, t, c, rho, ball
+
+    def delta(self, i0: np.ndarray, i1: np.ndarray) -> np.ndarray:
+        """(len(i0), npairs) mm: how much each pair's distance can change along the pieces
+        between points i0 and i1 (both parts' motion bounds)."""
+        reach = self.scene.reach
+        dq = np.abs(self.Q[i1] - self.Q[i0])  # (p, nq)
+        rw = reach[None] * dq[:, None, :]  # (p, nparts, nq)
+        # motion of a part relative to joint j's frame: the joints after j (further down the chain)
+        A = np.cumsum(rw[:, :, ::-1], axis=2)[:, :, ::-1] - rw
+        r0, r1 = self.rho[i0], self.rho[i1]
+        up = np.where(np.abs(r0 - r1) <= A, (r0 + r1 + A) / 2, np.minimum(r0, r1) + A)
+        d = np.einsum("pbq,pq->pb", np.minimum(up, reach[None]), dq)
+        return d[:, self.scene.pa] + d[:, self.scene.pb]
+
+    def bounds(self, mask=None) -> np.ndarray:
+        """(m - 1, npairs) lower bounds of every pair on every piece (+inf outside ``mask``)."""
+        L = _interval_bound(self.D[:-1], self.D[1:], self.pdelta)
+        return L if mask is None else np.where(mask[None], L, np.inf)
+
+    def evaluate(self, need: np.ndarray, thr: np.ndarray) -> None:
+        """For (point, pair) in ``need`` (m, npairs) bool: the exact distance when it is below
+        ``thr`` (npairs,) (then ``X``), else a lower bound >= ``thr`` (hull or ball)."""
+        parts, pa, pb = self.scene.parts, self.scene.pa, self.scene.pb
+        # first the projections (vectorised): pairs they show to be clear of thr need no FCL
+        I, K = np.nonzero(need)
+        if len(I):
+            self.computed[I] = True
+            gap = _separation(self.scene, self.R, self.t, self.c, I, K)
+            self.D[I, K] = np.maximum(self.D[I, K], gap)
+            need = need.copy()
+            need[I, K] = gap < thr[K]
+        for i in np.flatnonzero(need.any(axis=1)):
+            self.evaluations += 1
+            placed = set()
+            D, X, H = self.D[i], self.X[i], self.H[i]
+            for k in np.flatnonzero(need[i]):
+                a, b = pa[k], pb[k]
+                for n in (a, b):
+                    if n not in placed and parts[n].joint >= 0:
+                        tf = fcl.Transform(self.R[i, n], self.t[i, n])
+                        parts[n].exact.setTransform(tf)
+                        if parts[n].hull is not None:
+                            parts[n].hull.setTransform(tf)
+                        placed.add(n)
+                A, B = parts[a], parts[b]
+                if A.hull is not None or B.hull is not None:
+                    if np.isnan(H[k]):
+                        H[k] = _fcl_distance(A.hull or A.exact, B.hull or B.exact)
+                    if H[k] >= thr[k]:
+                        D[k] = max(D[k], H[k])
+                        continue
+                D[k] = _fcl_distance(A.exact, B.exact)
+                X[k] = True
+
+    def split(self, pieces: np.ndarray) -> None:
+        """Insert the midpoints of ``pieces`` (indices of their first points): new points with
+        the ball bound or the bound carried from the piece's ends, whichever is larger."""
+        if not len(pieces):
+            return
+        i0, i1 = pieces, pieces + 1
+        carried = np.maximum(self.D[i0], self.D[i1]) - self.pdelta[pieces] / 2
+        Qm = (self.Q[i0] + self.Q[i1]) / 2
+        R, t, c, rho, ball = self._place(Qm)
+        at = i1
+        self.w = np.insert(self.w, at, (self.w[i0] + self.w[i1]) / 2)
+        self.Q = np.insert(self.Q, at, Qm, axis=0)
+        self.R = np.insert(self.R, at, R, axis=0)
+        self.t = np.insert(self.t, at, t, axis=0)
+        self.c = np.insert(self.c, at, c, axis=0)
+        self.rho = np.insert(self.rho, at, rho, axis=0)
+        self.D = np.insert(self.D, at, np.maximum(ball, carried), axis=0)
+        self.X = np.insert(self.X, at, False, axis=0)
+        self.H = np.insert(self.H, at, np.nan, axis=0)
+        self.computed = np.insert(self.computed, at, False)
+        # the split pieces' halves: the left one in the old row, the right one inserted after it
+        new = at + np.arange(len(at))  # the midpoints' indices now
+        self.pdelta = np.insert(self.pdelta, at, 0.0, axis=0)
+        self.pdelta[new - 1] = self.delta(new - 1, new)
+        self.pdelta[new] = self.delta(new, new + 1)
 
 
 def check_leg(scene: Scene, robot: RobotModel, q_path, margin_mm: float | None = None,
@@ -465,6 +683,10 @@ def check_leg(scene: Scene, robot: RobotModel, q_path, margin_mm: float | None =
     margin (obstacles: ``margin_mm``, default ``options.margin_mm``; self pairs:
     ``options.self_margin_mm``) by more than ``options.tolerance_mm``. Accepted legs carry the
     honest clearance figures (module doc). Returns a ``LegCollision``.
+
+    Branch and bound over the pieces between evaluated points, all pieces at once per round: a
+    piece whose bound is too low first gets better distances at its ends (ball -> hull -> exact,
+    only for the pairs concerned), and is bisected only when its ends are already exact.
     """
     options = options or scene.options
     obst_margin = options.margin_mm if margin_mm is None else float(margin_mm)
@@ -472,161 +694,123 @@ def check_leg(scene: Scene, robot: RobotModel, q_path, margin_mm: float | None =
     k = len(Q)
     if k == 0 or scene.empty:
         return LegCollision(True, math.inf)
+    if k == 1:  # one configuration: the degenerate piece from it to itself
+        Q = np.vstack([Q, Q])
     M = np.where(scene.is_self, options.self_margin_mm, obst_margin)
     tol = np.where(M > 0, np.minimum(options.tolerance_mm, np.maximum(M, 0.0)), options.tolerance_mm)
-    # Exact below margin + lookahead for obstacle pairs; self pairs (mesh against mesh, ~100x
-    # dearer) exactly only below their margin: above it their hull distance is the bound.
+    # Exact below margin + lookahead for obstacle pairs (fewer bisections near the margin); self
+    # pairs (mesh against mesh, ~100x dearer) only below their margin.
     upto = M + np.where(scene.is_self, 0.0, options.lookahead_mm)
-    reach = scene.reach
-    pa, pb = scene.pa, scene.pb
     span = max(k - 1, 1)
-    checks = [0]
-    exact_min = np.full(len(pa), np.inf)  # smallest exact distance seen, per pair
-    exact_at = np.zeros(len(pa))
+    path = _Path(scene, robot, Q, np.arange(len(Q)) / span if k > 1 else np.zeros(2))
+    min_len = (1.0 / span) / 2.0 ** options.max_depth
 
-    def pair_delta(qa, qb):
-        d = reach @ np.abs(qb - qa)
-        return d[pa] + d[pb]
+    def known(thr):  # (m, npairs): the pair's value needs no computing for threshold thr
+        return path.X | (path.D >= thr[None])
 
-    def evaluate(q, w, need=None, prev=None, thr=upto):
-        L, X = _evaluate(scene, robot, q, thr, need, prev)
-        checks[0] += 1
-        better = X & (L < exact_min)
-        exact_min[better] = L[better]
-        exact_at[better] = w
-        return L, X
+    def ends_of(pieces_pairs):  # (m-1, npairs) -> (m, npairs): the pieces' two end points
+        e = np.zeros(path.D.shape, bool)
+        e[:-1] |= pieces_pairs
+        e[1:] |= pieces_pairs
+        return e
 
-    def violation(L, X, where):
-        bad = X & (L < M)
-        j = int(np.flatnonzero(bad)[np.argmin((L - M)[bad])])
-        d = float(L[j])
+    def violation():
+        bad = path.X & (path.D < M[None])
+        if not bad.any():
+            return None
+        i = int(np.flatnonzero(bad.any(axis=1))[0])  # the first along the path
+        j = int(np.flatnonzero(bad[i])[np.argmin((path.D[i] - M)[bad[i]])])
+        d, where = float(path.D[i, j]), float(path.w[i])
         other, body = scene.pair_names(j)
         what = ("self-collision" if scene.is_self[j] else "collision") if d <= 0 else \
             f"clearance {d:.1f} mm < margin {M[j]:g} mm"
-        kind = "self" if scene.is_self[j] else ""
-        return LegCollision(False, d, where,
-                            (other, body), f"{what}: {body} vs {other} at {100 * where:.1f}% of the leg",
-                            checks[0], d, d if kind else math.inf, where if kind else None,
-                            (other, body) if kind else None)
+        is_self = bool(scene.is_self[j])
+        return LegCollision(False, d, where, (other, body),
+                            f"{what}: {body} vs {other} at {100 * where:.1f}% of the leg",
+                            int(path.computed.sum()), d, d if is_self else math.inf,
+                            where if is_self else None, (other, body) if is_self else None)
 
-    # -- safety pass: the continuous check against the margins. A point is (w, q, D, X): path
-    # parameter, joints (rad), per-pair distance lower bounds, which of them are exact.
-    D, X = evaluate(Q[0], 0.0)
-    if (X & (D < M)).any():
-        return violation(D, X, 0.0)
-    a = (0.0, Q[0], D, X)
-    leaves = []  # accepted pieces (point a, point b)
-    for s in range(k - 1):
-        # Pairs whose lower bound at the previous sample exceeds the whole step's motion bound by
-        # the margin need no fresh distance: carry the (still proven) lower bound D_a - delta.
-        w = (s + 1) / span
-        carry = a[2] - pair_delta(a[1], Q[s + 1])
-        need = carry < M
+    # -- safety pass: every piece's bound at least margin - tolerance, or a violation
+    while True:
+        low = path.bounds()
+        loose = low < (M - tol)[None]
+        if not loose.any():
+            break
+        need = ends_of(loose) & ~known(upto)
         if need.any():
-            D, X = evaluate(Q[s + 1], w, need, carry)
-            if (X & (D < M)).any():
-                return violation(D, X, w)
-        else:
-            D, X = carry, np.zeros(len(pa), bool)
-        b = (w, Q[s + 1], D, X)
-        stack = [(a, b, 0)]
-        while stack:
-            pa_, pb_, depth = stack.pop()
-            delta = pair_delta(pa_[1], pb_[1])
-            lower = _interval_bound(pa_[2], pb_[2], delta)
-            uncertain = lower < M - tol
-            if not uncertain.any():
-                leaves.append((pa_, pb_))
-                continue
-            wm = (pa_[0] + pb_[0]) / 2
-            if depth >= options.max_depth:
-                j = int(np.argmin(lower - M))
-                return LegCollision(False, float(lower[j]), wm, scene.pair_names(j),
-                                    "continuous check did not converge (bisection depth limit)",
-                                    checks[0], float(lower[j]))
-            qm = (pa_[1] + pb_[1]) / 2
-            Dm, Xm = evaluate(qm, wm, uncertain, np.maximum(pa_[2], pb_[2]) - delta / 2)
-            if (Xm & (Dm < M)).any():
-                return violation(Dm, Xm, wm)
-            m = (wm, qm, Dm, Xm)
-            stack.append((m, pb_, depth + 1))
-            stack.append((pa_, m, depth + 1))
-        a = b
-    if k == 1:
-        leaves.append((a, a))
+            path.evaluate(need, upto)
+            v = violation()
+            if v is not None:
+                return v
+            continue
+        pieces = np.flatnonzero(loose.any(axis=1))
+        short = (path.w[pieces + 1] - path.w[pieces]) < min_len
+        if short.any():  # a safety net: the bound terminates long before
+            i = int(pieces[short][0])
+            j = int(np.argmin(low[i] - M))
+            return LegCollision(False, float(low[i, j]), float(path.w[i]), scene.pair_names(j),
+                                "continuous check did not converge (bisection depth limit)",
+                                int(path.computed.sum()), float(low[i, j]))
+        path.split(pieces)
 
-    # -- report pass: tighten the bound of each class (obstacles, self) to the exact minimum
-    def bound(p0, p1, mask):
-        return float(np.min(np.where(mask, _interval_bound(p0[2], p1[2], pair_delta(p0[1], p1[1])), np.inf)))
+    # -- report pass: tighten the bound of a class of pairs to within report_gap of the exact
+    # minimum found (branch and bound: only pieces and pairs whose bound is below it)
+    gap = options.report_gap_mm
 
-    settled: dict = {}  # w -> the point as settled last (pieces share their ends)
-
-    def settle(p, mask, E, gap):
-        """The point with its loose bounds (not exact, below E - gap) replaced by distances
-        that are exact below E (or a bound >= E)."""
-        p = settled.get(p[0], p)
-        need = mask & ~p[3] & (p[2] < E - gap)
-        if not need.any():
-            return p
-        thr = np.where(need, E, np.inf)
-        D, X = evaluate(p[1], p[0], need, p[2], thr)
-        p = (p[0], p[1], D, p[3] | X | (need & (D >= E - gap)))
-        settled[p[0]] = p
-        return p
-
-    def report(mask: np.ndarray, tighten: bool = True):
+    def report(mask: np.ndarray, cap: float = math.inf):
+        """(value, where, which) over the pairs in ``mask``: a proven lower bound within ``gap``
+        of the smallest exact distance found, or, when that exceeds ``cap``, a proven bound of
+        at least ``cap - gap``."""
         if not mask.any():
             return math.inf, None, None
-        gap = options.report_gap_mm
-        lows = [bound(p0, p1, mask) for p0, p1 in leaves]
-        i0 = int(np.argmin(lows))
-        p0, p1 = leaves[i0]
-        Lb = np.where(mask, _interval_bound(p0[2], p1[2], pair_delta(p0[1], p1[1])), np.inf)
-        j = int(np.argmin(Lb))
-        if not tighten:  # the proven bound of the safety pass as it stands
-            return lows[i0], (p0[0] + p1[0]) / 2, scene.pair_names(j)
-        E = float(np.min(np.where(mask, exact_min, np.inf)))
-        if not math.isfinite(E):  # nothing exact yet: the closest pair where it is closest
-            one = np.zeros(len(pa), bool)
-            one[j] = True
-            p = p0 if p0[2][j] <= p1[2][j] else p1
-            evaluate(p[1], p[0], one, None, np.full(len(pa), np.inf))
-            E = float(np.min(np.where(mask, exact_min, np.inf)))
-        heap = [(v, i, p0, p1, 0) for i, (v, (p0, p1)) in enumerate(zip(lows, leaves))]
-        heapq.heapify(heap)
-        final = math.inf
-        counter = len(heap)
-        while heap:
-            v, _, p0, p1, depth = heapq.heappop(heap)
-            if v >= E - gap:  # the heap's smallest: every other piece is at least as clear
-                final = min(final, v)
+        if not math.isfinite(cap):
+            # A first exact distance where the (cheap, tight) projection bound is lowest: the
+            # minimum is most likely there, and every piece clear of it is then left alone.
+            # (at up to 16 points along the path: the seed only has to be good, not best)
+            loose = mask[None] & ~path.X
+            some = np.zeros(len(path.w), bool)
+            some[np.linspace(0, len(path.w) - 1, min(16, len(path.w))).round().astype(int)] = True
+            I, K = np.nonzero(loose & some[:, None])
+            if len(I):
+                gap_ = _separation(scene, path.R, path.t, path.c, I, K)
+                path.D[I, K] = np.maximum(path.D[I, K], gap_)
+            ex = np.where(path.X & mask[None], path.D, np.inf)
+            cand = np.where(loose & some[:, None], path.D, np.inf)
+            i, j = np.unravel_index(int(np.argmin(cand)), cand.shape)
+            if cand[i, j] < ex.min():
+                one = np.zeros(path.D.shape, bool)
+                one[i, j] = True
+                path.evaluate(one, np.full(len(M), np.inf))
+        while True:
+            ex = np.where(path.X & mask[None], path.D, np.inf)
+            E = min(float(ex.min()), cap)
+            low = path.bounds(mask)
+            loose = low < E - gap
+            if not loose.any():
                 break
-            if depth >= options.max_depth:  # a safety net: keep its (valid) bound
-                final = min(final, v)
+            need = ends_of(loose) & ~(path.X | (path.D >= E - gap))
+            if need.any():
+                path.evaluate(need, np.where(mask, E, np.inf))
                 continue
-            # first make the ends' bounds exact where they matter, then bisect if still loose
-            q0_, q1_ = settle(p0, mask, E, gap), settle(p1, mask, E, gap)
-            E = float(np.min(np.where(mask, exact_min, np.inf)))
-            v = bound(q0_, q1_, mask)
-            if v < E - gap:
-                delta = pair_delta(q0_[1], q1_[1])
-                lb = np.where(mask, _interval_bound(q0_[2], q1_[2], delta), np.inf)
-                need = lb < E - gap
-                qm, wm = (q0_[1] + q1_[1]) / 2, (q0_[0] + q1_[0]) / 2
-                Dm, Xm = evaluate(qm, wm, need, np.maximum(q0_[2], q1_[2]) - delta / 2,
-                                  np.where(need, E, np.inf))
-                E = float(np.min(np.where(mask, exact_min, np.inf)))
-                m = (wm, qm, Dm, Xm | (need & (Dm >= E - gap)))
-                children = ((q0_, m), (m, q1_))
-            else:
-                children = ((q0_, q1_),)
-            for c0, c1 in children:
-                counter += 1
-                heapq.heappush(heap, (bound(c0, c1, mask), counter, c0, c1, depth + 1))
-        value = min(final, E)
-        j = int(np.argmin(np.where(mask, exact_min, np.inf)))
-        return value, float(exact_at[j]), scene.pair_names(j)
+            pieces = np.flatnonzero(loose.any(axis=1))
+            # the safety net (and a single configuration's zero-length piece): keep a valid bound
+            pieces = pieces[(path.w[pieces + 1] - path.w[pieces]) >= min_len]
+            if not len(pieces):
+                break
+            path.split(pieces)
+        value = min(float(low.min()), float(ex.min()))
+        if np.isfinite(ex).any() and float(ex.min()) <= cap:
+            i, j = np.unravel_index(int(np.argmin(ex)), ex.shape)
+            return value, float(path.w[i]), scene.pair_names(int(j))
+        i, j = np.unravel_index(int(np.argmin(low)), low.shape)  # where the bound is lowest
+        return value, float((path.w[i] + path.w[i + 1]) / 2), scene.pair_names(int(j))
 
     d_o, w_o, which_o = report(~scene.is_self)
-    d_s, w_s, which_s = report(scene.is_self, tighten=False)
-    return LegCollision(True, d_o, w_o, which_o, "", checks[0], d_o, d_s, w_s, which_s)
+    v = violation()  # an exact distance under the margin found while tightening: refused too
+    if v is not None:
+        return v
+    # Self pairs (mesh against mesh, ~100x dearer) are not tightened: the figure is the safety
+    # pass's proven bound (at least self margin - tolerance). Tightening them to 1 mm costs ~4x
+    # the whole check on the example route even when capped at 12 mm (measured; README).
+    d_s, w_s, which_s = report(scene.is_self, options.self_margin_mm)
+    return LegCollision(True, d_o, w_o, which_o, "", int(path.computed.sum()), d_o, d_s, w_s, which_s)

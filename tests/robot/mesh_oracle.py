@@ -58,18 +58,35 @@ class MeshOracle:
             out.append((joint, m.copy().apply_transform(T)))
         return out
 
+    def _transforms(self, q_deg):
+        """[(joint, mesh in its own frame, world <- mesh (4, 4) mm)] at q (degrees)."""
+        pin.updateGeometryPlacements(self.model, self.data, self.geom, self.gdata, np.radians(q_deg))
+        out = []
+        for (joint, m), M in zip(self.meshes, self.gdata.oMg):
+            W = self.base * M
+            T = np.eye(4)
+            T[:3, :3], T[:3, 3] = W.rotation, W.translation * 1000
+            out.append((joint, m, T))
+        return out
+
     def sphere_distance(self, q_deg, centre, radius) -> float:
-        """Smallest distance (mm) from any moving link mesh to a sphere; 0 on contact."""
+        """Smallest distance (mm) from any moving link mesh to a sphere; 0 on contact. The
+        sphere's centre is taken into each mesh's own frame (distances are invariant under the
+        rigid placement), so the meshes are not copied per configuration."""
         best = np.inf
-        for _, m in self.placed(q_deg):
-            c = np.asarray(centre, float)[None]
-            _, d, _ = trimesh.proximity.closest_point(m, c)
-            inside = m.is_watertight and m.contains(c)[0]
+        for joint, m, T in self._transforms(q_deg):
+            if joint == 0:
+                continue
+            c = (np.asarray(centre, float) - T[:3, 3]) @ T[:3, :3]  # R^T (c - t)
+            _, d, _ = trimesh.proximity.closest_point(m, c[None])
+            inside = m.is_watertight and m.contains(c[None])[0]
             best = min(best, 0.0 if inside else max(float(d[0]) - radius, 0.0))
         return best
 
     def collides_with_boxes(self, q_deg, boxes) -> bool:
-        """Any moving link mesh in contact with any box ((sx, sy, sz), centre (3,)) — axis-aligned."""
+        """Any moving link mesh in contact with any box ((sx, sy, sz), centre (3,)) — axis-aligned.
+        Two trimesh collision managers: the boxes (built once per set of boxes) and the link
+        meshes (built once, moved to each configuration by their transforms)."""
         key = tuple((tuple(map(float, s)), tuple(map(float, c))) for s, c in boxes)
         cm = self._managers.get(key)
         if cm is None:
@@ -78,7 +95,16 @@ class MeshOracle:
                 T = np.eye(4)
                 T[:3, 3] = centre
                 cm.add_object(f"b{i}", trimesh.creation.box(extents=size), T)
-        return any(cm.in_collision_single(m) for _, m in self.placed(q_deg))
+        links = self._managers.get("links")
+        if links is None:
+            links = self._managers["links"] = trimesh.collision.CollisionManager()
+            for i, (joint, m) in enumerate(self.meshes):
+                if joint != 0:
+                    links.add_object(f"l{i}", m)
+        for i, (joint, _, T) in enumerate(self._transforms(q_deg)):
+            if joint != 0:
+                links.set_transform(f"l{i}", T)
+        return links.in_collision_other(cm)
 
     def self_contact(self, q_deg, skip_pairs=()) -> bool:
         """Two links in contact, other than ones on the same or adjacent joints and ``skip_pairs``
