@@ -401,9 +401,9 @@ class _Results:
 def _warm_up() -> None:
     """Import the heavy modules before the first job, so its time is the job's own."""
     try:
-        from planner.rules import checker  # noqa: F401
-        from planner.routing import router as routing
-        from planner.robot import verified_route
+        import planner.rules.checker  # noqa: F401 - imported for its side effect: loaded once
+        import planner.robot.verified_route  # noqa: F401
+        import planner.routing.router  # noqa: F401
     except Exception:  # pragma: no cover - the job itself will report it
         pass
 

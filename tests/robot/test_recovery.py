@@ -120,8 +120,6 @@ def test_cli_recover(tmp_path, capsys):
 def test_recovery_program_is_accepted_by_the_checker(ctx, cell):
     """The emitted program (single-axis moves, each waited for) replays as legal under rule 14,
     and the checker's TCP after the last move is inside the workspace the plan aimed for."""
-    from planner.rules.checker import check_program
-
     q0 = np.array([0.0, -60.0, 60.0, -90.0, -90.0, 0.0])
     plan = plan_recovery(ctx, cell.workspaces, q0)
     text = recovery_program(cell.robot_name, plan.moves)
