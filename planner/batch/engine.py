@@ -38,8 +38,9 @@ Decisions (README "Batch jobs")
 * **A job that kills its worker** is retried ``retries`` times (default 1) on a fresh worker,
   then reported ``failed`` (702); the batch goes on. The local engine streams results job by
   job, so it knows which job was running; the Ray engine sends small chunks and, when an actor
-  dies (after Ray's own ``max_task_retries``), re-runs the jobs of its calls one by one, each
-  alone on an idle actor: a job that dies alone is ``failed``, the bystanders finish.
+  dies, waits until Ray has restarted it (a readiness ping), then re-runs the jobs of the call
+  one by one, each alone: a job that kills its actor alone ``retries`` + 1 times is ``failed``,
+  the bystanders finish.
 """
 from __future__ import annotations
 
@@ -658,8 +659,8 @@ def _quiet_raylet_messages() -> None:
 
 class _RayEngine:
     """One Ray actor per worker, each with its own cell cache; small chunks of jobs per call,
-    two calls in flight per actor. Actors restart when they die (``max_restarts=-1``) and
-    calls are retried (``max_task_retries=retries``)."""
+    two calls in flight per actor. Ray restarts an actor that dies (``max_restarts=-1``); the
+    driver re-runs the calls itself (``run``), so that a death is counted against one job."""
 
     name = "ray"
 
@@ -699,22 +700,35 @@ class _RayEngine:
         # at most one actor per CPU of the cluster: more only adds processes
         self.n = max(1, min(workers or cpus, max(cpus, 1)))
         lim = limits or JobLimits()
+        # Ray restarts a dead actor, but does not retry its calls: the driver decides which job
+        # killed it and runs that one again itself (``retries`` times, as the local engine).
         actor = ray.remote(num_cpus=min(1, cpus / self.n), max_restarts=-1,
-                           max_task_retries=retries)(_RayWorker)
+                           max_task_retries=0)(_RayWorker)
         self.actors = [actor.remote(lim.time_s, lim.memory_bytes) for _ in range(self.n)]
 
     def run(self, queue: deque, emit, retries: int, stop) -> None:
         ray = self.ray
-        inflight: dict = {}  # ObjectRef -> (actor index, jobs, alone)
+        inflight: dict = {}  # ObjectRef -> (actor index, jobs, alone); jobs None: a readiness ping
         load = [0] * self.n
         alone = [False] * self.n  # the actor runs a suspect and nothing else
+        # An actor that died is restarted by Ray; a call sent while it restarts fails with
+        # ActorUnavailableError without running. So after a death nothing is sent to the actor
+        # until a ping has come back: every later failure is then the job's own doing.
+        ready = [True] * self.n
+        pings = [0] * self.n  # failed pings in a row
         # Jobs of a call whose actor died: the job that killed it, or a bystander queued on the
         # same actor. Each is run again alone on an idle actor; dying alone is its own doing.
         suspects: deque = deque()
-        unavailable: dict = {}  # id(job) -> times its actor was found restarting
+        deaths: dict = {}  # id(job) -> times its actor died running it alone
         while (queue or suspects or inflight) and not stop():
             chunk = max(1, min(16, len(queue) // (4 * self.n)))
             for i in range(self.n):
+                if load[i] == 0 and not ready[i]:
+                    inflight[self.actors[i].ready.remote()] = (i, None, False)
+                    load[i] += 1
+                    continue
+                if not ready[i]:
+                    continue
                 if suspects and load[i] == 0:
                     jobs = [suspects.popleft()]
                     alone[i] = True
@@ -725,34 +739,58 @@ class _RayEngine:
                 ref = self.actors[i].run.remote(jobs)
                 inflight[ref] = (i, jobs, alone[i])
                 load[i] += 1
-            ready, _ = ray.wait(list(inflight), num_returns=1, timeout=0.5)
-            for ref in ready:
+            done, _ = ray.wait(list(inflight), num_returns=1, timeout=0.5)
+            for ref in done:
                 i, jobs, was_alone = inflight.pop(ref)
                 load[i] -= 1
-                alone[i] = False
                 try:
                     results = ray.get(ref)
-                except Exception as exc:  # the actor died (after Ray's own retries)
-                    if not was_alone:
-                        suspects.extend(jobs)
+                except Exception as exc:  # the actor died
+                    ready[i] = False
+                    if jobs is None:  # still restarting
+                        pings[i] += 1
+                        if pings[i] > self.MAX_PINGS:
+                            raise WspcError(Code.BATCH_ENGINE, f"a Ray actor did not come back after "
+                                                 f"its worker died ({type(exc).__name__})") from None
                         continue
-                    # the actor was still restarting after another job's death: not this job's
-                    # doing, so it is run again (a few times at most)
-                    if type(exc).__name__ == "ActorUnavailableError" and unavailable.get(id(jobs[0]), 0) < 20:
-                        unavailable[id(jobs[0])] = unavailable.get(id(jobs[0]), 0) + 1
-                        suspects.appendleft(jobs[0])
-                        continue
-                    over = _kv_pop(_kv_key(jobs[0]))  # stopped by its actor's watchdog?
-                    if over is not None:
-                        emit(_limit_result(jobs[0], *over))
-                        continue
-                    emit(_failed_result(jobs[0], f"the Ray worker died running this job alone "
-                                                 f"({type(exc).__name__}), {retries + 1} time(s)"))
+                    alone[i] = False
+                    self._after_death(jobs, was_alone, exc, queue, suspects, deaths, retries, emit)
                     continue
+                if jobs is None:
+                    ready[i], pings[i] = True, 0
+                    continue
+                alone[i] = False
                 for res in results:
                     emit(res)
                     if stop():
                         return
+
+    #: Readiness pings (0.5 s apart at least) an actor may fail while Ray restarts it.
+    MAX_PINGS = 600
+
+    @staticmethod
+    def _after_death(jobs, was_alone, exc, queue, suspects, deaths, retries, emit) -> None:
+        """The actor died running ``jobs``: a job its watchdog stopped is failed with the reason
+        (no retry, as the local engine does), the others of a shared call go back to the queue;
+        without a reason every job of a shared call becomes a suspect, and a job that killed its
+        actor alone more than ``retries`` times is failed."""
+        for k, job in enumerate(jobs):
+            over = _kv_pop(_kv_key(job))  # stopped by its actor's watchdog?
+            if over is not None:
+                emit(_limit_result(job, *over))
+                # the others are known to be innocent (their results died with the actor)
+                queue.extendleft(reversed(jobs[:k] + jobs[k + 1:]))
+                return
+        if not was_alone:
+            suspects.extend(jobs)
+            return
+        job = jobs[0]
+        n = deaths[id(job)] = deaths.get(id(job), 0) + 1
+        if n <= retries:
+            suspects.appendleft(job)
+        else:
+            emit(_failed_result(job, f"the Ray worker died running this job alone "
+                                     f"({type(exc).__name__}), {n} time(s)"))
 
     def close(self) -> None:
         for a in getattr(self, "actors", ()):
@@ -859,6 +897,10 @@ class _RayWorker:
 
     def stats(self) -> dict:
         return cache_stats()
+
+    def ready(self) -> bool:
+        """Answers once the actor is up (after a restart): the driver's readiness ping."""
+        return True
 
 
 # ---------------------------------------------------------------------------------------------
