@@ -244,25 +244,40 @@ class WorkspaceSet:
         """Pairs (a, b), a < b by number, of workspaces whose cuboids intersect (closed:
         touching faces count; separating-axis test). Broad phase ``geo.aabb_overlap_pairs``
         (k-d tree), exact SAT on its candidates in blocks; ~0.1 s at 10,000 sparse boxes."""
+        pa, pb = self.intersecting_positions
+        nums = np.array(self.numbers, dtype=np.int64)
+        return tuple(zip(nums[pa].tolist(), nums[pb].tolist()))
+
+    @cached_property
+    def intersecting_positions(self) -> tuple[np.ndarray, np.ndarray]:
+        """``intersecting_pairs`` as positions in the set (int64 (P,), (P,); same order, the
+        first of each pair the one with the smaller number). Read-only."""
         m = len(self)
-        if m < 2:
-            return ()
-        ia, ib = geo.aabb_overlap_pairs(*geo.boxes_aabb(self.origins, self.rotations, self.dims))
+        none = np.zeros(0, dtype=np.int64)
+        ia = ib = none
+        if m >= 2:
+            ia, ib = geo.aabb_overlap_pairs(*geo.boxes_aabb(self.origins, self.rotations,
+                                                            self.dims))
         if not len(ia):
-            return ()
-        # The exact test in blocks: its temporaries are ~1 kB per candidate pair, so a dense set
-        # raised far past 16 workspaces (--max-workspaces) once needed gigabytes at once.
-        block = 8192
-        hit = np.concatenate([
-            geo.boxes_intersect(self.origins[ia[k:k + block]], self.rotations[ia[k:k + block]],
-                                self.dims[ia[k:k + block]], self.origins[ib[k:k + block]],
-                                self.rotations[ib[k:k + block]], self.dims[ib[k:k + block]])
-            for k in range(0, len(ia), block)])
-        nums = np.array(self.numbers)
-        na, nb = nums[ia[hit]], nums[ib[hit]]
-        a, b = np.minimum(na, nb), np.maximum(na, nb)
-        order = np.lexsort((b, a))
-        return tuple(zip(a[order].tolist(), b[order].tolist()))
+            out = (none, none.copy())
+        else:
+            # The exact test in blocks: its temporaries are ~1 kB per candidate pair, so a dense
+            # set raised far past 16 workspaces (--max-workspaces) once needed gigabytes at once.
+            block = 8192
+            hit = np.concatenate([
+                geo.boxes_intersect(self.origins[ia[k:k + block]], self.rotations[ia[k:k + block]],
+                                    self.dims[ia[k:k + block]], self.origins[ib[k:k + block]],
+                                    self.rotations[ib[k:k + block]], self.dims[ib[k:k + block]])
+                for k in range(0, len(ia), block)])
+            nums = np.array(self.numbers)
+            ia, ib = ia[hit], ib[hit]
+            swap = nums[ia] > nums[ib]
+            pa, pb = np.where(swap, ib, ia), np.where(swap, ia, ib)
+            order = np.lexsort((nums[pb], nums[pa]))
+            out = (pa[order].astype(np.int64), pb[order].astype(np.int64))
+        for a in out:
+            a.flags.writeable = False
+        return out
 
     def with_workspace(self, ws: Workspace) -> "WorkspaceSet":
         """A new set with ``ws`` replacing the workspace of the same number (or added)."""

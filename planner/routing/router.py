@@ -56,7 +56,6 @@ The 16-workspace limit is the controller's (rule 1): ``RouteOptions.max_workspac
 """
 from __future__ import annotations
 
-import itertools
 import math
 import threading
 from contextlib import contextmanager
@@ -201,69 +200,96 @@ def _nudge_many(wset: WorkspaceSet, idx: np.ndarray, world: np.ndarray, inset: f
     return o + np.einsum("kij,kj->ki", R, np.clip(u, lo, d - lo))
 
 
-def _intersection_points(wset: WorkspaceSet, pairs, inset: float, iters: int = 300):
-    """A point in each pair's intersection of shrunk boxes, by alternating projections
-    (vectorised over pairs; converges for convex sets with a common point). Returns
-    (points (k, 3), ok (k,))."""
-    if not pairs:
+# The 12 edges of the unit cube: start corner (12, 3) in {0, 1}, grouped by the axis they run
+# along (4 per axis, in axis order: ``_EDGE_AXIS``).
+_EDGE_AXIS = np.repeat(np.arange(3), 4)
+_EDGE_START = np.array([[0, a, b] for a in (0, 1) for b in (0, 1)]
+                       + [[a, 0, b] for a in (0, 1) for b in (0, 1)]
+                       + [[a, b, 0] for a in (0, 1) for b in (0, 1)], dtype=float)
+
+
+def _clipped_edges(o_a, R_a, lo_a, hi_a, o_b, R_b, lo_b, hi_b):
+    """Each pair's box a (the shrunk box [lo_a, hi_a] of its frame) has its 12 edges clipped to
+    shrunk box b by the slab test. Returns (sum of the clipped edges' end points (k, 3) world
+    mm, their number (k,)). Shapes: o (k, 3), R (k, 3, 3), lo/hi (k, 3)."""
+    # In a's frame the edges are axis-aligned; b is its corner there and M = R_a^T R_b.
+    M = np.matmul(np.swapaxes(R_a, 1, 2), R_b)
+    ob = np.einsum("kj,kji->ki", o_b - o_a, R_a)
+    ext = hi_a - lo_a
+    start = lo_a[:, None, :] + _EDGE_START[None] * ext[:, None, :]       # (k, 12, 3), a's frame
+    u0 = np.einsum("kej,kji->kei", start - ob[:, None, :], M)            # the same, b's frame
+    du = M[:, _EDGE_AXIS, :] * ext[:, _EDGE_AXIS][:, :, None]            # edge vectors, b's frame
+    lo, hi = lo_b[:, None, :], hi_b[:, None, :]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1, t2 = (lo - u0) / du, (hi - u0) / du
+    flat = du == 0.0  # parallel to the slab: all of the edge or none of it
+    inside = (u0 >= lo) & (u0 <= hi)
+    t_in = np.where(flat, np.where(inside, -np.inf, np.inf), np.minimum(t1, t2)).max(axis=2)
+    t_out = np.where(flat, np.where(inside, np.inf, -np.inf), np.maximum(t1, t2)).min(axis=2)
+    s0, s1 = np.maximum(t_in, 0.0), np.minimum(t_out, 1.0)
+    ok = s0 <= s1                                                        # (k, 12)
+    # Both end points of a kept edge: 2 * start + (s0 + s1) * its extent along its axis.
+    loc = np.where(ok[:, :, None], 2.0 * start, 0.0).sum(axis=1)
+    loc += ((np.where(ok, s0, 0.0) + np.where(ok, s1, 0.0)) * ext[:, _EDGE_AXIS]).reshape(-1, 3, 4).sum(axis=2)
+    count = 2 * ok.sum(axis=1)
+    return count[:, None] * o_a + np.einsum("kij,kj->ki", R_a, loc), count
+
+
+def _intersection_points(wset: WorkspaceSet, ia: np.ndarray, ib: np.ndarray, inset: float):
+    """A point in each pair's intersection of shrunk boxes (positions ``ia``, ``ib`` (k,)):
+    the mean of the intersection's vertices. Returns (points (k, 3) world mm, ok (k,)).
+
+    Closed form, no iteration: every vertex of the intersection of two boxes lies on an edge
+    of one of them (three of its twelve face planes meet there, two from the same box), so the
+    end points of the 24 edges clipped to the other box include every vertex, and all lie in
+    the intersection; their mean is in it too (it is convex). No kept edge: the shrunk
+    intersection is empty (boxes that merely touch). ok also requires the point to be in both
+    shrunk boxes within 1e-9 mm (float noise), the slack the memberships use."""
+    k = len(ia)
+    if not k:
         return np.zeros((0, 3)), np.zeros(0, dtype=bool)
-    ia = np.array([wset.position_of(a) for a, _ in pairs])
-    ib = np.array([wset.position_of(b) for _, b in pairs])
     o, R, d = wset.origins, wset.rotations, wset.dims
-    oa, Ra, da, ob, Rb, db = o[ia], R[ia], d[ia], o[ib], R[ib], d[ib]
-    lo_a, hi_a = np.minimum(inset, da / 2), da - np.minimum(inset, da / 2)
-    lo_b, hi_b = np.minimum(inset, db / 2), db - np.minimum(inset, db / 2)
-
-    def proj(x, o_, R_, lo, hi):
-        # (x - o) @ R per pair, clipped, back: matmul on (k, 1, 3) @ (k, 3, 3) (faster than einsum)
-        u = np.matmul((x - o_)[:, None, :], R_)[:, 0]
-        return o_ + np.matmul(R_, np.clip(u, lo, hi)[:, :, None])[:, :, 0]
-
-    ca = oa + np.matmul(Ra, (da / 2)[:, :, None])[:, :, 0]
-    cb = ob + np.matmul(Rb, (db / 2)[:, :, None])[:, :, 0]
-    x = (ca + cb) / 2.0
-    # Iterate only the pairs not yet converged (most take a few steps; thin or slanted
-    # intersections take hundreds): the same fixed point, far fewer operations.
-    todo = np.arange(len(pairs))
-    for _ in range(iters):
-        if not len(todo):
-            break
-        xt = x[todo]
-        x_new = proj(proj(xt, oa[todo], Ra[todo], lo_a[todo], hi_a[todo]),
-                     ob[todo], Rb[todo], lo_b[todo], hi_b[todo])
-        moving = np.max(np.abs(x_new - xt), axis=1) >= 1e-10
-        x[todo] = x_new
-        todo = todo[moving]
-    # x is in shrunk b exactly; accept if (almost) in shrunk a too.
-    u = np.einsum("kj,kji->ki", x - oa, Ra)
-    viol = np.maximum(lo_a - u, u - hi_a).max(axis=1)
-    return x, viol <= 1e-7
+    lo_all = np.minimum(inset, d / 2.0)
+    hi_all = d - lo_all
+    args_a = (o[ia], R[ia], lo_all[ia], hi_all[ia])
+    args_b = (o[ib], R[ib], lo_all[ib], hi_all[ib])
+    sum_a, n_a = _clipped_edges(*args_a, *args_b)
+    sum_b, n_b = _clipped_edges(*args_b, *args_a)
+    n = n_a + n_b
+    x = (sum_a + sum_b) / np.maximum(n, 1)[:, None]
+    ok = n > 0
+    for oo, RR, lo, hi in (args_a, args_b):
+        u = np.einsum("kj,kji->ki", x - oo, RR)
+        ok &= np.all((u >= lo - 1e-9) & (u <= hi + 1e-9), axis=1)
+    return x, ok
 
 
-def _in_shrunk_pairs(wset: WorkspaceSet, pts: np.ndarray, inset: float,
-                     active: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _in_shrunk_pairs(wset: WorkspaceSet, pts: np.ndarray, anchor: np.ndarray, inset: float,
+                     pa: np.ndarray, pb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(point index (h,), box position (h,)) of every point in an active box shrunk by inset
-    (1e-9 mm slack for float noise). Sparse: a dense points x boxes matrix is ~500 MB at
-    10,000 boxes."""
-    none = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
-    idx = np.flatnonzero(active)
-    if not len(pts) or not len(idx):
-        return none
-    # Candidates by a KD-tree on the points: a point of a box is within the box's
-    # half-diagonal of its centre, so one ball per box (its own radius) finds every point it
-    # may hold (O(m log n), no points x boxes matrix); the exact test below decides.
-    from scipy.spatial import cKDTree
+    (1e-9 mm slack for float noise), besides the point's own boxes.
 
-    d_act = wset.dims[idx]
-    centres = wset.origins[idx] + np.einsum("kij,kj->ki", wset.rotations[idx], d_act / 2)
-    radius = np.linalg.norm(d_act, axis=1) / 2 + 1e-6
-    hits = cKDTree(pts).query_ball_point(centres, radius)
-    counts = np.fromiter(map(len, hits), dtype=np.int64, count=len(idx))
-    if not counts.sum():
+    pts (n, 3) mm; anchor (n,): the position of one box each point lies in (shrunk); pa, pb
+    (P,): positions of the intersecting pairs of active boxes. The candidates of a point are
+    the boxes intersecting its anchor box: a point inside both its anchor and box c is in
+    their intersection, so (anchor, c) is an intersecting pair (and c is active). No spatial
+    search, no points x boxes matrix (~500 MB at 10,000 boxes); the exact test decides."""
+    none = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
+    if not len(pts) or not len(pa):
         return none
-    g = np.repeat(idx, counts)
-    pi = np.fromiter(itertools.chain.from_iterable(hits), dtype=np.int64, count=int(counts.sum()))
-    u = np.matmul((pts[pi] - wset.origins[g])[:, None, :], wset.rotations[g])[:, 0]
+    m = len(wset)
+    src, dst = np.concatenate([pa, pb]), np.concatenate([pb, pa])
+    order = np.argsort(src, kind="stable")
+    dst = dst[order]
+    ptr = np.r_[0, np.cumsum(np.bincount(src, minlength=m))]
+    cnt = (ptr[1:] - ptr[:-1])[anchor]
+    total = int(cnt.sum())
+    if not total:
+        return none
+    pi = np.repeat(np.arange(len(pts), dtype=np.int64), cnt)
+    offs = np.arange(total, dtype=np.int64) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    g = dst[np.repeat(ptr[:-1][anchor], cnt) + offs]
+    u = np.einsum("kj,kji->ki", pts[pi] - wset.origins[g], wset.rotations[g])
     d = wset.dims[g]
     lo_i = np.minimum(inset, d / 2)
     ok = np.all((u >= lo_i - 1e-9) & (u <= d - lo_i + 1e-9), axis=1)
@@ -297,18 +323,21 @@ def _build_route_graph(wset: WorkspaceSet, active: np.ndarray, inset: float) -> 
     own_w = [np.stack([nums[ls], nums[ld]], axis=1).reshape(-1)]
     pts = [np.stack([_nudge_many(wset, ls, ex_w[on], inset),
                      _nudge_many(wset, ld, en_w[on], inset)], axis=1).reshape(-1, 3)]
-    act = set(nums[active].tolist())
-    pairs = [(a, b) for a, b in wset.intersecting_pairs if a in act and b in act]
-    xs, ok = _intersection_points(wset, pairs, inset)
-    good = [ab for ab, g in zip(pairs, ok.tolist()) if g]
-    names += [f"x:{a}&{b}" for a, b in good]
-    kinds += ["crossing"] * len(good)
+    # One crossing point per intersecting pair of active boxes whose shrunk boxes meet.
+    pa, pb = wset.intersecting_positions
+    both = active[pa] & active[pb]
+    pa, pb = pa[both], pb[both]
+    xs, ok = _intersection_points(wset, pa, pb, inset)
+    ga, gb = nums[pa[ok]], nums[pb[ok]]
+    names += [f"x:{a}&{b}" for a, b in zip(ga.tolist(), gb.tolist())]
+    kinds += ["crossing"] * len(ga)
     first = 2 * len(ls)
-    own_r.append(np.repeat(np.arange(first, first + len(good), dtype=np.int64), 2))
-    own_w.append(np.asarray(good, dtype=np.int64).reshape(-1))
+    own_r.append(np.repeat(np.arange(first, first + len(ga), dtype=np.int64), 2))
+    own_w.append(np.stack([ga, gb], axis=1).reshape(-1))
     pts.append(xs[ok].reshape(-1, 3))
     P = np.concatenate(pts).reshape(-1, 3)
-    rows, cols = _in_shrunk_pairs(wset, P, inset, active)
+    anchor = np.concatenate([np.stack([ls, ld], axis=1).reshape(-1), pa[ok]])
+    rows, cols = _in_shrunk_pairs(wset, P, anchor, inset, pa, pb)
     node_ws = _memberships(len(names), np.concatenate(own_r), np.concatenate(own_w), rows,
                            nums[cols])
     k = np.arange(len(ls))
@@ -316,8 +345,6 @@ def _build_route_graph(wset: WorkspaceSet, active: np.ndarray, inset: float) -> 
                          zip(nums[ls].tolist(), nums[ld].tolist())))
     A = garrays.point_arrays(names, P, node_ws, kinds, transfers)
     # The workspace graph (links + intersections both ways) as a sparse matrix over positions.
-    pa = np.array([wset.position_of(a) for a, _ in pairs], dtype=np.int64).reshape(-1)
-    pb = np.array([wset.position_of(b) for _, b in pairs], dtype=np.int64).reshape(-1)
     src, dst = np.concatenate([ls, pa, pb]), np.concatenate([ld, pb, pa])
     m = len(wset)
     W = sp.csr_matrix((np.ones(len(src), dtype=np.int8), (src, dst)), shape=(m, m))
