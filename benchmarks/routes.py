@@ -6,12 +6,16 @@
   and goal, timed apart) vs the baseline: networkx's plain Dijkstra (``nx.dijkstra_path``) on
   the unpruned point graph (every pair of points in a workspace joined) with the same start
   and goal. Queries join random points of two workspaces of the
-  largest strongly connected part of the workspace graph, so every query has a route; the
-  lengths must agree (counted: ``*_disagreements``).
+  largest strongly connected part of the point graph's reach (``_routable``: workspaces and
+  nodes, memberships both ways, transfers), so every query has a route — the workspace graph
+  alone also joins boxes that merely touch; the lengths must agree (counted:
+  ``*_disagreements``).
 * **Build**: ``routing._build_route_graph`` on a fresh set (intersection test = AABB sweep +
   SAT on the candidates, the set's links, crossing points, CSR clique edges with pruning; the
   networkx form is not built) vs all-pairs SAT plus the Python double loop that built the
-  unpruned networkx graph before.
+  unpruned networkx graph before, and vs the session-3 build (``baselines/build_s3.py``:
+  crossing points by alternating projections, memberships by a k-d tree), interleaved on the
+  same fresh sets. ``graph_build_ms_10000`` splits a fresh 10,000-box build into its parts.
 * ``route_plan_ms_1000``: the whole ``plan_route`` (k=1: search, conic refinement of the
   crossing points, rounding, legality re-check) on the same queries.
 """
@@ -27,11 +31,12 @@ import networkx as nx
 import numpy as np
 
 from planner.model import geometry as geo
-from planner.routing import fastsearch
-from planner.routing import router as routing
 from planner.model.random_sets import random_point_inside, random_workspace_set
 from planner.model.workspace import WorkspaceSet
+from planner.routing import fastsearch
+from planner.routing import router as routing
 
+from .baselines import build_s3
 from .harness import best_time
 
 DOWN = np.array([0.0, 180.0, 0.0])
@@ -98,9 +103,30 @@ def _fresh(wset: WorkspaceSet) -> WorkspaceSet:
     return WorkspaceSet(wset.workspaces, wset.convention, wset.source)
 
 
-def _queries(wset: WorkspaceSet, rng, n: int):
-    W = routing.workspace_route_graph(wset)
-    comp = sorted(max(nx.strongly_connected_components(W), key=len))
+def _routable(wset: WorkspaceSet, rg: routing.RouteGraph) -> list[int]:
+    """The workspaces of the largest strongly connected part of the POINT graph's reach: a
+    point inside workspace a joins every node in a, so a -> b has a route iff b is reached in
+    the graph of workspaces and nodes (membership edges both ways, transfers exit -> entry).
+    The workspace graph alone over-counts: an intersecting pair whose shrunk boxes do not meet
+    (touching boxes) has no crossing point."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    A, m = rg.A, len(wset)
+    node = np.repeat(np.arange(A.n_nodes), np.diff(A.nw_ptr)) + m
+    ws = np.array([wset.position_of(w) for w in A.ws_keys.tolist()], dtype=np.int64)[A.nw_slot]
+    t_src = np.repeat(np.arange(A.n_nodes), np.diff(A.t_ptr)) + m
+    src = np.concatenate([node, ws, t_src])
+    dst = np.concatenate([ws, node, A.t_dst + m])
+    C = csr_matrix((np.ones(len(src), dtype=np.int8), (src, dst)), shape=(m + A.n_nodes,) * 2)
+    _, label = connected_components(C, directed=True, connection="strong")
+    big = np.bincount(label[:m]).argmax()
+    return [wset.numbers[i] for i in np.flatnonzero(label[:m] == big).tolist()]
+
+
+def _queries(wset: WorkspaceSet, rng, n: int, rg: routing.RouteGraph | None = None):
+    rg = rg or routing._build_route_graph(wset, np.ones(len(wset), dtype=bool), OPTIONS.inset_mm)
+    comp = _routable(wset, rg)
     out = []
     for _ in range(n):
         a, b = (int(x) for x in rng.choice(comp, 2))
@@ -146,13 +172,13 @@ def measure(n: int, n_queries: int, *, seed: int = 11, build_repeat: int = 1,
     wset = random_workspace_set(rng, n)
     queries, comp = _queries(wset, rng, n_queries)
     active = np.ones(len(wset), dtype=bool)
-    # Build (fresh set each time: the intersecting pairs are part of the build).
-    t_build = best_time(lambda: routing._build_route_graph(_fresh(wset), active, OPTIONS.inset_mm),
-                        repeat=build_repeat)
+    # Build (fresh set each time: the intersecting pairs are part of the build), interleaved
+    # with the session-3 build on the same fresh sets.
+    t_build, t_s3 = _build_times(wset, active, build_repeat)
     rg = routing._build_route_graph(wset, active, OPTIONS.inset_mm)
     out = {"n": n, "nodes": rg.A.n_nodes, "edges": len(rg.A.edges()[0]),
            "routable_workspaces": comp, "queries": len(queries),
-           "build_ms": t_build * 1e3}
+           "build_ms": t_build * 1e3, "build_s3_ms": t_s3 * 1e3}
     ours, _, lengths, attach = _search_times(rg, queries, baseline=False)
     out["search_ms"] = statistics.median(ours) * 1e3
     out["attach_ms"] = statistics.median(attach) * 1e3
@@ -174,6 +200,44 @@ def measure(n: int, n_queries: int, *, seed: int = 11, build_repeat: int = 1,
         out["disagreements"] = sum(abs(L - Lb) > 1e-6 * max(1.0, Lb)
                                    for L, (_, Lb) in zip(lengths, base))
     return out
+
+
+def _build_times(wset: WorkspaceSet, active: np.ndarray, repeat: int) -> tuple[float, float]:
+    """Best wall time (s) of our build and of the session-3 build, each on a fresh copy of the
+    set, alternating, ``repeat`` rounds."""
+    ours = s3 = math.inf
+    for _ in range(repeat):
+        ours = min(ours, best_time(
+            lambda: routing._build_route_graph(_fresh(wset), active, OPTIONS.inset_mm), repeat=1))
+        s3 = min(s3, best_time(
+            lambda: build_s3.build_route_graph(_fresh(wset), active, OPTIONS.inset_mm), repeat=1))
+    return ours, s3
+
+
+def build_parts(n: int = 10_000, *, seed: int = 23, repeat: int = 2) -> dict:
+    """Where a fresh build at n boxes goes (ms, best of ``repeat``): the set's geometry arrays
+    (rotations from the angles), its intersecting pairs, its links, then the point graph; and
+    the session-3 graph step on the same set (pairs and links cached, as for ours)."""
+    wset = random_workspace_set(np.random.default_rng(seed), n)
+    active = np.ones(n, dtype=bool)
+    best = {}
+    for _ in range(repeat):
+        f = _fresh(wset)
+        t = [time.perf_counter()]
+        _ = f.rotations, f.origins, f.dims
+        t.append(time.perf_counter())
+        _ = f.intersecting_positions
+        t.append(time.perf_counter())
+        _ = f.link_arrays
+        t.append(time.perf_counter())
+        routing._build_route_graph(f, active, OPTIONS.inset_mm)
+        t.append(time.perf_counter())
+        build_s3.build_route_graph(f, active, OPTIONS.inset_mm)
+        t.append(time.perf_counter())
+        for k, dt in zip(("arrays", "pairs", "links", "graph", "graph_s3"), np.diff(t)):
+            best[k] = min(best.get(k, math.inf), float(dt) * 1e3)
+    best["total"] = best["arrays"] + best["pairs"] + best["links"] + best["graph"]
+    return {k: round(v, 1) for k, v in best.items()}
 
 
 def _plan_ms(n: int, n_queries: int, seed: int = 11) -> float:
@@ -209,5 +273,8 @@ def run(quick: bool) -> dict:
         "graph_build_ms_1000": round(large["build_ms"], 1),
         "graph_build_baseline_ms_1000": round(large["baseline_build_ms"], 1),
         "graph_build_speedup_1000": round(large["baseline_build_ms"] / large["build_ms"], 2),
+        "graph_build_s3_ms_1000": round(large["build_s3_ms"], 1),
+        "graph_build_speedup_vs_s3_1000": round(large["build_s3_ms"] / large["build_ms"], 2),
+        "graph_build_ms_10000": build_parts(10_000, repeat=1 if quick else 3),
         "route_plan_ms_1000": round(_plan_ms(1000, 20 if quick else 100), 2),
     }

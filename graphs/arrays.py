@@ -126,7 +126,8 @@ def _sorted_unique(a: np.ndarray) -> np.ndarray:
 
 
 def point_arrays(names: Sequence, pos, node_ws: Sequence[tuple], kinds: Sequence[str],
-                 transfers: Sequence[tuple] = (), *, prune: bool = True) -> PointArrays:
+                 transfers: Sequence[tuple] = (), *, prune: bool = True,
+                 flat: tuple | None = None) -> PointArrays:
     """Build the point graph's arrays.
 
     Parameters
@@ -136,6 +137,9 @@ def point_arrays(names: Sequence, pos, node_ws: Sequence[tuple], kinds: Sequence
     transfers : iterable of (u, v, (src, dst)) with u, v node ids (exit -> entry)
     prune : drop the inside edges out of sealed exits / into sealed entries, exactly as
         ``graphs.build.point_graph`` (its Notes give the argument).
+    flat : optional (counts (n,) int64, workspaces (sum counts,) int64): ``node_ws`` already
+        flattened node by node (a caller that built the tuples from arrays passes these, so
+        they are not rebuilt from 47k tuples at 10,000 boxes).
 
     Examples
     --------
@@ -151,10 +155,13 @@ def point_arrays(names: Sequence, pos, node_ws: Sequence[tuple], kinds: Sequence
     P = np.asarray(pos, dtype=float).reshape(n, 3)
     node_ws = tuple(node_ws)
     kinds = tuple(kinds)
-    counts = np.fromiter(map(len, node_ws), dtype=np.int64, count=n)
+    if flat is None:
+        counts = np.fromiter(map(len, node_ws), dtype=np.int64, count=n)
+        flat_ws = np.fromiter(itertools.chain.from_iterable(node_ws), dtype=np.int64,
+                              count=int(counts.sum()))
+    else:
+        counts, flat_ws = (np.asarray(a, dtype=np.int64) for a in flat)
     nw_ptr = np.r_[0, np.cumsum(counts)].astype(np.int64)
-    flat_ws = np.fromiter(itertools.chain.from_iterable(node_ws), dtype=np.int64,
-                          count=int(counts.sum()))
     flat_n = np.repeat(np.arange(n, dtype=np.int64), counts)
     perm = np.argsort(flat_ws, kind="stable")  # workspace-major order of the entries
     sorted_ws = flat_ws[perm]
@@ -167,15 +174,11 @@ def point_arrays(names: Sequence, pos, node_ws: Sequence[tuple], kinds: Sequence
     nw_slot = np.searchsorted(ws_keys, flat_ws).astype(np.int64)
     if prune and n:
         single = counts == 1
-        kind_arr = np.array(kinds, dtype=object)
-        leave = ~(single & (kind_arr == "exit"))
-        arrive = ~(single & (kind_arr == "entry"))
+        leave = ~(single & np.fromiter((k == "exit" for k in kinds), dtype=bool, count=n))
+        arrive = ~(single & np.fromiter((k == "entry" for k in kinds), dtype=bool, count=n))
     else:
         leave = arrive = np.ones(n, dtype=bool)
-    tws = {}
-    for u, v, ws in transfers:
-        if set(node_ws[u]).isdisjoint(node_ws[v]):  # else an inside edge (maybe pruned)
-            tws[(int(u), int(v))] = tuple(ws)
+    tws = _disjoint_transfers(transfers, flat_n, flat_ws, nw_ptr, n)
     t_pairs = sorted(tws)
     t_src = np.array([u for u, _ in t_pairs], dtype=np.int64)
     t_dst = np.array([v for _, v in t_pairs], dtype=np.int64)
@@ -183,4 +186,29 @@ def point_arrays(names: Sequence, pos, node_ws: Sequence[tuple], kinds: Sequence
     return PointArrays(names, P, node_ws, kinds, np.asarray(leave, dtype=bool),
                        np.asarray(arrive, dtype=bool), nw_ptr, nw_slot, nw_pos, ws_keys, ws_ptr,
                        ws_nodes, t_ptr, t_dst, tws, bool(prune),
-                       {nm: i for i, nm in enumerate(names)})
+                       dict(zip(names, range(n))))
+
+
+def _disjoint_transfers(transfers, flat_n, flat_ws, nw_ptr, n) -> dict:
+    """{(u, v): (src, dst)} of the transfers whose ends share no workspace (the others are
+    inside edges, maybe pruned), a later duplicate (u, v) winning as in a dict. Vectorised:
+    every membership (u, w) of a transfer's exit is looked up among the (node, workspace)
+    keys of the entry v."""
+    transfers = list(transfers)
+    if not transfers:
+        return {}
+    tu = np.fromiter((int(t[0]) for t in transfers), dtype=np.int64, count=len(transfers))
+    tv = np.fromiter((int(t[1]) for t in transfers), dtype=np.int64, count=len(transfers))
+    big = int(flat_ws.max()) - int(flat_ws.min()) + 1 if len(flat_ws) else 1
+    w0 = int(flat_ws.min()) if len(flat_ws) else 0
+    keys = np.sort(flat_n * big + (flat_ws - w0))           # every (node, workspace) pair
+    cnt = (nw_ptr[1:] - nw_ptr[:-1])[tu]
+    row = np.repeat(np.arange(len(tu), dtype=np.int64), cnt)
+    offs = np.arange(int(cnt.sum()), dtype=np.int64) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    w = flat_ws[np.repeat(nw_ptr[:-1][tu], cnt) + offs]     # u's workspaces, per transfer
+    q = tv[row] * big + (w - w0)
+    at = np.minimum(np.searchsorted(keys, q), max(len(keys) - 1, 0))
+    hit = keys[at] == q if len(keys) else np.zeros(len(q), dtype=bool)
+    shared = np.bincount(row, weights=hit, minlength=len(tu)) > 0
+    return {(u, v): tuple(t[2]) for u, v, t, s in
+            zip(tu.tolist(), tv.tolist(), transfers, shared.tolist()) if not s}

@@ -208,6 +208,35 @@ _EDGE_START = np.array([[0, a, b] for a in (0, 1) for b in (0, 1)]
                        + [[a, b, 0] for a in (0, 1) for b in (0, 1)], dtype=float)
 
 
+def _slab(u0, du, lo, hi):
+    """Parameter interval (t_in, t_out) of the segments u0 + t du (..., 3) inside the box
+    [lo, hi] (..., 3) of their frame, over all t (clip to [0, 1] yourself). Empty: t_in > t_out."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1, t2 = (lo - u0) / du, (hi - u0) / du
+    flat = du == 0.0  # parallel to the slab: all of the line or none of it
+    inside = (u0 >= lo) & (u0 <= hi)
+    t_in = np.where(flat, np.where(inside, -np.inf, np.inf), np.minimum(t1, t2)).max(axis=-1)
+    t_out = np.where(flat, np.where(inside, np.inf, -np.inf), np.maximum(t1, t2)).min(axis=-1)
+    return t_in, t_out
+
+
+def _centre_segment_points(o_a, R_a, lo_a, hi_a, o_b, R_b, lo_b, hi_b):
+    """The middle of the part of the segment between the two shrunk boxes' centres that lies
+    in both, per pair. Returns (points (k, 3) world mm, found (k,))."""
+    ca = o_a + np.einsum("kij,kj->ki", R_a, (lo_a + hi_a) / 2)
+    cb = o_b + np.einsum("kij,kj->ki", R_b, (lo_b + hi_b) / 2)
+    v = cb - ca
+    ta0, ta1 = _slab(np.einsum("kj,kji->ki", ca - o_a, R_a), np.einsum("kj,kji->ki", v, R_a),
+                     lo_a, hi_a)
+    tb0, tb1 = _slab(np.einsum("kj,kji->ki", ca - o_b, R_b), np.einsum("kj,kji->ki", v, R_b),
+                     lo_b, hi_b)
+    s0 = np.maximum(np.maximum(ta0, tb0), 0.0)
+    s1 = np.minimum(np.minimum(ta1, tb1), 1.0)
+    found = s0 <= s1
+    t = np.where(found, (np.where(found, s0, 0.0) + np.where(found, s1, 0.0)) / 2, 0.0)
+    return ca + t[:, None] * v, found
+
+
 def _clipped_edges(o_a, R_a, lo_a, hi_a, o_b, R_b, lo_b, hi_b):
     """Each pair's box a (the shrunk box [lo_a, hi_a] of its frame) has its 12 edges clipped to
     shrunk box b by the slab test. Returns (sum of the clipped edges' end points (k, 3) world
@@ -219,32 +248,29 @@ def _clipped_edges(o_a, R_a, lo_a, hi_a, o_b, R_b, lo_b, hi_b):
     start = lo_a[:, None, :] + _EDGE_START[None] * ext[:, None, :]       # (k, 12, 3), a's frame
     u0 = np.einsum("kej,kji->kei", start - ob[:, None, :], M)            # the same, b's frame
     du = M[:, _EDGE_AXIS, :] * ext[:, _EDGE_AXIS][:, :, None]            # edge vectors, b's frame
-    lo, hi = lo_b[:, None, :], hi_b[:, None, :]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t1, t2 = (lo - u0) / du, (hi - u0) / du
-    flat = du == 0.0  # parallel to the slab: all of the edge or none of it
-    inside = (u0 >= lo) & (u0 <= hi)
-    t_in = np.where(flat, np.where(inside, -np.inf, np.inf), np.minimum(t1, t2)).max(axis=2)
-    t_out = np.where(flat, np.where(inside, np.inf, -np.inf), np.maximum(t1, t2)).min(axis=2)
+    t_in, t_out = _slab(u0, du, lo_b[:, None, :], hi_b[:, None, :])
     s0, s1 = np.maximum(t_in, 0.0), np.minimum(t_out, 1.0)
     ok = s0 <= s1                                                        # (k, 12)
     # Both end points of a kept edge: 2 * start + (s0 + s1) * its extent along its axis.
     loc = np.where(ok[:, :, None], 2.0 * start, 0.0).sum(axis=1)
-    loc += ((np.where(ok, s0, 0.0) + np.where(ok, s1, 0.0)) * ext[:, _EDGE_AXIS]).reshape(-1, 3, 4).sum(axis=2)
+    loc += ((np.where(ok, s0, 0.0) + np.where(ok, s1, 0.0))
+            * ext[:, _EDGE_AXIS]).reshape(-1, 3, 4).sum(axis=2)
     count = 2 * ok.sum(axis=1)
     return count[:, None] * o_a + np.einsum("kij,kj->ki", R_a, loc), count
 
 
 def _intersection_points(wset: WorkspaceSet, ia: np.ndarray, ib: np.ndarray, inset: float):
-    """A point in each pair's intersection of shrunk boxes (positions ``ia``, ``ib`` (k,)):
-    the mean of the intersection's vertices. Returns (points (k, 3) world mm, ok (k,)).
+    """A point in each pair's intersection of shrunk boxes (positions ``ia``, ``ib`` (k,)).
+    Returns (points (k, 3) world mm, ok (k,)).
 
-    Closed form, no iteration: every vertex of the intersection of two boxes lies on an edge
-    of one of them (three of its twelve face planes meet there, two from the same box), so the
-    end points of the 24 edges clipped to the other box include every vertex, and all lie in
-    the intersection; their mean is in it too (it is convex). No kept edge: the shrunk
-    intersection is empty (boxes that merely touch). ok also requires the point to be in both
-    shrunk boxes within 1e-9 mm (float noise), the slack the memberships use."""
+    Closed form, no iteration. First the middle of the centre-to-centre segment's part in
+    both boxes (most pairs of a random set: one slab test per box). Where that part is
+    empty, the mean of the intersection's vertices: every vertex of the intersection of two
+    boxes lies on an edge of one of them (three of the twelve face planes meet there, two from
+    the same box), so the end points of the 24 edges clipped to the other box include every
+    vertex, and all lie in the intersection; their mean is in it too (it is convex). No kept
+    edge: the shrunk intersection is empty (boxes that merely touch). ok also requires the
+    point to be in both shrunk boxes within 1e-9 mm (float noise), the memberships' slack."""
     k = len(ia)
     if not k:
         return np.zeros((0, 3)), np.zeros(0, dtype=bool)
@@ -253,11 +279,17 @@ def _intersection_points(wset: WorkspaceSet, ia: np.ndarray, ib: np.ndarray, ins
     hi_all = d - lo_all
     args_a = (o[ia], R[ia], lo_all[ia], hi_all[ia])
     args_b = (o[ib], R[ib], lo_all[ib], hi_all[ib])
-    sum_a, n_a = _clipped_edges(*args_a, *args_b)
-    sum_b, n_b = _clipped_edges(*args_b, *args_a)
-    n = n_a + n_b
-    x = (sum_a + sum_b) / np.maximum(n, 1)[:, None]
-    ok = n > 0
+    x, found = _centre_segment_points(*args_a, *args_b)
+    ok = found.copy()
+    rest = np.flatnonzero(~found)
+    if len(rest):
+        ra = tuple(a[rest] for a in args_a)
+        rb = tuple(a[rest] for a in args_b)
+        sum_a, n_a = _clipped_edges(*ra, *rb)
+        sum_b, n_b = _clipped_edges(*rb, *ra)
+        n = n_a + n_b
+        x[rest] = (sum_a + sum_b) / np.maximum(n, 1)[:, None]
+        ok[rest] = n > 0
     for oo, RR, lo, hi in (args_a, args_b):
         u = np.einsum("kj,kji->ki", x - oo, RR)
         ok &= np.all((u >= lo - 1e-9) & (u <= hi + 1e-9), axis=1)
@@ -296,17 +328,19 @@ def _in_shrunk_pairs(wset: WorkspaceSet, pts: np.ndarray, anchor: np.ndarray, in
     return pi[ok], g[ok]
 
 
-def _memberships(n: int, own_rows, own_ws, rows, ws) -> list[tuple[int, ...]]:
-    """Per node, the sorted tuple of its workspace numbers (own + containing), vectorised."""
+def _memberships(n: int, own_rows, own_ws, rows, ws):
+    """Per node, the sorted tuple of its workspace numbers (own + containing), vectorised.
+    Returns (tuples (n,), counts (n,) int64, the numbers node by node (sum counts,) int64)."""
     r = np.concatenate([np.asarray(own_rows, dtype=np.int64), rows])
     w = np.concatenate([np.asarray(own_ws, dtype=np.int64), ws])
     order = np.lexsort((w, r))
     r, w = r[order], w[order]
     keep = np.r_[True, (r[1:] != r[:-1]) | (w[1:] != w[:-1])] if len(r) else np.zeros(0, bool)
     r, w = r[keep], w[keep]
-    bounds = np.searchsorted(r, np.arange(n + 1)).tolist()
+    counts = np.bincount(r, minlength=n).astype(np.int64)
+    bounds = np.r_[0, np.cumsum(counts)].tolist()
     wl = w.tolist()
-    return [tuple(wl[a:b]) for a, b in zip(bounds[:-1], bounds[1:])]
+    return [tuple(wl[a:b]) for a, b in zip(bounds[:-1], bounds[1:])], counts, w
 
 
 def _build_route_graph(wset: WorkspaceSet, active: np.ndarray, inset: float) -> RouteGraph:
@@ -314,10 +348,9 @@ def _build_route_graph(wset: WorkspaceSet, active: np.ndarray, inset: float) -> 
     src_p, dst_p, ex_w, en_w = legality._all_link_arrays(wset)
     on = active[src_p] & active[dst_p] if len(src_p) else np.zeros(0, dtype=bool)
     ls, ld = src_p[on], dst_p[on]
-    names, kinds = [], []
-    for a, b in zip(nums[ls].tolist(), nums[ld].tolist()):
-        names += [f"ex:{a}>{b}", f"en:{b}<{a}"]
-        kinds += ["exit", "entry"]
+    names = [nm for a, b in zip(nums[ls].tolist(), nums[ld].tolist())
+             for nm in (f"ex:{a}>{b}", f"en:{b}<{a}")]
+    kinds = ["exit", "entry"] * len(ls)
     # Each node's own workspaces (its box; both boxes of a crossing), as (row, number) pairs.
     own_r = [np.arange(2 * len(ls), dtype=np.int64)]
     own_w = [np.stack([nums[ls], nums[ld]], axis=1).reshape(-1)]
@@ -338,12 +371,12 @@ def _build_route_graph(wset: WorkspaceSet, active: np.ndarray, inset: float) -> 
     P = np.concatenate(pts).reshape(-1, 3)
     anchor = np.concatenate([np.stack([ls, ld], axis=1).reshape(-1), pa[ok]])
     rows, cols = _in_shrunk_pairs(wset, P, anchor, inset, pa, pb)
-    node_ws = _memberships(len(names), np.concatenate(own_r), np.concatenate(own_w), rows,
-                           nums[cols])
+    node_ws, counts, flat_ws = _memberships(len(names), np.concatenate(own_r),
+                                            np.concatenate(own_w), rows, nums[cols])
     k = np.arange(len(ls))
     transfers = list(zip((2 * k).tolist(), (2 * k + 1).tolist(),
                          zip(nums[ls].tolist(), nums[ld].tolist())))
-    A = garrays.point_arrays(names, P, node_ws, kinds, transfers)
+    A = garrays.point_arrays(names, P, node_ws, kinds, transfers, flat=(counts, flat_ws))
     # The workspace graph (links + intersections both ways) as a sparse matrix over positions.
     src, dst = np.concatenate([ls, pa, pb]), np.concatenate([ld, pb, pa])
     m = len(wset)
