@@ -97,15 +97,22 @@ def _cache(wset: WorkspaceSet) -> _SetCache:
     return c
 
 
+_F64 = np.dtype(np.float64)
+
+
 def _as_points(p, name: str) -> np.ndarray:
-    """(n, 3) float64 C-contiguous view (no copy when it already is one) of (n, 3+) points."""
-    if not (isinstance(p, np.ndarray) and p.dtype == np.float64 and p.ndim == 2
-            and p.shape[1] == 3 and p.flags.c_contiguous):
-        p = np.atleast_2d(np.asarray(p, dtype=float))
-        if p.ndim != 2 or p.shape[1] < 3:
-            raise ValueError(f"{name}: expected (n, 3) or (n, 6) points in mm, got shape {p.shape}")
-        p = np.ascontiguousarray(p[:, :3])
-    return p
+    """(n, 3) float64 C-contiguous view (no copy when it already is one) of (n, 3+) points.
+    The checks are ordered cheapest first: a small call (8 segments, ~2 us in the kernel)
+    should not spend more here than in the kernel."""
+    if type(p) is np.ndarray and p.dtype is _F64 and p.ndim == 2:
+        if p.shape[1] == 3:
+            return p if p.flags.c_contiguous else np.ascontiguousarray(p)
+        if p.shape[1] > 3:
+            return np.ascontiguousarray(p[:, :3])
+    p = np.atleast_2d(np.asarray(p, dtype=float))
+    if p.ndim != 2 or p.shape[1] < 3:
+        raise ValueError(f"{name}: expected (n, 3) or (n, 6) points in mm, got shape {p.shape}")
+    return np.ascontiguousarray(p[:, :3])
 
 
 def _compiled(wset: WorkspaceSet, p0: np.ndarray, p1: np.ndarray, active, links: bool):

@@ -13,7 +13,9 @@ with the reference on random and hard inputs, 0 differences):
 
 * a box whose bounding sphere (half-diagonal of the grown box, plus a rounding margin of 1e-9
   of the coordinates' size) is farther from the segment than its radius is skipped — it could
-  only contribute an empty interval, which never changes a cover;
+  only contribute an empty interval, which never changes a cover (the cull runs first for all
+  boxes, in a loop without branches over the box-major packed rows, which the compiler
+  vectorises: 1.3-1.4x faster per segment than culling box by box inside the clip loop);
 * a box whose interval is the whole [0, 1] ends the box loop: the segment is inside;
 * the slab loop stops at the first empty axis.
 
@@ -26,7 +28,7 @@ processes load it in about a second. numba is imported lazily, so importing the 
 would allow reassociation and assume no NaN/inf, either of which could flip a verdict on a
 face. ``parallel=False``: the callers make many small calls on a shared machine.
 
-Units: mm. Inputs: segments p0, p1 (n, 3); the m boxes packed in one (m, 21) array
+Units: mm. Inputs: segments p0, p1 (n, 3); the m boxes packed in one (21, m) array
 (``pack_boxes``: R^T, o . R, d + eps, -eps, centre, culling radius, tolerance radius), the L
 links in one (L, 8) array (``pack_links``: src and dst box positions, exit and entry points),
 ``active`` bool (m,). Output int64 (2, n): kind, link.
@@ -47,17 +49,18 @@ _FAILED = False
 CULL_MARGIN = 1e-9
 
 
-#: Columns of the packed box array (``pack_boxes``), one row per box.
+#: Rows of the packed box array (``pack_boxes``), one column per box.
 AXES, OFF, HI, LO, CENTRE, RADIUS, TOL, BOX_COLS = 0, 9, 12, 15, 16, 19, 20, 21
 #: Columns of the packed link array (``pack_links``), one row per link.
 L_SRC, L_DST, L_EX, L_EN, LINK_COLS = 0, 1, 2, 5, 8
 
 
 def pack_boxes(o, R, d, eps, tol=None) -> np.ndarray:
-    """One (m, 21) float64 C-contiguous array for boxes o (m, 3), R (m, 3, 3) (columns =
-    local axes), d (m, 3), eps (m,), tol (m,) mm: columns AXES.. (R^T row-major), OFF (o . R),
-    HI (d + eps), LO (-eps), CENTRE, RADIUS (culling radius), TOL. One array, so that a call
-    hands numba few arguments (its dispatch costs ~0.5 us per argument)."""
+    """One (21, m) float64 C-contiguous array for boxes o (m, 3), R (m, 3, 3) (columns =
+    local axes), d (m, 3), eps (m,), tol (m,) mm: rows AXES.. (R^T row-major), OFF (o . R),
+    HI (d + eps), LO (-eps), CENTRE, RADIUS (culling radius), TOL; one column per box. One
+    array, so that a call hands numba few arguments (its dispatch costs ~0.3 us per argument);
+    box-major columns, so that the cull reads each quantity of all boxes contiguously."""
     o = np.asarray(o, dtype=np.float64).reshape(-1, 3)
     R = np.asarray(R, dtype=np.float64).reshape(-1, 3, 3)
     d = np.asarray(d, dtype=np.float64).reshape(-1, 3)
@@ -78,7 +81,7 @@ def pack_boxes(o, R, d, eps, tol=None) -> np.ndarray:
     out[:, RADIUS] = r + CULL_MARGIN * scale
     if tol is not None:
         out[:, TOL] = np.asarray(tol, dtype=np.float64)
-    return out
+    return np.ascontiguousarray(out.T)
 
 
 def pack_links(src, dst, ex, en) -> np.ndarray:
@@ -108,10 +111,11 @@ def _build():
         """out[0, k] = 1 inside, 2 transfer (out[1, k] its link), 0 refused. Returns False (and
         stops) at the first non-finite coordinate: the caller then uses the reference."""
         n = p0.shape[0]
-        m = box.shape[0]
+        m = box.shape[1]
         n_links = links.shape[0]
         s_buf = np.empty(m)
         e_buf = np.empty(m)
+        near = np.empty(m, dtype=np.bool_)
         for k in range(n):
             x0, y0, z0 = p0[k, 0], p0[k, 1], p0[k, 2]
             x1, y1, z1 = p1[k, 0], p1[k, 1], p1[k, 2]
@@ -125,19 +129,21 @@ def _build():
             margin = 1e-9 * size
             cnt = 0
             whole = False
+            # Bounding-sphere cull of every box first, in a loop without branches over the
+            # boxes' contiguous centre and radius rows (the compiler vectorises it): squared
+            # distance from the centre to the segment against the radius.
             for j in range(m):
-                if not active[j]:
-                    continue
-                # Bounding-sphere cull: squared distance from the centre to the segment.
-                wx = box[j, 16] - x0
-                wy = box[j, 17] - y0
-                wz = box[j, 18] - z0
+                wx = box[16, j] - x0
+                wy = box[17, j] - y0
+                wz = box[18, j] - z0
                 t = min(max((wx * dx + wy * dy + wz * dz) * inv_len2, 0.0), 1.0)
                 qx = wx - t * dx
                 qy = wy - t * dy
                 qz = wz - t * dz
-                rr = box[j, 19] + margin
-                if qx * qx + qy * qy + qz * qz > rr * rr:
+                rr = box[19, j] + margin
+                near[j] = active[j] and not (qx * qx + qy * qy + qz * qz > rr * rr)
+            for j in range(m):
+                if not near[j]:
                     continue
                 t_in = 0.0
                 t_out = 1.0
@@ -145,11 +151,11 @@ def _build():
                 for ax in range(3):
                     # a = (p0 - o) . R[:, ax], v = (p1 - p0) . R[:, ax]  (box frame), the
                     # reference's expressions term by term.
-                    ux, uy, uz = box[j, 3 * ax], box[j, 3 * ax + 1], box[j, 3 * ax + 2]
-                    a = (x0 * ux + y0 * uy + z0 * uz) - box[j, 9 + ax]
+                    ux, uy, uz = box[3 * ax, j], box[3 * ax + 1, j], box[3 * ax + 2, j]
+                    a = (x0 * ux + y0 * uy + z0 * uz) - box[9 + ax, j]
                     v = dx * ux + dy * uy + dz * uz
-                    b_lo = box[j, 15]
-                    b_hi = box[j, 12 + ax]
+                    b_lo = box[15, j]
+                    b_hi = box[12 + ax, j]
                     if v == 0.0:
                         # Parallel to the slab: all or nothing.
                         if a < b_lo or a > b_hi:
@@ -214,13 +220,13 @@ def _build():
                         px, py, pz, jb = x1, y1, z1, jd
                         cx, cy, cz = links[q, 5], links[q, 6], links[q, 7]
                     ex_, ey_, ez_ = px - cx, py - cy, pz - cz
-                    if not (np.sqrt(ex_ * ex_ + ey_ * ey_ + ez_ * ez_) < box[jb, 20]):
+                    if not (np.sqrt(ex_ * ex_ + ey_ * ey_ + ez_ * ez_) < box[20, jb]):
                         found = False
                         break
                     for ax in range(3):
-                        u = (px * box[jb, 3 * ax] + py * box[jb, 3 * ax + 1]
-                             + pz * box[jb, 3 * ax + 2]) - box[jb, 9 + ax]
-                        if not (u >= box[jb, 15] and u <= box[jb, 12 + ax]):
+                        u = (px * box[3 * ax, jb] + py * box[3 * ax + 1, jb]
+                             + pz * box[3 * ax + 2, jb]) - box[9 + ax, jb]
+                        if not (u >= box[15, jb] and u <= box[12 + ax, jb]):
                             found = False
                             break
                     if not found:
@@ -305,7 +311,7 @@ def segments_inside_compiled(p0, p1, o, R, d, eps) -> np.ndarray:
     p0 = c(np.asarray(p0, dtype=np.float64).reshape(-1, 3))
     p1 = c(np.asarray(p1, dtype=np.float64).reshape(-1, 3))
     boxes = pack_boxes(o, R, d, eps)
-    res = straight_verdicts_compiled(p0, p1, boxes, np.ones(len(boxes), dtype=np.bool_))
+    res = straight_verdicts_compiled(p0, p1, boxes, np.ones(boxes.shape[1], dtype=np.bool_))
     if res is None:
         raise ValueError("segments_inside_compiled: non-finite coordinates")
     return res[0] == 1
