@@ -197,8 +197,8 @@ def _disjoint_transfers(transfers, flat_n, flat_ws, nw_ptr, n) -> dict:
     transfers = list(transfers)
     if not transfers:
         return {}
-    tu = np.fromiter((int(t[0]) for t in transfers), dtype=np.int64, count=len(transfers))
-    tv = np.fromiter((int(t[1]) for t in transfers), dtype=np.int64, count=len(transfers))
+    us, vs, wss = zip(*transfers)
+    tu, tv = np.array(us, dtype=np.int64), np.array(vs, dtype=np.int64)
     big = int(flat_ws.max()) - int(flat_ws.min()) + 1 if len(flat_ws) else 1
     w0 = int(flat_ws.min()) if len(flat_ws) else 0
     keys = np.sort(flat_n * big + (flat_ws - w0))           # every (node, workspace) pair
@@ -210,5 +210,5 @@ def _disjoint_transfers(transfers, flat_n, flat_ws, nw_ptr, n) -> dict:
     at = np.minimum(np.searchsorted(keys, q), max(len(keys) - 1, 0))
     hit = keys[at] == q if len(keys) else np.zeros(len(q), dtype=bool)
     shared = np.bincount(row, weights=hit, minlength=len(tu)) > 0
-    return {(u, v): tuple(t[2]) for u, v, t, s in
-            zip(tu.tolist(), tv.tolist(), transfers, shared.tolist()) if not s}
+    return {(u, v): tuple(ws) for u, v, ws, s in
+            zip(tu.tolist(), tv.tolist(), wss, shared.tolist()) if not s}

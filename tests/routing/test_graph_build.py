@@ -62,6 +62,29 @@ def test_crossing_points_inside_both_or_intersection_empty(seed, n, kw):
         assert _depth_lp(wset, a, b, INSET) <= 1e-7, (a, b)
 
 
+@pytest.mark.parametrize("seed,n,kw", SETS)
+def test_vertex_mean_alone_inside_or_empty(seed, n, kw):
+    """The fallback (mean of the clipped edges' end points) on EVERY pair, not only where the
+    centre segment misses: inside both shrunk boxes, or the LP finds no depth."""
+    wset = random_workspace_set(np.random.default_rng(seed), n, **kw)
+    pa, pb = wset.intersecting_positions
+    o, R, d = wset.origins, wset.rotations, wset.dims
+    lo = np.minimum(INSET, d / 2)
+    args_a = (o[pa], R[pa], lo[pa], (d - lo)[pa])
+    args_b = (o[pb], R[pb], lo[pb], (d - lo)[pb])
+    sum_a, n_a = routing._clipped_edges(*args_a, *args_b)
+    sum_b, n_b = routing._clipped_edges(*args_b, *args_a)
+    found = n_a + n_b > 0
+    x = (sum_a + sum_b)[found] / (n_a + n_b)[found][:, None]
+    assert np.all(_local_violation(wset, pa[found], x, INSET) <= 1e-9)
+    assert np.all(_local_violation(wset, pb[found], x, INSET) <= 1e-9)
+    for a, b in zip(pa[~found].tolist(), pb[~found].tolist()):
+        assert _depth_lp(wset, a, b, INSET) <= 1e-7, (a, b)
+    # The centre segment misses on some pairs of these sets, so the fallback is exercised.
+    _, hit = routing._centre_segment_points(*args_a, *args_b)
+    assert (~hit & found).any()
+
+
 def test_crossing_points_thin_and_touching():
     # Two world-aligned boxes overlapping by 3 * inset (a shrunk intersection inset thick), by
     # 0.5 mm, by inset (empty once shrunk) and touching.
