@@ -6,6 +6,8 @@ is timed in the same run (``legality_reference_us_per_segment``) and compared ve
 verdict (``legality_kernel_disagreements``). ``legality_small_call_us``: one call with 8
 segments, as the router's re-check makes; ``legality_small_verdicts_us`` the same through
 ``straight_verdicts`` (inside + transfer links, what the router and the checker call).
+``legality_kernel_speedup_vs_s3``: the kernel alone (inside + links) against the session-3
+kernel frozen in ``baselines/legality_kernel_s3.py``, alternating on the same segments.
 
 Set scale (issue 17, 16-workspace limit relaxed as the other scaling figures do):
 ``set_pairs_ms_10000`` is ``WorkspaceSet.intersecting_pairs`` on a fresh 10,000-box random set
@@ -64,6 +66,7 @@ def run(quick: bool) -> dict:
                       repeat=1 if quick else 3)
     fast_all = legality.segments_inside(wset, p0, p1)
     ref_all = legality.segments_inside_reference(wset, p0, p1)
+    s3 = kernel_vs_s3(wset, p0, p1, repeat=3 if quick else 7)
     reps = 200 if quick else 2000
     # Best of 7: a small call is tens of us, so a busy moment of the shared machine is a
     # large part of one round.
@@ -85,6 +88,9 @@ def run(quick: bool) -> dict:
         "legality_kernel_speedup_vs_reference": round(t_ref / t_exact, 1),
         "legality_kernel_disagreements": int((fast_all != ref_all).sum()),
         "legality_kernel_load_s": round(t_load, 2),
+        "legality_kernel_s3_us_per_segment": round(s3["s3_us"], 3),
+        "legality_kernel_speedup_vs_s3": round(s3["s3_us"] / s3["ours_us"], 2),
+        "legality_kernel_s3_disagreements": s3["disagreements"],
         "legality_small_call_us": round(t_small * 1e6, 1),
         "legality_small_call_reference_us": round(t_small_ref * 1e6, 1),
         "legality_small_call_speedup_vs_reference": round(t_small_ref / t_small, 1),
@@ -96,6 +102,32 @@ def run(quick: bool) -> dict:
         "legality_legal_fraction": round(float(exact.mean()), 3),
         **set_scale(quick),
     }
+
+
+def kernel_vs_s3(wset, p0, p1, *, repeat: int) -> dict:
+    """Our compiled kernel against the session-3 kernel (``baselines/legality_kernel_s3.py``),
+    both called directly on their own packed arrays (inside + links, one call per 100,000
+    segments), alternating, best of ``repeat``; and verdict by verdict."""
+    from .baselines import legality_kernel_s3 as k3
+
+    k3.warm()
+    legality_kernel.warm()
+    a = np.ascontiguousarray(p0)
+    b = np.ascontiguousarray(p1)
+    box_args = (wset.origins, wset.rotations, wset.dims, wset.surface_eps, wset.tolerances)
+    active = np.ones(len(wset), dtype=np.bool_)
+    ours = (legality_kernel.pack_boxes(*box_args), legality_kernel.pack_links(*wset.link_arrays))
+    base = (k3.pack_boxes(*box_args), k3.pack_links(*wset.link_arrays))
+    t_ours = t_s3 = float("inf")
+    for _ in range(repeat):
+        t_ours = min(t_ours, best_time(lambda: legality_kernel.straight_verdicts_compiled(
+            a, b, ours[0], active, ours[1]), repeat=1))
+        t_s3 = min(t_s3, best_time(lambda: k3.straight_verdicts_compiled(
+            a, b, base[0], active, base[1]), repeat=1))
+    v_ours = legality_kernel.straight_verdicts_compiled(a, b, ours[0], active, ours[1])
+    v_s3 = k3.straight_verdicts_compiled(a, b, base[0], active, base[1])
+    return {"ours_us": t_ours / len(a) * 1e6, "s3_us": t_s3 / len(a) * 1e6,
+            "disagreements": int((v_ours != v_s3).any(axis=0).sum())}
 
 
 def _fresh(wset: WorkspaceSet) -> WorkspaceSet:

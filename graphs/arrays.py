@@ -174,8 +174,9 @@ def point_arrays(names: Sequence, pos, node_ws: Sequence[tuple], kinds: Sequence
     nw_slot = np.searchsorted(ws_keys, flat_ws).astype(np.int64)
     if prune and n:
         single = counts == 1
-        leave = ~(single & np.fromiter((k == "exit" for k in kinds), dtype=bool, count=n))
-        arrive = ~(single & np.fromiter((k == "entry" for k in kinds), dtype=bool, count=n))
+        kind_arr = np.asarray(kinds, dtype=str)  # fixed-width text: compared in C, not per object
+        leave = ~(single & (kind_arr == "exit"))
+        arrive = ~(single & (kind_arr == "entry"))
     else:
         leave = arrive = np.ones(n, dtype=bool)
     tws = _disjoint_transfers(transfers, flat_n, flat_ws, nw_ptr, n)
