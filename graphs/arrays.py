@@ -179,7 +179,10 @@ def point_arrays(names: Sequence, pos, node_ws: Sequence[tuple], kinds: Sequence
         arrive = ~(single & (kind_arr == "entry"))
     else:
         leave = arrive = np.ones(n, dtype=bool)
-    tws = _disjoint_transfers(transfers, flat_n, flat_ws, nw_ptr, n)
+    tws = {}
+    for u, v, ws in transfers:
+        if set(node_ws[u]).isdisjoint(node_ws[v]):  # else an inside edge (maybe pruned)
+            tws[(int(u), int(v))] = tuple(ws)
     t_pairs = sorted(tws)
     t_src = np.array([u for u, _ in t_pairs], dtype=np.int64)
     t_dst = np.array([v for _, v in t_pairs], dtype=np.int64)
@@ -189,27 +192,3 @@ def point_arrays(names: Sequence, pos, node_ws: Sequence[tuple], kinds: Sequence
                        ws_nodes, t_ptr, t_dst, tws, bool(prune),
                        dict(zip(names, range(n))))
 
-
-def _disjoint_transfers(transfers, flat_n, flat_ws, nw_ptr, n) -> dict:
-    """{(u, v): (src, dst)} of the transfers whose ends share no workspace (the others are
-    inside edges, maybe pruned), a later duplicate (u, v) winning as in a dict. Vectorised:
-    every membership (u, w) of a transfer's exit is looked up among the (node, workspace)
-    keys of the entry v."""
-    transfers = list(transfers)
-    if not transfers:
-        return {}
-    us, vs, wss = zip(*transfers)
-    tu, tv = np.array(us, dtype=np.int64), np.array(vs, dtype=np.int64)
-    big = int(flat_ws.max()) - int(flat_ws.min()) + 1 if len(flat_ws) else 1
-    w0 = int(flat_ws.min()) if len(flat_ws) else 0
-    keys = np.sort(flat_n * big + (flat_ws - w0))           # every (node, workspace) pair
-    cnt = (nw_ptr[1:] - nw_ptr[:-1])[tu]
-    row = np.repeat(np.arange(len(tu), dtype=np.int64), cnt)
-    offs = np.arange(int(cnt.sum()), dtype=np.int64) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-    w = flat_ws[np.repeat(nw_ptr[:-1][tu], cnt) + offs]     # u's workspaces, per transfer
-    q = tv[row] * big + (w - w0)
-    at = np.minimum(np.searchsorted(keys, q), max(len(keys) - 1, 0))
-    hit = keys[at] == q if len(keys) else np.zeros(len(q), dtype=bool)
-    shared = np.bincount(row, weights=hit, minlength=len(tu)) > 0
-    return {(u, v): tuple(ws) for u, v, ws, s in
-            zip(tu.tolist(), tv.tolist(), wss, shared.tolist()) if not s}
