@@ -1,5 +1,6 @@
 """Route search time against set size (16, 64, 256, 1,000 workspaces), with the baseline
-(plain Dijkstra on the unpruned graph), and a log-log plot ``benchmarks/out/scaling.png``."""
+(plain Dijkstra on the unpruned graph), and a log-log plot ``benchmarks/out/scaling.png``.
+``build_s3_ms`` is the session-3 build on the same fresh sets (``baselines/build_s3.py``)."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -45,7 +46,7 @@ def run(quick: bool) -> dict:
     for n in SIZES:
         r = measure(n, 20 if quick else 100, seed=23, build_repeat=1)
         table[str(n)] = {k: (round(v, 3) if isinstance(v, float) else v) for k, v in r.items()
-                         if k in ("nodes", "edges", "baseline_edges", "build_ms", "search_ms",
-                                  "baseline_search_ms", "disagreements")}
+                         if k in ("nodes", "edges", "baseline_edges", "build_ms", "build_s3_ms",
+                                  "search_ms", "baseline_search_ms", "disagreements")}
     _plot(table, PNG)
     return {"route_search_scaling": table, "scaling_png": str(PNG.name)}

@@ -279,9 +279,18 @@ def _intersection_points(wset: WorkspaceSet, ia: np.ndarray, ib: np.ndarray, ins
     hi_all = d - lo_all
     args_a = (o[ia], R[ia], lo_all[ia], hi_all[ia])
     args_b = (o[ib], R[ib], lo_all[ib], hi_all[ib])
+
+    def inside_both(x, sel):
+        ok = np.ones(len(x), dtype=bool)
+        for oo, RR, lo, hi in (args_a, args_b):
+            u = np.einsum("kj,kji->ki", x - oo[sel], RR[sel])
+            ok &= np.all((u >= lo[sel] - 1e-9) & (u <= hi[sel] + 1e-9), axis=1)
+        return ok
+
+    everything = slice(None)
     x, found = _centre_segment_points(*args_a, *args_b)
-    ok = found.copy()
-    rest = np.flatnonzero(~found)
+    ok = found & inside_both(x, everything)
+    rest = np.flatnonzero(~ok)  # and any the float noise put a hair outside
     if len(rest):
         ra = tuple(a[rest] for a in args_a)
         rb = tuple(a[rest] for a in args_b)
@@ -289,10 +298,7 @@ def _intersection_points(wset: WorkspaceSet, ia: np.ndarray, ib: np.ndarray, ins
         sum_b, n_b = _clipped_edges(*rb, *ra)
         n = n_a + n_b
         x[rest] = (sum_a + sum_b) / np.maximum(n, 1)[:, None]
-        ok[rest] = n > 0
-    for oo, RR, lo, hi in (args_a, args_b):
-        u = np.einsum("kj,kji->ki", x - oo, RR)
-        ok &= np.all((u >= lo - 1e-9) & (u <= hi + 1e-9), axis=1)
+        ok[rest] = (n > 0) & inside_both(x[rest], rest)
     return x, ok
 
 
