@@ -257,7 +257,7 @@ def run(quick: bool) -> dict:
     fastsearch.warm()
     q = 30 if quick else 200
     small = measure(16, q, build_repeat=3 if quick else 10)
-    large = measure(1000, q, build_repeat=1 if quick else 3)
+    large = measure(1000, q, build_repeat=3 if quick else 5)
     return {
         "route_search_ms_16": round(small["search_ms"], 3),
         "route_search_baseline_ms_16": round(small["baseline_search_ms"], 3),

@@ -123,3 +123,25 @@ def test_memberships_equal_dense_containment(seed, n, kw):
     both = active[pa] & active[pb]
     _, ok = routing._intersection_points(wset, pa[both], pb[both], INSET)
     assert sum(k == "crossing" for k in A.kinds) == int(ok.sum())
+
+
+@pytest.mark.parametrize("seed,n", [(5, 200), (6, 400)])
+def test_benchmark_queries_all_have_a_point_level_route(seed, n):
+    """benchmarks/routes.py picks its queries from the point graph's reach (``_routable``):
+    each has a route in the networkx form of the query's graph (an independent search)."""
+    import networkx as nx
+
+    from benchmarks.routes import _queries
+
+    rng = np.random.default_rng(seed)
+    wset = random_workspace_set(rng, n)
+    rg = routing._build_route_graph(wset, np.ones(n, dtype=bool), INSET)
+    queries, size = _queries(wset, rng, 12, rg)
+    assert size > 1
+    for s, g in queries:
+        sw = routing._containing(wset, s, rg.active)
+        gw = routing._containing(wset, g, rg.active)
+        q = routing._attach(rg, s, g, sw, gw)
+        U = nx.compose(q.overlay(), rg.G)
+        U.add_edges_from(q.overlay().edges(data=True))
+        assert nx.has_path(U, "start", "goal")
