@@ -191,4 +191,3 @@ def point_arrays(names: Sequence, pos, node_ws: Sequence[tuple], kinds: Sequence
                        np.asarray(arrive, dtype=bool), nw_ptr, nw_slot, nw_pos, ws_keys, ws_ptr,
                        ws_nodes, t_ptr, t_dst, tws, bool(prune),
                        dict(zip(names, range(n))))
-
