@@ -126,7 +126,8 @@ def _sorted_unique(a: np.ndarray) -> np.ndarray:
 
 
 def point_arrays(names: Sequence, pos, node_ws: Sequence[tuple], kinds: Sequence[str],
-                 transfers: Sequence[tuple] = (), *, prune: bool = True) -> PointArrays:
+                 transfers: Sequence[tuple] = (), *, prune: bool = True,
+                 flat: tuple | None = None) -> PointArrays:
     """Build the point graph's arrays.
 
     Parameters
@@ -136,6 +137,9 @@ def point_arrays(names: Sequence, pos, node_ws: Sequence[tuple], kinds: Sequence
     transfers : iterable of (u, v, (src, dst)) with u, v node ids (exit -> entry)
     prune : drop the inside edges out of sealed exits / into sealed entries, exactly as
         ``graphs.build.point_graph`` (its Notes give the argument).
+    flat : optional (counts (n,) int64, workspaces (sum counts,) int64): ``node_ws`` already
+        flattened node by node (a caller that built the tuples from arrays passes these, so
+        they are not rebuilt from 47k tuples at 10,000 boxes).
 
     Examples
     --------
@@ -151,10 +155,13 @@ def point_arrays(names: Sequence, pos, node_ws: Sequence[tuple], kinds: Sequence
     P = np.asarray(pos, dtype=float).reshape(n, 3)
     node_ws = tuple(node_ws)
     kinds = tuple(kinds)
-    counts = np.fromiter(map(len, node_ws), dtype=np.int64, count=n)
+    if flat is None:
+        counts = np.fromiter(map(len, node_ws), dtype=np.int64, count=n)
+        flat_ws = np.fromiter(itertools.chain.from_iterable(node_ws), dtype=np.int64,
+                              count=int(counts.sum()))
+    else:
+        counts, flat_ws = (np.asarray(a, dtype=np.int64) for a in flat)
     nw_ptr = np.r_[0, np.cumsum(counts)].astype(np.int64)
-    flat_ws = np.fromiter(itertools.chain.from_iterable(node_ws), dtype=np.int64,
-                          count=int(counts.sum()))
     flat_n = np.repeat(np.arange(n, dtype=np.int64), counts)
     perm = np.argsort(flat_ws, kind="stable")  # workspace-major order of the entries
     sorted_ws = flat_ws[perm]
@@ -167,7 +174,7 @@ def point_arrays(names: Sequence, pos, node_ws: Sequence[tuple], kinds: Sequence
     nw_slot = np.searchsorted(ws_keys, flat_ws).astype(np.int64)
     if prune and n:
         single = counts == 1
-        kind_arr = np.array(kinds, dtype=object)
+        kind_arr = np.asarray(kinds, dtype=str)  # fixed-width text: compared in C, not per object
         leave = ~(single & (kind_arr == "exit"))
         arrive = ~(single & (kind_arr == "entry"))
     else:
@@ -183,4 +190,4 @@ def point_arrays(names: Sequence, pos, node_ws: Sequence[tuple], kinds: Sequence
     return PointArrays(names, P, node_ws, kinds, np.asarray(leave, dtype=bool),
                        np.asarray(arrive, dtype=bool), nw_ptr, nw_slot, nw_pos, ws_keys, ws_ptr,
                        ws_nodes, t_ptr, t_dst, tws, bool(prune),
-                       {nm: i for i, nm in enumerate(names)})
+                       dict(zip(names, range(n))))
