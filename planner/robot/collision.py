@@ -405,7 +405,7 @@ class _Placed:
 
     def __init__(self, scene: Scene, robot: RobotModel, q_rad: np.ndarray):
         self.scene = scene
-        Rj, tj = kin.joint_transforms(robot, np.degrees(q_rad))
+        Rj, tj = kin.joint_transforms(robot, kin.from_model(robot, q_rad))
         st = _static(scene)
         J = st["joint"]
         self.R = np.where(st["fixed"][:, None, None], st["R"], Rj[J] @ st["R"])
@@ -455,7 +455,7 @@ def _pair_report(scene: Scene, robot: RobotModel, q_deg, mask: np.ndarray):
     if not mask.any():
         return math.inf, None, None
     upto = np.where(mask, np.inf, -np.inf)
-    L, _ = _evaluate(scene, robot, np.radians(np.asarray(q_deg, float)), upto, mask)
+    L, _ = _evaluate(scene, robot, kin.to_model(robot, q_deg), upto, mask)
     L = np.where(mask, L, np.inf)
     k = int(np.argmin(L))
     other, body = scene.pair_names(k)
@@ -488,7 +488,7 @@ def conflict(scene: Scene, robot: RobotModel, q_deg, margins: np.ndarray | None 
     if scene.empty:
         return None
     margin = scene.margin if margins is None else np.asarray(margins, float)
-    L, X = _evaluate(scene, robot, np.radians(np.asarray(q_deg, float)), margin)
+    L, X = _evaluate(scene, robot, kin.to_model(robot, q_deg), margin)
     bad = np.flatnonzero(L < margin)
     if not len(bad):
         return None
@@ -575,7 +575,7 @@ class _Path:
 
     def _place(self, Q):
         st, scene = self.st, self.scene
-        Rj, tj = kin.joint_transforms_many(self.robot, np.degrees(Q))
+        Rj, tj = kin.joint_transforms_many(self.robot, kin.from_model(self.robot, Q))
         J, fixed = st["joint"], st["fixed"]
         RJ = Rj[:, J]
         R = RJ @ st["R"]
@@ -690,7 +690,7 @@ def check_leg(scene: Scene, robot: RobotModel, q_path, margin_mm: float | None =
     """
     options = options or scene.options
     obst_margin = options.margin_mm if margin_mm is None else float(margin_mm)
-    Q = np.radians(np.atleast_2d(np.asarray(q_path, dtype=float)))
+    Q = kin.to_model(robot, np.atleast_2d(np.asarray(q_path, dtype=float)))
     k = len(Q)
     if k == 0 or scene.empty:
         return LegCollision(True, math.inf)

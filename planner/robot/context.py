@@ -52,7 +52,7 @@ class LegReport:
 
     ``ok``; ``stage``: "ik", "speed" or "collision" (which check refused it, "" when ok); ``reason``: one
     sentence; ``code``: an error code when the refusal is an input error (604 unreachable) else 0;
-    ``q_path`` (k, n) deg; ``q_end`` (n,) deg or None; ``max_joint_step_deg``;
+    ``q_path`` (k, n) deg (mm on a prismatic joint); ``q_end`` (n,) or None; ``max_joint_step_deg``;
     ``min_manipulability`` (m^3); ``min_clearance_mm``: the obstacle clearance of the whole
     continuous move (a proven lower bound, at most ``CollisionOptions.report_gap_mm`` below the
     true minimum; the offending distance when refused); ``where`` in [0, 1] along the leg and
@@ -140,7 +140,7 @@ def verify_leg(ctx: RobotContext, pose_from, pose_to, q_start,
 
 def max_tcp_speed(robot, q_path, pose_from, pose_to) -> tuple[float, float]:
     """``(highest TCP speed mm/s, TCP path length mm)`` of a straight move followed by the
-    joint path ``q_path`` (k, n) deg (samples evenly spaced along the move): the largest speed
+    joint path ``q_path`` (k, n) deg / mm (samples evenly spaced along the move): the largest speed
     at which no joint's rate between two samples exceeds the URDF velocity limit. An estimate
     from the samples (2 mm / 2 deg apart), not a bound between them. +inf for a move that
     turns no joint."""
@@ -150,7 +150,7 @@ def max_tcp_speed(robot, q_path, pose_from, pose_to) -> tuple[float, float]:
     if len(q) < 2 or length <= 0:
         return float("inf"), length
     ds = length / (len(q) - 1)  # TCP travel per sample step, mm
-    dq = np.abs(np.diff(q, axis=0)).max(axis=0)  # (n,) deg per step, worst step per joint
+    dq = np.abs(np.diff(q, axis=0)).max(axis=0)  # (n,) deg (mm) per step, worst step per joint
     with np.errstate(divide="ignore"):
         v = np.where(dq > 0, robot.velocity_limit_deg_s * ds / dq, np.inf)
     return float(v.min()), length

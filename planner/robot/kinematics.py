@@ -1,8 +1,10 @@
 """Pinocchio adapter: forward and inverse kinematics of the cell's robot, in mm and degrees.
 
 Metres and radians exist only inside this module (Pinocchio's units); every public function takes
-and returns mm and degrees. A TCP pose is ``(x, y, z, yaw, pitch, roll)``: mm in the world
-(workpiece) frame, degrees in the cell's Euler convention (``geometry.rotation_from_euler``).
+and returns mm and degrees. A joint vector q holds, per joint, degrees for a revolute joint and
+mm for a prismatic one (a linear track): ``to_model`` / ``from_model`` are the one place where
+it becomes Pinocchio's radians and metres (``RobotModel.scale``). A TCP pose is
+``(x, y, z, yaw, pitch, roll)``: mm in the world (workpiece) frame, degrees in the cell's Euler convention (``geometry.rotation_from_euler``).
 
 The frame chain is ``world <- base (RobotSpec.base) <- model root ... tool_frame <- TCP
 (RobotSpec.tcp)``. Functions are free functions over a small ``RobotModel`` (pyroboplan style);
@@ -46,12 +48,14 @@ __all__ = [
     "joint_transforms",
     "joint_transforms_many",
     "load_robot",
+    "from_model",
     "manipulability",
     "segment_samples",
     "solve_ik",
     "tcp_pose",
     "tcp_positions",
     "tcp_transform",
+    "to_model",
     "tool_mount",
     "ur5_urdf_path",
 ]
@@ -67,9 +71,12 @@ class KinematicsOptions:
     eef_step_mm: float = 2.0
     #: Largest TCP rotation between two IK samples of a straight leg, degrees.
     eef_step_deg: float = 2.0
-    #: Largest change of any joint between two successive samples, degrees (absolute). A bigger
-    #: step is a configuration flip or a near-singular sweep: the leg is refused.
+    #: Largest change of any revolute joint between two successive samples, degrees (absolute).
+    #: A bigger step is a configuration flip or a near-singular sweep: the leg is refused.
     max_joint_step_deg: float = 10.0
+    #: The same for a prismatic joint (a linear track), mm: a rail that moves more than this
+    #: while the TCP moves ``eef_step_mm`` is a near-singular sweep too.
+    max_joint_step_mm: float = 50.0
     #: Smallest Yoshikawa manipulability sqrt(det(J J^T)) accepted along a leg, with J the 6x6
     #: Jacobian of the tool frame (linear part in m/rad, angular in rad/rad, so the value is in
     #: m^3). A UR5 in ordinary poses has ~1e-2; the wrist singularity (A5 = 0) gives 0.
@@ -116,7 +123,12 @@ class LinkGeometry:
 @dataclass(frozen=True, eq=False)
 class RobotModel:
     """A loaded robot: Pinocchio model and a scratch ``data``, the tool frame, the base and TCP
-    placements (Pinocchio SE3, metres) and the joint limits (degrees)."""
+    placements (Pinocchio SE3, metres) and the joint limits.
+
+    Joint values are public units per joint: degrees for a revolute joint, mm for a prismatic
+    one (``prismatic`` (n,) bool); ``scale`` (n,) is the factor public -> Pinocchio (pi/180, or
+    1e-3 for mm -> m). The ``_deg`` names of the limits predate prismatic joints: their values
+    are in the same public units (mm and mm/s on a prismatic joint)."""
 
     name: str
     model: pin.Model
@@ -124,8 +136,8 @@ class RobotModel:
     frame_id: int
     base: pin.SE3  # world <- model root
     tcp: pin.SE3  # tool_frame <- TCP
-    lower_deg: np.ndarray  # (n,)
-    upper_deg: np.ndarray  # (n,)
+    lower_deg: np.ndarray  # (n,) deg, or mm on a prismatic joint
+    upper_deg: np.ndarray  # (n,) deg, or mm on a prismatic joint
     convention: str = geo.DEFAULT_CONVENTION
     spec: RobotSpec = field(default_factory=RobotSpec)
     # cached inverses, metres
@@ -139,8 +151,14 @@ class RobotModel:
     disabled_pairs: frozenset = frozenset()
     #: joint names of the (reduced) model, in q order
     joint_names: tuple[str, ...] = ()
-    #: the URDF's joint velocity limits (n,), deg/s (inf where the URDF gives none)
+    #: the URDF's joint velocity limits (n,), deg/s or mm/s (inf where the URDF gives none)
     velocity_limit_deg_s: np.ndarray = field(default=None, repr=False)
+    #: (n,) bool: the joint is prismatic (its q is mm)
+    prismatic: np.ndarray = field(default=None, repr=False)
+    #: (n,) public -> Pinocchio factor per joint: pi/180 (deg -> rad) or 1e-3 (mm -> m)
+    scale: np.ndarray = field(default=None, repr=False)
+    #: (n,) Pinocchio -> public factor: 180/pi or 1000
+    unscale: np.ndarray = field(default=None, repr=False)
 
     @property
     def nq(self) -> int:
@@ -155,9 +173,10 @@ class RobotModel:
 class JointPath:
     """The result of following a straight leg with IK.
 
-    ``q``: (k, n) degrees, the samples solved so far (all of them when ``ok``); ``s``: (k,) the
+    ``q``: (k, n) deg / mm, the samples solved so far (all of them when ``ok``); ``s``: (k,) the
     leg parameter of each sample in [0, 1]; ``max_joint_step_deg``: largest absolute change of a
-    joint between successive samples; ``min_manipulability``: smallest Yoshikawa measure seen
+    revolute joint between successive samples (``max_joint_step_mm``: of a prismatic joint, 0
+    without one); ``min_manipulability``: smallest Yoshikawa measure seen
     (m^3, see ``KinematicsOptions``). When refused, ``reason`` says why, ``code`` is the error
     code that fits (604 unreachable, 0 for a joint jump or a singularity, which are not input
     errors) and ``where`` is the leg parameter of the offending sample.
@@ -171,6 +190,7 @@ class JointPath:
     reason: str = ""
     where: float | None = None
     code: int = 0
+    max_joint_step_mm: float = 0.0
 
     @property
     def q_end(self) -> np.ndarray:
@@ -328,8 +348,10 @@ def load_robot(spec: RobotSpec | None = None, convention: str = geo.DEFAULT_CONV
         raise WspcError(Code.CELL_BAD_VALUE, f"robot.start_joints has {len(spec.start_joints)} values, "
                         f"the robot model has {model.nq} joints (after locked_joints)", file=spec.urdf)
     fid = model.getFrameId(spec.tool_frame)
-    lo = np.degrees(model.lowerPositionLimit)
-    hi = np.degrees(model.upperPositionLimit)
+    prismatic, scale = _joint_scale(model)
+    with np.errstate(over="ignore"):  # a limit of +-max float stays infinite
+        lo = np.asarray(model.lowerPositionLimit, float) / scale
+        hi = np.asarray(model.upperPositionLimit, float) / scale
     # A URDF without limits gives +-inf or +-max float: keep them, but cap random seeds later.
     base = _se3(spec.base, convention)
     tcp = _se3(spec.tcp, convention)
@@ -337,11 +359,33 @@ def load_robot(spec: RobotSpec | None = None, convention: str = geo.DEFAULT_CONV
     return RobotModel(spec.name, model, model.createData(), fid, base, tcp, lo, hi, convention,
                       spec, base.inverse(), tcp.inverse(), _geometry_data(model, gmodel),
                       tuple(int(p) for p in model.parents), _srdf_pairs(model, gmodel, srdf),
-                      tuple(model.names[1:]), _velocity_limits(model))
+                      tuple(model.names[1:]), _velocity_limits(model, scale), prismatic, scale,
+                      np.where(prismatic, 1 / _MM, 180 / math.pi))
 
 
-def _velocity_limits(model) -> np.ndarray:
-    v = np.degrees(np.asarray(model.velocityLimit, float))
+def _joint_scale(model) -> tuple[np.ndarray, np.ndarray]:
+    """Per q index: ``prismatic`` (nq,) bool and the factor public -> Pinocchio units (pi/180
+    for a revolute joint's degrees, 1e-3 for a prismatic joint's mm)."""
+    prismatic = np.zeros(model.nq, bool)
+    for j in model.joints[1:]:
+        if j.nq == 1 and _is_prismatic(j):
+            prismatic[j.idx_q] = True
+    return prismatic, np.where(prismatic, _MM, math.pi / 180)
+
+
+def to_model(robot: RobotModel, q) -> np.ndarray:
+    """Public joint values (deg / mm per joint), shape (n,) or (k, n), -> Pinocchio's (rad / m)."""
+    return np.asarray(q, dtype=float) * robot.scale
+
+
+def from_model(robot: RobotModel, q) -> np.ndarray:
+    """Pinocchio's joint values (rad / m), shape (n,) or (k, n), -> public ones (deg / mm)."""
+    # times the exact inverse (180/pi), so that revolute values are bit-identical to np.degrees
+    return np.asarray(q, dtype=float) * robot.unscale
+
+
+def _velocity_limits(model, scale: np.ndarray) -> np.ndarray:
+    v = np.asarray(model.velocityLimit, float) / scale
     return np.where((v > 0) & np.isfinite(v) & (v < 1e12), v, np.inf)
 
 
@@ -388,7 +432,7 @@ def _fk_rad(robot: RobotModel, q_rad: np.ndarray) -> pin.SE3:
 
 def tcp_transform(robot: RobotModel, q_deg) -> tuple[np.ndarray, np.ndarray]:
     """World pose of the TCP as ``(R (3, 3), p (3,) mm)``."""
-    M = _fk_rad(robot, np.radians(_check_q(robot, q_deg)))
+    M = _fk_rad(robot, to_model(robot, _check_q(robot, q_deg)))
     return M.rotation.copy(), M.translation / _MM
 
 
@@ -399,8 +443,8 @@ def tcp_pose(robot: RobotModel, q_deg) -> np.ndarray:
 
 
 def tcp_positions(robot: RobotModel, Q_deg) -> np.ndarray:
-    """TCP positions for many configurations. Q_deg (k, n) degrees -> (k, 3) mm, world."""
-    Q = np.radians(np.atleast_2d(np.asarray(Q_deg, dtype=float)))
+    """TCP positions for many configurations. Q_deg (k, n) deg / mm -> (k, 3) mm, world."""
+    Q = to_model(robot, np.atleast_2d(np.asarray(Q_deg, dtype=float)))
     if Q.shape[1] != robot.nq:
         raise WspcError(Code.BAD_JOINTS, f"joint vectors must have {robot.nq} values, got shape {Q.shape}")
     out = np.empty((len(Q), 3))
@@ -412,7 +456,7 @@ def tcp_positions(robot: RobotModel, Q_deg) -> np.ndarray:
 def joint_positions(robot: RobotModel, q_deg) -> np.ndarray:
     """World positions (k, 3) mm of the base, every joint frame, the tool flange and the TCP, in
     chain order; coincident frames (UR wrist joints share origins) are dropped."""
-    q = np.radians(_check_q(robot, q_deg))
+    q = to_model(robot, _check_q(robot, q_deg))
     pin.forwardKinematics(robot.model, robot.data, q)
     pts = [np.asarray(robot.base.translation)]
     pts += [np.asarray((robot.base * robot.data.oMi[j]).translation)
@@ -428,7 +472,8 @@ def joint_positions(robot: RobotModel, q_deg) -> np.ndarray:
 def reach_bounds(model, joints, radii) -> np.ndarray:
     """r_jb (n_bodies, nq) mm: for a body rigidly attached to joint ``joints[b]`` with every point
     within ``radii[b]`` mm of that joint's origin, a bound on the distance of its points from the
-    axis of each joint up the chain (the Lipschitz constants of the continuous clearance bound).
+    axis of each joint up the chain (the Lipschitz constants of the continuous clearance bound),
+    per unit of Pinocchio's q: mm/rad for a revolute joint, mm/m (1000) for a prismatic one.
     ``model`` is the robot's kinematic model (``RobotModel.model``)."""
     out = np.zeros((len(joints), model.nq))
     for k, (j, acc) in enumerate(zip(joints, radii)):
@@ -436,7 +481,13 @@ def reach_bounds(model, joints, radii) -> np.ndarray:
         while j > 0:
             iq, nqj = model.joints[j].idx_q, model.joints[j].nq
             # a prismatic joint moves every point by exactly its travel (1000 mm per metre)
-            out[k, iq:iq + nqj] = 1 / _MM if _is_prismatic(model.joints[j]) else acc
+            if _is_prismatic(model.joints[j]):
+                out[k, iq:iq + nqj] = 1 / _MM
+                # ... and moves them away from the joints above by up to its largest travel
+                acc += float(np.abs(np.r_[model.lowerPositionLimit[iq:iq + nqj],
+                                          model.upperPositionLimit[iq:iq + nqj]]).max()) / _MM
+            else:
+                out[k, iq:iq + nqj] = acc
             acc += float(np.linalg.norm(model.jointPlacements[j].translation)) / _MM
             j = model.parents[j]
     return out
@@ -444,7 +495,7 @@ def reach_bounds(model, joints, radii) -> np.ndarray:
 
 def frame_transforms(robot: RobotModel, q_deg, frame_ids) -> list[tuple[np.ndarray, np.ndarray]]:
     """World placements ``(R, p mm)`` of several model frames at one configuration."""
-    pin.forwardKinematics(robot.model, robot.data, np.radians(np.asarray(q_deg, float)))
+    pin.forwardKinematics(robot.model, robot.data, to_model(robot, q_deg))
     out = []
     for fid in frame_ids:
         M = robot.base * pin.updateFramePlacement(robot.model, robot.data, fid)
@@ -455,7 +506,7 @@ def frame_transforms(robot: RobotModel, q_deg, frame_ids) -> list[tuple[np.ndarr
 def joint_transforms(robot: RobotModel, q_deg) -> tuple[np.ndarray, np.ndarray]:
     """World placements of every joint frame: ``R`` (njoints, 3, 3), ``t`` (njoints, 3) mm;
     index 0 is the robot's base (the fixed links' frame)."""
-    pin.forwardKinematics(robot.model, robot.data, np.radians(_check_q(robot, q_deg)))
+    pin.forwardKinematics(robot.model, robot.data, to_model(robot, _check_q(robot, q_deg)))
     n = robot.model.njoints
     R = np.empty((n, 3, 3))
     t = np.empty((n, 3))
@@ -540,13 +591,14 @@ def joint_transforms_many(robot: RobotModel, Q_deg) -> tuple[np.ndarray, np.ndar
     convention as ``joint_transforms``) -> ``R`` (k, njoints, 3, 3), ``t`` (k, njoints, 3) mm,
     world frame. numpy over the k configurations (Rodrigues per joint); Pinocchio per
     configuration when the model has a joint that ``_chain`` does not cover."""
-    Q = np.radians(np.atleast_2d(np.asarray(Q_deg, dtype=float)))
+    Q = np.atleast_2d(np.asarray(Q_deg, dtype=float))
     if Q.ndim != 2 or Q.shape[1] != robot.nq:
         raise WspcError(Code.BAD_JOINTS, f"joint vectors must have {robot.nq} values, got shape {Q.shape}")
+    Q = to_model(robot, Q)
     ch = _chain(robot)
     k, nj = len(Q), robot.model.njoints
     if ch is None:
-        out = [joint_transforms(robot, np.degrees(q)) for q in Q]
+        out = [joint_transforms(robot, from_model(robot, q)) for q in Q]
         return np.stack([o[0] for o in out]).reshape(k, nj, 3, 3), np.stack([o[1] for o in out]).reshape(k, nj, 3)
     R = np.empty((k, nj, 3, 3))
     t = np.empty((k, nj, 3))
@@ -575,7 +627,7 @@ def tool_mount(robot: RobotModel) -> tuple[int, np.ndarray, np.ndarray]:
 
 def manipulability(robot: RobotModel, q_deg) -> float:
     """Yoshikawa measure sqrt(det(J J^T)) of the tool frame, J in m and rad (m^3)."""
-    pin.computeJointJacobians(robot.model, robot.data, np.radians(_check_q(robot, q_deg)))
+    pin.computeJointJacobians(robot.model, robot.data, to_model(robot, _check_q(robot, q_deg)))
     J = pin.getFrameJacobian(robot.model, robot.data, robot.frame_id, pin.ReferenceFrame.LOCAL)
     return _yoshikawa(J)
 
@@ -635,7 +687,7 @@ def _newton(robot: RobotModel, oMdes: pin.SE3, q: np.ndarray, lo: np.ndarray, hi
 
 
 def _limits_rad(robot: RobotModel) -> tuple[np.ndarray, np.ndarray]:
-    return np.radians(robot.lower_deg), np.radians(robot.upper_deg)
+    return to_model(robot, robot.lower_deg), to_model(robot, robot.upper_deg)
 
 
 def _tols(options: KinematicsOptions) -> tuple[float, float]:
@@ -653,6 +705,10 @@ def _as_pose6(pose) -> np.ndarray:
     return p
 
 
+#: Half-width of the random IK seeds of a prismatic joint without finite limits, mm.
+_SEED_RANGE_MM = 2000.0
+
+
 def _cold_seeds(robot: RobotModel, q_seed_deg, options: KinematicsOptions) -> list[np.ndarray]:
     n = robot.nq
     seeds = []
@@ -660,13 +716,18 @@ def _cold_seeds(robot: RobotModel, q_seed_deg, options: KinematicsOptions) -> li
         seeds.append(np.asarray(q_seed_deg, float))
     if robot.start_joints is not None and robot.start_joints.shape == (n,):
         seeds.append(robot.start_joints)
-    if n == 6:  # the usual UR-style postures: elbow up/down, wrist flipped or not
+    rev = ~robot.prismatic
+    # random seeds span a revolute joint's turn and a prismatic joint's range (capped at 2 m)
+    cap = np.where(rev, 180.0, _SEED_RANGE_MM)
+    lo = np.maximum(robot.lower_deg, -cap)
+    hi = np.minimum(robot.upper_deg, cap)
+    if rev.sum() == 6:  # the usual UR-style postures: elbow up/down, wrist flipped or not
         for s in ([0, -90, 90, -90, -90, 0], [0, -90, -90, 90, 90, 0], [0, -45, 90, -135, -90, 0],
                   [0, -135, -90, -45, 90, 0], [180, -90, 90, -90, -90, 0]):
-            seeds.append(np.array(s, float))
+            seed = (lo + hi) / 2  # a track (prismatic joint) at mid-range
+            seed[rev] = s
+            seeds.append(seed)
     rng = np.random.default_rng(options.seed)
-    lo = np.maximum(robot.lower_deg, -180.0)
-    hi = np.minimum(robot.upper_deg, 180.0)
     while len(seeds) < max(options.restarts, 1):
         seeds.append(rng.uniform(lo, hi))
     return [np.clip(s, robot.lower_deg, robot.upper_deg) for s in seeds[:max(options.restarts, 1)]]
@@ -690,9 +751,9 @@ def solve_ik(robot: RobotModel, pose6, q_seed_deg=None, options: KinematicsOptio
     if warm:
         if q_seed_deg is None:
             raise ValueError("warm=True needs q_seed_deg")
-        q, ok, _ = _newton(robot, oMdes, np.radians(np.clip(q_seed_deg, robot.lower_deg, robot.upper_deg)),
+        q, ok, _ = _newton(robot, oMdes, to_model(robot, np.clip(q_seed_deg, robot.lower_deg, robot.upper_deg)),
                            lo, hi, options.max_iter_warm, tol_p, tol_r, options.damping)
-        return np.degrees(q) if ok else None
+        return from_model(robot, q) if ok else None
     found = []
     for q in _cold_solutions(robot, oMdes, q_seed_deg, options):
         found.append(q)
@@ -711,10 +772,10 @@ def _cold_solutions(robot: RobotModel, oMdes, q_seed_deg, options: KinematicsOpt
     lo, hi = _limits_rad(robot)
     tol_p, tol_r = _tols(options)
     for seed in _cold_seeds(robot, q_seed_deg, options):
-        q, ok, _ = _newton(robot, oMdes, np.radians(seed), lo, hi, options.max_iter_cold,
+        q, ok, _ = _newton(robot, oMdes, to_model(robot, seed), lo, hi, options.max_iter_cold,
                            tol_p, tol_r, options.damping)
         if ok:
-            yield np.degrees(q)
+            yield from_model(robot, q)
 
 
 def ik_solutions(robot: RobotModel, pose6, q_seed_deg=None,
@@ -756,11 +817,12 @@ def ik_along_segment(robot: RobotModel, pose_from, pose_to, q_start,
                      options: KinematicsOptions | None = None) -> JointPath:
     """Follow the straight leg pose_from -> pose_to with IK, warm-starting every sample.
 
-    pose_from, pose_to: (6,) mm / deg. q_start: (n,) degrees at (or near) pose_from; None solves
+    pose_from, pose_to: (6,) mm / deg. q_start: (n,) deg / mm at (or near) pose_from; None solves
     pose_from cold first. The leg is sampled per ``segment_samples``. Returns a ``JointPath``:
-    refused (``ok=False``, never None) when a sample is unreachable, when a joint moves more than
-    ``max_joint_step_deg`` between samples, or when the manipulability falls below
-    ``min_manipulability`` (a wrist, elbow or shoulder singularity).
+    refused (``ok=False``, never None) when a sample is unreachable, when a revolute joint moves
+    more than ``max_joint_step_deg`` between samples (a prismatic one more than
+    ``max_joint_step_mm``), or when the manipulability falls below ``min_manipulability`` (a
+    wrist, elbow or shoulder singularity).
     """
     options = options or KinematicsOptions()
     s, P, R = segment_samples(pose_from, pose_to, robot.convention, options)
@@ -774,7 +836,9 @@ def ik_along_segment(robot: RobotModel, pose_from, pose_to, q_start,
         q0 = _check_q(robot, q_start)
     lo, hi = _limits_rad(robot)
     tol_p, tol_r = _tols(options)
-    jump = math.radians(options.max_joint_step_deg)
+    # per joint, model units (rad / m)
+    jump = np.where(robot.prismatic, options.max_joint_step_mm * _MM, math.radians(options.max_joint_step_deg))
+    rev = ~robot.prismatic
     # All targets at once: tool frame in the model root, metres.
     bR = robot.base_inv.rotation
     bt = robot.base_inv.translation
@@ -783,8 +847,8 @@ def ik_along_segment(robot: RobotModel, pose_from, pose_to, q_start,
     Rm = np.einsum("ij,kjl,lm->kim", bR, R, tR_inv)
     pm = (P * _MM) @ bR.T + bt + np.einsum("ij,kjl,l->ki", bR, R, tt_inv)
     out = np.empty((len(s), n))
-    q_prev = np.radians(np.clip(q0, robot.lower_deg, robot.upper_deg))
-    max_step = 0.0
+    q_prev = to_model(robot, np.clip(q0, robot.lower_deg, robot.upper_deg))
+    max_step = np.zeros(n)  # per joint, model units
     min_w = math.inf
     q_pred = q_prev
     for i in range(len(s)):
@@ -797,23 +861,33 @@ def ik_along_segment(robot: RobotModel, pose_from, pose_to, q_start,
             q, ok, J = _newton(robot, oMdes, q_prev, lo, hi, options.max_iter_warm, tol_p, tol_r,
                                options.damping, exact=True)
         if not ok:
-            return JointPath(False, np.degrees(out[:i]), s[:i], math.degrees(max_step),
-                             min_w if i else 0.0,
-                             f"unreachable at {100 * s[i]:.1f}% of the leg "
-                             f"(x={P[i, 0]:.1f}, y={P[i, 1]:.1f}, z={P[i, 2]:.1f} mm)", float(s[i]), 604)
-        step = float(np.max(np.abs(q - q_prev)))
+            return _joint_path(robot, False, out[:i], s[:i], max_step, min_w if i else 0.0,
+                               f"unreachable at {100 * s[i]:.1f}% of the leg "
+                               f"(x={P[i, 0]:.1f}, y={P[i, 1]:.1f}, z={P[i, 2]:.1f} mm)", float(s[i]), 604)
+        dq = np.abs(q - q_prev)
         w = _yoshikawa(J)
-        max_step = max(max_step, step)
+        np.maximum(max_step, dq, out=max_step)
         min_w = min(min_w, w)
         out[i] = q
-        if step > jump:
-            return JointPath(False, np.degrees(out[:i + 1]), s[:i + 1], math.degrees(max_step), min_w,
-                             f"joint jump of {math.degrees(step):.1f} deg (> {options.max_joint_step_deg:g}) "
-                             f"at {100 * s[i]:.1f}% of the leg", float(s[i]))
+        if np.any(dq > jump):
+            j = int(np.argmax(dq / jump))
+            what = (f"joint jump of {math.degrees(dq[rev].max()):.1f} deg (> {options.max_joint_step_deg:g})"
+                    if rev[j] else f"prismatic joint jump of {dq[j] / _MM:.1f} mm (> {options.max_joint_step_mm:g})")
+            return _joint_path(robot, False, out[:i + 1], s[:i + 1], max_step, min_w,
+                               f"{what} at {100 * s[i]:.1f}% of the leg", float(s[i]))
         if w < options.min_manipulability:
-            return JointPath(False, np.degrees(out[:i + 1]), s[:i + 1], math.degrees(max_step), min_w,
-                             f"near a singularity at {100 * s[i]:.1f}% of the leg (manipulability "
-                             f"{w:.2e} < {options.min_manipulability:.0e})", float(s[i]))
+            return _joint_path(robot, False, out[:i + 1], s[:i + 1], max_step, min_w,
+                               f"near a singularity at {100 * s[i]:.1f}% of the leg (manipulability "
+                               f"{w:.2e} < {options.min_manipulability:.0e})", float(s[i]))
         q_pred = np.minimum(np.maximum(2.0 * q - q_prev, lo), hi) if i else q
         q_prev = q
-    return JointPath(True, np.degrees(out), s, math.degrees(max_step), min_w)
+    return _joint_path(robot, True, out, s, max_step, min_w)
+
+
+def _joint_path(robot: RobotModel, ok: bool, q_model: np.ndarray, s: np.ndarray, max_step: np.ndarray,
+                min_w: float, reason: str = "", where: float | None = None, code: int = 0) -> JointPath:
+    """A ``JointPath`` from model-unit samples and the per-joint largest steps (rad / m)."""
+    step = from_model(robot, max_step)
+    rev = ~robot.prismatic
+    return JointPath(ok, from_model(robot, q_model), s, float(step[rev].max(initial=0.0)), min_w,
+                     reason, where, code, float(step[robot.prismatic].max(initial=0.0)))

@@ -14,6 +14,8 @@ a depth-first search tries the heuristic order first (shoulder lift, elbow, base
 backtracks, each single-axis sweep checked continuously with ``collision.check_leg`` (a
 single-axis move is exactly a straight joint-space path, for which the bound of the collision
 module is proven). Moves that change an axis by less than ``min_move_deg`` are dropped.
+Axis values are the robot's public joint units: degrees, and mm for a prismatic axis (a linear
+track), so ``Move A7 850`` moves a rail to 850 mm.
 
 Program text (``recovery_program``): SoftMC names axes A1..A32 and a MOVE given an axis and
 a target moves that axis alone, absolute by default; a task must attach an element before it
@@ -47,17 +49,17 @@ class RecoveryOptions:
 
     #: The target TCP is at least this far inside the workspace walls, mm.
     inset_mm: float = 10.0
-    #: Axis changes smaller than this are not emitted, degrees.
+    #: Axis changes smaller than this are not emitted, degrees (mm on a prismatic axis).
     min_move_deg: float = 1e-3
     #: How many workspaces (nearest first) are tried.
     max_workspaces: int = 16
-    #: Decimals of the emitted target angles (degrees).
+    #: Decimals of the emitted targets (degrees, mm on a prismatic axis).
     decimals: int = 3
 
 
 @dataclass(frozen=True, eq=False)
 class RecoveryPlan:
-    """``moves``: ((axis 1..n, target deg), ...); ``q_path`` (m+1, n) the configuration before
+    """``moves``: ((axis 1..n, target deg or mm), ...); ``q_path`` (m+1, n) the configuration before
     and after each move; ``workspace`` the number reached; ``tcp_end`` (6,) mm/deg."""
 
     moves: tuple[tuple[int, float], ...]
@@ -130,7 +132,7 @@ def _search(ctx: RobotContext, q0: np.ndarray, target: np.ndarray, copts: Collis
 
 def plan_recovery(ctx: RobotContext, wset: WorkspaceSet | None, q_deg, active=None,
                   options: RecoveryOptions | None = None) -> RecoveryPlan:
-    """Single-axis moves from joints ``q_deg`` (deg) that end with the TCP inside a workspace.
+    """Single-axis moves from joints ``q_deg`` (deg, mm on a prismatic axis) that end with the TCP inside a workspace.
 
     ``active``: workspace numbers to consider (None: all). Returns a ``RecoveryPlan`` (no moves
     when the TCP is already inside). Raises ``WspcError`` 408 (bad joints), 603 (the start
@@ -141,7 +143,7 @@ def plan_recovery(ctx: RobotContext, wset: WorkspaceSet | None, q_deg, active=No
     robot = ctx.robot
     q0 = np.asarray(q_deg, dtype=float).reshape(-1) if np.ndim(q_deg) else np.array([q_deg], float)
     if q0.shape != (robot.nq,) or not np.all(np.isfinite(q0)):
-        raise WspcError(Code.BAD_JOINTS, f"joints must be {robot.nq} finite numbers (degrees), got {np.asarray(q_deg).tolist()}")
+        raise WspcError(Code.BAD_JOINTS, f"joints must be {robot.nq} finite numbers (degrees, mm for a prismatic joint), got {np.asarray(q_deg).tolist()}")
     if np.any(q0 < robot.lower_deg - 1e-9) or np.any(q0 > robot.upper_deg + 1e-9):
         raise WspcError(Code.BAD_JOINTS, "joints outside the robot's limits "
                              f"[{robot.lower_deg.round(1).tolist()}, {robot.upper_deg.round(1).tolist()}]")
@@ -167,7 +169,7 @@ def plan_recovery(ctx: RobotContext, wset: WorkspaceSet | None, q_deg, active=No
         q_t = solve_ik(robot, pose, q0, kin_near)
         if q_t is None:
             continue
-        q_t = _nearest_turn(q_t, q0, robot.lower_deg, robot.upper_deg)
+        q_t = _nearest_turn(q_t, q0, robot.lower_deg, robot.upper_deg, ~robot.prismatic)
         q_t = np.round(q_t, options.decimals)
         pt = tcp_positions(robot, q_t[None])[0]
         if not wset.contains(pt[None])[0][wset.position_of(n)]:
@@ -190,10 +192,12 @@ def plan_recovery(ctx: RobotContext, wset: WorkspaceSet | None, q_deg, active=No
                          f"({tried} reachable collision-free targets tried)")
 
 
-def _nearest_turn(q: np.ndarray, ref: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """Same pose, each joint shifted by whole turns to be closest to ``ref`` within limits."""
+def _nearest_turn(q: np.ndarray, ref: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                  revolute: np.ndarray) -> np.ndarray:
+    """Same pose, each revolute joint shifted by whole turns to be closest to ``ref`` within
+    limits (a prismatic joint has no turns)."""
     out = q.copy()
-    for i in range(len(q)):
+    for i in np.flatnonzero(revolute):
         k = np.round((ref[i] - q[i]) / 360.0)
         for cand in (q[i] + 360.0 * k, q[i] + 360.0 * (k - 1), q[i] + 360.0 * (k + 1)):
             if lo[i] <= cand <= hi[i] and abs(cand - ref[i]) < abs(out[i] - ref[i]):
@@ -203,10 +207,10 @@ def _nearest_turn(q: np.ndarray, ref: np.ndarray, lo: np.ndarray, hi: np.ndarray
 
 def recovery_program(robot_name: str, moves, decimals: int = 3) -> str:
     """MC-Basic task text for the moves: ``Program``, ``Attach A<n>`` for each axis moved, per
-    move ``Move A<n> <deg>`` (absolute target) followed by ``While A<n>.IsMoving > 0`` /
+    move ``Move A<n> <target>`` (absolute, degrees or mm for a prismatic axis) followed by ``While A<n>.IsMoving > 0`` /
     ``End While`` (the wiki's idiom to wait for the profiler: the next axis must not start
     before this one stops, the sweeps were checked one at a time), then ``Detach A<n>`` and
-    ``End Program``. ``moves``: ((axis 1..n, target deg), ...)."""
+    ``End Program``. ``moves``: ((axis 1..n, target deg / mm), ...)."""
     lines = [f"' Recovery of {robot_name} into a workspace (rule 14: separate axis movements)",
              "Program"]
     axes = sorted({int(a) for a, _ in moves}) if moves else []

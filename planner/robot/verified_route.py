@@ -43,8 +43,8 @@ class VerifiedRoute:
 
     route : the legal route (detours included as ordinary inside moves)
     legs : one ``LegReport`` per move of ``route.moves``: ``min_clearance_mm``,
-        ``max_joint_step_deg``, ``min_manipulability``, ``q_path`` (k, 6) deg
-    q_start : (6,) deg, the joints at the start
+        ``max_joint_step_deg``, ``min_manipulability``, ``q_path`` (k, n) deg (mm on a prismatic joint)
+    q_start : (n,) deg / mm, the joints at the start
     detoured : indices of the moves that come from OMPL detours
     """
 
@@ -56,7 +56,7 @@ class VerifiedRoute:
 
     @property
     def joint_path(self) -> np.ndarray:
-        """(k, 6) deg: the joints along the whole route, sample by sample."""
+        """(k, n) deg / mm: the joints along the whole route, sample by sample."""
         parts = [self.q_start[None]] + [leg.q_path[1:] for leg in self.legs]
         return np.concatenate(parts, axis=0)
 
@@ -140,7 +140,7 @@ def plan_verified_route(cell: Cell, start, goal, options: RouteOptions = RouteOp
     start, goal : (6,) poses, mm / deg
     options : RouteOptions (the router's)
     ctx : a ``RobotContext`` from ``verify.make_context`` (built once per cell; made if None)
-    q_start : (6,) deg, the joints at the start; None solves IK at the start (collision-free)
+    q_start : (n,) deg / mm, the joints at the start; None solves IK at the start (collision-free)
     verify_options, detour_options : the robot checks' options
 
     Raises
