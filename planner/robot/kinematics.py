@@ -33,6 +33,7 @@ from planner.model import geometry as geo
 from planner.model.cell import Pose, RobotSpec
 from planner.model.errors import Code, WspcError
 from planner.io.urdf_check import check_urdf
+from planner.robot import ik_kernel
 
 __all__ = [
     "JointPath",
@@ -686,6 +687,34 @@ def _newton(robot: RobotModel, oMdes: pin.SE3, q: np.ndarray, lo: np.ndarray, hi
     return q, False, J
 
 
+def _newton_warm(model, data, fid: int, oMdes: pin.SE3, q: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                 max_iter: int, tol_p: float, tol_r: float, eye: np.ndarray):
+    """``_newton`` with ``exact=False`` (a warm sample), the same iterates and result, with fewer
+    calls: ``computeJointJacobians`` does the forward kinematics too (its placements are
+    bit-identical to ``forwardKinematics``'), so one pass per iteration gives the error and,
+    if needed, the Jacobian; the convergence test runs on Python floats. ``eye``: damping * I."""
+    q = q.copy()
+    J = None
+    for it in range(max_iter + 1):
+        pin.computeJointJacobians(model, data, q)
+        err = pin.log6(pin.updateFramePlacement(model, data, fid).actInv(oMdes)).vector
+        e0, e1, e2, e3, e4, e5 = err.tolist()
+        if math.sqrt(e0 * e0 + e1 * e1 + e2 * e2) < tol_p and math.sqrt(e3 * e3 + e4 * e4 + e5 * e5) < tol_r:
+            if J is None:
+                J = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL)
+            return q, True, J
+        if it == max_iter:
+            break
+        J = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL)
+        A = J @ J.T + eye
+        x, info = lapack.dposv(A, err)[1:]
+        if info != 0:
+            x = np.linalg.lstsq(A, err, rcond=None)[0]
+        q += J.T @ x
+        np.minimum(np.maximum(q, lo, out=q), hi, out=q)
+    return q, False, J
+
+
 def _limits_rad(robot: RobotModel) -> tuple[np.ndarray, np.ndarray]:
     return to_model(robot, robot.lower_deg), to_model(robot, robot.upper_deg)
 
@@ -797,19 +826,32 @@ def ik_solutions(robot: RobotModel, pose6, q_seed_deg=None,
 def segment_samples(pose_from, pose_to, convention: str, options: KinematicsOptions):
     """Samples of a straight leg: ``s (k,)``, positions ``(k, 3)`` mm, rotations ``(k, 3, 3)``.
 
-    Position is linear, orientation slerp; k - 1 steps so that no step exceeds
+    Position is linear, orientation slerp (Ra exp(s log(Ra^T Rb)), the geodesic, as scipy's
+    ``Slerp``, here by Rodrigues over all samples at once); k - 1 steps so that no step exceeds
     ``eef_step_mm`` nor ``eef_step_deg``.
     """
     a, b = _as_pose6(pose_from), _as_pose6(pose_to)
-    Ra = geo.rotation_from_euler(a[3:], convention)
-    Rb = geo.rotation_from_euler(b[3:], convention)
-    rots = Rotation.from_matrix(np.stack([Ra, Rb]))
-    angle = math.degrees((rots[0].inv() * rots[1]).magnitude())
-    dist = float(np.linalg.norm(b[:3] - a[:3]))
-    n = max(1, math.ceil(max(dist / options.eef_step_mm, angle / options.eef_step_deg) - 1e-9))
-    s = np.linspace(0.0, 1.0, n + 1)
+    Ra, Rb = geo.rotation_from_euler(np.stack([a[3:], b[3:]]), convention)
+    # the relative rotation Ra^T Rb: sin(theta) * axis from its skew part, theta by atan2
+    # (accurate at every angle)
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = (Ra.T @ Rb).tolist()
+    sx, sy, sz = (m21 - m12) / 2, (m02 - m20) / 2, (m10 - m01) / 2
+    sin_t = math.sqrt(sx * sx + sy * sy + sz * sz)
+    theta = math.atan2(sin_t, (m00 + m11 + m22 - 1) / 2)
+    dist = math.dist(a[:3], b[:3])
+    n = max(1, math.ceil(max(dist / options.eef_step_mm, math.degrees(theta) / options.eef_step_deg) - 1e-9))
+    s = np.arange(n + 1) * (1.0 / n)  # np.linspace(0, 1, n + 1), bit for bit, without its overhead
+    s[-1] = 1.0
     P = a[:3] + s[:, None] * (b[:3] - a[:3])
-    R = Slerp([0.0, 1.0], rots)(s).as_matrix()
+    if sin_t == 0.0 and theta == 0.0:
+        return s, P, np.broadcast_to(Ra, (n + 1, 3, 3)).copy()
+    if theta > math.pi - 1e-3:  # near a half turn the skew part loses the axis: scipy's Slerp
+        return s, P, Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([Ra, Rb])))(s).as_matrix()
+    ux, uy, uz = sx / sin_t, sy / sin_t, sz / sin_t
+    K = np.array([[0.0, -uz, uy], [uz, 0.0, -ux], [-uy, ux, 0.0]])
+    RK = Ra @ K
+    R = (Ra + np.sin(s * theta)[:, None, None] * RK
+         + (1.0 - np.cos(s * theta))[:, None, None] * (RK @ K))
     return s, P, R
 
 
@@ -822,7 +864,12 @@ def ik_along_segment(robot: RobotModel, pose_from, pose_to, q_start,
     refused (``ok=False``, never None) when a sample is unreachable, when a revolute joint moves
     more than ``max_joint_step_deg`` between samples (a prismatic one more than
     ``max_joint_step_mm``), or when the manipulability falls below ``min_manipulability`` (a
-    wrist, elbow or shoulder singularity).
+    wrist, elbow or shoulder singularity); the first such sample decides.
+
+    Where the time goes (per sample, usually one Newton step and one converged check): two
+    Pinocchio FK passes (one with the joint Jacobians), two log6, one 6x6 LAPACK solve and one
+    LU for the manipulability; the rest is kept off the per-sample path (targets, joint steps and
+    the result built with numpy per leg, the checks on Python floats).
     """
     options = options or KinematicsOptions()
     s, P, R = segment_samples(pose_from, pose_to, robot.convention, options)
@@ -838,50 +885,95 @@ def ik_along_segment(robot: RobotModel, pose_from, pose_to, q_start,
     tol_p, tol_r = _tols(options)
     # per joint, model units (rad / m)
     jump = np.where(robot.prismatic, options.max_joint_step_mm * _MM, math.radians(options.max_joint_step_deg))
-    rev = ~robot.prismatic
     # All targets at once: tool frame in the model root, metres.
     bR = robot.base_inv.rotation
     bt = robot.base_inv.translation
     tR_inv = robot.tcp_inv.rotation
     tt_inv = robot.tcp_inv.translation
-    Rm = np.einsum("ij,kjl,lm->kim", bR, R, tR_inv)
-    pm = (P * _MM) @ bR.T + bt + np.einsum("ij,kjl,l->ki", bR, R, tt_inv)
-    out = np.empty((len(s), n))
-    q_prev = to_model(robot, np.clip(q0, robot.lower_deg, robot.upper_deg))
-    max_step = np.zeros(n)  # per joint, model units
-    min_w = math.inf
-    q_pred = q_prev
-    for i in range(len(s)):
-        oMdes = pin.SE3(np.ascontiguousarray(Rm[i]), pm[i])
+    Rm = bR @ R @ tR_inv
+    pm = (P * _MM) @ bR.T + bt + (R @ tt_inv) @ bR.T
+    k = len(s)
+    out = np.empty((k + 1, n))  # row 0: the start, row i + 1: sample i (model units)
+    out[0] = to_model(robot, np.clip(q0, robot.lower_deg, robot.upper_deg))
+    ch = _chain(robot) if ik_kernel.loaded() else None
+    if ch is not None:
+        frame = robot.model.frames[robot.frame_id]
+        fj = int(frame.parentJoint)
+        support = np.array([j for j in robot.model.supports[fj] if j > 0], np.int64)
+        kargs = (ch.parents.astype(np.int64), ch.R, ch.t, ch.axis, ch.prismatic, ch.iq.astype(np.int64),
+                 support, fj, np.array(frame.placement.rotation), np.array(frame.placement.translation),
+                 lo, hi, jump, tol_p, tol_r, options.damping, options.max_iter_warm, options.min_manipulability)
+    i, min_w = 0, math.inf
+    while True:  # the compiled loop hands back the samples that need the exact fallback
+        if ch is not None:
+            status, i, min_w, w = ik_kernel.run(i, out, Rm, pm, *kargs, min_w)
+            if status != ik_kernel.NEED_PY:
+                break
+        status, i, min_w, w = _interpreted_samples(robot, i, i + 1 if ch is not None else k, out, Rm, pm,
+                                                   lo, hi, jump, tol_p, tol_r, options, min_w)
+        if status != ik_kernel.DONE or i >= k:
+            break
+    if status == ik_kernel.DONE:
+        return _joint_path(robot, True, out[1:], s, _steps(out), min_w)
+    m = i + (status != ik_kernel.UNREACHABLE)  # samples solved: the refused one unless unreachable
+    if status == ik_kernel.UNREACHABLE:
+        reason, code = (f"unreachable at {100 * s[i]:.1f}% of the leg "
+                        f"(x={P[i, 0]:.1f}, y={P[i, 1]:.1f}, z={P[i, 2]:.1f} mm)"), 604
+    elif status == ik_kernel.JUMP:
+        dq = np.abs(out[m] - out[m - 1])
+        j = int(np.argmax(dq / jump))
+        rev = ~robot.prismatic
+        reason, code = (f"joint jump of {math.degrees(dq[rev].max()):.1f} deg (> {options.max_joint_step_deg:g}) "
+                        if rev[j] else f"prismatic joint jump of {dq[j] / _MM:.1f} mm "
+                        f"(> {options.max_joint_step_mm:g}) ") + f"at {100 * s[i]:.1f}% of the leg", 0
+    else:
+        reason, code = (f"near a singularity at {100 * s[i]:.1f}% of the leg (manipulability "
+                        f"{w:.2e} < {options.min_manipulability:.0e})"), 0
+    return _joint_path(robot, False, out[1:m + 1], s[:m], _steps(out[:m + 1]), min_w if m else 0.0,
+                       reason, float(s[i]), code)
+
+
+def _interpreted_samples(robot: RobotModel, i0: int, i1: int, out: np.ndarray, Rm, pm, lo, hi,
+                         jump: np.ndarray, tol_p: float, tol_r: float, options: KinematicsOptions,
+                         min_w: float):
+    """Samples i0..i1-1 of ``ik_along_segment`` with Pinocchio, into out[i + 1] (model units):
+    the same contract as ``ik_kernel.run`` (``(status, i, min_w, w_i)``)."""
+    model, data, fid = robot.model, robot.data, robot.frame_id
+    eye = _EYE6 * options.damping
+    max_iter = options.max_iter_warm
+    jumps = jump.tolist()
+    jump_all = jumps[0] if np.all(jump == jump[0]) else None  # one threshold: a max() suffices
+    oMdes = pin.SE3.Identity()  # one target object, refilled per sample
+    for i in range(i0, i1):
+        oMdes.rotation = Rm[i]
+        oMdes.translation = pm[i]
+        q_prev = out[i]
         # Warm start by linear extrapolation of the last two samples: the prediction error is
         # second order in the step, so one Newton step usually converges.
-        q, ok, J = _newton(robot, oMdes, q_pred, lo, hi, options.max_iter_warm, tol_p, tol_r,
-                           options.damping, exact=False)
-        if not ok and q_pred is not q_prev:
-            q, ok, J = _newton(robot, oMdes, q_prev, lo, hi, options.max_iter_warm, tol_p, tol_r,
+        q_pred = q_prev if i < 2 else np.minimum(np.maximum(2.0 * q_prev - out[i - 1], lo), hi)
+        q, ok, J = _newton_warm(model, data, fid, oMdes, q_pred, lo, hi, max_iter, tol_p, tol_r, eye)
+        if not ok and i >= 2:
+            q, ok, J = _newton(robot, oMdes, q_prev, lo, hi, max_iter, tol_p, tol_r,
                                options.damping, exact=True)
         if not ok:
-            return _joint_path(robot, False, out[:i], s[:i], max_step, min_w if i else 0.0,
-                               f"unreachable at {100 * s[i]:.1f}% of the leg "
-                               f"(x={P[i, 0]:.1f}, y={P[i, 1]:.1f}, z={P[i, 2]:.1f} mm)", float(s[i]), 604)
-        dq = np.abs(q - q_prev)
+            return ik_kernel.UNREACHABLE, i, min_w, 0.0
+        out[i + 1] = q
         w = _yoshikawa(J)
-        np.maximum(max_step, dq, out=max_step)
         min_w = min(min_w, w)
-        out[i] = q
-        if np.any(dq > jump):
-            j = int(np.argmax(dq / jump))
-            what = (f"joint jump of {math.degrees(dq[rev].max()):.1f} deg (> {options.max_joint_step_deg:g})"
-                    if rev[j] else f"prismatic joint jump of {dq[j] / _MM:.1f} mm (> {options.max_joint_step_mm:g})")
-            return _joint_path(robot, False, out[:i + 1], s[:i + 1], max_step, min_w,
-                               f"{what} at {100 * s[i]:.1f}% of the leg", float(s[i]))
+        dq = (q - q_prev).tolist()
+        if (max(map(abs, dq)) > jump_all if jump_all is not None
+                else any(abs(d) > t for d, t in zip(dq, jumps))):
+            return ik_kernel.JUMP, i, min_w, w
         if w < options.min_manipulability:
-            return _joint_path(robot, False, out[:i + 1], s[:i + 1], max_step, min_w,
-                               f"near a singularity at {100 * s[i]:.1f}% of the leg (manipulability "
-                               f"{w:.2e} < {options.min_manipulability:.0e})", float(s[i]))
-        q_pred = np.minimum(np.maximum(2.0 * q - q_prev, lo), hi) if i else q
-        q_prev = q
-    return _joint_path(robot, True, out, s, max_step, min_w)
+            return ik_kernel.SINGULAR, i, min_w, w
+    return ik_kernel.DONE, i1, min_w, 0.0
+
+
+def _steps(q_model: np.ndarray) -> np.ndarray:
+    """(n,) the largest absolute change of each joint between successive rows (zeros for < 2)."""
+    if len(q_model) < 2:
+        return np.zeros(q_model.shape[1])
+    return np.abs(np.diff(q_model, axis=0)).max(axis=0)
 
 
 def _joint_path(robot: RobotModel, ok: bool, q_model: np.ndarray, s: np.ndarray, max_step: np.ndarray,

@@ -1,8 +1,8 @@
 """``ik_along_segment`` as it was at the start of session 4 (one Pinocchio FK, log6, Jacobian and
 LAPACK solve per Newton iteration, SE3 objects per sample), kept as a test-only reference: the
 faster ``kinematics.ik_along_segment`` must give the same verdicts, reasons and joint paths
-(tests/robot/test_kinematics.py). Frozen: revolute joints only (degrees), as it was then. The
-sampling (``segment_samples``) and the cold solve of a missing start are the module's own."""
+(tests/robot/test_kinematics.py). Frozen: revolute joints only (degrees), as it was then,
+sampling included (scipy's Slerp); the cold solve of a missing start is the module's own."""
 from __future__ import annotations
 
 import math
@@ -10,14 +10,16 @@ import math
 import numpy as np
 import pinocchio as pin
 from scipy.linalg import lapack
+from scipy.spatial.transform import Rotation, Slerp
 
+from planner.model import geometry as geo
 from planner.robot.kinematics import (
     JointPath,
     KinematicsOptions,
     RobotModel,
+    _as_pose6,
     _check_q,
     _yoshikawa,
-    segment_samples,
     solve_ik,
 )
 
@@ -51,6 +53,20 @@ def _newton(robot, oMdes, q, lo, hi, max_iter, tol_p, tol_r, damping, exact=True
         q += Jl.T @ x
         np.minimum(np.maximum(q, lo, out=q), hi, out=q)
     return q, False, J
+
+
+def segment_samples(pose_from, pose_to, convention: str, options: KinematicsOptions):
+    a, b = _as_pose6(pose_from), _as_pose6(pose_to)
+    Ra = geo.rotation_from_euler(a[3:], convention)
+    Rb = geo.rotation_from_euler(b[3:], convention)
+    rots = Rotation.from_matrix(np.stack([Ra, Rb]))
+    angle = math.degrees((rots[0].inv() * rots[1]).magnitude())
+    dist = float(np.linalg.norm(b[:3] - a[:3]))
+    n = max(1, math.ceil(max(dist / options.eef_step_mm, angle / options.eef_step_deg) - 1e-9))
+    s = np.linspace(0.0, 1.0, n + 1)
+    P = a[:3] + s[:, None] * (b[:3] - a[:3])
+    R = Slerp([0.0, 1.0], rots)(s).as_matrix()
+    return s, P, R
 
 
 def reference_ik_along_segment(robot: RobotModel, pose_from, pose_to, q_start,

@@ -84,9 +84,12 @@ def test_rail_moves_every_link_by_its_travel(robot):
                 assert np.abs(M.translation * 1000 - tq[j]).max() < 1e-9
 
 
-def test_ik_along_a_leg_that_needs_the_rail(robot):
+def test_ik_along_a_leg_that_needs_the_rail(robot, monkeypatch):
     """A 1500 mm straight leg along the rail: beyond the UR5's reach (850 mm) without it. Every
     sample is on the line (FK), the rail does most of the travel, in mm."""
+    from planner.robot import ik_kernel
+
+    monkeypatch.setattr(ik_kernel, "_KERNEL", None)  # the interpreted loop first
     q0 = np.r_[200.0, ARM]
     a = kin.tcp_pose(robot, q0)
     axis = np.array([np.cos(np.radians(BASE_YAW)), np.sin(np.radians(BASE_YAW)), 0.0])
@@ -100,6 +103,11 @@ def test_ik_along_a_leg_that_needs_the_rail(robot):
     assert jp.q[-1, 0] - jp.q[0, 0] > 1000.0  # the rail moved (mm), the arm could not do it alone
     assert 0 < jp.max_joint_step_mm <= kin.KinematicsOptions().max_joint_step_mm
     assert jp.max_joint_step_deg < kin.KinematicsOptions().max_joint_step_deg
+    # the compiled loop (prismatic joint included) follows the same path
+    monkeypatch.undo()
+    assert ik_kernel.warm()
+    jk = kin.ik_along_segment(robot, a, b, q0)
+    assert jk.ok and np.abs(jk.q - jp.q).max() < 1e-6
     # a tighter rail step limit refuses the same leg, naming the rail in mm
     tight = kin.KinematicsOptions(max_joint_step_mm=0.5)
     jp2 = kin.ik_along_segment(robot, a, b, q0, tight)
