@@ -1,8 +1,10 @@
 """Robot checks on the UR5 example cell: warm-started IK, leg verification, end to end.
 
 * ``ik_us_per_sample``: ``kinematics.ik_along_segment`` (warm start, linear extrapolation) over
-  the legs, per sample (best of 5 passes); baseline: ``solve_ik`` cold (full restart loop, seeded by the previous
-  sample so that it stays on the same branch) at the same samples.
+  the legs, per sample (best of 5 passes), with the compiled loop (``ik_kernel.warm()``: this is
+  a long-running process); ``ik_interpreted_us_per_sample`` the same with the interpreted
+  (Pinocchio) loop that a one-off command uses; baseline: ``solve_ik`` cold (full restart loop,
+  seeded by the previous sample so that it stays on the same branch) at the same samples.
 * ``verify_speedup_vs_naive``: ``verify.verify_leg`` (warm IK every 2 mm / 2 deg + continuous
   FCL with a proven bound) vs the naive check: IK from scratch every 1 mm / 1 deg and discrete
   FCL distance at every such sample (joint steps, manipulability and margin checked alike).
@@ -30,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from planner.robot import ik_kernel
 from planner.robot import kinematics as kin
 from planner.routing import router as routing
 from planner.rules.validation import load_cell
@@ -157,6 +160,7 @@ def _end_to_end(cell_path, ctx, pairs, naive: bool):
 
 
 def run(quick: bool) -> dict:
+    ik_kernel.warm()  # a long-running process: the compiled IK loop (loaded once, ~1 s)
     rng = np.random.default_rng(5)
     t0 = time.perf_counter()
     ctx = make_context(load_cell(CELL))
@@ -174,8 +178,16 @@ def run(quick: bool) -> dict:
     n_samples, t_ik, t_cold, n_cold = 0, 0.0, 0.0, 0
     n_samples = sum(len(kin.ik_along_segment(c.robot, pa, pb, q0, c.options.kinematics).s)
                     for c, pa, pb, q0 in legs)
-    t_ik = best_time(lambda: [kin.ik_along_segment(c.robot, pa, pb, q0, c.options.kinematics)
-                              for c, pa, pb, q0 in legs], repeat=5)
+
+    def all_legs():
+        return [kin.ik_along_segment(c.robot, pa, pb, q0, c.options.kinematics) for c, pa, pb, q0 in legs]
+
+    kernel, ik_kernel._KERNEL = ik_kernel._KERNEL, None  # the interpreted loop, for comparison
+    try:
+        t_interp = best_time(all_legs, repeat=5)
+    finally:
+        ik_kernel._KERNEL = kernel
+    t_ik = best_time(all_legs, repeat=5)
     for c, pa, pb, q0 in legs:
         s, P, R = kin.segment_samples(pa, pb, c.robot.convention, c.options.kinematics)
         from planner.model import geometry as geo
@@ -190,6 +202,7 @@ def run(quick: bool) -> dict:
             n_cold += 1
         t_cold += time.perf_counter() - t1
     us_ik = t_ik / max(n_samples, 1) * 1e6
+    us_interp = t_interp / max(n_samples, 1) * 1e6
     us_cold = t_cold / max(n_cold, 1) * 1e6
     # Leg verification: ours vs naive, verdicts compared.
     t_ours = t_naive = 0.0
@@ -212,6 +225,8 @@ def run(quick: bool) -> dict:
         "ik_us_per_sample": round(us_ik, 1),
         "ik_cold_us_per_sample": round(us_cold, 1),
         "ik_speedup_vs_cold": round(us_cold / us_ik, 1),
+        "ik_interpreted_us_per_sample": round(us_interp, 1),
+        "ik_interpreted_speedup_vs_cold": round(us_cold / us_interp, 1),
         "verify_ms_per_leg": round(t_ours / len(legs) * 1e3, 2),
         "verify_naive_ms_per_leg": round(t_naive / len(legs) * 1e3, 2),
         "verify_speedup_vs_naive": round(t_naive / t_ours, 1),

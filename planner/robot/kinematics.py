@@ -895,21 +895,17 @@ def ik_along_segment(robot: RobotModel, pose_from, pose_to, q_start,
     k = len(s)
     out = np.empty((k + 1, n))  # row 0: the start, row i + 1: sample i (model units)
     out[0] = to_model(robot, np.clip(q0, robot.lower_deg, robot.upper_deg))
-    ch = _chain(robot) if ik_kernel.loaded() else None
-    if ch is not None:
-        frame = robot.model.frames[robot.frame_id]
-        fj = int(frame.parentJoint)
-        support = np.array([j for j in robot.model.supports[fj] if j > 0], np.int64)
-        kargs = (ch.parents.astype(np.int64), ch.R, ch.t, ch.axis, ch.prismatic, ch.iq.astype(np.int64),
-                 support, fj, np.array(frame.placement.rotation), np.array(frame.placement.translation),
-                 lo, hi, jump, tol_p, tol_r, options.damping, options.max_iter_warm, options.min_manipulability)
+    chain = _kernel_chain(robot) if ik_kernel.loaded() else None
+    if chain is not None:
+        kargs = (*chain, lo, hi, jump, tol_p, tol_r, options.damping, options.max_iter_warm,
+                 options.min_manipulability)
     i, min_w = 0, math.inf
     while True:  # the compiled loop hands back the samples that need the exact fallback
-        if ch is not None:
+        if chain is not None:
             status, i, min_w, w = ik_kernel.run(i, out, Rm, pm, *kargs, min_w)
             if status != ik_kernel.NEED_PY:
                 break
-        status, i, min_w, w = _interpreted_samples(robot, i, i + 1 if ch is not None else k, out, Rm, pm,
+        status, i, min_w, w = _interpreted_samples(robot, i, i + 1 if chain is not None else k, out, Rm, pm,
                                                    lo, hi, jump, tol_p, tol_r, options, min_w)
         if status != ik_kernel.DONE or i >= k:
             break
@@ -931,6 +927,29 @@ def ik_along_segment(robot: RobotModel, pose_from, pose_to, q_start,
                         f"{w:.2e} < {options.min_manipulability:.0e})"), 0
     return _joint_path(robot, False, out[1:m + 1], s[:m], _steps(out[:m + 1]), min_w if m else 0.0,
                        reason, float(s[i]), code)
+
+
+_KERNEL_CHAINS: dict = {}
+
+
+def _kernel_chain(robot: RobotModel) -> tuple | None:
+    """The chain arguments of ``ik_kernel.run`` (cached per model and tool frame): parents,
+    placements, axes, prismatic, q indices, the joints that move the tool frame, its joint and
+    placement (metres). None when ``_chain`` does not cover the model."""
+    key = (id(robot.model), robot.frame_id)
+    hit = _KERNEL_CHAINS.get(key)
+    if hit is not None and hit[0] is robot.model:
+        return hit[1]
+    ch = _chain(robot)
+    out = None
+    if ch is not None:
+        frame = robot.model.frames[robot.frame_id]
+        fj = int(frame.parentJoint)
+        support = np.array([j for j in robot.model.supports[fj] if j > 0], np.int64)
+        out = (ch.parents.astype(np.int64), ch.R, ch.t, ch.axis, ch.prismatic, ch.iq.astype(np.int64),
+               support, fj, np.array(frame.placement.rotation), np.array(frame.placement.translation))
+    _KERNEL_CHAINS[key] = (robot.model, out)
+    return out
 
 
 def _interpreted_samples(robot: RobotModel, i0: int, i1: int, out: np.ndarray, Rm, pm, lo, hi,
