@@ -29,21 +29,24 @@ __all__ = ["DONE", "JUMP", "NEED_PY", "SINGULAR", "UNREACHABLE", "loaded", "run"
 DONE, UNREACHABLE, JUMP, SINGULAR, NEED_PY = 0, 1, 2, 3, 4
 
 _KERNEL = None
+_FK_MANY = None
 _FAILED = False
+_JITTED = False
 #: the module's functions compiled by ``_build``, callees first (numba resolves each callee
 #: among this module's globals when it compiles the caller)
-_COMPILED = ("_fk", "_log6", "_jacobian", "_absdet", "_yoshikawa", "_cholesky_solve", "_samples")
+_COMPILED = ("_fk", "_log6", "_jacobian", "_absdet", "_yoshikawa", "_cholesky_solve", "_samples",
+             "_fk_many")
 
 
-def _fk(Q, parents, Rpl, tpl, axis, prism, iq, fj, Rf, tf, oR, ot, Rt, tt, M):  # pragma: no cover
-    """Placements (model root) of every joint into oR (nj, 3, 3), ot (nj, 3) and of the tool
-    frame into Rt, tt at Q (rad / m); Pinocchio's composition oMi = oMparent * placement *
-    motion. ``M`` (3, 3) scratch."""
+def _fk(Q, parents, Rpl, tpl, axis, prism, iq, fj, Rf, tf, oR, ot, Rt, tt, M, R0, t0):  # pragma: no cover
+    """Placements of every joint into oR (nj, 3, 3), ot (nj, 3) and of the tool frame into Rt,
+    tt at Q (rad / m), relative to the frame where the root (joint 0) is at R0, t0; Pinocchio's
+    composition oMi = oMparent * placement * motion. ``M`` (3, 3) scratch."""
     nj = parents.shape[0]
     for a in range(3):
         for b in range(3):
-            oR[0, a, b] = 1.0 if a == b else 0.0
-        ot[0, a] = 0.0
+            oR[0, a, b] = R0[a, b]
+        ot[0, a] = t0[a]
     for j in range(1, nj):
         p = parents[j]
         th = Q[iq[j]]
@@ -230,6 +233,8 @@ def _samples(i0, out, Rm, pm, parents, Rpl, tpl, axis, prism, iq, support, fj, R
     x = np.empty(6)
     y = np.empty(6)
     q = np.empty(nq)
+    I3 = np.eye(3)
+    z3 = np.zeros(3)
     for i in range(i0, k):
         # the prediction: the previous sample, or the linear extrapolation of the last two
         for c in range(nq):
@@ -237,7 +242,7 @@ def _samples(i0, out, Rm, pm, parents, Rpl, tpl, axis, prism, iq, support, fj, R
         ok = False
         have_j = False
         for it in range(max_iter + 1):
-            _fk(q, parents, Rpl, tpl, axis, prism, iq, fj, Rf, tf, oR, ot, Rt, tt, M)
+            _fk(q, parents, Rpl, tpl, axis, prism, iq, fj, Rf, tf, oR, ot, Rt, tt, M, I3, z3)
             if not _log6(Rt, tt, Rm[i], pm[i], err):
                 return NEED_PY, i, min_w, 0.0
             if (np.sqrt(err[0] * err[0] + err[1] * err[1] + err[2] * err[2]) < tol_p
@@ -282,20 +287,33 @@ def _samples(i0, out, Rm, pm, parents, Rpl, tpl, axis, prism, iq, support, fj, R
     return DONE, k, min_w, 0.0
 
 
+def _fk_many(Q, parents, Rpl, tpl, axis, prism, iq, R0, t0, R, t):  # pragma: no cover
+    """Joint placements for many configurations: Q (k, nq) rad / m -> R (k, nj, 3, 3), t
+    (k, nj, 3) m, the root at R0, t0 (the robot's base in the world)."""
+    Rt = np.empty((3, 3))
+    tt = np.empty(3)
+    M = np.empty((3, 3))
+    for c in range(Q.shape[0]):
+        _fk(Q[c], parents, Rpl, tpl, axis, prism, iq, 0, R0, t0, R[c], t[c], Rt, tt, M, R0, t0)
+
+
 def _build():
     """Compile (or load from the cache) the kernel; None when numba cannot be imported."""
-    global _KERNEL, _FAILED
+    global _KERNEL, _FK_MANY, _FAILED, _JITTED
     if _KERNEL is not None or _FAILED:
         return _KERNEL
-    try:
-        import numba
-    except ImportError:  # numba is a dependency; without it the interpreted loop is used
-        _FAILED = True
-        return None
     g = globals()
-    for name in _COMPILED:
-        g[name] = numba.njit(cache=True, nogil=True)(g[name])
-    _KERNEL = g["_samples"]
+    if not _JITTED:
+        try:
+            import numba
+        except ImportError:  # numba is a dependency; without it the interpreted loop is used
+            _FAILED = True
+            return None
+        for name in _COMPILED:
+            g[name] = numba.njit(cache=True, nogil=True)(g[name])
+        _JITTED = True
+    _FK_MANY = g["_fk_many"]
+    _KERNEL = g["_samples"]  # set last: ``loaded()`` (tests switch the compiled loop off by it)
     return _KERNEL
 
 
@@ -314,12 +332,24 @@ def warm() -> bool:
 
 
 def _smoke() -> None:
-    """One tiny call (one revolute joint): numba compiles or loads on the first call."""
+    """Tiny calls (one revolute joint): numba compiles or loads on the first call."""
+    fk_many(np.zeros((1, 1)), np.zeros(2, np.int64), np.stack([np.eye(3)] * 2), np.zeros((2, 3)),
+            np.array([[0.0, 0, 1], [0.0, 0, 1]]), np.zeros(2, np.bool_), np.zeros(2, np.int64),
+            np.eye(3), np.zeros(3))
     out = np.zeros((2, 1))
     run(0, out, np.eye(3)[None], np.zeros((1, 3)), np.zeros(2, np.int64), np.stack([np.eye(3)] * 2),
         np.zeros((2, 3)), np.array([[0.0, 0, 1], [0.0, 0, 1]]), np.zeros(2, np.bool_),
         np.zeros(2, np.int64), np.array([1], np.int64), 1, np.eye(3), np.zeros(3), np.full(1, -1.0),
         np.full(1, 1.0), np.full(1, 1.0), 1e-6, 1e-5, 1e-6, 1, 1e-3, np.inf)
+
+
+def fk_many(Q, parents, Rpl, tpl, axis, prism, iq, R0, t0):
+    """The compiled ``_fk_many`` (``warm()`` first): ``(R (k, nj, 3, 3), t (k, nj, 3) m)``."""
+    k, nj = Q.shape[0], parents.shape[0]
+    R = np.empty((k, nj, 3, 3))
+    t = np.empty((k, nj, 3))
+    _FK_MANY(np.ascontiguousarray(Q, dtype=np.float64), parents, Rpl, tpl, axis, prism, iq, R0, t0, R, t)
+    return R, t
 
 
 def run(i0, out, Rm, pm, parents, Rpl, tpl, axis, prism, iq, support, fj, Rf, tf, lo, hi, jumps,

@@ -590,8 +590,9 @@ def joint_axes(robot: RobotModel) -> tuple[np.ndarray, np.ndarray, np.ndarray] |
 def joint_transforms_many(robot: RobotModel, Q_deg) -> tuple[np.ndarray, np.ndarray]:
     """``joint_transforms`` for many configurations at once: Q_deg (k, n) (the same angle
     convention as ``joint_transforms``) -> ``R`` (k, njoints, 3, 3), ``t`` (k, njoints, 3) mm,
-    world frame. numpy over the k configurations (Rodrigues per joint); Pinocchio per
-    configuration when the model has a joint that ``_chain`` does not cover."""
+    world frame. numpy over the k configurations (Rodrigues per joint), or the compiled loop of
+    ``ik_kernel`` once it is loaded (equal to rounding); Pinocchio per configuration when the
+    model has a joint that ``_chain`` does not cover."""
     Q = np.atleast_2d(np.asarray(Q_deg, dtype=float))
     if Q.ndim != 2 or Q.shape[1] != robot.nq:
         raise WspcError(Code.BAD_JOINTS, f"joint vectors must have {robot.nq} values, got shape {Q.shape}")
@@ -601,6 +602,10 @@ def joint_transforms_many(robot: RobotModel, Q_deg) -> tuple[np.ndarray, np.ndar
     if ch is None:
         out = [joint_transforms(robot, from_model(robot, q)) for q in Q]
         return np.stack([o[0] for o in out]).reshape(k, nj, 3, 3), np.stack([o[1] for o in out]).reshape(k, nj, 3)
+    if ik_kernel.loaded():  # compiled, the same composition per configuration
+        kc = _kernel_chain(robot)
+        R, t = ik_kernel.fk_many(Q, *kc[:6], np.array(robot.base.rotation), np.array(robot.base.translation))
+        return R, t / _MM
     R = np.empty((k, nj, 3, 3))
     t = np.empty((k, nj, 3))
     R[:, 0] = robot.base.rotation

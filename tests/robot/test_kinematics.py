@@ -227,3 +227,24 @@ def test_compiled_loop_hands_samples_back_and_resumes(robot, monkeypatch):
     assert ref.ok and len(ref.s) > 20
     _same_path(got, ref)
     assert calls == [0, 8] and interpreted == [7]
+
+
+@pytest.mark.parametrize("name", ["ur5_cell.toml", "ur10_cell.toml", "panda_cell.toml"])
+def test_compiled_batched_fk_equals_pinocchio(name, monkeypatch):
+    """``joint_transforms_many`` through the compiled loop equals Pinocchio's placements (and
+    the numpy loop it replaces once warmed)."""
+    from planner.robot import ik_kernel
+    from planner.robot.kinematics import joint_transforms, joint_transforms_many
+    from planner.rules.validation import load_cell
+
+    robot = load_robot(load_cell(CONFIGS / name).robot)
+    Q = np.random.default_rng(3).uniform(-180, 180, (20, robot.nq))
+    monkeypatch.setattr(ik_kernel, "_KERNEL", None)
+    Rn, tn = joint_transforms_many(robot, Q)
+    monkeypatch.undo()
+    assert ik_kernel.warm()
+    R, t = joint_transforms_many(robot, Q)
+    assert np.abs(R - Rn).max() < 1e-12 and np.abs(t - tn).max() < 1e-9
+    for i, q in enumerate(Q):
+        Rp, tp = joint_transforms(robot, q)
+        assert np.abs(R[i] - Rp).max() < 1e-9 and np.abs(t[i] - tp).max() < 1e-6
