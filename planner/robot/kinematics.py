@@ -644,7 +644,7 @@ _EYE6 = np.eye(6)
 def _yoshikawa(J: np.ndarray) -> float:
     if J.shape[0] == J.shape[1]:
         lu = lapack.dgetrf(J)[0]  # |det J| = |prod diag(U)|, without numpy.linalg's overhead
-        return abs(float(np.prod(np.diag(lu))))
+        return abs(math.prod(lu.diagonal().tolist()))  # np.prod's order (left to right), cheaper
     return math.sqrt(max(float(np.linalg.det(J @ J.T)), 0.0))
 
 
