@@ -177,6 +177,35 @@ def test_motion_bound_encloses_a_rail_step(robot):
     assert worst > 0.5  # the bound is not vacuous: a rail-only step moves every link by its travel
 
 
+def test_motion_bound_counts_the_rail_travel_for_joints_above_it(tmp_path):
+    """A turntable (revolute, z) carrying the rail carrying the UR5: turning the table with the
+    rail out swings the arm on a radius of up to 2 m, so the reach bound of the table's joint
+    must include the rail's travel (``kinematics.reach_bounds``)."""
+    pkg = kin.example_robot_data_dir() / "example-robot-data"
+    text = kin.ur5_urdf_path().read_text().replace("package://example-robot-data/", f"{pkg}/")
+    fixed = ('<joint name="world_joint" type="fixed">\n    <parent link="world"/>\n'
+             '    <child link="base_link"/>')
+    assert text.count(fixed) == 1
+    text = text.replace(fixed, (
+        '<joint name="turn_joint" type="revolute">\n    <parent link="world"/>\n    <child link="turntable"/>\n'
+        '    <origin rpy="0 0 0" xyz="0 0 0"/>\n    <axis xyz="0 0 1"/>\n'
+        '    <limit lower="-3.1" upper="3.1" effort="100" velocity="1"/>\n  </joint>\n'
+        '  <link name="turntable"/>\n'
+        '  <joint name="rail_joint" type="prismatic">\n    <parent link="turntable"/>\n    <child link="base_link"/>\n'
+        f'    <axis xyz="1 0 0"/>\n    <limit lower="0" upper="{RAIL_MM / 1000:g}" effort="1000" velocity="0.5"/>'))
+    urdf = tmp_path / "ur5_on_turntable_rail.urdf"
+    urdf.write_text(text)
+    robot = kin.load_robot(RobotSpec(urdf=str(urdf), srdf=UR5_SRDF))
+    assert robot.prismatic.tolist() == [False, True] + [False] * 6
+    rng = np.random.default_rng(5)
+    pieces = []
+    for _ in range(6):
+        qa = np.r_[rng.uniform(-150, 150), rng.uniform(1500, RAIL_MM), rng.uniform(-170, 170, 6)]
+        qb = qa + np.r_[rng.uniform(-20, 20), 0.0, np.zeros(6)]  # the table alone
+        pieces.append((qa, qb))
+    _displacement_check(robot, pieces)
+
+
 def test_unlocked_panda_fingers_are_mm_and_bounded():
     """The Panda with its (prismatic, 0..40 mm) fingers unlocked: limits in mm, and the motion
     bound of the finger links holds while fingers and arm move (the fingers' travel counts in the
