@@ -81,6 +81,8 @@ class LegReport:
     speed_mm_s: float = float("nan")
     #: estimated duration at ``speed_mm_s`` (constant speed, no acceleration phases), s
     duration_s: float = 0.0
+    #: largest step of a prismatic joint between samples, mm (0 without one)
+    max_joint_step_mm: float = 0.0
 
     @property
     def q_end(self) -> np.ndarray | None:
@@ -122,20 +124,21 @@ def verify_leg(ctx: RobotContext, pose_from, pose_to, q_start,
     jp: JointPath = ik_along_segment(ctx.robot, pose_from, pose_to, q_start, options.kinematics)
     if not jp.ok:
         return LegReport(False, "ik", jp.reason, jp.q, jp.max_joint_step_deg, jp.min_manipulability,
-                         where=jp.where, code=jp.code)
+                         where=jp.where, code=jp.code, max_joint_step_mm=jp.max_joint_step_mm)
     v_max, length = max_tcp_speed(ctx.robot, jp.q, pose_from, pose_to)
     v = options.velocity_mm_s or (ctx.robot.spec.velocity_mm_s if ctx.robot.spec else 100.0)
     speed_ok = v <= v_max * (1 + 1e-9)
     if not speed_ok and not options.slow_down:
         return LegReport(False, "speed", f"at {v:g} mm/s a joint would exceed its velocity limit "
                          f"(highest feasible TCP speed {v_max:.1f} mm/s)", jp.q, jp.max_joint_step_deg,
-                         jp.min_manipulability, max_tcp_speed_mm_s=v_max, speed_mm_s=v)
+                         jp.min_manipulability, max_tcp_speed_mm_s=v_max, speed_mm_s=v,
+                         max_joint_step_mm=jp.max_joint_step_mm)
     v_eff = min(v, v_max)
     lc: LegCollision = check_leg(ctx.scene, ctx.robot, jp.q, None, options.collision)
     return LegReport(lc.ok, "" if lc.ok else "collision", lc.reason, jp.q, jp.max_joint_step_deg,
                      jp.min_manipulability, lc.min_clearance_mm, lc.guaranteed_mm, lc.where, lc.which,
                      0, lc.self_clearance_mm, lc.self_where, lc.self_which, v_max, v_eff,
-                     length / v_eff if v_eff > 0 else 0.0)
+                     length / v_eff if v_eff > 0 else 0.0, jp.max_joint_step_mm)
 
 
 def max_tcp_speed(robot, q_path, pose_from, pose_to) -> tuple[float, float]:

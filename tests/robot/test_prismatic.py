@@ -142,6 +142,28 @@ def test_recovery_joints_on_the_rail_are_mm(spec, robot):
     assert e.value.code == 408
 
 
+def test_verified_leg_along_the_rail(spec, robot):
+    """``verify_leg`` (IK, speed from the rail's mm/s limit, continuous check) on the rail leg:
+    accepted, its rail step in mm; at 600 mm/s the rail (500 mm/s) cannot follow."""
+    from planner.robot.context import VerifyOptions, verify_leg
+
+    cell = Cell(WorkspaceSet(()), robot=spec, obstacles=(Shape("sphere", (1.0,), Pose(-5000, 0, 0), "far"),))
+    ctx = make_context(cell)
+    q0 = np.r_[200.0, ARM]
+    a = kin.tcp_pose(robot, q0)
+    b = a.copy()
+    b[:3] += 1000.0 * np.array([np.cos(np.radians(BASE_YAW)), np.sin(np.radians(BASE_YAW)), 0.0])
+    rep = verify_leg(ctx, a, b, q0)
+    assert rep.ok, rep.reason
+    assert 0 < rep.max_joint_step_mm <= kin.KinematicsOptions().max_joint_step_mm
+    # the rail's limit (mm/s) read against its steps (mm): TCP travel per sample / rail step
+    ds = 1000.0 / (len(rep.q_path) - 1)
+    rail_bound = RAIL_V_MM_S * ds / np.abs(np.diff(rep.q_path[:, 0])).max()
+    assert rep.max_tcp_speed_mm_s <= rail_bound * (1 + 1e-9) and rail_bound < 600.0
+    fast = verify_leg(ctx, a, b, q0, VerifyOptions(velocity_mm_s=600.0))
+    assert not fast.ok and fast.stage == "speed"
+
+
 def _displacement_check(robot, pieces):
     """The per-piece motion bound ``_Path.delta`` encloses the largest displacement of any vertex
     of each link's real mesh between any two configurations on the piece (dense samples)."""
