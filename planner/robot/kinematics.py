@@ -656,37 +656,40 @@ def _target_in_model(robot: RobotModel, R_world: np.ndarray, p_world_mm: np.ndar
 
 def _newton(robot: RobotModel, oMdes: pin.SE3, q: np.ndarray, lo: np.ndarray, hi: np.ndarray,
             max_iter: int, tol_p: float, tol_r: float, damping: float, exact: bool = True):
-    """Damped Newton on log6(oMf^-1 oMdes). q radians (a modified copy is returned).
+    """Damped Newton on log6(oMf^-1 oMdes). q radians / metres (a modified copy is returned).
 
     Returns ``(q, ok, J)`` with J the LOCAL tool-frame Jacobian at the last linearisation point
     (at most one tiny Newton step from the returned q). ``exact`` maps the step through Jlog6
     (needed for large errors, i.e. cold starts); a warm sample's error is tiny and the plain
-    Jacobian is enough there (it saves ~15% of the time).
+    Jacobian is enough there (``_newton_warm``, the same iterates with fewer calls).
     """
+    if not exact:
+        return _newton_warm(robot.model, robot.data, robot.frame_id, oMdes, q, lo, hi, max_iter,
+                            tol_p, tol_r, _EYE6 * damping)
     model, data, fid = robot.model, robot.data, robot.frame_id
     eye = _EYE6 * damping
     q = q.copy()
     J = None
     for it in range(max_iter + 1):
-        pin.forwardKinematics(model, data, q)
+        # computeJointJacobians does the forward kinematics too (bit-identical placements)
+        pin.computeJointJacobians(model, data, q)
         iMd = pin.updateFramePlacement(model, data, fid).actInv(oMdes)
         err = pin.log6(iMd).vector
-        if math.sqrt(err[0] ** 2 + err[1] ** 2 + err[2] ** 2) < tol_p and \
-                math.sqrt(err[3] ** 2 + err[4] ** 2 + err[5] ** 2) < tol_r:
+        e0, e1, e2, e3, e4, e5 = err.tolist()
+        if math.sqrt(e0 * e0 + e1 * e1 + e2 * e2) < tol_p and math.sqrt(e3 * e3 + e4 * e4 + e5 * e5) < tol_r:
             if J is None:
-                pin.computeJointJacobians(model, data, q)
                 J = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL)
             return q, True, J
         if it == max_iter:
             break
-        pin.computeJointJacobians(model, data, q)
         J = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL)
         # d/dq log6(oMf^-1 oMdes) = -Jlog6(oMdes^-1 oMf) J: the step solves Jl dq = err.
-        Jl = pin.Jlog6(iMd.inverse()) @ J if exact else J
+        Jl = pin.Jlog6(iMd.inverse()) @ J
         # lapack's SPD solve directly: numpy.linalg.solve spends ~4 us in Python-side checks.
-        x, info = lapack.dposv(Jl @ Jl.T + eye, err)[1:]
+        A = Jl @ Jl.T + eye
+        x, info = lapack.dposv(A, err)[1:]
         if info != 0:
-            x = np.linalg.lstsq(Jl @ Jl.T + eye, err, rcond=None)[0]
+            x = np.linalg.lstsq(A, err, rcond=None)[0]
         q += Jl.T @ x
         np.minimum(np.maximum(q, lo, out=q), hi, out=q)
     return q, False, J
