@@ -29,10 +29,10 @@ import pinocchio as pin
 from scipy.linalg import lapack
 from scipy.spatial.transform import Rotation, Slerp
 
+from planner.io.urdf_check import check_urdf
 from planner.model import geometry as geo
 from planner.model.cell import Pose, RobotSpec
 from planner.model.errors import Code, WspcError
-from planner.io.urdf_check import check_urdf
 from planner.robot import ik_kernel
 
 __all__ = [
@@ -42,14 +42,14 @@ __all__ = [
     "RobotModel",
     "example_robot_data_dir",
     "frame_transforms",
+    "from_model",
     "ik_along_segment",
     "ik_solutions",
-    "joint_positions",
     "joint_axes",
+    "joint_positions",
     "joint_transforms",
     "joint_transforms_many",
     "load_robot",
-    "from_model",
     "manipulability",
     "segment_samples",
     "solve_ik",
