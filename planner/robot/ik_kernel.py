@@ -16,7 +16,11 @@ interpreted path runs the exact Jlog6 fallback for that one sample and resumes h
 Units: metres and radians (Pinocchio's; this is inside the adapter). numba is imported lazily
 and the kernel compiled with ``cache=True`` (once after an install, then loaded in ~1 s), so a
 one-off command does not pay for it: the compiled loop is used once ``warm()`` was called (a
-long-running process: benchmarks, batch workers), the interpreted one otherwise. No fastmath.
+long-running process: the benchmarks do; the batch workers' warm-up does not yet), the
+interpreted one otherwise. ``joint_transforms_many`` (the collision check's batched FK) uses
+``_fk_many`` here the same way. No fastmath. The two runtimes agree to rounding, not bit for
+bit: a process that warmed the kernel and one that did not give the same verdicts and joint
+paths equal to ~1e-11 deg.
 """
 from __future__ import annotations
 
