@@ -52,7 +52,7 @@ class LegReport:
 
     ``ok``; ``stage``: "ik", "speed" or "collision" (which check refused it, "" when ok); ``reason``: one
     sentence; ``code``: an error code when the refusal is an input error (604 unreachable) else 0;
-    ``q_path`` (k, n) deg; ``q_end`` (n,) deg or None; ``max_joint_step_deg``;
+    ``q_path`` (k, n) deg (mm on a prismatic joint); ``q_end`` (n,) or None; ``max_joint_step_deg``;
     ``min_manipulability`` (m^3); ``min_clearance_mm``: the obstacle clearance of the whole
     continuous move (a proven lower bound, at most ``CollisionOptions.report_gap_mm`` below the
     true minimum; the offending distance when refused); ``where`` in [0, 1] along the leg and
@@ -81,6 +81,8 @@ class LegReport:
     speed_mm_s: float = float("nan")
     #: estimated duration at ``speed_mm_s`` (constant speed, no acceleration phases), s
     duration_s: float = 0.0
+    #: largest step of a prismatic joint between samples, mm (0 without one)
+    max_joint_step_mm: float = 0.0
 
     @property
     def q_end(self) -> np.ndarray | None:
@@ -122,25 +124,26 @@ def verify_leg(ctx: RobotContext, pose_from, pose_to, q_start,
     jp: JointPath = ik_along_segment(ctx.robot, pose_from, pose_to, q_start, options.kinematics)
     if not jp.ok:
         return LegReport(False, "ik", jp.reason, jp.q, jp.max_joint_step_deg, jp.min_manipulability,
-                         where=jp.where, code=jp.code)
+                         where=jp.where, code=jp.code, max_joint_step_mm=jp.max_joint_step_mm)
     v_max, length = max_tcp_speed(ctx.robot, jp.q, pose_from, pose_to)
     v = options.velocity_mm_s or (ctx.robot.spec.velocity_mm_s if ctx.robot.spec else 100.0)
     speed_ok = v <= v_max * (1 + 1e-9)
     if not speed_ok and not options.slow_down:
         return LegReport(False, "speed", f"at {v:g} mm/s a joint would exceed its velocity limit "
                          f"(highest feasible TCP speed {v_max:.1f} mm/s)", jp.q, jp.max_joint_step_deg,
-                         jp.min_manipulability, max_tcp_speed_mm_s=v_max, speed_mm_s=v)
+                         jp.min_manipulability, max_tcp_speed_mm_s=v_max, speed_mm_s=v,
+                         max_joint_step_mm=jp.max_joint_step_mm)
     v_eff = min(v, v_max)
     lc: LegCollision = check_leg(ctx.scene, ctx.robot, jp.q, None, options.collision)
     return LegReport(lc.ok, "" if lc.ok else "collision", lc.reason, jp.q, jp.max_joint_step_deg,
                      jp.min_manipulability, lc.min_clearance_mm, lc.guaranteed_mm, lc.where, lc.which,
                      0, lc.self_clearance_mm, lc.self_where, lc.self_which, v_max, v_eff,
-                     length / v_eff if v_eff > 0 else 0.0)
+                     length / v_eff if v_eff > 0 else 0.0, jp.max_joint_step_mm)
 
 
 def max_tcp_speed(robot, q_path, pose_from, pose_to) -> tuple[float, float]:
     """``(highest TCP speed mm/s, TCP path length mm)`` of a straight move followed by the
-    joint path ``q_path`` (k, n) deg (samples evenly spaced along the move): the largest speed
+    joint path ``q_path`` (k, n) deg / mm (samples evenly spaced along the move): the largest speed
     at which no joint's rate between two samples exceeds the URDF velocity limit. An estimate
     from the samples (2 mm / 2 deg apart), not a bound between them. +inf for a move that
     turns no joint."""
@@ -150,7 +153,7 @@ def max_tcp_speed(robot, q_path, pose_from, pose_to) -> tuple[float, float]:
     if len(q) < 2 or length <= 0:
         return float("inf"), length
     ds = length / (len(q) - 1)  # TCP travel per sample step, mm
-    dq = np.abs(np.diff(q, axis=0)).max(axis=0)  # (n,) deg per step, worst step per joint
+    dq = np.abs(np.diff(q, axis=0)).max(axis=0)  # (n,) deg (mm) per step, worst step per joint
     with np.errstate(divide="ignore"):
         v = np.where(dq > 0, robot.velocity_limit_deg_s * ds / dq, np.inf)
     return float(v.min()), length

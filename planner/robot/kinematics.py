@@ -1,8 +1,10 @@
 """Pinocchio adapter: forward and inverse kinematics of the cell's robot, in mm and degrees.
 
 Metres and radians exist only inside this module (Pinocchio's units); every public function takes
-and returns mm and degrees. A TCP pose is ``(x, y, z, yaw, pitch, roll)``: mm in the world
-(workpiece) frame, degrees in the cell's Euler convention (``geometry.rotation_from_euler``).
+and returns mm and degrees. A joint vector q holds, per joint, degrees for a revolute joint and
+mm for a prismatic one (a linear track): ``to_model`` / ``from_model`` are the one place where
+it becomes Pinocchio's radians and metres (``RobotModel.scale``). A TCP pose is
+``(x, y, z, yaw, pitch, roll)``: mm in the world (workpiece) frame, degrees in the cell's Euler convention (``geometry.rotation_from_euler``).
 
 The frame chain is ``world <- base (RobotSpec.base) <- model root ... tool_frame <- TCP
 (RobotSpec.tcp)``. Functions are free functions over a small ``RobotModel`` (pyroboplan style);
@@ -27,10 +29,11 @@ import pinocchio as pin
 from scipy.linalg import lapack
 from scipy.spatial.transform import Rotation, Slerp
 
+from planner.io.urdf_check import check_urdf
 from planner.model import geometry as geo
 from planner.model.cell import Pose, RobotSpec
 from planner.model.errors import Code, WspcError
-from planner.io.urdf_check import check_urdf
+from planner.robot import ik_kernel
 
 __all__ = [
     "JointPath",
@@ -39,10 +42,11 @@ __all__ = [
     "RobotModel",
     "example_robot_data_dir",
     "frame_transforms",
+    "from_model",
     "ik_along_segment",
     "ik_solutions",
-    "joint_positions",
     "joint_axes",
+    "joint_positions",
     "joint_transforms",
     "joint_transforms_many",
     "load_robot",
@@ -52,6 +56,7 @@ __all__ = [
     "tcp_pose",
     "tcp_positions",
     "tcp_transform",
+    "to_model",
     "tool_mount",
     "ur5_urdf_path",
 ]
@@ -67,9 +72,12 @@ class KinematicsOptions:
     eef_step_mm: float = 2.0
     #: Largest TCP rotation between two IK samples of a straight leg, degrees.
     eef_step_deg: float = 2.0
-    #: Largest change of any joint between two successive samples, degrees (absolute). A bigger
-    #: step is a configuration flip or a near-singular sweep: the leg is refused.
+    #: Largest change of any revolute joint between two successive samples, degrees (absolute).
+    #: A bigger step is a configuration flip or a near-singular sweep: the leg is refused.
     max_joint_step_deg: float = 10.0
+    #: The same for a prismatic joint (a linear track), mm: a rail that moves more than this
+    #: while the TCP moves ``eef_step_mm`` is a near-singular sweep too.
+    max_joint_step_mm: float = 50.0
     #: Smallest Yoshikawa manipulability sqrt(det(J J^T)) accepted along a leg, with J the 6x6
     #: Jacobian of the tool frame (linear part in m/rad, angular in rad/rad, so the value is in
     #: m^3). A UR5 in ordinary poses has ~1e-2; the wrist singularity (A5 = 0) gives 0.
@@ -116,7 +124,12 @@ class LinkGeometry:
 @dataclass(frozen=True, eq=False)
 class RobotModel:
     """A loaded robot: Pinocchio model and a scratch ``data``, the tool frame, the base and TCP
-    placements (Pinocchio SE3, metres) and the joint limits (degrees)."""
+    placements (Pinocchio SE3, metres) and the joint limits.
+
+    Joint values are public units per joint: degrees for a revolute joint, mm for a prismatic
+    one (``prismatic`` (n,) bool); ``scale`` (n,) is the factor public -> Pinocchio (pi/180, or
+    1e-3 for mm -> m). The ``_deg`` names of the limits predate prismatic joints: their values
+    are in the same public units (mm and mm/s on a prismatic joint)."""
 
     name: str
     model: pin.Model
@@ -124,8 +137,8 @@ class RobotModel:
     frame_id: int
     base: pin.SE3  # world <- model root
     tcp: pin.SE3  # tool_frame <- TCP
-    lower_deg: np.ndarray  # (n,)
-    upper_deg: np.ndarray  # (n,)
+    lower_deg: np.ndarray  # (n,) deg, or mm on a prismatic joint
+    upper_deg: np.ndarray  # (n,) deg, or mm on a prismatic joint
     convention: str = geo.DEFAULT_CONVENTION
     spec: RobotSpec = field(default_factory=RobotSpec)
     # cached inverses, metres
@@ -139,8 +152,14 @@ class RobotModel:
     disabled_pairs: frozenset = frozenset()
     #: joint names of the (reduced) model, in q order
     joint_names: tuple[str, ...] = ()
-    #: the URDF's joint velocity limits (n,), deg/s (inf where the URDF gives none)
+    #: the URDF's joint velocity limits (n,), deg/s or mm/s (inf where the URDF gives none)
     velocity_limit_deg_s: np.ndarray = field(default=None, repr=False)
+    #: (n,) bool: the joint is prismatic (its q is mm)
+    prismatic: np.ndarray = field(default=None, repr=False)
+    #: (n,) public -> Pinocchio factor per joint: pi/180 (deg -> rad) or 1e-3 (mm -> m)
+    scale: np.ndarray = field(default=None, repr=False)
+    #: (n,) Pinocchio -> public factor: 180/pi or 1000
+    unscale: np.ndarray = field(default=None, repr=False)
 
     @property
     def nq(self) -> int:
@@ -155,9 +174,10 @@ class RobotModel:
 class JointPath:
     """The result of following a straight leg with IK.
 
-    ``q``: (k, n) degrees, the samples solved so far (all of them when ``ok``); ``s``: (k,) the
+    ``q``: (k, n) deg / mm, the samples solved so far (all of them when ``ok``); ``s``: (k,) the
     leg parameter of each sample in [0, 1]; ``max_joint_step_deg``: largest absolute change of a
-    joint between successive samples; ``min_manipulability``: smallest Yoshikawa measure seen
+    revolute joint between successive samples (``max_joint_step_mm``: of a prismatic joint, 0
+    without one); ``min_manipulability``: smallest Yoshikawa measure seen
     (m^3, see ``KinematicsOptions``). When refused, ``reason`` says why, ``code`` is the error
     code that fits (604 unreachable, 0 for a joint jump or a singularity, which are not input
     errors) and ``where`` is the leg parameter of the offending sample.
@@ -171,6 +191,7 @@ class JointPath:
     reason: str = ""
     where: float | None = None
     code: int = 0
+    max_joint_step_mm: float = 0.0
 
     @property
     def q_end(self) -> np.ndarray:
@@ -328,8 +349,10 @@ def load_robot(spec: RobotSpec | None = None, convention: str = geo.DEFAULT_CONV
         raise WspcError(Code.CELL_BAD_VALUE, f"robot.start_joints has {len(spec.start_joints)} values, "
                         f"the robot model has {model.nq} joints (after locked_joints)", file=spec.urdf)
     fid = model.getFrameId(spec.tool_frame)
-    lo = np.degrees(model.lowerPositionLimit)
-    hi = np.degrees(model.upperPositionLimit)
+    prismatic, scale = _joint_scale(model)
+    with np.errstate(over="ignore"):  # a limit of +-max float stays infinite
+        lo = np.asarray(model.lowerPositionLimit, float) / scale
+        hi = np.asarray(model.upperPositionLimit, float) / scale
     # A URDF without limits gives +-inf or +-max float: keep them, but cap random seeds later.
     base = _se3(spec.base, convention)
     tcp = _se3(spec.tcp, convention)
@@ -337,11 +360,33 @@ def load_robot(spec: RobotSpec | None = None, convention: str = geo.DEFAULT_CONV
     return RobotModel(spec.name, model, model.createData(), fid, base, tcp, lo, hi, convention,
                       spec, base.inverse(), tcp.inverse(), _geometry_data(model, gmodel),
                       tuple(int(p) for p in model.parents), _srdf_pairs(model, gmodel, srdf),
-                      tuple(model.names[1:]), _velocity_limits(model))
+                      tuple(model.names[1:]), _velocity_limits(model, scale), prismatic, scale,
+                      np.where(prismatic, 1 / _MM, 180 / math.pi))
 
 
-def _velocity_limits(model) -> np.ndarray:
-    v = np.degrees(np.asarray(model.velocityLimit, float))
+def _joint_scale(model) -> tuple[np.ndarray, np.ndarray]:
+    """Per q index: ``prismatic`` (nq,) bool and the factor public -> Pinocchio units (pi/180
+    for a revolute joint's degrees, 1e-3 for a prismatic joint's mm)."""
+    prismatic = np.zeros(model.nq, bool)
+    for j in model.joints[1:]:
+        if j.nq == 1 and _is_prismatic(j):
+            prismatic[j.idx_q] = True
+    return prismatic, np.where(prismatic, _MM, math.pi / 180)
+
+
+def to_model(robot: RobotModel, q) -> np.ndarray:
+    """Public joint values (deg / mm per joint), shape (n,) or (k, n), -> Pinocchio's (rad / m)."""
+    return np.asarray(q, dtype=float) * robot.scale
+
+
+def from_model(robot: RobotModel, q) -> np.ndarray:
+    """Pinocchio's joint values (rad / m), shape (n,) or (k, n), -> public ones (deg / mm)."""
+    # times the exact inverse (180/pi), so that revolute values are bit-identical to np.degrees
+    return np.asarray(q, dtype=float) * robot.unscale
+
+
+def _velocity_limits(model, scale: np.ndarray) -> np.ndarray:
+    v = np.asarray(model.velocityLimit, float) / scale
     return np.where((v > 0) & np.isfinite(v) & (v < 1e12), v, np.inf)
 
 
@@ -388,7 +433,7 @@ def _fk_rad(robot: RobotModel, q_rad: np.ndarray) -> pin.SE3:
 
 def tcp_transform(robot: RobotModel, q_deg) -> tuple[np.ndarray, np.ndarray]:
     """World pose of the TCP as ``(R (3, 3), p (3,) mm)``."""
-    M = _fk_rad(robot, np.radians(_check_q(robot, q_deg)))
+    M = _fk_rad(robot, to_model(robot, _check_q(robot, q_deg)))
     return M.rotation.copy(), M.translation / _MM
 
 
@@ -399,8 +444,8 @@ def tcp_pose(robot: RobotModel, q_deg) -> np.ndarray:
 
 
 def tcp_positions(robot: RobotModel, Q_deg) -> np.ndarray:
-    """TCP positions for many configurations. Q_deg (k, n) degrees -> (k, 3) mm, world."""
-    Q = np.radians(np.atleast_2d(np.asarray(Q_deg, dtype=float)))
+    """TCP positions for many configurations. Q_deg (k, n) deg / mm -> (k, 3) mm, world."""
+    Q = to_model(robot, np.atleast_2d(np.asarray(Q_deg, dtype=float)))
     if Q.shape[1] != robot.nq:
         raise WspcError(Code.BAD_JOINTS, f"joint vectors must have {robot.nq} values, got shape {Q.shape}")
     out = np.empty((len(Q), 3))
@@ -412,7 +457,7 @@ def tcp_positions(robot: RobotModel, Q_deg) -> np.ndarray:
 def joint_positions(robot: RobotModel, q_deg) -> np.ndarray:
     """World positions (k, 3) mm of the base, every joint frame, the tool flange and the TCP, in
     chain order; coincident frames (UR wrist joints share origins) are dropped."""
-    q = np.radians(_check_q(robot, q_deg))
+    q = to_model(robot, _check_q(robot, q_deg))
     pin.forwardKinematics(robot.model, robot.data, q)
     pts = [np.asarray(robot.base.translation)]
     pts += [np.asarray((robot.base * robot.data.oMi[j]).translation)
@@ -428,7 +473,8 @@ def joint_positions(robot: RobotModel, q_deg) -> np.ndarray:
 def reach_bounds(model, joints, radii) -> np.ndarray:
     """r_jb (n_bodies, nq) mm: for a body rigidly attached to joint ``joints[b]`` with every point
     within ``radii[b]`` mm of that joint's origin, a bound on the distance of its points from the
-    axis of each joint up the chain (the Lipschitz constants of the continuous clearance bound).
+    axis of each joint up the chain (the Lipschitz constants of the continuous clearance bound),
+    per unit of Pinocchio's q: mm/rad for a revolute joint, mm/m (1000) for a prismatic one.
     ``model`` is the robot's kinematic model (``RobotModel.model``)."""
     out = np.zeros((len(joints), model.nq))
     for k, (j, acc) in enumerate(zip(joints, radii)):
@@ -436,7 +482,13 @@ def reach_bounds(model, joints, radii) -> np.ndarray:
         while j > 0:
             iq, nqj = model.joints[j].idx_q, model.joints[j].nq
             # a prismatic joint moves every point by exactly its travel (1000 mm per metre)
-            out[k, iq:iq + nqj] = 1 / _MM if _is_prismatic(model.joints[j]) else acc
+            if _is_prismatic(model.joints[j]):
+                out[k, iq:iq + nqj] = 1 / _MM
+                # ... and moves them away from the joints above by up to its largest travel
+                acc += float(np.abs(np.r_[model.lowerPositionLimit[iq:iq + nqj],
+                                          model.upperPositionLimit[iq:iq + nqj]]).max()) / _MM
+            else:
+                out[k, iq:iq + nqj] = acc
             acc += float(np.linalg.norm(model.jointPlacements[j].translation)) / _MM
             j = model.parents[j]
     return out
@@ -444,7 +496,7 @@ def reach_bounds(model, joints, radii) -> np.ndarray:
 
 def frame_transforms(robot: RobotModel, q_deg, frame_ids) -> list[tuple[np.ndarray, np.ndarray]]:
     """World placements ``(R, p mm)`` of several model frames at one configuration."""
-    pin.forwardKinematics(robot.model, robot.data, np.radians(np.asarray(q_deg, float)))
+    pin.forwardKinematics(robot.model, robot.data, to_model(robot, q_deg))
     out = []
     for fid in frame_ids:
         M = robot.base * pin.updateFramePlacement(robot.model, robot.data, fid)
@@ -455,7 +507,7 @@ def frame_transforms(robot: RobotModel, q_deg, frame_ids) -> list[tuple[np.ndarr
 def joint_transforms(robot: RobotModel, q_deg) -> tuple[np.ndarray, np.ndarray]:
     """World placements of every joint frame: ``R`` (njoints, 3, 3), ``t`` (njoints, 3) mm;
     index 0 is the robot's base (the fixed links' frame)."""
-    pin.forwardKinematics(robot.model, robot.data, np.radians(_check_q(robot, q_deg)))
+    pin.forwardKinematics(robot.model, robot.data, to_model(robot, _check_q(robot, q_deg)))
     n = robot.model.njoints
     R = np.empty((n, 3, 3))
     t = np.empty((n, 3))
@@ -538,16 +590,22 @@ def joint_axes(robot: RobotModel) -> tuple[np.ndarray, np.ndarray, np.ndarray] |
 def joint_transforms_many(robot: RobotModel, Q_deg) -> tuple[np.ndarray, np.ndarray]:
     """``joint_transforms`` for many configurations at once: Q_deg (k, n) (the same angle
     convention as ``joint_transforms``) -> ``R`` (k, njoints, 3, 3), ``t`` (k, njoints, 3) mm,
-    world frame. numpy over the k configurations (Rodrigues per joint); Pinocchio per
-    configuration when the model has a joint that ``_chain`` does not cover."""
-    Q = np.radians(np.atleast_2d(np.asarray(Q_deg, dtype=float)))
+    world frame. numpy over the k configurations (Rodrigues per joint), or the compiled loop of
+    ``ik_kernel`` once it is loaded (equal to rounding); Pinocchio per configuration when the
+    model has a joint that ``_chain`` does not cover."""
+    Q = np.atleast_2d(np.asarray(Q_deg, dtype=float))
     if Q.ndim != 2 or Q.shape[1] != robot.nq:
         raise WspcError(Code.BAD_JOINTS, f"joint vectors must have {robot.nq} values, got shape {Q.shape}")
+    Q = to_model(robot, Q)
     ch = _chain(robot)
     k, nj = len(Q), robot.model.njoints
     if ch is None:
-        out = [joint_transforms(robot, np.degrees(q)) for q in Q]
+        out = [joint_transforms(robot, from_model(robot, q)) for q in Q]
         return np.stack([o[0] for o in out]).reshape(k, nj, 3, 3), np.stack([o[1] for o in out]).reshape(k, nj, 3)
+    if ik_kernel.loaded():  # compiled, the same composition per configuration
+        kc = _kernel_chain(robot)
+        R, t = ik_kernel.fk_many(Q, *kc[:6], np.array(robot.base.rotation), np.array(robot.base.translation))
+        return R, t / _MM
     R = np.empty((k, nj, 3, 3))
     t = np.empty((k, nj, 3))
     R[:, 0] = robot.base.rotation
@@ -575,7 +633,7 @@ def tool_mount(robot: RobotModel) -> tuple[int, np.ndarray, np.ndarray]:
 
 def manipulability(robot: RobotModel, q_deg) -> float:
     """Yoshikawa measure sqrt(det(J J^T)) of the tool frame, J in m and rad (m^3)."""
-    pin.computeJointJacobians(robot.model, robot.data, np.radians(_check_q(robot, q_deg)))
+    pin.computeJointJacobians(robot.model, robot.data, to_model(robot, _check_q(robot, q_deg)))
     J = pin.getFrameJacobian(robot.model, robot.data, robot.frame_id, pin.ReferenceFrame.LOCAL)
     return _yoshikawa(J)
 
@@ -586,7 +644,7 @@ _EYE6 = np.eye(6)
 def _yoshikawa(J: np.ndarray) -> float:
     if J.shape[0] == J.shape[1]:
         lu = lapack.dgetrf(J)[0]  # |det J| = |prod diag(U)|, without numpy.linalg's overhead
-        return abs(float(np.prod(np.diag(lu))))
+        return abs(math.prod(lu.diagonal().tolist()))  # np.prod's order (left to right), cheaper
     return math.sqrt(max(float(np.linalg.det(J @ J.T)), 0.0))
 
 
@@ -598,44 +656,75 @@ def _target_in_model(robot: RobotModel, R_world: np.ndarray, p_world_mm: np.ndar
 
 def _newton(robot: RobotModel, oMdes: pin.SE3, q: np.ndarray, lo: np.ndarray, hi: np.ndarray,
             max_iter: int, tol_p: float, tol_r: float, damping: float, exact: bool = True):
-    """Damped Newton on log6(oMf^-1 oMdes). q radians (a modified copy is returned).
+    """Damped Newton on log6(oMf^-1 oMdes). q radians / metres (a modified copy is returned).
 
     Returns ``(q, ok, J)`` with J the LOCAL tool-frame Jacobian at the last linearisation point
     (at most one tiny Newton step from the returned q). ``exact`` maps the step through Jlog6
     (needed for large errors, i.e. cold starts); a warm sample's error is tiny and the plain
-    Jacobian is enough there (it saves ~15% of the time).
+    Jacobian is enough there (``_newton_warm``, the same iterates with fewer calls).
     """
+    if not exact:
+        return _newton_warm(robot.model, robot.data, robot.frame_id, oMdes, q, lo, hi, max_iter,
+                            tol_p, tol_r, _EYE6 * damping)
     model, data, fid = robot.model, robot.data, robot.frame_id
     eye = _EYE6 * damping
     q = q.copy()
     J = None
     for it in range(max_iter + 1):
-        pin.forwardKinematics(model, data, q)
+        # computeJointJacobians does the forward kinematics too (bit-identical placements)
+        pin.computeJointJacobians(model, data, q)
         iMd = pin.updateFramePlacement(model, data, fid).actInv(oMdes)
         err = pin.log6(iMd).vector
-        if math.sqrt(err[0] ** 2 + err[1] ** 2 + err[2] ** 2) < tol_p and \
-                math.sqrt(err[3] ** 2 + err[4] ** 2 + err[5] ** 2) < tol_r:
+        e0, e1, e2, e3, e4, e5 = err.tolist()
+        if math.sqrt(e0 * e0 + e1 * e1 + e2 * e2) < tol_p and math.sqrt(e3 * e3 + e4 * e4 + e5 * e5) < tol_r:
             if J is None:
-                pin.computeJointJacobians(model, data, q)
                 J = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL)
             return q, True, J
         if it == max_iter:
             break
-        pin.computeJointJacobians(model, data, q)
         J = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL)
         # d/dq log6(oMf^-1 oMdes) = -Jlog6(oMdes^-1 oMf) J: the step solves Jl dq = err.
-        Jl = pin.Jlog6(iMd.inverse()) @ J if exact else J
+        Jl = pin.Jlog6(iMd.inverse()) @ J
         # lapack's SPD solve directly: numpy.linalg.solve spends ~4 us in Python-side checks.
-        x, info = lapack.dposv(Jl @ Jl.T + eye, err)[1:]
+        A = Jl @ Jl.T + eye
+        x, info = lapack.dposv(A, err)[1:]
         if info != 0:
-            x = np.linalg.lstsq(Jl @ Jl.T + eye, err, rcond=None)[0]
+            x = np.linalg.lstsq(A, err, rcond=None)[0]
         q += Jl.T @ x
         np.minimum(np.maximum(q, lo, out=q), hi, out=q)
     return q, False, J
 
 
+def _newton_warm(model, data, fid: int, oMdes: pin.SE3, q: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                 max_iter: int, tol_p: float, tol_r: float, eye: np.ndarray):
+    """``_newton`` with ``exact=False`` (a warm sample), the same iterates and result, with fewer
+    calls: ``computeJointJacobians`` does the forward kinematics too (its placements are
+    bit-identical to ``forwardKinematics``'), so one pass per iteration gives the error and,
+    if needed, the Jacobian; the convergence test runs on Python floats. ``eye``: damping * I."""
+    q = q.copy()
+    J = None
+    for it in range(max_iter + 1):
+        pin.computeJointJacobians(model, data, q)
+        err = pin.log6(pin.updateFramePlacement(model, data, fid).actInv(oMdes)).vector
+        e0, e1, e2, e3, e4, e5 = err.tolist()
+        if math.sqrt(e0 * e0 + e1 * e1 + e2 * e2) < tol_p and math.sqrt(e3 * e3 + e4 * e4 + e5 * e5) < tol_r:
+            if J is None:
+                J = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL)
+            return q, True, J
+        if it == max_iter:
+            break
+        J = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL)
+        A = J @ J.T + eye
+        x, info = lapack.dposv(A, err)[1:]
+        if info != 0:
+            x = np.linalg.lstsq(A, err, rcond=None)[0]
+        q += J.T @ x
+        np.minimum(np.maximum(q, lo, out=q), hi, out=q)
+    return q, False, J
+
+
 def _limits_rad(robot: RobotModel) -> tuple[np.ndarray, np.ndarray]:
-    return np.radians(robot.lower_deg), np.radians(robot.upper_deg)
+    return to_model(robot, robot.lower_deg), to_model(robot, robot.upper_deg)
 
 
 def _tols(options: KinematicsOptions) -> tuple[float, float]:
@@ -653,6 +742,10 @@ def _as_pose6(pose) -> np.ndarray:
     return p
 
 
+#: Half-width of the random IK seeds of a prismatic joint without finite limits, mm.
+_SEED_RANGE_MM = 2000.0
+
+
 def _cold_seeds(robot: RobotModel, q_seed_deg, options: KinematicsOptions) -> list[np.ndarray]:
     n = robot.nq
     seeds = []
@@ -660,13 +753,18 @@ def _cold_seeds(robot: RobotModel, q_seed_deg, options: KinematicsOptions) -> li
         seeds.append(np.asarray(q_seed_deg, float))
     if robot.start_joints is not None and robot.start_joints.shape == (n,):
         seeds.append(robot.start_joints)
-    if n == 6:  # the usual UR-style postures: elbow up/down, wrist flipped or not
+    rev = ~robot.prismatic
+    # random seeds span a revolute joint's turn and a prismatic joint's range (capped at 2 m)
+    cap = np.where(rev, 180.0, _SEED_RANGE_MM)
+    lo = np.maximum(robot.lower_deg, -cap)
+    hi = np.minimum(robot.upper_deg, cap)
+    if rev.sum() == 6:  # the usual UR-style postures: elbow up/down, wrist flipped or not
         for s in ([0, -90, 90, -90, -90, 0], [0, -90, -90, 90, 90, 0], [0, -45, 90, -135, -90, 0],
                   [0, -135, -90, -45, 90, 0], [180, -90, 90, -90, -90, 0]):
-            seeds.append(np.array(s, float))
+            seed = (lo + hi) / 2  # a track (prismatic joint) at mid-range
+            seed[rev] = s
+            seeds.append(seed)
     rng = np.random.default_rng(options.seed)
-    lo = np.maximum(robot.lower_deg, -180.0)
-    hi = np.minimum(robot.upper_deg, 180.0)
     while len(seeds) < max(options.restarts, 1):
         seeds.append(rng.uniform(lo, hi))
     return [np.clip(s, robot.lower_deg, robot.upper_deg) for s in seeds[:max(options.restarts, 1)]]
@@ -690,9 +788,9 @@ def solve_ik(robot: RobotModel, pose6, q_seed_deg=None, options: KinematicsOptio
     if warm:
         if q_seed_deg is None:
             raise ValueError("warm=True needs q_seed_deg")
-        q, ok, _ = _newton(robot, oMdes, np.radians(np.clip(q_seed_deg, robot.lower_deg, robot.upper_deg)),
+        q, ok, _ = _newton(robot, oMdes, to_model(robot, np.clip(q_seed_deg, robot.lower_deg, robot.upper_deg)),
                            lo, hi, options.max_iter_warm, tol_p, tol_r, options.damping)
-        return np.degrees(q) if ok else None
+        return from_model(robot, q) if ok else None
     found = []
     for q in _cold_solutions(robot, oMdes, q_seed_deg, options):
         found.append(q)
@@ -711,10 +809,10 @@ def _cold_solutions(robot: RobotModel, oMdes, q_seed_deg, options: KinematicsOpt
     lo, hi = _limits_rad(robot)
     tol_p, tol_r = _tols(options)
     for seed in _cold_seeds(robot, q_seed_deg, options):
-        q, ok, _ = _newton(robot, oMdes, np.radians(seed), lo, hi, options.max_iter_cold,
+        q, ok, _ = _newton(robot, oMdes, to_model(robot, seed), lo, hi, options.max_iter_cold,
                            tol_p, tol_r, options.damping)
         if ok:
-            yield np.degrees(q)
+            yield from_model(robot, q)
 
 
 def ik_solutions(robot: RobotModel, pose6, q_seed_deg=None,
@@ -736,19 +834,32 @@ def ik_solutions(robot: RobotModel, pose6, q_seed_deg=None,
 def segment_samples(pose_from, pose_to, convention: str, options: KinematicsOptions):
     """Samples of a straight leg: ``s (k,)``, positions ``(k, 3)`` mm, rotations ``(k, 3, 3)``.
 
-    Position is linear, orientation slerp; k - 1 steps so that no step exceeds
+    Position is linear, orientation slerp (Ra exp(s log(Ra^T Rb)), the geodesic, as scipy's
+    ``Slerp``, here by Rodrigues over all samples at once); k - 1 steps so that no step exceeds
     ``eef_step_mm`` nor ``eef_step_deg``.
     """
     a, b = _as_pose6(pose_from), _as_pose6(pose_to)
-    Ra = geo.rotation_from_euler(a[3:], convention)
-    Rb = geo.rotation_from_euler(b[3:], convention)
-    rots = Rotation.from_matrix(np.stack([Ra, Rb]))
-    angle = math.degrees((rots[0].inv() * rots[1]).magnitude())
-    dist = float(np.linalg.norm(b[:3] - a[:3]))
-    n = max(1, math.ceil(max(dist / options.eef_step_mm, angle / options.eef_step_deg) - 1e-9))
-    s = np.linspace(0.0, 1.0, n + 1)
+    Ra, Rb = geo.rotation_from_euler(np.stack([a[3:], b[3:]]), convention)
+    # the relative rotation Ra^T Rb: sin(theta) * axis from its skew part, theta by atan2
+    # (accurate at every angle)
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = (Ra.T @ Rb).tolist()
+    sx, sy, sz = (m21 - m12) / 2, (m02 - m20) / 2, (m10 - m01) / 2
+    sin_t = math.sqrt(sx * sx + sy * sy + sz * sz)
+    theta = math.atan2(sin_t, (m00 + m11 + m22 - 1) / 2)
+    dist = math.dist(a[:3], b[:3])
+    n = max(1, math.ceil(max(dist / options.eef_step_mm, math.degrees(theta) / options.eef_step_deg) - 1e-9))
+    s = np.arange(n + 1) * (1.0 / n)  # np.linspace(0, 1, n + 1), bit for bit, without its overhead
+    s[-1] = 1.0
     P = a[:3] + s[:, None] * (b[:3] - a[:3])
-    R = Slerp([0.0, 1.0], rots)(s).as_matrix()
+    if sin_t == 0.0 and theta == 0.0:
+        return s, P, np.broadcast_to(Ra, (n + 1, 3, 3)).copy()
+    if theta > math.pi - 1e-3:  # near a half turn the skew part loses the axis: scipy's Slerp
+        return s, P, Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([Ra, Rb])))(s).as_matrix()
+    ux, uy, uz = sx / sin_t, sy / sin_t, sz / sin_t
+    K = np.array([[0.0, -uz, uy], [uz, 0.0, -ux], [-uy, ux, 0.0]])
+    RK = Ra @ K
+    R = (Ra + np.sin(s * theta)[:, None, None] * RK
+         + (1.0 - np.cos(s * theta))[:, None, None] * (RK @ K))
     return s, P, R
 
 
@@ -756,11 +867,17 @@ def ik_along_segment(robot: RobotModel, pose_from, pose_to, q_start,
                      options: KinematicsOptions | None = None) -> JointPath:
     """Follow the straight leg pose_from -> pose_to with IK, warm-starting every sample.
 
-    pose_from, pose_to: (6,) mm / deg. q_start: (n,) degrees at (or near) pose_from; None solves
+    pose_from, pose_to: (6,) mm / deg. q_start: (n,) deg / mm at (or near) pose_from; None solves
     pose_from cold first. The leg is sampled per ``segment_samples``. Returns a ``JointPath``:
-    refused (``ok=False``, never None) when a sample is unreachable, when a joint moves more than
-    ``max_joint_step_deg`` between samples, or when the manipulability falls below
-    ``min_manipulability`` (a wrist, elbow or shoulder singularity).
+    refused (``ok=False``, never None) when a sample is unreachable, when a revolute joint moves
+    more than ``max_joint_step_deg`` between samples (a prismatic one more than
+    ``max_joint_step_mm``), or when the manipulability falls below ``min_manipulability`` (a
+    wrist, elbow or shoulder singularity); the first such sample decides.
+
+    Where the time goes (per sample, usually one Newton step and one converged check): two
+    Pinocchio FK passes (one with the joint Jacobians), two log6, one 6x6 LAPACK solve and one
+    LU for the manipulability; the rest is kept off the per-sample path (targets, joint steps and
+    the result built with numpy per leg, the checks on Python floats).
     """
     options = options or KinematicsOptions()
     s, P, R = segment_samples(pose_from, pose_to, robot.convention, options)
@@ -774,46 +891,122 @@ def ik_along_segment(robot: RobotModel, pose_from, pose_to, q_start,
         q0 = _check_q(robot, q_start)
     lo, hi = _limits_rad(robot)
     tol_p, tol_r = _tols(options)
-    jump = math.radians(options.max_joint_step_deg)
+    # per joint, model units (rad / m)
+    jump = np.where(robot.prismatic, options.max_joint_step_mm * _MM, math.radians(options.max_joint_step_deg))
     # All targets at once: tool frame in the model root, metres.
     bR = robot.base_inv.rotation
     bt = robot.base_inv.translation
     tR_inv = robot.tcp_inv.rotation
     tt_inv = robot.tcp_inv.translation
-    Rm = np.einsum("ij,kjl,lm->kim", bR, R, tR_inv)
-    pm = (P * _MM) @ bR.T + bt + np.einsum("ij,kjl,l->ki", bR, R, tt_inv)
-    out = np.empty((len(s), n))
-    q_prev = np.radians(np.clip(q0, robot.lower_deg, robot.upper_deg))
-    max_step = 0.0
-    min_w = math.inf
-    q_pred = q_prev
-    for i in range(len(s)):
-        oMdes = pin.SE3(np.ascontiguousarray(Rm[i]), pm[i])
+    Rm = bR @ R @ tR_inv
+    pm = (P * _MM) @ bR.T + bt + (R @ tt_inv) @ bR.T
+    k = len(s)
+    out = np.empty((k + 1, n))  # row 0: the start, row i + 1: sample i (model units)
+    out[0] = to_model(robot, np.clip(q0, robot.lower_deg, robot.upper_deg))
+    chain = _kernel_chain(robot) if ik_kernel.loaded() else None
+    if chain is not None:
+        kargs = (*chain, lo, hi, jump, tol_p, tol_r, options.damping, options.max_iter_warm,
+                 options.min_manipulability)
+    i, min_w = 0, math.inf
+    while True:  # the compiled loop hands back the samples that need the exact fallback
+        if chain is not None:
+            status, i, min_w, w = ik_kernel.run(i, out, Rm, pm, *kargs, min_w)
+            if status != ik_kernel.NEED_PY:
+                break
+        status, i, min_w, w = _interpreted_samples(robot, i, i + 1 if chain is not None else k, out, Rm, pm,
+                                                   lo, hi, jump, tol_p, tol_r, options, min_w)
+        if status != ik_kernel.DONE or i >= k:
+            break
+    if status == ik_kernel.DONE:
+        return _joint_path(robot, True, out[1:], s, _steps(out), min_w)
+    m = i + (status != ik_kernel.UNREACHABLE)  # samples solved: the refused one unless unreachable
+    if status == ik_kernel.UNREACHABLE:
+        reason, code = (f"unreachable at {100 * s[i]:.1f}% of the leg "
+                        f"(x={P[i, 0]:.1f}, y={P[i, 1]:.1f}, z={P[i, 2]:.1f} mm)"), 604
+    elif status == ik_kernel.JUMP:
+        dq = np.abs(out[m] - out[m - 1])
+        j = int(np.argmax(dq / jump))
+        rev = ~robot.prismatic
+        reason, code = (f"joint jump of {math.degrees(dq[rev].max()):.1f} deg (> {options.max_joint_step_deg:g}) "
+                        if rev[j] else f"prismatic joint jump of {dq[j] / _MM:.1f} mm "
+                        f"(> {options.max_joint_step_mm:g}) ") + f"at {100 * s[i]:.1f}% of the leg", 0
+    else:
+        reason, code = (f"near a singularity at {100 * s[i]:.1f}% of the leg (manipulability "
+                        f"{w:.2e} < {options.min_manipulability:.0e})"), 0
+    return _joint_path(robot, False, out[1:m + 1], s[:m], _steps(out[:m + 1]), min_w if m else 0.0,
+                       reason, float(s[i]), code)
+
+
+_KERNEL_CHAINS: dict = {}
+
+
+def _kernel_chain(robot: RobotModel) -> tuple | None:
+    """The chain arguments of ``ik_kernel.run`` (cached per model and tool frame): parents,
+    placements, axes, prismatic, q indices, the joints that move the tool frame, its joint and
+    placement (metres). None when ``_chain`` does not cover the model."""
+    key = (id(robot.model), robot.frame_id)
+    hit = _KERNEL_CHAINS.get(key)
+    if hit is not None and hit[0] is robot.model:
+        return hit[1]
+    ch = _chain(robot)
+    out = None
+    if ch is not None:
+        frame = robot.model.frames[robot.frame_id]
+        fj = int(frame.parentJoint)
+        support = np.array([j for j in robot.model.supports[fj] if j > 0], np.int64)
+        out = (ch.parents.astype(np.int64), ch.R, ch.t, ch.axis, ch.prismatic, ch.iq.astype(np.int64),
+               support, fj, np.array(frame.placement.rotation), np.array(frame.placement.translation))
+    _KERNEL_CHAINS[key] = (robot.model, out)
+    return out
+
+
+def _interpreted_samples(robot: RobotModel, i0: int, i1: int, out: np.ndarray, Rm, pm, lo, hi,
+                         jump: np.ndarray, tol_p: float, tol_r: float, options: KinematicsOptions,
+                         min_w: float):
+    """Samples i0..i1-1 of ``ik_along_segment`` with Pinocchio, into out[i + 1] (model units):
+    the same contract as ``ik_kernel.run`` (``(status, i, min_w, w_i)``)."""
+    model, data, fid = robot.model, robot.data, robot.frame_id
+    eye = _EYE6 * options.damping
+    max_iter = options.max_iter_warm
+    jumps = jump.tolist()
+    jump_all = jumps[0] if np.all(jump == jump[0]) else None  # one threshold: a max() suffices
+    oMdes = pin.SE3.Identity()  # one target object, refilled per sample
+    for i in range(i0, i1):
+        oMdes.rotation = Rm[i]
+        oMdes.translation = pm[i]
+        q_prev = out[i]
         # Warm start by linear extrapolation of the last two samples: the prediction error is
         # second order in the step, so one Newton step usually converges.
-        q, ok, J = _newton(robot, oMdes, q_pred, lo, hi, options.max_iter_warm, tol_p, tol_r,
-                           options.damping, exact=False)
-        if not ok and q_pred is not q_prev:
-            q, ok, J = _newton(robot, oMdes, q_prev, lo, hi, options.max_iter_warm, tol_p, tol_r,
+        q_pred = q_prev if i < 2 else np.minimum(np.maximum(2.0 * q_prev - out[i - 1], lo), hi)
+        q, ok, J = _newton_warm(model, data, fid, oMdes, q_pred, lo, hi, max_iter, tol_p, tol_r, eye)
+        if not ok and i >= 2:
+            q, ok, J = _newton(robot, oMdes, q_prev, lo, hi, max_iter, tol_p, tol_r,
                                options.damping, exact=True)
         if not ok:
-            return JointPath(False, np.degrees(out[:i]), s[:i], math.degrees(max_step),
-                             min_w if i else 0.0,
-                             f"unreachable at {100 * s[i]:.1f}% of the leg "
-                             f"(x={P[i, 0]:.1f}, y={P[i, 1]:.1f}, z={P[i, 2]:.1f} mm)", float(s[i]), 604)
-        step = float(np.max(np.abs(q - q_prev)))
+            return ik_kernel.UNREACHABLE, i, min_w, 0.0
+        out[i + 1] = q
         w = _yoshikawa(J)
-        max_step = max(max_step, step)
         min_w = min(min_w, w)
-        out[i] = q
-        if step > jump:
-            return JointPath(False, np.degrees(out[:i + 1]), s[:i + 1], math.degrees(max_step), min_w,
-                             f"joint jump of {math.degrees(step):.1f} deg (> {options.max_joint_step_deg:g}) "
-                             f"at {100 * s[i]:.1f}% of the leg", float(s[i]))
+        dq = (q - q_prev).tolist()
+        if (max(map(abs, dq)) > jump_all if jump_all is not None
+                else any(abs(d) > t for d, t in zip(dq, jumps))):
+            return ik_kernel.JUMP, i, min_w, w
         if w < options.min_manipulability:
-            return JointPath(False, np.degrees(out[:i + 1]), s[:i + 1], math.degrees(max_step), min_w,
-                             f"near a singularity at {100 * s[i]:.1f}% of the leg (manipulability "
-                             f"{w:.2e} < {options.min_manipulability:.0e})", float(s[i]))
-        q_pred = np.minimum(np.maximum(2.0 * q - q_prev, lo), hi) if i else q
-        q_prev = q
-    return JointPath(True, np.degrees(out), s, math.degrees(max_step), min_w)
+            return ik_kernel.SINGULAR, i, min_w, w
+    return ik_kernel.DONE, i1, min_w, 0.0
+
+
+def _steps(q_model: np.ndarray) -> np.ndarray:
+    """(n,) the largest absolute change of each joint between successive rows (zeros for < 2)."""
+    if len(q_model) < 2:
+        return np.zeros(q_model.shape[1])
+    return np.abs(np.diff(q_model, axis=0)).max(axis=0)
+
+
+def _joint_path(robot: RobotModel, ok: bool, q_model: np.ndarray, s: np.ndarray, max_step: np.ndarray,
+                min_w: float, reason: str = "", where: float | None = None, code: int = 0) -> JointPath:
+    """A ``JointPath`` from model-unit samples and the per-joint largest steps (rad / m)."""
+    step = from_model(robot, max_step)
+    rev = ~robot.prismatic
+    return JointPath(ok, from_model(robot, q_model), s, float(step[rev].max(initial=0.0)), min_w,
+                     reason, where, code, float(step[robot.prismatic].max(initial=0.0)))
