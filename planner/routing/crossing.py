@@ -69,7 +69,8 @@ def _length(p: np.ndarray) -> float:
     return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) if len(p) > 1 else 0.0
 
 
-def shortest_polyline(points, free, halfspaces, *, max_iter: int = 100) -> PolylineResult:
+def shortest_polyline(points, free, halfspaces, *, max_iter: int = 100,
+                      start_feasible: bool = True) -> PolylineResult:
     """Move the free corners of a polyline so that it is as short as possible.
 
     Parameters
@@ -81,6 +82,11 @@ def shortest_polyline(points, free, halfspaces, *, max_iter: int = 100) -> Polyl
     halfspaces : sequence of n items
         For a free corner, ``(A (h, 3), b (h,))`` with ``A x <= b`` its region (stack the
         half-spaces of every box it must lie in); ignored for fixed corners.
+    start_feasible : bool
+        True: the starting free corners are feasible, and a solver result longer than them is
+        refused (they are returned instead). False (the router's local repair, whose starting
+        corners may be a hair outside a changed region): the solver's optimum is returned
+        whenever it is feasible; nothing is compared with the start.
 
     Returns
     -------
@@ -173,7 +179,7 @@ def shortest_polyline(points, free, halfspaces, *, max_iter: int = 100) -> Polyl
             return PolylineResult(P0.copy(), start_len, False,
                                   f"fallback: solver point {k} infeasible ({status})")
     length = _length(out)
-    if length > start_len:
+    if start_feasible and length > start_len:
         if length <= start_len * (1.0 + 1e-7) + 4.0 * TIGHTEN_MM * int(free.sum()):
             # A hair above (interior point, the tightened faces): the start was already optimal.
             return PolylineResult(P0.copy(), start_len, True, f"{status} (starting corners optimal)")

@@ -74,7 +74,7 @@ from graphs import search as gsearch
 from planner.model import geometry as geo
 from planner.rules import legality
 from planner.routing import fastsearch
-from planner.routing.crossing import box_halfspaces, shortest_polyline
+from planner.routing.crossing import shortest_polyline
 from planner.model.errors import Code, WspcError
 from planner.routing.query import QueryGraph, inside_shrunk
 from planner.routing.route import Move, NoRoute, Route
@@ -589,11 +589,216 @@ def _fmt_pose(p) -> tuple[float, ...]:
     return tuple(float(x) + 0.0 for x in np.round(np.asarray(p, dtype=float), DECIMALS))
 
 
+# ---------------------------------------------------------------------------------------------
+# Corner solves and the local repair of a solved box sequence (issue 17)
+# ---------------------------------------------------------------------------------------------
+
+def _box_tables(rg: RouteGraph):
+    """Every box of the set shrunk by the router's inset (at most half its thinnest side) as
+    half-spaces, by position: ``HA`` (m, 6, 3) unit outward normals, ``Hb`` (m, 6) mm, so
+    ``HA[i] @ x <= Hb[i]`` is "x inside box i shrunk". Built once per graph (cached)."""
+    def make():
+        w = rg.wset
+        d = w.dims
+        ins = np.minimum(rg.inset, d.min(axis=1) / 2)[:, None]
+        Rt = np.transpose(w.rotations, (0, 2, 1))
+        c = np.einsum("mij,mj->mi", Rt, w.origins)
+        return (np.ascontiguousarray(np.concatenate([Rt, -Rt], axis=1)),
+                np.concatenate([d - ins + c, -(ins + c)], axis=1))
+    return rg._once("box_halfspaces", make)
+
+
+def _regions(rg: RouteGraph, segs: list, free: np.ndarray) -> list:
+    """Per corner, the half-spaces of its region (None for a fixed corner): a free corner
+    between segments labelled a and b lies in a ∩ b (shrunk)."""
+    HA, Hb = _box_tables(rg)
+    pos = rg.wset.position_of
+    hs: list = [None] * len(free)
+    for k in np.flatnonzero(free).tolist():
+        idx = [pos(w) for w in sorted({segs[k - 1][1][-1], segs[k][1][0]})]
+        hs[k] = (HA[idx].reshape(-1, 3), Hb[idx].reshape(-1))
+    return hs
+
+
+#: Rounds of the local repair (each: structural changes, then one corner solve).
+MAX_REPAIRS = 16
+#: mm: a free corner is a bend when going through it is longer than the straight line between
+#: its neighbours by more than this; two corners closer than _MERGE_MM are one point.
+_KINK_MM = 1e-6
+_MERGE_MM = 1e-4
+#: The first-order test of a box insertion must exceed 1 by this (the re-solve then decides).
+_GAIN_TOL = 1e-6
+
+
+def _crossing_name(G, a: int, b: int):
+    """The graph's crossing point of workspaces a and b, or None (no such node)."""
+    name = f"x:{min(a, b)}&{max(a, b)}"
+    return name if name in G.nodes else None
+
+
+def _split_gain(x, p_prev, p_next, A13, b13, A23, b23, atol: float = 1e-5) -> float:
+    """fastpathplanning's dual test of a box insertion (``polygonal.dual_box_insertion``),
+    for polytopes rather than axis-aligned boxes.
+
+    x (3,) mm is the solved corner between p_prev and p_next; inserting box c splits it into
+    x1 ∈ a ∩ c and x2 ∈ c ∩ b (half-spaces A13 x <= b13, A23 x <= b23). x1 = x2 = x is optimal
+    for the split problem iff there are multipliers mu, nu >= 0 of the active faces and a
+    subgradient g of |x1 - x2| (|g| <= 1) with l1 + g + N'mu = 0 and l2 - g + M'nu = 0
+    (l1, l2 the unit vectors from p_prev, p_next to x). Returns min |g| over the multipliers
+    (the equality penalised, non-negative least squares): > 1 means the split shortens the
+    route; infeasible multipliers give a large value (x is then not a KKT point at all)."""
+    from scipy.optimize import nnls
+
+    l1 = x - p_prev
+    l2 = x - p_next
+    l1 = l1 / np.linalg.norm(l1)
+    l2 = l2 / np.linalg.norm(l2)
+    N = A13[A13 @ x - b13 > -atol]
+    M = A23[A23 @ x - b23 > -atol]
+    W = 1e3
+    K = np.zeros((6, len(N) + len(M)))
+    K[:3, :len(N)] = W * N.T
+    K[:3, len(N):] = W * M.T
+    K[3:, len(N):] = M.T
+    if K.shape[1] == 0:
+        return float(np.linalg.norm(np.r_[W * (l1 + l2), l2]))
+    _, rnorm = nnls(K, np.r_[-W * (l1 + l2), -l2])
+    return float(rnorm)
+
+
+def _insertions(rg: RouteGraph, G, path, segs, P, free, vetoed) -> list:
+    """[(corner k, box c, name a∩c, name c∩b)]: at each bend k between boxes a and b, the box
+    c holding the corner whose insertion the first-order test says shortens the most."""
+    HA, Hb = _box_tables(rg)
+    nums = rg.wset.numbers
+    out = []
+    used = set(path)
+    for k in np.flatnonzero(free).tolist():
+        if segs[k - 1][0] != "inside" or segs[k][0] != "inside":
+            continue
+        x, p0, p1 = P[k], P[k - 1], P[k + 1]
+        d0, d1 = np.linalg.norm(x - p0), np.linalg.norm(p1 - x)
+        if min(d0, d1) < _MERGE_MM or d0 + d1 - np.linalg.norm(p1 - p0) <= _KINK_MM:
+            continue
+        a, b = segs[k - 1][1][0], segs[k][1][0]
+        inside = (np.einsum("mij,j->mi", HA, x) - Hb).max(axis=1) <= 1e-9
+        inside &= rg.active
+        best = None
+        for i in np.flatnonzero(inside).tolist():
+            c = nums[i]
+            if c in (a, b):
+                continue
+            n_ac, n_cb = _crossing_name(G, a, c), _crossing_name(G, c, b)
+            if n_ac is None or n_cb is None or n_ac == n_cb or n_ac in used or n_cb in used:
+                continue
+            if {(segs[k - 1][2], n_ac), (n_ac, n_cb), (n_cb, segs[k][3])} & vetoed:
+                continue
+            ia, ib = rg.wset.position_of(a), rg.wset.position_of(b)
+            A13, b13 = HA[[ia, i]].reshape(-1, 3), Hb[[ia, i]].reshape(-1)
+            A23, b23 = HA[[i, ib]].reshape(-1, 3), Hb[[i, ib]].reshape(-1)
+            gain = _split_gain(x, p0, p1, A13, b13, A23, b23)
+            if gain > 1.0 + _GAIN_TOL and (best is None or gain > best[0]):
+                best = (gain, c, n_ac, n_cb)
+        if best is not None:
+            out.append((k,) + best[1:])
+            used.update(best[2:])
+    return out
+
+
+def _restructure(G, chain, vetoed):
+    """One structural step of the repair, or None: (b) a box met twice is visited once (the
+    stretch between is straight inside that convex box: never longer); (c) two free corners
+    at one point drop the box between them (it is met in a single point). The corners kept
+    are where they were; the caller re-solves."""
+    path, segs, orig, P, free = chain
+    lab = [s[1][0] if s[0] == "inside" else None for s in segs]
+    for i, w in enumerate(lab):
+        if w is None:
+            continue
+        j = max((j for j in range(i + 1, len(segs)) if lab[j] == w), default=None)
+        if j is None or (segs[i][2], segs[j][3]) in vetoed:
+            continue
+        return (path[:i + 1] + path[j + 1:],
+                segs[:i] + [("inside", (w,), segs[i][2], segs[j][3])] + segs[j + 1:],
+                orig[:i] + [[e for o in orig[i:j + 1] for e in o]] + orig[j + 1:],
+                np.vstack([P[:i + 1], P[j + 1:]]), np.r_[free[:i + 1], free[j + 1:]])
+    for k in range(1, len(path) - 2):
+        if not (free[k] and free[k + 1] and lab[k - 1] is not None and lab[k + 1] is not None
+                and np.linalg.norm(P[k + 1] - P[k]) < _MERGE_MM):
+            continue
+        a, c = lab[k - 1], lab[k + 1]
+        mid = (P[k] + P[k + 1]) / 2
+        u, v = segs[k - 1][2], segs[k + 1][3]
+        if a == c:  # the corner itself disappears: one straight stretch in a
+            if (u, v) in vetoed:
+                continue
+            return (path[:k] + path[k + 2:],
+                    segs[:k - 1] + [("inside", (a,), u, v)] + segs[k + 2:],
+                    orig[:k - 1] + [orig[k - 1] + orig[k] + orig[k + 1]] + orig[k + 2:],
+                    np.vstack([P[:k], P[k + 2:]]), np.r_[free[:k], free[k + 2:]])
+        name = _crossing_name(G, a, c)
+        if name is None or name in path or {(u, name), (name, v)} & vetoed:
+            continue
+        return (path[:k] + [name] + path[k + 2:],
+                segs[:k - 1] + [("inside", (a,), u, name), ("inside", (c,), name, v)] + segs[k + 2:],
+                orig[:k - 1] + [orig[k - 1] + orig[k], orig[k] + orig[k + 1]] + orig[k + 2:],
+                np.vstack([P[:k], mid[None], P[k + 2:]]), np.r_[free[:k + 1], free[k + 2:]])
+    return None
+
+
+def _repair(rg: RouteGraph, G, chain, length: float, vetoed):
+    """Local repair of a solved box sequence until nothing changes (issue 17): skip a box met
+    twice, drop a box met in one point, insert a box at a bend where the first-order (dual)
+    test says it shortens — fastpathplanning's polygonal phase, for oriented boxes and with
+    our fixed corners (start, exit/entry points, goal) — and re-solve the corners.
+
+    ``chain`` = (path names, segments, per segment the graph edges it came from, corners
+    (n, 3) mm, free (n,) bool). Every accepted round is feasible and not longer (a structural
+    step keeps the old corners feasible or merges coincident ones; an insertion keeps the old
+    polyline as a feasible point of the new problem). Returns (chain, length, changed)."""
+    changed = False
+    for _ in range(MAX_REPAIRS):
+        new = chain
+        while True:  # structural steps first: each only removes boxes and corners
+            nxt = _restructure(G, new, vetoed)
+            if nxt is None:
+                break
+            new = nxt
+        path, segs, orig, P, free = new
+        ins = _insertions(rg, G, path, segs, P, free, vetoed)
+        if new is chain and not ins:
+            break
+        for k, c, n_ac, n_cb in sorted(ins, reverse=True):
+            u, v = segs[k - 1][2], segs[k][3]
+            a, b = segs[k - 1][1][0], segs[k][1][0]
+            path = path[:k] + [n_ac, n_cb] + path[k + 1:]
+            segs = segs[:k - 1] + [("inside", (a,), u, n_ac), ("inside", (c,), n_ac, n_cb),
+                                   ("inside", (b,), n_cb, v)] + segs[k + 1:]
+            orig = orig[:k - 1] + [orig[k - 1], orig[k - 1] + orig[k], orig[k]] + orig[k + 1:]
+            P = np.vstack([P[:k], P[k][None], P[k:]])
+            free = np.r_[free[:k], True, free[k:]]
+        if not free.any():
+            res_len = float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum())
+            if res_len > length + 1e-7:
+                break
+            chain, length, changed = (path, segs, orig, P, free), res_len, True
+            continue
+        res = shortest_polyline(P, free, _regions(rg, segs, free), start_feasible=False)
+        if not res.refined or res.length > length + 1e-7:
+            break
+        chain, length, changed = (path, segs, orig, res.points, free), res.length, True
+    return chain, length, changed
+
+
 def _realise(rg: RouteGraph, G: QueryGraph, path: list, start: np.ndarray, goal: np.ndarray,
-             options: RouteOptions, robot: str):
+             options: RouteOptions, robot: str, vetoed=frozenset()):
     """Graph path -> (verified Route, per move the graph edges it came from, the solved
-    crossing corners {node: (3,) mm} — empty when the solver was not used or failed)."""
-    wset, inset = rg.wset, rg.inset
+    crossing corners {node: (3,) mm} — empty when the solver was not used or failed).
+
+    After the corner solve the box sequence is repaired locally (``_repair``), so the route's
+    corners and ``path_nodes`` may name crossing points that the searched path did not;
+    ``vetoed`` edges are never re-introduced by the repair."""
+    wset = rg.wset
     segs, seq = _label(G, path)
     P = np.array([G.nodes[n]["pos"] for n in path], dtype=float)
     graph_len = float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum()) if len(P) > 1 else 0.0
@@ -601,35 +806,23 @@ def _realise(rg: RouteGraph, G: QueryGraph, path: list, start: np.ndarray, goal:
     notes: list[str] = []
     refined = False
     corners: dict = {}
+    orig = [[(u, v)] for _, _, u, v in segs]
     if free.any() and options.refine:
-        box_hs: dict = {}
-
-        def halfspaces(w):
-            if w not in box_hs:
-                i = wset.position_of(w)
-                box_hs[w] = box_halfspaces(wset.origins[i], wset.rotations[i], wset.dims[i],
-                                           min(inset, float(wset.dims[i].min()) / 2))
-            return box_hs[w]
-
         best = None
         for cand in _relabelings(G, path, segs):
-            hs = [None] * len(path)
-            for k in np.flatnonzero(free):
-                boxes = sorted({cand[k - 1][1][-1], cand[k][1][0]})
-                hs[k] = (np.vstack([halfspaces(w)[0] for w in boxes]),
-                         np.concatenate([halfspaces(w)[1] for w in boxes]))
-            res = shortest_polyline(P, free, hs)
+            res = shortest_polyline(P, free, _regions(rg, cand, free))
             if best is None or (res.refined and (not best[0].refined
                                                  or res.length < best[0].length - 1e-9)):
                 best = (res, cand)
         res, segs = best
-        seq = _sequence(G, path, segs)
         if res.refined:
-            P = res.points
+            chain = (list(path), list(segs), orig, res.points, free)
+            (path, segs, orig, P, free), _, _ = _repair(rg, G, chain, res.length, vetoed)
             refined = True
             corners = {path[k]: P[k].copy() for k in np.flatnonzero(free)}
         elif res.status != "no free corner":
             notes.append(f"crossing points not optimised ({res.status}); representative points used")
+        seq = _sequence(G, path, segs)
     # Poses, rounded as the program writes them (the start stays exact: the robot is there).
     ypr = _orientations(options, wset.convention, start, goal, P)
     poses = np.hstack([P, ypr])
@@ -643,7 +836,9 @@ def _realise(rg: RouteGraph, G: QueryGraph, path: list, start: np.ndarray, goal:
                 and segs[k + 1][1][0] != ws[0]:
             kind, ws = "crossing", (ws[0], segs[k + 1][1][0])
         moves.append([kind, ws, emitted[k], emitted[k + 1]])
-        origin.append([(u, v)])
+        # A veto hides the move's own graph edge when the graph has it, else the edges of the
+        # searched path that the repair replaced by this move.
+        origin.append([(u, v)] if G.raw_edge(u, v) is not None else list(orig[k]))
     # Merge a crossing move with the following inside move when the corner is collinear.
     i = 0
     while i + 1 < len(moves):
@@ -743,7 +938,7 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
                               f"workspace(s) {list(goal_ws)}: no chain of exit->entry paths "
                               "and intersections joins them") from None
             raise NoRoute(f"every route found was vetoed; last: {last_reason}") from None
-        found = [_realise(rg, q, p, start, goal, options, robot) for p in paths]
+        found = [_realise(rg, q, p, start, goal, options, robot, vetoed) for p in paths]
         found.sort(key=lambda ro: ro[0].length_mm)
         if options.refine:
             found[0] = _alternate(rg, q, found[0], vetoed, start, goal, options, robot)
@@ -797,7 +992,7 @@ def _alternate(rg: RouteGraph, q: QueryGraph, found, vetoed, start, goal,
             break
         if new_path == path:
             break
-        cand = _realise(rg, q, new_path, start, goal, options, robot)
+        cand = _realise(rg, q, new_path, start, goal, options, robot, vetoed)
         if cand[0].length_mm >= route.length_mm - 1e-9:
             break
         (route, origin, corners), path = cand, new_path
