@@ -666,9 +666,10 @@ def _split_gain(x, p_prev, p_next, A13, b13, A23, b23, atol: float = 1e-5) -> fl
     return float(rnorm)
 
 
-def _insertions(rg: RouteGraph, G, path, segs, P, free, vetoed) -> list:
-    """[(corner k, box c, name a∩c, name c∩b)]: at each bend k between boxes a and b, the box
-    c holding the corner whose insertion the first-order test says shortens the most."""
+def _insertions(rg: RouteGraph, G, path, segs, P, free, vetoed, speculative=False) -> list:
+    """[(corner k, box c, name a∩c, name c∩b[, start a∩c, start c∩b])]: at each bend k between
+    boxes a and b, the box c holding the corner whose insertion the first-order test says
+    shortens the most; with ``speculative``, where no such box exists, ``_detour_box``'s."""
     HA, Hb = _box_tables(rg)
     nums = rg.wset.numbers
     out = []
@@ -681,6 +682,7 @@ def _insertions(rg: RouteGraph, G, path, segs, P, free, vetoed) -> list:
         if min(d0, d1) < _MERGE_MM or d0 + d1 - np.linalg.norm(p1 - p0) <= _KINK_MM:
             continue
         a, b = segs[k - 1][1][0], segs[k][1][0]
+        taken = used - {path[k]}  # the corner itself is replaced: its name may be reused
         inside = (np.einsum("mij,j->mi", HA, x) - Hb).max(axis=1) <= 1e-9
         inside &= rg.active
         best = None
@@ -689,7 +691,7 @@ def _insertions(rg: RouteGraph, G, path, segs, P, free, vetoed) -> list:
             if c in (a, b):
                 continue
             n_ac, n_cb = _crossing_name(G, a, c), _crossing_name(G, c, b)
-            if n_ac is None or n_cb is None or n_ac == n_cb or n_ac in used or n_cb in used:
+            if n_ac is None or n_cb is None or n_ac == n_cb or n_ac in taken or n_cb in taken:
                 continue
             if {(segs[k - 1][2], n_ac), (n_ac, n_cb), (n_cb, segs[k][3])} & vetoed:
                 continue
@@ -699,10 +701,39 @@ def _insertions(rg: RouteGraph, G, path, segs, P, free, vetoed) -> list:
             gain = _split_gain(x, p0, p1, A13, b13, A23, b23)
             if gain > 1.0 + _GAIN_TOL and (best is None or gain > best[0]):
                 best = (gain, c, n_ac, n_cb)
+        if best is None and speculative:
+            best = _detour_box(rg, G, a, b, x, p0, p1, taken, (segs[k - 1][2], segs[k][3]), vetoed)
         if best is not None:
             out.append((k,) + best[1:])
-            used.update(best[2:])
+            used.update(best[2:4])
     return out
+
+
+def _detour_box(rg: RouteGraph, G, a, b, x, p0, p1, used, uv, vetoed):
+    """A box c meeting both a and b that does not hold the corner x (the dual test cannot see
+    it), chosen when the polyline through c's crossing points (at their current positions) is
+    already shorter than the one through x: (estimate, c, name a∩c, name c∩b), or None."""
+    nums, pos = rg.wset.numbers, rg.wset.position_of
+    W = rg.reach
+    ia, ib = pos(a), pos(b)
+    na = W.indices[W.indptr[ia]:W.indptr[ia + 1]]
+    nb = W.indices[W.indptr[ib]:W.indptr[ib + 1]]
+    here = np.linalg.norm(x - p0) + np.linalg.norm(p1 - x)
+    best = None
+    for i in np.intersect1d(na, nb).tolist():
+        c = nums[i]
+        if c in (a, b) or not rg.active[i]:
+            continue
+        n_ac, n_cb = _crossing_name(G, a, c), _crossing_name(G, c, b)
+        if n_ac is None or n_cb is None or n_ac == n_cb or n_ac in used or n_cb in used:
+            continue
+        if {(uv[0], n_ac), (n_ac, n_cb), (n_cb, uv[1])} & vetoed:
+            continue
+        r_ac, r_cb = np.asarray(G.nodes[n_ac]["pos"]), np.asarray(G.nodes[n_cb]["pos"])
+        est = np.linalg.norm(r_ac - p0) + np.linalg.norm(r_cb - r_ac) + np.linalg.norm(p1 - r_cb)
+        if est < here - 1e-9 and (best is None or est < best[0]):
+            best = (est, c, n_ac, n_cb, r_ac, r_cb)
+    return best
 
 
 def _restructure(G, chain, vetoed):
@@ -756,7 +787,7 @@ def _repair(rg: RouteGraph, G, chain, length: float, vetoed):
     (n, 3) mm, free (n,) bool). Every accepted round is feasible and not longer (a structural
     step keeps the old corners feasible or merges coincident ones; an insertion keeps the old
     polyline as a feasible point of the new problem). Returns (chain, length, changed)."""
-    changed = False
+    changed = tried_detours = False
     for _ in range(MAX_REPAIRS):
         new = chain
         while True:  # structural steps first: each only removes boxes and corners
@@ -766,9 +797,13 @@ def _repair(rg: RouteGraph, G, chain, length: float, vetoed):
             new = nxt
         path, segs, orig, P, free = new
         ins = _insertions(rg, G, path, segs, P, free, vetoed)
+        if new is chain and not ins and not tried_detours:
+            # Last resort, once: boxes that do not hold the corner (a re-solve decides).
+            ins = _insertions(rg, G, path, segs, P, free, vetoed, speculative=True)
+            tried_detours = True
         if new is chain and not ins:
             break
-        for k, c, n_ac, n_cb in sorted(ins, reverse=True):
+        for k, c, n_ac, n_cb, *start in sorted(ins, reverse=True, key=lambda t: t[0]):
             u, v = segs[k - 1][2], segs[k][3]
             a, b = segs[k - 1][1][0], segs[k][1][0]
             path = path[:k] + [n_ac, n_cb] + path[k + 1:]
@@ -776,6 +811,8 @@ def _repair(rg: RouteGraph, G, chain, length: float, vetoed):
                                    ("inside", (b,), n_cb, v)] + segs[k + 1:]
             orig = orig[:k - 1] + [orig[k - 1], orig[k - 1] + orig[k], orig[k]] + orig[k + 1:]
             P = np.vstack([P[:k], P[k][None], P[k:]])
+            if start:
+                P[k], P[k + 1] = start
             free = np.r_[free[:k], True, free[k:]]
         if not free.any():
             res_len = float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum())
