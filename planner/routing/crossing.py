@@ -31,6 +31,8 @@ __all__ = ["box_halfspaces", "shortest_polyline", "PolylineResult"]
 #: noise (~1e-10 mm at ``tol_feas = 1e-10``), far below the router's inset (0.01 mm) and the
 #: program's resolution (0.001 mm), so the optimum it costs is below anything that is written.
 TIGHTEN_MM = 1e-6
+#: Clarabel's feasibility and gap tolerances.
+SOLVER_TOL = 1e-10
 
 
 def box_halfspaces(o, R, d, inset: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
@@ -155,9 +157,9 @@ def shortest_polyline(points, free, halfspaces, *, max_iter: int = 100,
     settings = clarabel.DefaultSettings()
     settings.verbose = False
     settings.max_iter = max_iter
-    settings.tol_feas = 1e-10
-    settings.tol_gap_abs = 1e-10
-    settings.tol_gap_rel = 1e-10
+    settings.tol_feas = SOLVER_TOL
+    settings.tol_gap_abs = SOLVER_TOL
+    settings.tol_gap_rel = SOLVER_TOL
     try:
         sol = clarabel.DefaultSolver(Pm, q, A, b, cones, settings).solve()
     except Exception as exc:  # a solver crash must not lose the (feasible) graph route

@@ -512,7 +512,10 @@ def _sequence(G, path: list, segs: list) -> tuple[int, ...]:
 
 #: How many other labellings of a path's inside edges the corner solve tries besides the
 #: greedy one (one edge next to a free corner given another of its workspaces at a time).
-MAX_RELABELS = 6
+#: 0 since the local repair (``_repair``): each variant cost a whole corner solve, and with the
+#: repair they found nothing shorter on the peer problems or the exhaustive oriented reference
+#: (tests/routing/test_exhaustive_oriented.py, test_optimal_routes.py seed 12 included).
+MAX_RELABELS = 0
 
 
 def _relabelings(G, path: list, segs: list):
