@@ -67,6 +67,28 @@ def _csc(A: np.ndarray) -> sp.csc_matrix:
     return sp.csc_matrix((A.T[c, r], r.astype(np.int32), ptr), shape=A.shape, copy=False)
 
 
+def _stacked(halfspaces, fk: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The free corners' half-spaces as (nf, h, 3), (nf, h) arrays. ``halfspaces`` is either
+    that pair already (the router's form) or one ``(A, b)`` per corner; corners with fewer
+    rows are padded with ``0 x <= 1`` (always true, dropped from the sparse matrix)."""
+    if isinstance(halfspaces, tuple) and len(halfspaces) == 2 and np.ndim(halfspaces[0]) == 3:
+        HA = np.asarray(halfspaces[0], dtype=float)
+        Hb = np.asarray(halfspaces[1], dtype=float)
+        if HA.shape[0] != len(fk) or HA.shape[2] != 3 or Hb.shape != HA.shape[:2]:
+            raise ValueError(f"stacked half-spaces must be ({len(fk)}, h, 3) and ({len(fk)}, h), "
+                             f"got {HA.shape} and {Hb.shape}")
+        return HA, Hb
+    As = [np.asarray(halfspaces[k][0], dtype=float).reshape(-1, 3) for k in fk]
+    bs = [np.asarray(halfspaces[k][1], dtype=float).reshape(-1) for k in fk]
+    h = max(len(a) for a in As)
+    HA = np.zeros((len(fk), h, 3))
+    Hb = np.ones((len(fk), h))
+    for j, (a, bb) in enumerate(zip(As, bs)):
+        HA[j, :len(a)] = a
+        Hb[j, :len(a)] = bb
+    return HA, Hb
+
+
 def _length(p: np.ndarray) -> float:
     return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) if len(p) > 1 else 0.0
 
@@ -81,9 +103,10 @@ def shortest_polyline(points, free, halfspaces, *, max_iter: int = 100,
         Starting corners: fixed corners where they must be, free corners at feasible points.
     free : (n,) bool
         Which corners may move.
-    halfspaces : sequence of n items
+    halfspaces : sequence of n items, or a pair of arrays
         For a free corner, ``(A (h, 3), b (h,))`` with ``A x <= b`` its region (stack the
-        half-spaces of every box it must lie in); ignored for fixed corners.
+        half-spaces of every box it must lie in); ignored for fixed corners. Or, for the free
+        corners only, in order: ``(A (nf, h, 3), b (nf, h))``.
     start_feasible : bool
         True: the starting free corners are feasible, and a solver result longer than them is
         refused (they are returned instead). False (the router's local repair, whose starting
@@ -109,51 +132,43 @@ def shortest_polyline(points, free, halfspaces, *, max_iter: int = 100,
 
     shift = P0.mean(axis=0)  # centre the data: better conditioned for the solver
     P = P0 - shift
-    var = -np.ones(n, dtype=int)
-    var[free] = np.arange(int(free.sum()))
-    nx_ = 3 * int(free.sum())
-    segs = [k for k in range(n - 1) if free[k] or free[k + 1]]
+    fk = np.flatnonzero(free)
+    nf = len(fk)
+    HA, Hb = _stacked(halfspaces, fk)
+    h = HA.shape[1]
+    var = -np.ones(n, dtype=np.int64)
+    var[fk] = np.arange(nf)
+    nx_ = 3 * nf
+    segs = np.flatnonzero(free[:-1] | free[1:])
     nt = len(segs)
     nvar = nx_ + nt
 
-    # The constraint matrix, dense then CSC in one C call (a few hundred rows: cheaper than
-    # assembling COO triplets in Python). Rows: the half-spaces of each free corner, then per
-    # segment s = b - A z = (t, x_{k+1} - x_k) for its second-order cone.
-    fk = np.flatnonzero(free)
-    As = [np.asarray(halfspaces[k][0], dtype=float) for k in fk]
-    bs = [np.asarray(halfspaces[k][1], dtype=float) for k in fk]
-    h_rows = [len(Ak) for Ak in As]
-    n_half = int(sum(h_rows))
+    # The constraint matrix, dense then CSC in one C call (a few hundred rows), every block
+    # written by fancy indexing (no Python loop per corner or segment). Rows: the half-spaces
+    # of each free corner, then per segment s = b - A z = (t, x_{k+1} - x_k) for its cone.
+    n_half = nf * h
     r = n_half + 4 * nt
     A = np.zeros((r, nvar))
     b = np.zeros(r)
-    row = 0
-    for j, (Ak, bk) in enumerate(zip(As, bs)):
-        h = len(Ak)
-        A[row:row + h, 3 * j:3 * j + 3] = Ak
-        # Tightened by TIGHTEN_MM of distance (rows of A need not be unit normals).
-        b[row:row + h] = bk - Ak @ shift - TIGHTEN_MM * np.linalg.norm(Ak, axis=1)
-        row += h
-    eye = np.eye(3)
-    for i, k in enumerate(segs):
-        A[row, nx_ + i] = -1.0
-        const = np.zeros(3)
-        if free[k + 1]:
-            A[row + 1:row + 4, 3 * var[k + 1]:3 * var[k + 1] + 3] = -eye
-        else:
-            const += P[k + 1]
-        if free[k]:
-            A[row + 1:row + 4, 3 * var[k]:3 * var[k] + 3] += eye
-        else:
-            const -= P[k]
-        b[row + 1:row + 4] = const
-        row += 4
+    rows = np.arange(n_half)[:, None]
+    cols = 3 * np.repeat(np.arange(nf), h)[:, None] + np.arange(3)[None, :]
+    A[rows, cols] = HA.reshape(-1, 3)
+    # Tightened by TIGHTEN_MM of distance (rows of A need not be unit normals).
+    b[:n_half] = (Hb - HA @ shift - TIGHTEN_MM * np.linalg.norm(HA, axis=2)).reshape(-1)
+    r0 = n_half + 4 * np.arange(nt)
+    A[r0, nx_ + np.arange(nt)] = -1.0
+    xyz = np.arange(3)[None, :]
+    nxt, cur = free[segs + 1], free[segs]
+    A[(r0[nxt] + 1)[:, None] + xyz, 3 * var[segs[nxt] + 1][:, None] + xyz] = -1.0
+    A[(r0[cur] + 1)[:, None] + xyz, 3 * var[segs[cur]][:, None] + xyz] = 1.0
+    const = np.where(nxt[:, None], 0.0, P[segs + 1]) - np.where(cur[:, None], 0.0, P[segs])
+    b[(r0 + 1)[:, None] + xyz] = const
     A = _csc(A)
     q = np.concatenate([np.zeros(nx_), np.ones(nt)])
     Pm = sp.csc_matrix((np.zeros(0), np.zeros(0, dtype=np.int32), np.zeros(nvar + 1, dtype=np.int32)),
                        shape=(nvar, nvar), copy=False)
     cones = ([clarabel.NonnegativeConeT(n_half)] if n_half else []) + \
-        [clarabel.SecondOrderConeT(4) for _ in segs]
+        [clarabel.SecondOrderConeT(4)] * nt
     settings = clarabel.DefaultSettings()
     settings.verbose = False
     settings.max_iter = max_iter
@@ -171,15 +186,15 @@ def shortest_polyline(points, free, halfspaces, *, max_iter: int = 100,
     out = P.copy()
     out[free] = x
     out += shift
-    for k in np.flatnonzero(free):
-        # The solver saw every half-space tightened by TIGHTEN_MM, so its noise (~1e-10 mm)
-        # cannot take a corner out of the true region. A solved corner is never moved back
-        # towards its starting point (that pull-back once undid the whole optimisation when the
-        # starting points lay on the faces); a corner still outside is a solver failure.
-        Ak, bk = np.asarray(halfspaces[k][0], dtype=float), np.asarray(halfspaces[k][1], dtype=float)
-        if np.max(Ak @ out[k] - bk) > 0.0:
-            return PolylineResult(P0.copy(), start_len, False,
-                                  f"fallback: solver point {k} infeasible ({status})")
+    # The solver saw every half-space tightened by TIGHTEN_MM, so its noise (~1e-10 mm)
+    # cannot take a corner out of the true region. A solved corner is never moved back
+    # towards its starting point (that pull-back once undid the whole optimisation when the
+    # starting points lay on the faces); a corner still outside is a solver failure.
+    viol = np.einsum("fhc,fc->fh", HA, out[fk]) - Hb
+    if viol.size and viol.max() > 0.0:
+        k = int(fk[int(np.argmax(viol.max(axis=1)))])
+        return PolylineResult(P0.copy(), start_len, False,
+                              f"fallback: solver point {k} infeasible ({status})")
     length = _length(out)
     if start_feasible and length > start_len:
         if length <= start_len * (1.0 + 1e-7) + 4.0 * TIGHTEN_MM * int(free.sum()):

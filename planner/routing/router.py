@@ -611,16 +611,16 @@ def _box_tables(rg: RouteGraph):
     return rg._once("box_halfspaces", make)
 
 
-def _regions(rg: RouteGraph, segs: list, free: np.ndarray) -> list:
-    """Per corner, the half-spaces of its region (None for a fixed corner): a free corner
-    between segments labelled a and b lies in a ∩ b (shrunk)."""
+def _regions(rg: RouteGraph, segs: list, free: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The free corners' regions, stacked for ``shortest_polyline``: (nf, 12, 3), (nf, 12). A
+    free corner between segments labelled a and b lies in a ∩ b (both shrunk; a twice when
+    a = b: a repeated row changes nothing)."""
     HA, Hb = _box_tables(rg)
     pos = rg.wset.position_of
-    hs: list = [None] * len(free)
-    for k in np.flatnonzero(free).tolist():
-        idx = [pos(w) for w in sorted({segs[k - 1][1][-1], segs[k][1][0]})]
-        hs[k] = (HA[idx].reshape(-1, 3), Hb[idx].reshape(-1))
-    return hs
+    fk = np.flatnonzero(free).tolist()
+    idx = np.array([[pos(segs[k - 1][1][-1]), pos(segs[k][1][0])] for k in fk],
+                   dtype=np.int64).reshape(-1, 2)
+    return HA[idx].reshape(len(fk), 12, 3), Hb[idx].reshape(len(fk), 12)
 
 
 #: Rounds of the local repair (each: structural changes, then one corner solve).
