@@ -831,7 +831,7 @@ def _repair(rg: RouteGraph, G, chain, length: float, vetoed):
 
 
 def _realise(rg: RouteGraph, G: QueryGraph, path: list, start: np.ndarray, goal: np.ndarray,
-             options: RouteOptions, robot: str, vetoed=frozenset()):
+             options: RouteOptions, robot: str, vetoed=frozenset(), repair: bool = True):
     """Graph path -> (verified Route, per move the graph edges it came from, the solved
     crossing corners {node: (3,) mm} — empty when the solver was not used or failed).
 
@@ -857,7 +857,9 @@ def _realise(rg: RouteGraph, G: QueryGraph, path: list, start: np.ndarray, goal:
         res, segs = best
         if res.refined:
             chain = (list(path), list(segs), orig, res.points, free)
-            (path, segs, orig, P, free), _, _ = _repair(rg, G, chain, res.length, vetoed)
+            if repair:
+                chain, _, _ = _repair(rg, G, chain, res.length, vetoed)
+            path, segs, orig, P, free = chain
             refined = True
             corners = {path[k]: P[k].copy() for k in np.flatnonzero(free)}
         elif res.status != "no free corner":
@@ -978,8 +980,15 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
                               f"workspace(s) {list(goal_ws)}: no chain of exit->entry paths "
                               "and intersections joins them") from None
             raise NoRoute(f"every route found was vetoed; last: {last_reason}") from None
-        found = [_realise(rg, q, p, start, goal, options, robot, vetoed) for p in paths]
+        # Alternatives are compared after one corner solve each; only the shortest is repaired
+        # (and alternated): a repair costs several solves, and repairing every alternative
+        # found nothing shorter on the peer problems (REPAIR_ALL = True restores it).
+        found = [_realise(rg, q, p, start, goal, options, robot, vetoed,
+                          repair=REPAIR_ALL or len(paths) == 1) for p in paths]
         found.sort(key=lambda ro: ro[0].length_mm)
+        if len(paths) > 1 and not REPAIR_ALL and options.refine:
+            found[0] = _realise(rg, q, list(found[0][0].path_nodes), start, goal, options, robot,
+                                vetoed)
         if options.refine:
             found[0] = _alternate(rg, q, found[0], vetoed, start, goal, options, robot)
             found.sort(key=lambda ro: ro[0].length_mm)
@@ -1003,6 +1012,9 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
             return [_with_notes(r, notes, "") if notes else r for r in ok]
     raise NoRoute(f"no route survived {options.max_reroutes} re-routes; last: {last_reason}")
 
+
+#: Repair every k-alternative, not only the shortest (plan_routes).
+REPAIR_ALL = False
 
 #: How many times the corners move onto the solver's optimum and the search runs again.
 MAX_ALTERNATIONS = 8
