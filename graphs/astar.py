@@ -49,9 +49,33 @@ def astar_members(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arrive
     gx = px[goal]
     gy = py[goal]
     gz = pz[goal]
+
     dist[start] = 0.0
     heap = [(math.sqrt((px[start] - gx) ** 2 + (py[start] - gy) ** 2 + (pz[start] - gz) ** 2),
              start)]
+    # Inner functions, so the hidden-edge test and the relaxation are written once for the
+    # member loop and the transfer loop: numba compiles (inlines) closures called locally,
+    # but could not call a plain module-level Python function.
+    def hidden(u, v):
+        key = u * m2 + v  # binary search in the sorted hidden keys
+        lo = 0
+        hi = nh
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if hidden_keys[mid] < key:
+                lo = mid + 1
+            else:
+                hi = mid
+        return lo < nh and hidden_keys[lo] == key
+
+    def relax(u, v, du, ux, uy, uz):
+        nd = du + math.sqrt((px[v] - ux) ** 2 + (py[v] - uy) ** 2 + (pz[v] - uz) ** 2)
+        if nd < dist[v]:
+            dist[v] = nd
+            parent[v] = u
+            h = math.sqrt((px[v] - gx) ** 2 + (py[v] - gy) ** 2 + (pz[v] - gz) ** 2)
+            heapq.heappush(heap, (nd + h, v))
+
     while len(heap) > 0:
         item = heapq.heappop(heap)
         u = item[1]
@@ -72,14 +96,8 @@ def astar_members(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arrive
         if u == start:
             for j in range(len(s_nbr)):
                 v = s_nbr[j]
-                if blocked_n[v] or closed[v]:
-                    continue
-                nd = du + math.sqrt((px[v] - ux) ** 2 + (py[v] - uy) ** 2 + (pz[v] - uz) ** 2)
-                if nd < dist[v]:
-                    dist[v] = nd
-                    parent[v] = u
-                    h = math.sqrt((px[v] - gx) ** 2 + (py[v] - gy) ** 2 + (pz[v] - gz) ** 2)
-                    heapq.heappush(heap, (nd + h, v))
+                if not (blocked_n[v] or closed[v]):
+                    relax(u, v, du, ux, uy, uz)
             if direct and not blocked_n[goal]:
                 nd = du + math.sqrt((gx - ux) ** 2 + (gy - uy) ** 2 + (gz - uz) ** 2)
                 if nd < dist[goal]:
@@ -96,46 +114,14 @@ def astar_members(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arrive
                     v = ws_nodes[i]
                     if v == u or not wn_ok[i] or not arrive[v] or blocked_n[v] or closed[v]:
                         continue
-                    if any_hidden:  # binary search of u -> v in the sorted hidden keys
-                        key = u * m2 + v
-                        lo = 0
-                        hi = nh
-                        while lo < hi:
-                            mid = (lo + hi) // 2
-                            if hidden_keys[mid] < key:
-                                lo = mid + 1
-                            else:
-                                hi = mid
-                        if lo < nh and hidden_keys[lo] == key:
-                            continue
-                    nd = du + math.sqrt((px[v] - ux) ** 2 + (py[v] - uy) ** 2 + (pz[v] - uz) ** 2)
-                    if nd < dist[v]:
-                        dist[v] = nd
-                        parent[v] = u
-                        h = math.sqrt((px[v] - gx) ** 2 + (py[v] - gy) ** 2 + (pz[v] - gz) ** 2)
-                        heapq.heappush(heap, (nd + h, v))
+                    if not (any_hidden and hidden(u, v)):
+                        relax(u, v, du, ux, uy, uz)
         for e in range(t_ptr[u], t_ptr[u + 1]):
             v = t_dst[e]
             if blocked_n[v] or closed[v]:
                 continue
-            if any_hidden:  # binary search of u -> v in the sorted hidden keys
-                key = u * m2 + v
-                lo = 0
-                hi = nh
-                while lo < hi:
-                    mid = (lo + hi) // 2
-                    if hidden_keys[mid] < key:
-                        lo = mid + 1
-                    else:
-                        hi = mid
-                if lo < nh and hidden_keys[lo] == key:
-                    continue
-            nd = du + math.sqrt((px[v] - ux) ** 2 + (py[v] - uy) ** 2 + (pz[v] - uz) ** 2)
-            if nd < dist[v]:
-                dist[v] = nd
-                parent[v] = u
-                h = math.sqrt((px[v] - gx) ** 2 + (py[v] - gy) ** 2 + (pz[v] - gz) ** 2)
-                heapq.heappush(heap, (nd + h, v))
+            if not (any_hidden and hidden(u, v)):
+                relax(u, v, du, ux, uy, uz)
         if g_in[u] and not blocked_n[goal]:
             nd = du + math.sqrt((gx - ux) ** 2 + (gy - uy) ** 2 + (gz - uz) ** 2)
             if nd < dist[goal]:
