@@ -686,10 +686,11 @@ def _insertions(rg: RouteGraph, G, path, segs, P, free, vetoed, speculative=Fals
             continue
         a, b = segs[k - 1][1][0], segs[k][1][0]
         taken = used - {path[k]}  # the corner itself is replaced: its name may be reused
-        inside = (np.einsum("mij,j->mi", HA, x) - Hb).max(axis=1) <= 1e-9
-        inside &= rg.active
+        # A box holding x (in a ∩ b) meets a and b: only their common neighbours are tested.
+        near = _common_neighbours(rg, a, b)
+        inside = near[(np.einsum("mij,j->mi", HA[near], x) - Hb[near]).max(axis=1) <= 1e-9]
         best = None
-        for i in np.flatnonzero(inside).tolist():
+        for i in inside.tolist():
             c = nums[i]
             if c in (a, b):
                 continue
@@ -712,20 +713,26 @@ def _insertions(rg: RouteGraph, G, path, segs, P, free, vetoed, speculative=Fals
     return out
 
 
+def _common_neighbours(rg: RouteGraph, a: int, b: int) -> np.ndarray:
+    """Positions of the active boxes that meet both workspaces a and b (intersection or link,
+    the workspace graph ``rg.reach``); sorted."""
+    W, pos = rg.reach, rg.wset.position_of
+    ia, ib = pos(a), pos(b)
+    both = np.intersect1d(W.indices[W.indptr[ia]:W.indptr[ia + 1]],
+                          W.indices[W.indptr[ib]:W.indptr[ib + 1]])
+    return both[rg.active[both]]
+
+
 def _detour_box(rg: RouteGraph, G, a, b, x, p0, p1, used, uv, vetoed):
     """A box c meeting both a and b that does not hold the corner x (the dual test cannot see
     it), chosen when the polyline through c's crossing points (at their current positions) is
     already shorter than the one through x: (estimate, c, name a∩c, name c∩b), or None."""
-    nums, pos = rg.wset.numbers, rg.wset.position_of
-    W = rg.reach
-    ia, ib = pos(a), pos(b)
-    na = W.indices[W.indptr[ia]:W.indptr[ia + 1]]
-    nb = W.indices[W.indptr[ib]:W.indptr[ib + 1]]
+    nums = rg.wset.numbers
     here = np.linalg.norm(x - p0) + np.linalg.norm(p1 - x)
     best = None
-    for i in np.intersect1d(na, nb).tolist():
+    for i in _common_neighbours(rg, a, b).tolist():
         c = nums[i]
-        if c in (a, b) or not rg.active[i]:
+        if c in (a, b):
             continue
         n_ac, n_cb = _crossing_name(G, a, c), _crossing_name(G, c, b)
         if n_ac is None or n_cb is None or n_ac == n_cb or n_ac in used or n_cb in used:
