@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["box_halfspaces", "shortest_polyline", "PolylineResult"]
+__all__ = ["PolylineResult", "box_halfspaces", "shortest_polyline"]
 
 #: How far (mm) the solver's half-spaces are moved inwards: far above Clarabel's feasibility
 #: noise (~1e-10 mm at ``tol_feas = 1e-10``), far below the router's inset (0.01 mm) and the
@@ -177,7 +177,7 @@ def shortest_polyline(points, free, halfspaces, *, max_iter: int = 100,
     settings.tol_gap_rel = SOLVER_TOL
     try:
         sol = clarabel.DefaultSolver(Pm, q, A, b, cones, settings).solve()
-    except Exception as exc:  # a solver crash must not lose the (feasible) graph route
+    except Exception as exc:  # noqa: BLE001 - a solver crash must not lose the (feasible) graph route
         return PolylineResult(P0.copy(), start_len, False, f"fallback: solver error {exc}")
     status = str(sol.status)
     if status not in ("Solved", "AlmostSolved"):
