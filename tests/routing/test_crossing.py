@@ -153,3 +153,45 @@ def test_pull_back_rotated_face_starts_match_scipy(seed):
     res = shortest_polyline(P, free, [None, (A, b), None])
     assert np.max(A @ res.points[1] - b) <= 0.0
     assert res.length == pytest.approx(_scipy_best(P, free, [None, (A, b), None], rng), abs=1e-4)
+
+
+def _chain(rng, n_free):
+    """A chain start -> n_free corners, each in the intersection of two overlapping rotated
+    boxes around a random walk, -> goal; the boxes' centres are feasible starting points."""
+    c = np.cumsum(rng.normal(0, 40, (n_free + 2, 3)), axis=0)
+    P, hs = [c[0]], [None]
+    for k in range(1, n_free + 1):
+        rows = []
+        for _ in range(2):
+            R = Rotation.random(random_state=int(rng.integers(1 << 30))).as_matrix()
+            d = rng.uniform(20, 60, 3)
+            rows.append(box_halfspaces(c[k] - R @ (d / 2), R, d, 0.01))
+        P.append(c[k])
+        hs.append((np.vstack([r[0] for r in rows]), np.concatenate([r[1] for r in rows])))
+    P.append(c[-1])
+    hs.append(None)
+    return np.array(P), np.r_[False, np.ones(n_free, bool), False], hs
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_stacked_halfspaces_and_infeasible_starts_give_the_same_optimum(seed):
+    """The router's stacked form (nf, h, 3) equals the per-corner list; with
+    ``start_feasible=False`` a start outside the regions (the repair's) still gives that
+    optimum, and a corner with fewer rows is padded harmlessly."""
+    rng = np.random.default_rng([5, seed])
+    P, free, hs = _chain(rng, 2 + seed % 5)
+    ref = shortest_polyline(P, free, hs)
+    assert ref.refined, ref.status
+    fk = np.flatnonzero(free)
+    stacked = (np.stack([hs[k][0] for k in fk]), np.stack([hs[k][1] for k in fk]))
+    assert abs(shortest_polyline(P, free, stacked).length - ref.length) <= 1e-9 * ref.length
+    far = P.copy()
+    far[fk] += 500.0  # far outside every region
+    out = shortest_polyline(far, free, hs, start_feasible=False)
+    assert out.refined, out.status
+    assert abs(out.length - ref.length) <= 1e-6 * ref.length
+    short = list(hs)
+    short[fk[0]] = (hs[fk[0]][0][:6], hs[fk[0]][1][:6])  # one box only: a larger region
+    assert shortest_polyline(P, free, short).length <= ref.length + 1e-9
+    with pytest.raises(ValueError):
+        shortest_polyline(P, free, (stacked[0][:-1], stacked[1][:-1]))
