@@ -463,7 +463,7 @@ def _query(rg: RouteGraph, start: np.ndarray, goal: np.ndarray, start_ws, goal_w
 def _pivots(G: nx.DiGraph, path: list) -> list:
     """What identifies a route for the k-alternatives: its transfers and crossing points."""
     out = []
-    for u, v in itertools.pairwise(path):
+    for u, v in zip(path, path[1:]):
         if G.edges[u, v]["kind"] == "transfer":
             out.append((u, v))
         elif G.nodes[v]["kind"] == "crossing":
@@ -474,7 +474,7 @@ def _pivots(G: nx.DiGraph, path: list) -> list:
 def _label(G: nx.DiGraph, path: list) -> tuple[list, tuple[int, ...]]:
     """Choose one workspace per inside edge (fewest changes, greedy with look-ahead) and the
     workspace sequence. Returns (segments, sequence); a segment is (kind, ws tuple, u, v)."""
-    edges = [(u, v, G.edges[u, v]) for u, v in itertools.pairwise(path)]
+    edges = [(u, v, G.edges[u, v]) for u, v in zip(path, path[1:])]
     segs, prev = [], None
     for i, (u, v, d) in enumerate(edges):
         if d["kind"] == "transfer":
