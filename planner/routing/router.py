@@ -73,7 +73,7 @@ from graphs import search as gsearch
 from planner.model import geometry as geo
 from planner.rules import legality
 from planner.routing import fastsearch
-from planner.routing.crossing import box_halfspaces, shortest_polyline
+from planner.routing.crossing import shortest_polyline
 from planner.model.errors import Code, WspcError
 from planner.routing.query import QueryGraph, inside_shrunk
 from planner.routing.route import Move, NoRoute, Route
@@ -469,7 +469,7 @@ def _check_options(wset: WorkspaceSet, o: RouteOptions) -> None:
         raise WspcError(Code.TOO_MANY_WORKSPACES, f"the set has {len(wset)} workspaces, more than {o.max_workspaces} "
                              "(rule 1); relax RouteOptions.max_workspaces for design studies")
     if o.active is not None:
-        unknown = sorted(set(int(a) for a in o.active) - set(wset.numbers))
+        unknown = sorted({int(a) for a in o.active} - set(wset.numbers))
         if unknown:
             raise WspcError(Code.UNKNOWN_WORKSPACE, f"active workspaces {unknown} do not exist "
                                  f"(the set has {list(wset.numbers)})")
@@ -578,7 +578,10 @@ def _sequence(G, path: list, segs: list) -> tuple[int, ...]:
 
 #: How many other labellings of a path's inside edges the corner solve tries besides the
 #: greedy one (one edge next to a free corner given another of its workspaces at a time).
-MAX_RELABELS = 6
+#: 0 since the local repair (``_repair``): each variant cost a whole corner solve, and with the
+#: repair they found nothing shorter on the peer problems or the exhaustive oriented reference
+#: (tests/routing/test_exhaustive_oriented.py, test_optimal_routes.py seed 12 included).
+MAX_RELABELS = 0
 
 
 def _relabelings(G, path: list, segs: list):
@@ -655,11 +658,260 @@ def _fmt_pose(p) -> tuple[float, ...]:
     return tuple(float(x) + 0.0 for x in np.round(np.asarray(p, dtype=float), DECIMALS))
 
 
+# ---------------------------------------------------------------------------------------------
+# Corner solves and the local repair of a solved box sequence (issue 17)
+# ---------------------------------------------------------------------------------------------
+
+def _box_tables(rg: RouteGraph):
+    """Every box of the set shrunk by the router's inset (at most half its thinnest side) as
+    half-spaces, by position: ``HA`` (m, 6, 3) unit outward normals, ``Hb`` (m, 6) mm, so
+    ``HA[i] @ x <= Hb[i]`` is "x inside box i shrunk". Built once per graph (cached)."""
+    def make():
+        w = rg.wset
+        d = w.dims
+        ins = np.minimum(rg.inset, d.min(axis=1) / 2)[:, None]
+        Rt = np.transpose(w.rotations, (0, 2, 1))
+        c = np.einsum("mij,mj->mi", Rt, w.origins)
+        return (np.ascontiguousarray(np.concatenate([Rt, -Rt], axis=1)),
+                np.concatenate([d - ins + c, -(ins + c)], axis=1))
+    return rg._once("box_halfspaces", make)
+
+
+def _regions(rg: RouteGraph, segs: list, free: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The free corners' regions, stacked for ``shortest_polyline``: (nf, 12, 3), (nf, 12). A
+    free corner between segments labelled a and b lies in a ∩ b (both shrunk; a twice when
+    a = b: a repeated row changes nothing)."""
+    HA, Hb = _box_tables(rg)
+    pos = rg.wset.position_of
+    fk = np.flatnonzero(free).tolist()
+    idx = np.array([[pos(segs[k - 1][1][-1]), pos(segs[k][1][0])] for k in fk],
+                   dtype=np.int64).reshape(-1, 2)
+    return HA[idx].reshape(len(fk), 12, 3), Hb[idx].reshape(len(fk), 12)
+
+
+#: Rounds of the local repair (each: structural changes, then one corner solve).
+MAX_REPAIRS = 16
+#: mm: a free corner is a bend when going through it is longer than the straight line between
+#: its neighbours by more than this; two corners closer than _MERGE_MM are one point.
+_KINK_MM = 1e-6
+_MERGE_MM = 1e-4
+#: The first-order test of a box insertion must exceed 1 by this (the re-solve then decides).
+_GAIN_TOL = 1e-6
+
+
+def _crossing_name(G, a: int, b: int):
+    """The graph's crossing point of workspaces a and b, or None (no such node)."""
+    name = f"x:{min(a, b)}&{max(a, b)}"
+    return name if name in G.nodes else None
+
+
+def _split_gain(x, p_prev, p_next, A13, b13, A23, b23, atol: float = 1e-5) -> float:
+    """fastpathplanning's dual test of a box insertion (``polygonal.dual_box_insertion``),
+    for polytopes rather than axis-aligned boxes.
+
+    x (3,) mm is the solved corner between p_prev and p_next; inserting box c splits it into
+    x1 ∈ a ∩ c and x2 ∈ c ∩ b (half-spaces A13 x <= b13, A23 x <= b23). x1 = x2 = x is optimal
+    for the split problem iff there are multipliers mu, nu >= 0 of the active faces and a
+    subgradient g of |x1 - x2| (|g| <= 1) with l1 + g + N'mu = 0 and l2 - g + M'nu = 0
+    (l1, l2 the unit vectors from p_prev, p_next to x). Returns min |g| over the multipliers
+    (the equality penalised, non-negative least squares): > 1 means the split shortens the
+    route; infeasible multipliers give a large value (x is then not a KKT point at all)."""
+    from scipy.optimize import nnls
+
+    l1 = x - p_prev
+    l2 = x - p_next
+    l1 = l1 / np.linalg.norm(l1)
+    l2 = l2 / np.linalg.norm(l2)
+    N = A13[A13 @ x - b13 > -atol]
+    M = A23[A23 @ x - b23 > -atol]
+    W = 1e3
+    K = np.zeros((6, len(N) + len(M)))
+    K[:3, :len(N)] = W * N.T
+    K[:3, len(N):] = W * M.T
+    K[3:, len(N):] = M.T
+    if K.shape[1] == 0:
+        return float(np.linalg.norm(np.r_[W * (l1 + l2), l2]))
+    _, rnorm = nnls(K, np.r_[-W * (l1 + l2), -l2])
+    return float(rnorm)
+
+
+def _insertions(rg: RouteGraph, G, path, segs, P, free, vetoed, speculative=False) -> list:
+    """[(corner k, box c, name a∩c, name c∩b[, start a∩c, start c∩b])]: at each bend k between
+    boxes a and b, the box c holding the corner whose insertion the first-order test says
+    shortens the most; with ``speculative``, where no such box exists, ``_detour_box``'s."""
+    HA, Hb = _box_tables(rg)
+    nums = rg.wset.numbers
+    out = []
+    used = set(path)
+    for k in np.flatnonzero(free).tolist():
+        if segs[k - 1][0] != "inside" or segs[k][0] != "inside":
+            continue
+        x, p0, p1 = P[k], P[k - 1], P[k + 1]
+        d0, d1 = np.linalg.norm(x - p0), np.linalg.norm(p1 - x)
+        if min(d0, d1) < _MERGE_MM or d0 + d1 - np.linalg.norm(p1 - p0) <= _KINK_MM:
+            continue
+        a, b = segs[k - 1][1][0], segs[k][1][0]
+        taken = used - {path[k]}  # the corner itself is replaced: its name may be reused
+        # A box holding x (in a ∩ b) meets a and b: only their common neighbours are tested.
+        near = _common_neighbours(rg, a, b)
+        inside = near[(np.einsum("mij,j->mi", HA[near], x) - Hb[near]).max(axis=1) <= 1e-9]
+        best = None
+        for i in inside.tolist():
+            c = nums[i]
+            if c in (a, b):
+                continue
+            n_ac, n_cb = _crossing_name(G, a, c), _crossing_name(G, c, b)
+            if n_ac is None or n_cb is None or n_ac == n_cb or n_ac in taken or n_cb in taken:
+                continue
+            if {(segs[k - 1][2], n_ac), (n_ac, n_cb), (n_cb, segs[k][3])} & vetoed:
+                continue
+            ia, ib = rg.wset.position_of(a), rg.wset.position_of(b)
+            A13, b13 = HA[[ia, i]].reshape(-1, 3), Hb[[ia, i]].reshape(-1)
+            A23, b23 = HA[[i, ib]].reshape(-1, 3), Hb[[i, ib]].reshape(-1)
+            gain = _split_gain(x, p0, p1, A13, b13, A23, b23)
+            if gain > 1.0 + _GAIN_TOL and (best is None or gain > best[0]):
+                best = (gain, c, n_ac, n_cb)
+        if best is None and speculative:
+            best = _detour_box(rg, G, a, b, x, p0, p1, taken, (segs[k - 1][2], segs[k][3]), vetoed)
+        if best is not None:
+            out.append((k,) + best[1:])
+            used.update(best[2:4])
+    return out
+
+
+def _common_neighbours(rg: RouteGraph, a: int, b: int) -> np.ndarray:
+    """Positions of the active boxes that meet both workspaces a and b (intersection or link,
+    the workspace graph ``rg.reach``); sorted."""
+    W, pos = rg.reach, rg.wset.position_of
+    ia, ib = pos(a), pos(b)
+    both = np.intersect1d(W.indices[W.indptr[ia]:W.indptr[ia + 1]],
+                          W.indices[W.indptr[ib]:W.indptr[ib + 1]])
+    return both[rg.active[both]]
+
+
+def _detour_box(rg: RouteGraph, G, a, b, x, p0, p1, used, uv, vetoed):
+    """A box c meeting both a and b that does not hold the corner x (the dual test cannot see
+    it), chosen when the polyline through c's crossing points (at their current positions) is
+    already shorter than the one through x: (estimate, c, name a∩c, name c∩b), or None."""
+    nums = rg.wset.numbers
+    here = np.linalg.norm(x - p0) + np.linalg.norm(p1 - x)
+    best = None
+    for i in _common_neighbours(rg, a, b).tolist():
+        c = nums[i]
+        if c in (a, b):
+            continue
+        n_ac, n_cb = _crossing_name(G, a, c), _crossing_name(G, c, b)
+        if n_ac is None or n_cb is None or n_ac == n_cb or n_ac in used or n_cb in used:
+            continue
+        if {(uv[0], n_ac), (n_ac, n_cb), (n_cb, uv[1])} & vetoed:
+            continue
+        r_ac, r_cb = np.asarray(G.nodes[n_ac]["pos"]), np.asarray(G.nodes[n_cb]["pos"])
+        est = np.linalg.norm(r_ac - p0) + np.linalg.norm(r_cb - r_ac) + np.linalg.norm(p1 - r_cb)
+        if est < here - 1e-9 and (best is None or est < best[0]):
+            best = (est, c, n_ac, n_cb, r_ac, r_cb)
+    return best
+
+
+def _restructure(G, chain, vetoed):
+    """One structural step of the repair, or None: (b) a box met twice is visited once (the
+    stretch between is straight inside that convex box: never longer); (c) two free corners
+    at one point drop the box between them (it is met in a single point). The corners kept
+    are where they were; the caller re-solves."""
+    path, segs, orig, P, free = chain
+    lab = [s[1][0] if s[0] == "inside" else None for s in segs]
+    for i, w in enumerate(lab):
+        if w is None:
+            continue
+        j = max((j for j in range(i + 1, len(segs)) if lab[j] == w), default=None)
+        if j is None or (segs[i][2], segs[j][3]) in vetoed:
+            continue
+        return (path[:i + 1] + path[j + 1:],
+                segs[:i] + [("inside", (w,), segs[i][2], segs[j][3])] + segs[j + 1:],
+                orig[:i] + [[e for o in orig[i:j + 1] for e in o]] + orig[j + 1:],
+                np.vstack([P[:i + 1], P[j + 1:]]), np.r_[free[:i + 1], free[j + 1:]])
+    for k in range(1, len(path) - 2):
+        if not (free[k] and free[k + 1] and lab[k - 1] is not None and lab[k + 1] is not None
+                and np.linalg.norm(P[k + 1] - P[k]) < _MERGE_MM):
+            continue
+        a, c = lab[k - 1], lab[k + 1]
+        mid = (P[k] + P[k + 1]) / 2
+        u, v = segs[k - 1][2], segs[k + 1][3]
+        if a == c:  # the corner itself disappears: one straight stretch in a
+            if (u, v) in vetoed:
+                continue
+            return (path[:k] + path[k + 2:],
+                    segs[:k - 1] + [("inside", (a,), u, v)] + segs[k + 2:],
+                    orig[:k - 1] + [orig[k - 1] + orig[k] + orig[k + 1]] + orig[k + 2:],
+                    np.vstack([P[:k], P[k + 2:]]), np.r_[free[:k], free[k + 2:]])
+        name = _crossing_name(G, a, c)
+        if name is None or name in path or {(u, name), (name, v)} & vetoed:
+            continue
+        return (path[:k] + [name] + path[k + 2:],
+                segs[:k - 1] + [("inside", (a,), u, name), ("inside", (c,), name, v)] + segs[k + 2:],
+                orig[:k - 1] + [orig[k - 1] + orig[k], orig[k] + orig[k + 1]] + orig[k + 2:],
+                np.vstack([P[:k], mid[None], P[k + 2:]]), np.r_[free[:k + 1], free[k + 2:]])
+    return None
+
+
+def _repair(rg: RouteGraph, G, chain, length: float, vetoed):
+    """Local repair of a solved box sequence until nothing changes (issue 17): skip a box met
+    twice, drop a box met in one point, insert a box at a bend where the first-order (dual)
+    test says it shortens — fastpathplanning's polygonal phase, for oriented boxes and with
+    our fixed corners (start, exit/entry points, goal) — and re-solve the corners.
+
+    ``chain`` = (path names, segments, per segment the graph edges it came from, corners
+    (n, 3) mm, free (n,) bool). Every accepted round is feasible and not longer (a structural
+    step keeps the old corners feasible or merges coincident ones; an insertion keeps the old
+    polyline as a feasible point of the new problem). Returns (chain, length, changed)."""
+    changed = tried_detours = False
+    for _ in range(MAX_REPAIRS):
+        new = chain
+        while True:  # structural steps first: each only removes boxes and corners
+            nxt = _restructure(G, new, vetoed)
+            if nxt is None:
+                break
+            new = nxt
+        path, segs, orig, P, free = new
+        ins = _insertions(rg, G, path, segs, P, free, vetoed)
+        if new is chain and not ins and not tried_detours:
+            # Last resort, once: boxes that do not hold the corner (a re-solve decides).
+            ins = _insertions(rg, G, path, segs, P, free, vetoed, speculative=True)
+            tried_detours = True
+        if new is chain and not ins:
+            break
+        for k, c, n_ac, n_cb, *start in sorted(ins, reverse=True, key=lambda t: t[0]):
+            u, v = segs[k - 1][2], segs[k][3]
+            a, b = segs[k - 1][1][0], segs[k][1][0]
+            path = path[:k] + [n_ac, n_cb] + path[k + 1:]
+            segs = segs[:k - 1] + [("inside", (a,), u, n_ac), ("inside", (c,), n_ac, n_cb),
+                                   ("inside", (b,), n_cb, v)] + segs[k + 1:]
+            orig = orig[:k - 1] + [orig[k - 1], orig[k - 1] + orig[k], orig[k]] + orig[k + 1:]
+            P = np.vstack([P[:k], P[k][None], P[k:]])
+            if start:
+                P[k], P[k + 1] = start
+            free = np.r_[free[:k], True, free[k:]]
+        if not free.any():
+            res_len = float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum())
+            if res_len > length + 1e-7:
+                break
+            chain, length, changed = (path, segs, orig, P, free), res_len, True
+            continue
+        res = shortest_polyline(P, free, _regions(rg, segs, free), start_feasible=False)
+        if not res.refined or res.length > length + 1e-7:
+            break
+        chain, length, changed = (path, segs, orig, res.points, free), res.length, True
+    return chain, length, changed
+
+
 def _realise(rg: RouteGraph, G: QueryGraph, path: list, start: np.ndarray, goal: np.ndarray,
-             options: RouteOptions, robot: str):
+             options: RouteOptions, robot: str, vetoed=frozenset(), repair: bool = True):
     """Graph path -> (verified Route, per move the graph edges it came from, the solved
-    crossing corners {node: (3,) mm} — empty when the solver was not used or failed)."""
-    wset, inset = rg.wset, rg.inset
+    crossing corners {node: (3,) mm} — empty when the solver was not used or failed).
+
+    After the corner solve the box sequence is repaired locally (``_repair``), so the route's
+    corners and ``path_nodes`` may name crossing points that the searched path did not;
+    ``vetoed`` edges are never re-introduced by the repair."""
+    wset = rg.wset
     segs, seq = _label(G, path)
     P = np.array([G.nodes[n]["pos"] for n in path], dtype=float)
     graph_len = float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum()) if len(P) > 1 else 0.0
@@ -667,35 +919,25 @@ def _realise(rg: RouteGraph, G: QueryGraph, path: list, start: np.ndarray, goal:
     notes: list[str] = []
     refined = False
     corners: dict = {}
+    orig = [[(u, v)] for _, _, u, v in segs]
     if free.any() and options.refine:
-        box_hs: dict = {}
-
-        def halfspaces(w):
-            if w not in box_hs:
-                i = wset.position_of(w)
-                box_hs[w] = box_halfspaces(wset.origins[i], wset.rotations[i], wset.dims[i],
-                                           min(inset, float(wset.dims[i].min()) / 2))
-            return box_hs[w]
-
         best = None
         for cand in _relabelings(G, path, segs):
-            hs = [None] * len(path)
-            for k in np.flatnonzero(free):
-                boxes = sorted({cand[k - 1][1][-1], cand[k][1][0]})
-                hs[k] = (np.vstack([halfspaces(w)[0] for w in boxes]),
-                         np.concatenate([halfspaces(w)[1] for w in boxes]))
-            res = shortest_polyline(P, free, hs)
+            res = shortest_polyline(P, free, _regions(rg, cand, free))
             if best is None or (res.refined and (not best[0].refined
                                                  or res.length < best[0].length - 1e-9)):
                 best = (res, cand)
         res, segs = best
-        seq = _sequence(G, path, segs)
         if res.refined:
-            P = res.points
+            chain = (list(path), list(segs), orig, res.points, free)
+            if repair:
+                chain, _, _ = _repair(rg, G, chain, res.length, vetoed)
+            path, segs, orig, P, free = chain
             refined = True
             corners = {path[k]: P[k].copy() for k in np.flatnonzero(free)}
         elif res.status != "no free corner":
             notes.append(f"crossing points not optimised ({res.status}); representative points used")
+        seq = _sequence(G, path, segs)
     # Poses, rounded as the program writes them (the start stays exact: the robot is there).
     ypr = _orientations(options, wset.convention, start, goal, P)
     poses = np.hstack([P, ypr])
@@ -709,7 +951,9 @@ def _realise(rg: RouteGraph, G: QueryGraph, path: list, start: np.ndarray, goal:
                 and segs[k + 1][1][0] != ws[0]:
             kind, ws = "crossing", (ws[0], segs[k + 1][1][0])
         moves.append([kind, ws, emitted[k], emitted[k + 1]])
-        origin.append([(u, v)])
+        # A veto hides the move's own graph edge when the graph has it, else the edges of the
+        # searched path that the repair replaced by this move.
+        origin.append([(u, v)] if G.raw_edge(u, v) is not None else list(orig[k]))
     # Merge a crossing move with the following inside move when the corner is collinear.
     i = 0
     while i + 1 < len(moves):
@@ -809,8 +1053,15 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
                               f"workspace(s) {list(goal_ws)}: no chain of exit->entry paths "
                               "and intersections joins them") from None
             raise NoRoute(f"every route found was vetoed; last: {last_reason}") from None
-        found = [_realise(rg, q, p, start, goal, options, robot) for p in paths]
+        # Alternatives are compared after one corner solve each; only the shortest is repaired
+        # (and alternated): a repair costs several solves, and repairing every alternative
+        # found nothing shorter on the peer problems (REPAIR_ALL = True restores it).
+        found = [_realise(rg, q, p, start, goal, options, robot, vetoed,
+                          repair=REPAIR_ALL or len(paths) == 1) for p in paths]
         found.sort(key=lambda ro: ro[0].length_mm)
+        if len(paths) > 1 and not REPAIR_ALL and options.refine:
+            found[0] = _realise(rg, q, list(found[0][0].path_nodes), start, goal, options, robot,
+                                vetoed)
         if options.refine:
             found[0] = _alternate(rg, q, found[0], vetoed, start, goal, options, robot)
             found.sort(key=lambda ro: ro[0].length_mm)
@@ -834,6 +1085,9 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
             return [_with_notes(r, notes, "") if notes else r for r in ok]
     raise NoRoute(f"no route survived {options.max_reroutes} re-routes; last: {last_reason}")
 
+
+#: Repair every k-alternative, not only the shortest (plan_routes).
+REPAIR_ALL = False
 
 #: How many times the corners move onto the solver's optimum and the search runs again.
 MAX_ALTERNATIONS = 8
@@ -863,7 +1117,7 @@ def _alternate(rg: RouteGraph, q: QueryGraph, found, vetoed, start, goal,
             break
         if new_path == path:
             break
-        cand = _realise(rg, q, new_path, start, goal, options, robot)
+        cand = _realise(rg, q, new_path, start, goal, options, robot, vetoed)
         if cand[0].length_mm >= route.length_mm - 1e-9:
             break
         (route, origin, corners), path = cand, new_path
