@@ -103,13 +103,14 @@ def _true_min(oracle, q_paths, centre) -> float:
 def _place_beside(oracle, q_paths, joint: int, target: float, q_mid) -> np.ndarray:
     """A sphere centre above link ``joint`` at ``q_mid`` (the transfer turns the arm about the
     base's vertical axis, so "above" is beside the motion), raised until the oracle's true
-    minimum over the moves ``q_paths`` is ``target`` mm (bisection on the product's samples,
-    to 0.1 mm; the tests then measure on the 4x finer path)."""
+    minimum over the moves ``q_paths`` is ``target`` mm (bisection to 0.1 mm on every second of
+    the product's samples: the tests then measure the true minimum on the 4x finer path, and
+    their targets keep 2 mm or more from the margin)."""
     m = [mesh for j, mesh in oracle.placed(q_mid) if j == joint][0]
     top = m.vertices[np.argmax(m.vertices[:, 2])]
     n = np.array([0.0, 0.0, 1.0])
 
-    Q = [q for p in q_paths for q in p]
+    Q = [q for p in q_paths for q in p[::2]]
 
     def gap(t):
         return _sphere_min(oracle, Q, top + n * t)
