@@ -71,15 +71,15 @@ from planner.robot.kinematics import RobotModel
 
 __all__ = [
     "CollisionOptions",
+    "LegCollision",
     "Part",
     "Scene",
-    "LegCollision",
-    "make_scene",
+    "check_leg",
     "clearance",
     "clearance_details",
-    "self_clearance_details",
     "conflict",
-    "check_leg",
+    "make_scene",
+    "self_clearance_details",
     "shape_geometry",
 ]
 
@@ -98,6 +98,10 @@ class CollisionOptions:
     #: The reported clearance is a proven lower bound at most this far below the true minimum
     #: over the move, mm.
     report_gap_mm: float = 0.75
+    #: The self clearance (robot against itself, tool against arm) is tightened like the obstacle
+    #: one only up to this figure, mm: above it the figure is a proven bound of at least
+    #: ``self_report_cap_mm - report_gap_mm`` (inf: always tightened).
+    self_report_cap_mm: float = math.inf
     #: Distances up to ``margin + lookahead_mm`` are computed exactly during the safety pass
     #: (fewer bisections near the margin), mm.
     lookahead_mm: float = 10.0
@@ -148,6 +152,9 @@ class Scene:
     reach: np.ndarray
     moving: np.ndarray  # indices of parts that are not world obstacles
     options: CollisionOptions = field(default_factory=CollisionOptions)
+    #: (npairs, nq) bool: the joints that move the pair's two parts relative to each other (those
+    #: that carry exactly one of them; a joint carrying both moves the pair rigidly). None: all.
+    relative: np.ndarray | None = None
 
     @property
     def empty(self) -> bool:
@@ -331,8 +338,24 @@ def make_scene(cell: Cell, robot: RobotModel, options: CollisionOptions | None =
     if mov:
         reach[mov] = kin.reach_bounds(robot.model, [parts[i].joint for i in mov],
                                       [parts[i].reach_radius for i in mov])
-    return Scene(tuple(parts), np.array(pa, int), np.array(pb, int), np.array(margin, float),
-                 np.array(is_self, bool), reach, np.arange(n_moving), options)
+    carried = _carried(robot, parts)
+    pa, pb = np.array(pa, int), np.array(pb, int)
+    return Scene(tuple(parts), pa, pb, np.array(margin, float), np.array(is_self, bool), reach,
+                 np.arange(n_moving), options, carried[pa] != carried[pb])
+
+
+def _carried(robot: RobotModel, parts) -> np.ndarray:
+    """(nparts, nq) bool: the q indices of the joints that move each part (its joint and every
+    joint up the chain; none for the fixed base and the obstacles)."""
+    model = robot.model
+    out = np.zeros((len(parts), robot.nq), bool)
+    for k, p in enumerate(parts):
+        j = p.joint
+        while j > 0:
+            iq, nqj = model.joints[j].idx_q, model.joints[j].nq
+            out[k, iq:iq + nqj] = True
+            j = model.parents[j]
+    return out
 
 
 #: An obstacle whose highest point is at most this far above the base plane is the robot's stand.
@@ -605,8 +628,13 @@ class _Path:
         A = np.cumsum(rw[:, :, ::-1], axis=2)[:, :, ::-1] - rw
         r0, r1 = self.rho[i0], self.rho[i1]
         up = np.where(np.abs(r0 - r1) <= A, (r0 + r1 + A) / 2, np.minimum(r0, r1) + A)
-        d = np.einsum("pbq,pq->pb", np.minimum(up, reach[None]), dq)
-        return d[:, self.scene.pa] + d[:, self.scene.pb]
+        d = np.minimum(up, reach[None]) * dq[:, None, :]  # (p, nparts, nq)
+        pa, pb, rel = self.scene.pa, self.scene.pb, self.scene.relative
+        if rel is None:
+            return d[:, pa].sum(-1) + d[:, pb].sum(-1)
+        # A pair's distance is invariant under a rigid motion of both parts, so only the joints
+        # between them count: e.g. the spindle against the wrist only by the last joint's turn.
+        return np.einsum("pkq,kq->pk", d[:, pa] + d[:, pb], rel)
 
     def bounds(self, mask=None) -> np.ndarray:
         """(m - 1, npairs) lower bounds of every pair on every piece (+inf outside ``mask``)."""
@@ -753,51 +781,50 @@ def check_leg(scene: Scene, robot: RobotModel, q_path, margin_mm: float | None =
                                 int(path.computed.sum()), float(low[i, j]))
         path.split(pieces)
 
-    # -- report pass: tighten the bound of a class of pairs to within report_gap of the exact
-    # minimum found (branch and bound: only pieces and pairs whose bound is below it)
+    # -- report pass: tighten the bounds of both classes of pairs (obstacles, self) at once, each
+    # to within report_gap of the smallest exact distance found in its class (branch and bound:
+    # only the pieces and pairs whose bound is below it; one round of evaluations and splits
+    # serves both classes)
     gap = options.report_gap_mm
+    classes = ((~scene.is_self, math.inf), (scene.is_self, options.self_report_cap_mm))
+    _seed(path, scene, [mask for mask, _ in classes])
 
-    def report(mask: np.ndarray, cap: float = math.inf):
+    def targets():  # (npairs,) mm: per pair, its class's smallest exact distance (or cap)
+        ex = np.where(path.X, path.D, np.inf).min(axis=0)
+        E = np.full(len(M), np.inf)
+        for mask, cap in classes:
+            if mask.any():
+                E[mask] = min(float(ex[mask].min()), cap)
+        return E
+
+    while True:
+        E = targets() - gap
+        loose = path.bounds() < E[None]
+        if not loose.any():
+            break
+        need = ends_of(loose) & ~(path.X | (path.D >= E[None]))
+        if need.any():
+            # a bound of at least E - gap is enough: exact distances only below it
+            path.evaluate(need, E)
+            continue
+        pieces = np.flatnonzero(loose.any(axis=1))
+        # the safety net (and a single configuration's zero-length piece): keep a valid bound
+        pieces = pieces[(path.w[pieces + 1] - path.w[pieces]) >= min_len]
+        if not len(pieces):
+            break
+        path.split(pieces)
+    v = violation()  # an exact distance under the margin found while tightening: refused too
+    if v is not None:
+        return v
+
+    def report(mask: np.ndarray, cap: float):
         """(value, where, which) over the pairs in ``mask``: a proven lower bound within ``gap``
         of the smallest exact distance found, or, when that exceeds ``cap``, a proven bound of
         at least ``cap - gap``."""
         if not mask.any():
             return math.inf, None, None
-        if not math.isfinite(cap):
-            # A first exact distance where the (cheap, tight) projection bound is lowest: the
-            # minimum is most likely there, and every piece clear of it is then left alone.
-            # (at up to 16 points along the path: the seed only has to be good, not best)
-            loose = mask[None] & ~path.X
-            some = np.zeros(len(path.w), bool)
-            some[np.linspace(0, len(path.w) - 1, min(16, len(path.w))).round().astype(int)] = True
-            I, K = np.nonzero(loose & some[:, None])
-            if len(I):
-                gap_ = _separation(scene, path.R, path.t, path.c, I, K)
-                path.D[I, K] = np.maximum(path.D[I, K], gap_)
-            ex = np.where(path.X & mask[None], path.D, np.inf)
-            cand = np.where(loose & some[:, None], path.D, np.inf)
-            i, j = np.unravel_index(int(np.argmin(cand)), cand.shape)
-            if cand[i, j] < ex.min():
-                one = np.zeros(path.D.shape, bool)
-                one[i, j] = True
-                path.evaluate(one, np.full(len(M), np.inf))
-        while True:
-            ex = np.where(path.X & mask[None], path.D, np.inf)
-            E = min(float(ex.min()), cap)
-            low = path.bounds(mask)
-            loose = low < E - gap
-            if not loose.any():
-                break
-            need = ends_of(loose) & ~(path.X | (path.D >= E - gap))
-            if need.any():
-                path.evaluate(need, np.where(mask, E, np.inf))
-                continue
-            pieces = np.flatnonzero(loose.any(axis=1))
-            # the safety net (and a single configuration's zero-length piece): keep a valid bound
-            pieces = pieces[(path.w[pieces + 1] - path.w[pieces]) >= min_len]
-            if not len(pieces):
-                break
-            path.split(pieces)
+        ex = np.where(path.X & mask[None], path.D, np.inf)
+        low = path.bounds(mask)
         value = min(float(low.min()), float(ex.min()))
         if np.isfinite(ex).any() and float(ex.min()) <= cap:
             i, j = np.unravel_index(int(np.argmin(ex)), ex.shape)
@@ -805,12 +832,29 @@ def check_leg(scene: Scene, robot: RobotModel, q_path, margin_mm: float | None =
         i, j = np.unravel_index(int(np.argmin(low)), low.shape)  # where the bound is lowest
         return value, float((path.w[i] + path.w[i + 1]) / 2), scene.pair_names(int(j))
 
-    d_o, w_o, which_o = report(~scene.is_self)
-    v = violation()  # an exact distance under the margin found while tightening: refused too
-    if v is not None:
-        return v
-    # Self pairs (mesh against mesh, ~100x dearer) are not tightened: the figure is the safety
-    # pass's proven bound (at least self margin - tolerance). Tightening them to 1 mm costs ~4x
-    # the whole check on the example route even when capped at 12 mm (measured; README).
-    d_s, w_s, which_s = report(scene.is_self, options.self_margin_mm)
+    (d_o, w_o, which_o), (d_s, w_s, which_s) = (report(mask, cap) for mask, cap in classes)
     return LegCollision(True, d_o, w_o, which_o, "", int(path.computed.sum()), d_o, d_s, w_s, which_s)
+
+
+def _seed(path: _Path, scene: Scene, masks) -> None:
+    """A first exact distance per class of pairs where the (cheap, tight) projection bound is
+    lowest: the minimum is most likely there, and every piece clear of it is then left alone.
+    (at up to 16 points along the path: the seed only has to be good, not best)"""
+    m = len(path.w)
+    some = np.zeros(m, bool)
+    some[np.linspace(0, m - 1, min(16, m)).round().astype(int)] = True
+    loose = ~path.X & some[:, None]
+    I, K = np.nonzero(loose)
+    if len(I):
+        path.D[I, K] = np.maximum(path.D[I, K], _separation(scene, path.R, path.t, path.c, I, K))
+    one = np.zeros(path.D.shape, bool)
+    for mask in masks:
+        if not mask.any():
+            continue
+        ex = np.where(path.X & mask[None], path.D, np.inf)
+        cand = np.where(loose & mask[None], path.D, np.inf)
+        i, j = np.unravel_index(int(np.argmin(cand)), cand.shape)
+        if cand[i, j] < ex.min():
+            one[i, j] = True
+    if one.any():
+        path.evaluate(one, np.full(len(scene.pa), np.inf))
