@@ -4,6 +4,8 @@ placement code, not its FCL objects), distances by ``trimesh.proximity`` closest
 
 Obstacles are spheres (the exact distance from a mesh to a sphere is the closest-point distance
 from its centre minus the radius) or boxes (collision only, via trimesh's CollisionManager).
+Self distances: link mesh against link mesh by trimesh's CollisionManager (``min_distance_other``,
+one manager per link, moved by Pinocchio's placements), for the link pairs a test names.
 """
 from __future__ import annotations
 
@@ -37,6 +39,8 @@ class MeshOracle:
         self.base = pin.SE3(pin.utils.rpyToMatrix(0, 0, np.radians(yaw)), np.array([x, y, z]) / 1000)
         self._managers = {}
         self.meshes = []
+        #: the URDF link each collision mesh belongs to (the names the product's pairs use)
+        self.links = [model.frames[g.parentFrame].name for g in geom.geometryObjects]
         for g in geom.geometryObjects:
             if g.meshPath.lower().endswith((".stl", ".dae", ".obj")):
                 m = trimesh.load(g.meshPath, force="mesh")
@@ -121,3 +125,40 @@ class MeshOracle:
                 if cm.in_collision_single(b):
                     return True
         return False
+
+    def self_distances(self, q_deg, pairs) -> dict:
+        """{(link a, link b): distance mm} of the named link pairs at q (degrees): the smallest
+        distance between the two links' collision meshes (0 on contact)."""
+        per = self._managers.get("per_link")
+        if per is None:
+            per = self._managers["per_link"] = {}
+            for i, (link, (_, m)) in enumerate(zip(self.links, self.meshes)):
+                cm = per.setdefault(link, trimesh.collision.CollisionManager())
+                cm.add_object(f"m{i}", m)
+        for i, (link, (_, _, T)) in enumerate(zip(self.links, self._transforms(q_deg))):
+            per[link].set_transform(f"m{i}", T)
+        return {(a, b): max(float(per[a].min_distance_other(per[b])), 0.0) for a, b in pairs}
+
+    def min_self_distance(self, q_deg, pairs, upto=np.inf):
+        """``(distance mm, pair)``: the smallest mesh distance over the named link pairs at q
+        (degrees), or ``(upto, None)`` when none is below ``upto``. Pairs whose bounding balls
+        (each mesh's own, placed by Pinocchio) are ``upto`` apart are not measured: a dense
+        sample of a move costs only its near pairs."""
+        balls = self._managers.get("balls")
+        if balls is None:
+            balls = self._managers["balls"] = {}
+            for link, (_, m) in zip(self.links, self.meshes):
+                c = (m.vertices.min(axis=0) + m.vertices.max(axis=0)) / 2
+                balls.setdefault(link, []).append((c, float(np.linalg.norm(m.vertices - c, axis=1).max())))
+        placed = {}
+        for link, (_, _, T) in zip(self.links, self._transforms(q_deg)):
+            placed.setdefault(link, []).append(T)
+        world = {link: [(T[:3, :3] @ c + T[:3, 3], r) for (c, r), T in zip(balls[link], placed[link])]
+                 for link in balls}
+        near = [(a, b) for a, b in pairs
+                if min(np.linalg.norm(ca - cb) - ra - rb for ca, ra in world[a] for cb, rb in world[b]) < upto]
+        best, which = upto, None
+        for pair, d in self.self_distances(q_deg, near).items():
+            if d < best:
+                best, which = d, pair
+        return best, which

@@ -1,0 +1,133 @@
+"""The honest self clearance (issue 14 item 3): the per-move ``self_clearance_mm`` is never above
+the true smallest distance of the robot's meshes to each other over the whole move and at most
+1 mm below it, with the pair and where. Checked against the independent trimesh oracle
+(mesh_oracle.py: the URDF's meshes placed by Pinocchio, distances by trimesh's collision manager)
+densely sampled: a sampled minimum is never below the true one, so "reported >= sampled - 1 mm"
+with "reported <= sampled" pins the figure within 1 mm of the truth (the sampling error at a
+smooth minimum is far below the 0.25 mm the report gap leaves)."""
+import numpy as np
+import pytest
+from mesh_oracle import MeshOracle  # tests/robot
+
+from planner.model.cell import Cell, RobotSpec
+from planner.model.workspace import WorkspaceSet
+from planner.robot import collision as col
+from planner.robot import kinematics as kin
+from planner.robot import meshes
+from planner.robot.collision import check_leg, make_scene
+
+#: the promise of the README: the self figure is within this of the true minimum
+WITHIN_MM = 1.0
+
+
+@pytest.fixture(scope="module")
+def ur5():
+    return kin.load_robot(RobotSpec())
+
+
+@pytest.fixture(scope="module")
+def oracle():
+    return MeshOracle()
+
+
+@pytest.fixture(scope="module")
+def scene(ur5):
+    return make_scene(Cell(WorkspaceSet(()), robot=RobotSpec()), ur5)
+
+
+def _pairs(scene):
+    return [scene.pair_names(k) for k in np.flatnonzero(scene.is_self)]
+
+
+def _sampled_minimum(oracle, pairs, qa, qb, n):
+    """(distance, pair, s): the oracle's smallest self distance over n samples of the move."""
+    best, which, where = np.inf, None, None
+    for s, q in zip(np.linspace(0, 1, n), np.linspace(qa, qb, n)):
+        d, pair = oracle.min_self_distance(q, pairs, upto=best)
+        if pair is not None:
+            best, which, where = d, pair, s
+    return best, which, where
+
+
+def _assert_honest(lc, oracle, pairs, qa, qb, n=41):
+    true, pair, _ = _sampled_minimum(oracle, pairs, qa, qb, n)
+    assert lc.self_clearance_mm <= true + 1e-3, (lc.self_clearance_mm, true, pair)
+    assert lc.self_clearance_mm >= true - WITHIN_MM, (lc.self_clearance_mm, true, pair)
+    # the pair and the place: the named pair is that far (within the promise) where it is said to be
+    q = qa + lc.self_where * (qb - qa)
+    there = oracle.self_distances(q, [tuple(lc.self_which)])[tuple(lc.self_which)]
+    assert lc.self_clearance_mm - 1e-3 <= there <= lc.self_clearance_mm + WITHIN_MM, (there, lc.self_which)
+    return true, pair
+
+
+def test_pair_motion_bound_counts_only_the_joints_between_the_two_parts(ur5, scene):
+    """``_Path.delta`` of a self pair bounds how far any vertex of one link's real mesh moves in
+    the other link's frame over the piece (dense samples), and joints that carry both links add
+    nothing: A1 alone leaves every pair off the base unchanged."""
+    lm = {m.name: m for m in meshes.link_meshes(ur5)}
+    rng = np.random.default_rng(5)
+    worst = 0.0
+    for _ in range(6):
+        qa = rng.uniform(-170, 170, 6)
+        qb = qa + rng.uniform(-25, 25, 6)
+        path = col._Path(scene, ur5, np.radians(np.stack([qa, qb])), np.array([0.0, 1.0]))
+        delta = path.delta(np.array([0]), np.array([1]))[0]
+        R, t = kin.joint_transforms_many(ur5, np.linspace(qa, qb, 25))
+        for k in np.flatnonzero(scene.is_self):
+            a, b = scene.parts[scene.pa[k]], scene.parts[scene.pb[k]]
+            # part a's vertices in part b's joint frame along the piece
+            V = lm[a.name].vertices
+            W = np.einsum("sij,nj->sni", R[:, a.joint], V) + t[:, a.joint][:, None]
+            P = np.einsum("sji,snj->sni", R[:, b.joint], W - t[:, b.joint][:, None])
+            moved = max(np.linalg.norm(P - P[0], axis=-1).max(), np.linalg.norm(P - P[-1], axis=-1).max())
+            assert moved <= delta[k] + 1e-6, (a.name, b.name, moved, delta[k])
+            worst = max(worst, moved / max(delta[k], 1e-9))
+    assert worst > 0.3  # not vacuous
+    q = np.array([0.0, -90, 90, -90, -90, 0])
+    path = col._Path(scene, ur5, np.radians(np.stack([q, q + [40, 0, 0, 0, 0, 0]])), np.array([0.0, 1.0]))
+    delta = path.delta(np.array([0]), np.array([1]))[0]
+    for k in np.flatnonzero(scene.is_self):
+        off_base = scene.parts[scene.pb[k]].joint > 0
+        assert (delta[k] == 0.0) == off_base, scene.pair_names(k)
+
+
+def test_self_clearance_is_a_bound_within_1mm_of_the_true_mesh_distance(ur5, oracle, scene):
+    """Random UR5 moves (seeded; every other one with the elbow folded, |A3| 120-162 deg): the
+    figure is at most the oracle's densely sampled minimum and at least it minus 1 mm, and the
+    named pair is that close at the place named."""
+    pairs = _pairs(scene)
+    rng = np.random.default_rng(14)
+    done, named = 0, set()
+    for i in range(40):
+        qa = rng.uniform(-170, 170, 6)
+        if i % 2:
+            qa[2] = rng.choice([-1.0, 1.0]) * rng.uniform(120, 162)
+        qb = qa + rng.uniform(-6, 6, 6)
+        lc = check_leg(scene, ur5, np.linspace(qa, qb, 4))
+        if not lc.ok:  # the random pose folds the arm into itself
+            continue
+        _assert_honest(lc, oracle, pairs, qa, qb)
+        named.add(tuple(lc.self_which))
+        done += 1
+        if done >= 8:
+            break
+    assert done >= 6 and len(named) >= 2
+
+
+@pytest.mark.parametrize("qa, qb, pair, where", [
+    # A3 = 162.5 deg folds wrist 3 back onto the upper arm; A5 sweeping through -90 deg brings it
+    # closest half way (about 10 mm)
+    ((0.0, -90, 162.5, -90, -130, 0), (0.0, -90, 162.5, -90, -50, 0), ("upper_arm_link", "wrist_3_link"), 0.5),
+    # A3 = 157.5 deg with the upper arm tilted forward: the forearm passes the base (about 6 mm)
+    ((0.0, -40, 157.5, -90, 90, 0), (0.0, 20, 157.5, -90, 90, 0), ("base_link", "forearm_link"), 0.42),
+])
+def test_near_self_collision_names_the_pair_within_1mm(ur5, oracle, scene, qa, qb, pair, where):
+    """Moves that come within a few mm of self-collision: the figure is the near pair's, within
+    1 mm of the oracle's minimum, where the oracle finds it."""
+    qa, qb = np.array(qa), np.array(qb)
+    lc = check_leg(scene, ur5, np.linspace(qa, qb, 21))
+    assert lc.ok
+    true, oracle_pair = _assert_honest(lc, oracle, _pairs(scene), qa, qb, n=81)
+    assert 3.0 < true < 25.0  # a near miss, not a contact and not a free pose
+    assert tuple(lc.self_which) == oracle_pair == pair
+    assert abs(lc.self_where - where) < 0.1
