@@ -572,6 +572,12 @@ def _interval_bound(Da, Db, delta):
     return np.where(delta <= np.abs(Da - Db), np.minimum(Da, Db), (Da + Db - delta) / 2)
 
 
+#: what cumulative sums of motion bounds may lose to rounding, mm
+_ROUNDING_MM = 1e-9
+#: in the report pass, a pair's distance is first computed at every so many of the points that
+#: need it (by rank); the bounds carried from those usually settle the others
+_STRIDE = 8
+
 #: mm of travel per unit of a prismatic joint's q (metres inside Pinocchio)
 _PRISMATIC_MM = 1000.0
 
@@ -675,6 +681,18 @@ class _Path:
                         continue
                 D[k] = _fcl_distance(A.exact, B.exact)
                 X[k] = True
+
+    def propagate(self) -> None:
+        """Carry the bounds along the path: a pair's distance changes by at most a piece's motion
+        bound across it, so ``D[j] >= D[i] - (the motion bounds of the pieces between)``; one
+        exact distance far above the target then clears many points around it."""
+        if len(self.w) < 3:
+            return
+        C = np.concatenate([np.zeros((1, self.D.shape[1])), np.cumsum(self.pdelta, axis=0)])
+        fwd = np.maximum.accumulate(self.D + C, axis=0) - C
+        bwd = np.maximum.accumulate((self.D - C)[::-1], axis=0)[::-1] + C
+        carried = np.maximum(fwd, bwd) - _ROUNDING_MM  # never above a proven bound by rounding
+        self.D = np.where(self.X, self.D, np.maximum(self.D, carried))
 
     def split(self, pieces: np.ndarray) -> None:
         """Insert the midpoints of ``pieces`` (indices of their first points): new points with
@@ -797,6 +815,7 @@ def check_leg(scene: Scene, robot: RobotModel, q_path, margin_mm: float | None =
                 E[mask] = min(float(ex[mask].min()), cap)
         return E
 
+    sparse = True
     while True:
         E = targets() - gap
         loose = path.bounds() < E[None]
@@ -804,8 +823,12 @@ def check_leg(scene: Scene, robot: RobotModel, q_path, margin_mm: float | None =
             break
         need = ends_of(loose) & ~(path.X | (path.D >= E[None]))
         if need.any():
-            # a bound of at least E - gap is enough: exact distances only below it
-            path.evaluate(need, E)
+            # a bound of at least E - gap is enough: exact distances only below it. First at
+            # every _STRIDE-th point that needs one, carried to the others; then where still needed
+            path.evaluate(_sparse(need) if sparse else need, E)
+            if sparse:
+                path.propagate()
+            sparse = not sparse
             continue
         pieces = np.flatnonzero(loose.any(axis=1))
         # the safety net (and a single configuration's zero-length piece): keep a valid bound
@@ -813,6 +836,7 @@ def check_leg(scene: Scene, robot: RobotModel, q_path, margin_mm: float | None =
         if not len(pieces):
             break
         path.split(pieces)
+        sparse = True
     v = violation()  # an exact distance under the margin found while tightening: refused too
     if v is not None:
         return v
@@ -834,6 +858,16 @@ def check_leg(scene: Scene, robot: RobotModel, q_path, margin_mm: float | None =
 
     (d_o, w_o, which_o), (d_s, w_s, which_s) = (report(mask, cap) for mask, cap in classes)
     return LegCollision(True, d_o, w_o, which_o, "", int(path.computed.sum()), d_o, d_s, w_s, which_s)
+
+
+def _sparse(need: np.ndarray) -> np.ndarray:
+    """Of the (point, pair) entries in ``need`` (m, npairs), every ``_STRIDE``-th of each pair's
+    (all of a pair's when it needs few): the others may be settled by the carried bounds."""
+    rank = np.cumsum(need, axis=0) - 1
+    keep = need & (rank % _STRIDE == 0)
+    few = need.sum(axis=0) <= _STRIDE
+    keep[:, few] = need[:, few]
+    return keep
 
 
 def _seed(path: _Path, scene: Scene, masks) -> None:

@@ -131,3 +131,25 @@ def test_near_self_collision_names_the_pair_within_1mm(ur5, oracle, scene, qa, q
     assert 3.0 < true < 25.0  # a near miss, not a contact and not a free pose
     assert tuple(lc.self_which) == oracle_pair == pair
     assert abs(lc.self_where - where) < 0.1
+
+
+def test_carried_bounds_never_exceed_the_exact_distance(ur5, scene):
+    """``_Path.propagate`` carries a point's bound to its neighbours (less the motion bounds of
+    the pieces between): after exact distances at a few points, every carried bound stays at or
+    below the exact distance at its point, and it does settle some points (not vacuous)."""
+    rng = np.random.default_rng(8)
+    raised = 0
+    for _ in range(3):
+        qa = rng.uniform(-150, 150, 6)
+        Q = np.radians(np.linspace(qa, qa + rng.uniform(-20, 20, 6), 30))
+        path = col._Path(scene, ur5, Q, np.linspace(0, 1, len(Q)))
+        some = np.zeros(path.D.shape, bool)
+        some[::7] = True
+        path.evaluate(some, np.full(len(scene.pa), np.inf))
+        before = path.D.copy()
+        path.propagate()
+        truth = col._Path(scene, ur5, Q, np.linspace(0, 1, len(Q)))
+        truth.evaluate(np.ones(truth.D.shape, bool), np.full(len(scene.pa), np.inf))
+        assert (path.D <= truth.D + 1e-6).all(), np.max(path.D - truth.D)
+        raised += int((path.D > before + 1.0).sum())
+    assert raised > 0
