@@ -155,6 +155,13 @@ class Scene:
     #: (npairs, nq) bool: the joints that move the pair's two parts relative to each other (those
     #: that carry exactly one of them; a joint carrying both moves the pair rigidly). None: all.
     relative: np.ndarray | None = None
+    #: (npairs,) the part of a self pair on the joint up the chain (-1: none such, or an obstacle
+    #: pair): a joint between the two turns the other part relative to it, and the pair's distance
+    #: changes at most as fast as *either* part's points are far from that axis (module doc)
+    other: np.ndarray | None = None
+    #: (npairs, nq, nq) mm/rad: ``[k, j, i]`` bounds how fast joint i moves ``other[k]`` relative
+    #: to joint j's axis (the joints between that part and axis j; every configuration)
+    other_motion: np.ndarray | None = None
 
     @property
     def empty(self) -> bool:
@@ -339,9 +346,55 @@ def make_scene(cell: Cell, robot: RobotModel, options: CollisionOptions | None =
         reach[mov] = kin.reach_bounds(robot.model, [parts[i].joint for i in mov],
                                       [parts[i].reach_radius for i in mov])
     carried = _carried(robot, parts)
-    pa, pb = np.array(pa, int), np.array(pb, int)
-    return Scene(tuple(parts), pa, pb, np.array(margin, float), np.array(is_self, bool), reach,
-                 np.arange(n_moving), options, carried[pa] != carried[pb])
+    pa, pb, is_self = np.array(pa, int), np.array(pb, int), np.array(is_self, bool)
+    other, other_motion = _other_side(robot, parts, pa, pb, is_self, carried)
+    return Scene(tuple(parts), pa, pb, np.array(margin, float), is_self, reach,
+                 np.arange(n_moving), options, carried[pa] != carried[pb], other, other_motion)
+
+
+def _other_side(robot: RobotModel, parts, pa, pb, is_self, carried):
+    """``Scene.other`` and ``Scene.other_motion`` (see there). The bound on how fast joint i
+    moves a part o relative to a joint j further down the chain: o's points are within
+    ``reach_radius`` of o's joint origin, which is within the summed joint offsets of joint i's
+    origin (every configuration); a prismatic joint moves them by its travel."""
+    model, nq = robot.model, robot.nq
+    other = np.full(len(pa), -1)
+    motion = np.zeros((len(pa), nq, nq))
+    axes = kin.joint_axes(robot)
+    if axes is None:  # a joint kind without a known axis: no per-axis bound
+        return other, motion
+    qjoint, _, prismatic = axes
+    iq = {int(j): q for q, j in enumerate(qjoint)}
+
+    def chain(j):  # the joints from j up to the root, j first
+        out = []
+        while j > 0:
+            out.append(j)
+            j = model.parents[j]
+        return out
+
+    for k in np.flatnonzero(is_self):
+        a, b = pa[k], pb[k]
+        sa, sb = carried[a], carried[b]
+        if (sa <= sb).all() and (sa != sb).any():
+            o = a
+        elif (sb <= sa).all() and (sa != sb).any():
+            o = b
+        else:
+            continue
+        other[k] = o
+        jo = parts[o].joint
+        for qj in np.flatnonzero(sa != sb):
+            # the joints between o's joint and axis j (strictly up the chain from j)
+            length, offsets = 0.0, {}
+            for m in reversed(chain(int(qjoint[qj]))[1:]):  # from the root down to j's parent
+                if m == jo or m in chain(jo):
+                    continue
+                length += float(np.linalg.norm(model.jointPlacements[m].translation)) * 1000.0
+                offsets[iq[m]] = length
+            for qi, off in offsets.items():
+                motion[k, qj, qi] = _PRISMATIC_MM if prismatic[qi] else parts[o].reach_radius + off
+    return other, motion
 
 
 def _carried(robot: RobotModel, parts) -> np.ndarray:
@@ -620,7 +673,6 @@ class _Path:
             rel = c[:, :, None, :] - tj[:, qj][:, None, :, :]  # (m, nparts, nq, 3)
             rho = np.linalg.norm(np.cross(wax[:, None], rel), axis=-1) + st["radius"][None, :, None]
             rho[..., prismatic] = _PRISMATIC_MM
-            rho = np.minimum(rho, reach)  # zero where the joint does not carry the part
         ball = np.linalg.norm(c[:, scene.pa] - c[:, scene.pb], axis=-1) - st["radius"][scene.pa] - st["radius"][scene.pb]
         return R, t, c, rho, ball
 
@@ -632,15 +684,26 @@ class _Path:
         rw = reach[None] * dq[:, None, :]  # (p, nparts, nq)
         # motion of a part relative to joint j's frame: the joints after j (further down the chain)
         A = np.cumsum(rw[:, :, ::-1], axis=2)[:, :, ::-1] - rw
-        r0, r1 = self.rho[i0], self.rho[i1]
+        r0, r1 = np.minimum(self.rho[i0], reach), np.minimum(self.rho[i1], reach)  # 0: not carried
         up = np.where(np.abs(r0 - r1) <= A, (r0 + r1 + A) / 2, np.minimum(r0, r1) + A)
         d = np.minimum(up, reach[None]) * dq[:, None, :]  # (p, nparts, nq)
-        pa, pb, rel = self.scene.pa, self.scene.pb, self.scene.relative
+        scene = self.scene
+        pa, pb, rel = scene.pa, scene.pb, scene.relative
         if rel is None:
             return d[:, pa].sum(-1) + d[:, pb].sum(-1)
+        per = d[:, pa] + d[:, pb]  # (p, npairs, nq)
+        if self.axes is not None and scene.other is not None:
+            # A joint between the two parts turns either relative to the other: the distance
+            # changes at most as fast as the nearer part's points are from the axis (the base,
+            # close to the first axes, against the long upper arm).
+            k = np.flatnonzero(scene.other >= 0)
+            o = scene.other[k]
+            ro = np.minimum(self.rho[i0][:, o], self.rho[i1][:, o])  # (p, nk, nq) at the ends
+            ro = ro + np.einsum("kji,pi->pkj", scene.other_motion[k], dq)  # and during the piece
+            per[:, k] = np.minimum(per[:, k], ro * dq[:, None, :])
         # A pair's distance is invariant under a rigid motion of both parts, so only the joints
         # between them count: e.g. the spindle against the wrist only by the last joint's turn.
-        return np.einsum("pkq,kq->pk", d[:, pa] + d[:, pb], rel)
+        return np.einsum("pkq,kq->pk", per, rel)
 
     def bounds(self, mask=None) -> np.ndarray:
         """(m - 1, npairs) lower bounds of every pair on every piece (+inf outside ``mask``)."""

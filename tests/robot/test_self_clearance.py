@@ -13,7 +13,6 @@ from planner.model.cell import Cell, RobotSpec
 from planner.model.workspace import WorkspaceSet
 from planner.robot import collision as col
 from planner.robot import kinematics as kin
-from planner.robot import meshes
 from planner.robot.collision import check_leg, make_scene
 
 #: the promise of the README: the self figure is within this of the true minimum
@@ -60,29 +59,25 @@ def _assert_honest(lc, oracle, pairs, qa, qb, n=41):
     return true, pair
 
 
-def test_pair_motion_bound_counts_only_the_joints_between_the_two_parts(ur5, scene):
-    """``_Path.delta`` of a self pair bounds how far any vertex of one link's real mesh moves in
-    the other link's frame over the piece (dense samples), and joints that carry both links add
-    nothing: A1 alone leaves every pair off the base unchanged."""
-    lm = {m.name: m for m in meshes.link_meshes(ur5)}
+def test_pair_motion_bound_holds_for_the_true_mesh_distances(ur5, oracle, scene):
+    """``_Path.delta`` of a self pair bounds how much the true distance of the two links' meshes
+    (the oracle's, dense samples) changes over the piece, on random pieces of up to 25 deg per
+    joint; joints that carry both links add nothing: A1 alone leaves every pair off the base
+    unchanged."""
+    pairs = _pairs(scene)
     rng = np.random.default_rng(5)
     worst = 0.0
-    for _ in range(6):
+    for _ in range(4):
         qa = rng.uniform(-170, 170, 6)
         qb = qa + rng.uniform(-25, 25, 6)
         path = col._Path(scene, ur5, np.radians(np.stack([qa, qb])), np.array([0.0, 1.0]))
-        delta = path.delta(np.array([0]), np.array([1]))[0]
-        R, t = kin.joint_transforms_many(ur5, np.linspace(qa, qb, 25))
-        for k in np.flatnonzero(scene.is_self):
-            a, b = scene.parts[scene.pa[k]], scene.parts[scene.pb[k]]
-            # part a's vertices in part b's joint frame along the piece
-            V = lm[a.name].vertices
-            W = np.einsum("sij,nj->sni", R[:, a.joint], V) + t[:, a.joint][:, None]
-            P = np.einsum("sji,snj->sni", R[:, b.joint], W - t[:, b.joint][:, None])
-            moved = max(np.linalg.norm(P - P[0], axis=-1).max(), np.linalg.norm(P - P[-1], axis=-1).max())
-            assert moved <= delta[k] + 1e-6, (a.name, b.name, moved, delta[k])
-            worst = max(worst, moved / max(delta[k], 1e-9))
-    assert worst > 0.3  # not vacuous
+        delta = dict(zip(pairs, path.delta(np.array([0]), np.array([1]))[0][scene.is_self]))
+        d = [oracle.self_distances(q, pairs) for q in np.linspace(qa, qb, 11)]
+        for pair in pairs:
+            change = max(max(abs(x[pair] - d[0][pair]), abs(x[pair] - d[-1][pair])) for x in d)
+            assert change <= delta[pair] + 1e-3, (pair, change, delta[pair])
+            worst = max(worst, change / max(delta[pair], 1e-9))
+    assert worst > 0.4  # not vacuous: within 2.5x of the real change somewhere
     q = np.array([0.0, -90, 90, -90, -90, 0])
     path = col._Path(scene, ur5, np.radians(np.stack([q, q + [40, 0, 0, 0, 0, 0]])), np.array([0.0, 1.0]))
     delta = path.delta(np.array([0]), np.array([1]))[0]
