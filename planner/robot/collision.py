@@ -32,11 +32,20 @@ joint j's axis *on that piece*: the distance of the part's bounding ball from th
 piece's two ends plus what the joints further down the chain can add during the piece
 (``sum_{i>j} |dq_i| r_ib``), capped by r_jb, the bound over every configuration
 (``kinematics.reach_bounds``); a prismatic joint moves every point by its travel. So along a
-piece every point of part a moves at most ``delta_a = sum_j |dq_j| rho_ja`` and a pair's
-distance changes by at most ``delta_a + delta_b`` (0 for an obstacle). Distance is 1-Lipschitz
-in the displacement, so with (lower bounds of the) distances d_a, d_b at the ends the distance
-anywhere on the piece is at least ``min(d_a, d_b)`` if ``delta <= |d_a - d_b|``, else
-``(d_a + d_b - delta) / 2``.
+piece every point of part a moves at most ``delta_a = sum_j |dq_j| rho_ja`` (0 for an obstacle).
+A pair's distance is invariant under a rigid motion of both parts, so only the joints *between*
+them count (``Scene.relative``: those carrying exactly one; the spindle against the wrist moves
+only by the last joint). And a joint between them turns either part relative to the other: at
+the closest points x_a, x_b (x_b - x_a along the normal n) the rate ``n . (w x (x - p))`` is the
+same for x = x_a and x = x_b, so the distance changes at most at ``|dq_j|`` times the distance
+of the *nearer* part's points from the axis (``Scene.other``: the part up the chain, whose
+distance from axis j at the ends is known and changes during the piece only by the joints
+between it and that axis, ``Scene.other_motion``). So a pair's distance changes by at most
+``delta = sum_{j between} |dq_j| min(rho_j(carried part), rho_j(other part))``. Distance is
+1-Lipschitz in the displacement, so with (lower bounds of the) distances d_a, d_b at the ends the
+distance anywhere on the piece is at least ``min(d_a, d_b)`` if ``delta <= |d_a - d_b|``, else
+``(d_a + d_b - delta) / 2``; and a bound carries along the path (``_Path.propagate``): at a
+point j it is at least ``d_i`` minus the deltas of the pieces between i and j.
 
 Branch and bound over all pieces of the path at once (``_Path``): a piece whose bound is too low
 first gets better distances at its ends, level by level and only for the pairs concerned (ball,
@@ -45,13 +54,16 @@ is bisected only when its ends are exact.
 
 * **Safety**: until every piece's bound clears the pair's margin minus ``tolerance_mm``, or an
   exact distance violates the margin (refused).
-* **Honest figure** (obstacle pairs): then until every piece's bound is within ``report_gap_mm``
-  of the smallest exact distance found on the path (seeded where the projection bound is
-  lowest). The reported clearance is the smallest piece bound: never above the true minimum over
-  the whole (linearly interpolated) joint path, and at most ``report_gap_mm`` below it. An exact
-  distance under the margin found meanwhile refuses the move. Self pairs are not tightened: their
-  figure is the safety pass's bound. Obstacle and self clearances are reported separately, each
-  with its pair and the path parameter.
+* **Honest figures** (obstacle pairs and self pairs, both at once): then until every piece's
+  bound is within ``report_gap_mm`` of the smallest exact distance found on the path in its
+  class (seeded where the projection bound is lowest; a bound of that minus the gap is enough,
+  so exact distances are computed only below it, first at every ``_STRIDE``-th point that needs
+  one and carried to the others). The reported clearance of a class is its smallest piece
+  bound: never above the true minimum over the whole (linearly interpolated) joint path, and at
+  most ``report_gap_mm`` below it (the smallest exact distance found is an upper bound of the
+  true minimum). An exact distance under the margin found meanwhile refuses the move. Obstacle
+  and self clearances are reported separately, each with its pair and the path parameter;
+  ``self_report_cap_mm`` (default: none) stops the self tightening at a figure.
 """
 from __future__ import annotations
 
@@ -95,8 +107,8 @@ class CollisionOptions:
     #: Resolution of the continuous check, mm: the guaranteed clearance along a leg is
     #: ``margin - tolerance_mm`` (keep it below the margins: then contact is impossible).
     tolerance_mm: float = 0.5
-    #: The reported clearance is a proven lower bound at most this far below the true minimum
-    #: over the move, mm.
+    #: The reported clearances (obstacles, self) are proven lower bounds at most this far below
+    #: the true minimum over the move, mm.
     report_gap_mm: float = 0.75
     #: The self clearance (robot against itself, tool against arm) is tightened like the obstacle
     #: one only up to this figure, mm: above it the figure is a proven bound of at least
@@ -185,7 +197,8 @@ class LegCollision:
     refused; +inf without obstacles); ``where``: the path parameter in [0, 1] (sample index /
     (k - 1), fractional between samples) of that minimum or of the violation; ``which``: (other,
     part). ``self_clearance_mm``, ``self_where``, ``self_which``: the same for the robot against
-    itself (and the tool against the arm; the safety pass's proven bound, not tightened).
+    itself and the tool against the arm (a proven lower bound within ``report_gap_mm`` of the
+    true minimum, below ``self_report_cap_mm``).
     ``guaranteed_mm``: the obstacle bound (= ``min_clearance_mm`` when accepted).
     """
 
@@ -639,9 +652,10 @@ class _Path:
     """The evaluated points of a joint path, sorted by path parameter, as arrays (m points):
     ``w`` (m,), ``Q`` (m, nq) rad, part placements ``R`` (m, nparts, 3, 3), ``t``, ``c`` (centres)
     (m, nparts, 3) mm, ``rho`` (m, nparts, nq) mm/rad: the distance bound of every point of a part
-    from each joint's axis at that configuration (module doc), and per pair ``D`` (m, npairs) a
-    lower bound of the distance, ``X`` whether it is exact, ``H`` the hull distance (nan: not
-    computed). The pieces are the intervals between consecutive points."""
+    from each joint's axis at that configuration, whether the joint carries it or not (module
+    doc), and per pair ``D`` (m, npairs) a lower bound of the distance, ``X`` whether it is
+    exact, ``H`` the hull distance (nan: not computed). The pieces are the intervals between
+    consecutive points."""
 
     def __init__(self, scene: Scene, robot: RobotModel, Q: np.ndarray, w: np.ndarray):
         self.scene, self.robot = scene, robot
