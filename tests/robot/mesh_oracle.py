@@ -18,9 +18,11 @@ from planner.robot.kinematics import example_robot_data_dir, ur5_urdf_path
 
 class MeshOracle:
     """``urdf``: path (None: the UR5); ``base_xyz_yaw``: (x, y, z mm, yaw deg) of the base;
-    ``locked``: {joint name: rad} held fixed."""
+    ``locked``: {joint name: rad} held fixed; ``tools``: [(name, frame name, (4, 4) placement
+    in that frame mm, trimesh mm)] tool shapes, for the self distances (named as the product
+    names its tool parts, ``tool:<name>``)."""
 
-    def __init__(self, urdf=None, base_xyz_yaw=(0.0, 0.0, 0.0, 0.0), locked=None):
+    def __init__(self, urdf=None, base_xyz_yaw=(0.0, 0.0, 0.0, 0.0), locked=None, tools=()):
         path = str(urdf or ur5_urdf_path())
         model = pin.buildModelFromUrdf(path)
         geom = pin.buildGeomFromUrdf(model, path, pin.GeometryType.COLLISION,
@@ -48,6 +50,7 @@ class MeshOracle:
             else:  # a box primitive (e.g. the UR's ee_link)
                 m = trimesh.creation.box(extents=2000 * np.asarray(g.geometry.halfSide))
             self.meshes.append((g.parentJoint, m))
+        self.tools = [(name, model.getFrameId(frame), np.asarray(T, float), m) for name, frame, T, m in tools]
 
     def placed(self, q_deg, moving_only=True):
         """[(joint, trimesh in the world, mm)] at q (degrees)."""
@@ -71,6 +74,16 @@ class MeshOracle:
             T = np.eye(4)
             T[:3, :3], T[:3, 3] = W.rotation, W.translation * 1000
             out.append((joint, m, T))
+        return out
+
+    def _tool_transforms(self):
+        """[(name, world <- tool shape (4, 4) mm)] at the configuration of the last placement."""
+        out = []
+        for name, fid, T_shape, _ in self.tools:
+            W = self.base * pin.updateFramePlacement(self.model, self.data, fid)
+            T = np.eye(4)
+            T[:3, :3], T[:3, 3] = W.rotation, W.translation * 1000
+            out.append((name, T @ T_shape))
         return out
 
     def sphere_distance(self, q_deg, centre, radius) -> float:
@@ -127,16 +140,20 @@ class MeshOracle:
         return False
 
     def self_distances(self, q_deg, pairs) -> dict:
-        """{(link a, link b): distance mm} of the named link pairs at q (degrees): the smallest
-        distance between the two links' collision meshes (0 on contact)."""
+        """{(link a, link b): distance mm} of the named pairs (links or tools) at q (degrees):
+        the smallest distance between the two collision meshes (0 on contact)."""
         per = self._managers.get("per_link")
         if per is None:
             per = self._managers["per_link"] = {}
             for i, (link, (_, m)) in enumerate(zip(self.links, self.meshes)):
                 cm = per.setdefault(link, trimesh.collision.CollisionManager())
                 cm.add_object(f"m{i}", m)
+            for name, _, _, m in self.tools:
+                per.setdefault(name, trimesh.collision.CollisionManager()).add_object(name, m)
         for i, (link, (_, _, T)) in enumerate(zip(self.links, self._transforms(q_deg))):
             per[link].set_transform(f"m{i}", T)
+        for name, T in self._tool_transforms():
+            per[name].set_transform(name, T)
         return {(a, b): max(float(per[a].min_distance_other(per[b])), 0.0) for a, b in pairs}
 
     def min_self_distance(self, q_deg, pairs, upto=np.inf):
@@ -150,9 +167,14 @@ class MeshOracle:
             for link, (_, m) in zip(self.links, self.meshes):
                 c = (m.vertices.min(axis=0) + m.vertices.max(axis=0)) / 2
                 balls.setdefault(link, []).append((c, float(np.linalg.norm(m.vertices - c, axis=1).max())))
+            for name, _, _, m in self.tools:
+                c = (m.vertices.min(axis=0) + m.vertices.max(axis=0)) / 2
+                balls[name] = [(c, float(np.linalg.norm(m.vertices - c, axis=1).max()))]
         placed = {}
         for link, (_, _, T) in zip(self.links, self._transforms(q_deg)):
             placed.setdefault(link, []).append(T)
+        for name, T in self._tool_transforms():
+            placed[name] = [T]
         world = {link: [(T[:3, :3] @ c + T[:3, 3], r) for (c, r), T in zip(balls[link], placed[link])]
                  for link in balls}
         near = [(a, b) for a, b in pairs

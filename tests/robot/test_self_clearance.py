@@ -5,8 +5,11 @@ the true smallest distance of the robot's meshes to each other over the whole mo
 densely sampled: a sampled minimum is never below the true one, so "reported >= sampled - 1 mm"
 with "reported <= sampled" pins the figure within 1 mm of the truth (the sampling error at a
 smooth minimum is far below the 0.25 mm the report gap leaves)."""
+from pathlib import Path
+
 import numpy as np
 import pytest
+import trimesh
 from mesh_oracle import MeshOracle  # tests/robot
 
 from planner.model.cell import Cell, RobotSpec
@@ -14,6 +17,11 @@ from planner.model.workspace import WorkspaceSet
 from planner.robot import collision as col
 from planner.robot import kinematics as kin
 from planner.robot.collision import check_leg, make_scene
+from planner.robot.context import make_context
+from planner.robot.verified_route import plan_verified_route
+from planner.rules.validation import load_cell
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
 #: the promise of the README: the self figure is within this of the true minimum
 WITHIN_MM = 1.0
@@ -148,3 +156,34 @@ def test_carried_bounds_never_exceed_the_exact_distance(ur5, scene):
         assert (path.D <= truth.D + 1e-6).all(), np.max(path.D - truth.D)
         raised += int((path.D > before + 1.0).sum())
     assert raised > 0
+
+
+def test_example_route_self_figure_is_the_spindle_against_wrist_2_within_1mm():
+    """configs/ur5_cell.toml, the route from workspace 1 to 2: on every move the self figure
+    (tool against arm included) is within 1 mm below the oracle's minimum over the move's joint
+    samples, with the spindle built by trimesh (a 256-sided cylinder: at most 0.002 mm inside the
+    true one) and placed at Pinocchio's tool0 frame."""
+    cell = load_cell(CONFIGS / "ur5_cell.toml")
+    ctx = make_context(cell)
+    (spindle,) = cell.tool
+    assert spindle.kind == "cylinder" and spindle.pose.as_tuple()[3:] == (0, 0, 0)
+    r, length = spindle.size
+    T = np.eye(4)  # tool0 -> the cylinder's centre: the TCP offset plus the shape's pose in it
+    T[:3, 3] = np.array(cell.robot.tcp.as_tuple()[:3]) + np.array(spindle.pose.as_tuple()[:3])
+    assert cell.robot.tcp.as_tuple()[3:] == (0, 0, 0) and cell.robot.tool_frame == "tool0"
+    cyl = trimesh.creation.cylinder(radius=r, height=length, sections=256)
+    oracle = MeshOracle(tools=[("tool:spindle", "tool0", T, cyl)])
+    pairs = _pairs(ctx.scene)
+    assert ("wrist_2_link", "tool:spindle") in pairs
+    down = (0.0, 180.0, 0.0)
+    vr = plan_verified_route(cell, np.r_[cell.workspaces.centre(1), down], np.r_[cell.workspaces.centre(2), down], ctx=ctx)
+    for leg in vr.legs:
+        Q = leg.q_path
+        true, best = np.inf, None
+        for q in list(Q[::4]) + [Q[-1]]:
+            d, pair = oracle.min_self_distance(q, pairs, upto=true)
+            if pair is not None:
+                true, best = d, pair
+        assert leg.self_clearance_mm <= true + 1e-2, (leg.self_clearance_mm, true, best)
+        assert leg.self_clearance_mm >= true - WITHIN_MM, (leg.self_clearance_mm, true, best)
+        assert tuple(leg.self_which) == best == ("wrist_2_link", "tool:spindle")
