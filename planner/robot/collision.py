@@ -368,8 +368,9 @@ def make_scene(cell: Cell, robot: RobotModel, options: CollisionOptions | None =
 def _other_side(robot: RobotModel, parts, pa, pb, is_self, carried):
     """``Scene.other`` and ``Scene.other_motion`` (see there). The bound on how fast joint i
     moves a part o relative to a joint j further down the chain: o's points are within
-    ``reach_radius`` of o's joint origin, which is within the summed joint offsets of joint i's
-    origin (every configuration); a prismatic joint moves them by its travel."""
+    ``reach_radius`` of o's joint origin, which is within the summed joint offsets (and the
+    largest travels of the prismatic joints passed) of joint i's origin, every configuration;
+    a prismatic joint moves them by its travel."""
     model, nq = robot.model, robot.nq
     other = np.full(len(pa), -1)
     motion = np.zeros((len(pa), nq, nq))
@@ -405,6 +406,9 @@ def _other_side(robot: RobotModel, parts, pa, pb, is_self, carried):
                     continue
                 length += float(np.linalg.norm(model.jointPlacements[m].translation)) * 1000.0
                 offsets[iq[m]] = length
+                if prismatic[iq[m]]:  # it shifts the joints below it by up to its largest travel
+                    q = iq[m]
+                    length += 1000.0 * float(max(abs(model.lowerPositionLimit[q]), abs(model.upperPositionLimit[q])))
             for qi, off in offsets.items():
                 motion[k, qj, qi] = _PRISMATIC_MM if prismatic[qi] else parts[o].reach_radius + off
     return other, motion

@@ -187,3 +187,28 @@ def test_example_route_self_figure_is_the_spindle_against_wrist_2_within_1mm():
         assert leg.self_clearance_mm <= true + 1e-2, (leg.self_clearance_mm, true, best)
         assert leg.self_clearance_mm >= true - WITHIN_MM, (leg.self_clearance_mm, true, best)
         assert tuple(leg.self_which) == best == ("wrist_2_link", "tool:spindle")
+
+
+def test_pair_motion_bound_on_the_panda():
+    """The Panda (7 joints, the fingers locked on the hand): ``_Path.delta`` of every self pair
+    bounds the change of FCL's exact distance over random pieces within the joint limits
+    (dense samples)."""
+    ctx = make_context(load_cell(CONFIGS / "panda_cell.toml"))
+    scene, robot = ctx.scene, ctx.robot
+    assert (scene.other[scene.is_self] >= 0).all()  # a serial chain: one part is up the chain
+    rng = np.random.default_rng(9)
+    worst = 0.0
+    lo, hi = np.degrees(robot.model.lowerPositionLimit), np.degrees(robot.model.upperPositionLimit)
+    for _ in range(3):
+        qa = rng.uniform(lo, hi)
+        qb = np.clip(qa + rng.uniform(-20, 20, robot.nq), lo, hi)
+        Q = np.radians(np.linspace(qa, qb, 9))
+        piece = col._Path(scene, robot, Q[[0, -1]], np.array([0.0, 1.0]))
+        delta = piece.delta(np.array([0]), np.array([1]))[0]
+        dense = col._Path(scene, robot, Q, np.linspace(0, 1, len(Q)))
+        dense.evaluate(np.tile(scene.is_self, (len(Q), 1)), np.full(len(scene.pa), np.inf))
+        D = dense.D[:, scene.is_self]
+        change = np.maximum(np.abs(D - D[0]), np.abs(D - D[-1])).max(axis=0)
+        assert (change <= delta[scene.is_self] + 1e-3).all()
+        worst = max(worst, float((change / np.maximum(delta[scene.is_self], 1e-9)).max()))
+    assert worst > 0.2
