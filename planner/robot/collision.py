@@ -932,13 +932,27 @@ def check_leg(scene: Scene, robot: RobotModel, q_path, margin_mm: float | None =
         low = path.bounds(mask)
         value = min(float(low.min()), float(ex.min()))
         if np.isfinite(ex).any() and float(ex.min()) <= cap:
-            i, j = np.unravel_index(int(np.argmin(ex)), ex.shape)
+            i, j = _first_min(ex)
             return value, float(path.w[i]), scene.pair_names(int(j))
-        i, j = np.unravel_index(int(np.argmin(low)), low.shape)  # where the bound is lowest
+        i, j = _first_min(low)  # where the bound is lowest
         return value, float((path.w[i] + path.w[i + 1]) / 2), scene.pair_names(int(j))
 
     (d_o, w_o, which_o), (d_s, w_s, which_s) = (report(mask, cap) for mask, cap in classes)
     return LegCollision(True, d_o, w_o, which_o, "", int(path.computed.sum()), d_o, d_s, w_s, which_s)
+
+
+#: values this close to a minimum tie with it, mm (far below the 0.001 mm of the output)
+_TIE_MM = 1e-4
+
+
+def _first_min(A: np.ndarray) -> tuple[int, int]:
+    """(row, column) of the first entry of ``A`` (m, n), in row order (along the path), within
+    ``_TIE_MM`` of its minimum. A pair at a constant distance (the spindle against the wrist) has
+    its minimum at many points that differ only by rounding: the compiled and the numpy forward
+    kinematics (equal to ~1e-9) must still name the same one."""
+    flat = A.ravel()
+    k = int(np.flatnonzero(flat <= flat.min() + _TIE_MM)[0])
+    return k // A.shape[1], k % A.shape[1]
 
 
 def _sparse(need: np.ndarray) -> np.ndarray:
@@ -968,7 +982,7 @@ def _seed(path: _Path, scene: Scene, masks) -> None:
             continue
         ex = np.where(path.X & mask[None], path.D, np.inf)
         cand = np.where(loose & mask[None], path.D, np.inf)
-        i, j = np.unravel_index(int(np.argmin(cand)), cand.shape)
+        i, j = _first_min(cand)
         if cand[i, j] < ex.min():
             one[i, j] = True
     if one.any():
