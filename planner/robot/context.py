@@ -58,7 +58,7 @@ class LegReport:
     true minimum; the offending distance when refused); ``where`` in [0, 1] along the leg and
     ``which`` (obstacle, part) of that minimum / collision; ``self_clearance_mm``,
     ``self_where``, ``self_which`` the same for the robot against itself and the tool against
-    the arm (a proven bound, not tightened); ``guaranteed_clearance_mm`` the obstacle bound.
+    the arm (a proven lower bound within the same gap); ``guaranteed_clearance_mm`` the obstacle bound.
     """
 
     ok: bool
