@@ -906,10 +906,12 @@ def check_leg(scene: Scene, robot: RobotModel, q_path, margin_mm: float | None =
         if need.any():
             # a bound of at least E - gap is enough: exact distances only below it. First at
             # every _STRIDE-th point that needs one, carried to the others; then where still needed
-            path.evaluate(_sparse(need) if sparse else need, E)
-            if sparse:
+            chosen = _sparse(need) if sparse else need
+            path.evaluate(chosen, E)
+            left = sparse and bool((chosen != need).any())
+            if left:  # some left out: carry the new bounds to them, then compute what remains
                 path.propagate()
-            sparse = not sparse
+            sparse = not left
             continue
         pieces = np.flatnonzero(loose.any(axis=1))
         # the safety net (and a single configuration's zero-length piece): keep a valid bound
