@@ -16,7 +16,7 @@ from planner.model.cell import Cell, RobotSpec
 from planner.model.workspace import WorkspaceSet
 from planner.robot import collision as col
 from planner.robot import kinematics as kin
-from planner.robot.collision import check_leg, make_scene
+from planner.robot.collision import CollisionOptions, check_leg, make_scene
 from planner.robot.context import make_context
 from planner.robot.verified_route import plan_verified_route
 from planner.rules.validation import load_cell
@@ -212,3 +212,18 @@ def test_pair_motion_bound_on_the_panda():
         assert (change <= delta[scene.is_self] + 1e-3).all()
         worst = max(worst, float((change / np.maximum(delta[scene.is_self], 1e-9)).max()))
     assert worst > 0.2
+
+
+def test_a_self_report_cap_stops_the_tightening_with_a_bound_of_at_least_cap_minus_gap(ur5, scene):
+    """``self_report_cap_mm``: above the cap the figure is only a proven bound of at least the
+    cap minus the report gap (and still never above the uncapped, honest figure's truth)."""
+    qa, qb = np.array([0.0, -40, 157.5, -90, 90, 0]), np.array([0.0, 20, 157.5, -90, 90, 0])
+    path = np.linspace(qa, qb, 21)
+    honest = check_leg(scene, ur5, path)
+    opts = CollisionOptions(self_report_cap_mm=4.0)
+    capped = check_leg(scene, ur5, path, options=opts)
+    assert honest.ok and capped.ok and honest.self_clearance_mm > 5.0
+    assert opts.self_report_cap_mm - opts.report_gap_mm <= capped.self_clearance_mm
+    assert capped.self_clearance_mm <= honest.self_clearance_mm + opts.report_gap_mm
+    # and it stopped early: a looser figure from fewer configurations
+    assert capped.self_clearance_mm < honest.self_clearance_mm - 1.0 and capped.checks < honest.checks
