@@ -32,11 +32,20 @@ joint j's axis *on that piece*: the distance of the part's bounding ball from th
 piece's two ends plus what the joints further down the chain can add during the piece
 (``sum_{i>j} |dq_i| r_ib``), capped by r_jb, the bound over every configuration
 (``kinematics.reach_bounds``); a prismatic joint moves every point by its travel. So along a
-piece every point of part a moves at most ``delta_a = sum_j |dq_j| rho_ja`` and a pair's
-distance changes by at most ``delta_a + delta_b`` (0 for an obstacle). Distance is 1-Lipschitz
-in the displacement, so with (lower bounds of the) distances d_a, d_b at the ends the distance
-anywhere on the piece is at least ``min(d_a, d_b)`` if ``delta <= |d_a - d_b|``, else
-``(d_a + d_b - delta) / 2``.
+piece every point of part a moves at most ``delta_a = sum_j |dq_j| rho_ja`` (0 for an obstacle).
+A pair's distance is invariant under a rigid motion of both parts, so only the joints *between*
+them count (``Scene.relative``: those carrying exactly one; the spindle against the wrist moves
+only by the last joint). And a joint between them turns either part relative to the other: at
+the closest points x_a, x_b (x_b - x_a along the normal n) the rate ``n . (w x (x - p))`` is the
+same for x = x_a and x = x_b, so the distance changes at most at ``|dq_j|`` times the distance
+of the *nearer* part's points from the axis (``Scene.other``: the part up the chain, whose
+distance from axis j at the ends is known and changes during the piece only by the joints
+between it and that axis, ``Scene.other_motion``). So a pair's distance changes by at most
+``delta = sum_{j between} |dq_j| min(rho_j(carried part), rho_j(other part))``. Distance is
+1-Lipschitz in the displacement, so with (lower bounds of the) distances d_a, d_b at the ends the
+distance anywhere on the piece is at least ``min(d_a, d_b)`` if ``delta <= |d_a - d_b|``, else
+``(d_a + d_b - delta) / 2``; and a bound carries along the path (``_Path.propagate``): at a
+point j it is at least ``d_i`` minus the deltas of the pieces between i and j.
 
 Branch and bound over all pieces of the path at once (``_Path``): a piece whose bound is too low
 first gets better distances at its ends, level by level and only for the pairs concerned (ball,
@@ -45,13 +54,16 @@ is bisected only when its ends are exact.
 
 * **Safety**: until every piece's bound clears the pair's margin minus ``tolerance_mm``, or an
   exact distance violates the margin (refused).
-* **Honest figure** (obstacle pairs): then until every piece's bound is within ``report_gap_mm``
-  of the smallest exact distance found on the path (seeded where the projection bound is
-  lowest). The reported clearance is the smallest piece bound: never above the true minimum over
-  the whole (linearly interpolated) joint path, and at most ``report_gap_mm`` below it. An exact
-  distance under the margin found meanwhile refuses the move. Self pairs are not tightened: their
-  figure is the safety pass's bound. Obstacle and self clearances are reported separately, each
-  with its pair and the path parameter.
+* **Honest figures** (obstacle pairs and self pairs, both at once): then until every piece's
+  bound is within ``report_gap_mm`` of the smallest exact distance found on the path in its
+  class (seeded where the projection bound is lowest; a bound of that minus the gap is enough,
+  so exact distances are computed only below it, first at every ``_STRIDE``-th point that needs
+  one and carried to the others). The reported clearance of a class is its smallest piece
+  bound: never above the true minimum over the whole (linearly interpolated) joint path, and at
+  most ``report_gap_mm`` below it (the smallest exact distance found is an upper bound of the
+  true minimum). An exact distance under the margin found meanwhile refuses the move. Obstacle
+  and self clearances are reported separately, each with its pair and the path parameter;
+  ``self_report_cap_mm`` (default: none) stops the self tightening at a figure.
 """
 from __future__ import annotations
 
@@ -71,15 +83,15 @@ from planner.robot.kinematics import RobotModel
 
 __all__ = [
     "CollisionOptions",
+    "LegCollision",
     "Part",
     "Scene",
-    "LegCollision",
-    "make_scene",
+    "check_leg",
     "clearance",
     "clearance_details",
-    "self_clearance_details",
     "conflict",
-    "check_leg",
+    "make_scene",
+    "self_clearance_details",
     "shape_geometry",
 ]
 
@@ -95,9 +107,13 @@ class CollisionOptions:
     #: Resolution of the continuous check, mm: the guaranteed clearance along a leg is
     #: ``margin - tolerance_mm`` (keep it below the margins: then contact is impossible).
     tolerance_mm: float = 0.5
-    #: The reported clearance is a proven lower bound at most this far below the true minimum
-    #: over the move, mm.
+    #: The reported clearances (obstacles, self) are proven lower bounds at most this far below
+    #: the true minimum over the move, mm.
     report_gap_mm: float = 0.75
+    #: The self clearance (robot against itself, tool against arm) is tightened like the obstacle
+    #: one only up to this figure, mm: above it the figure is a proven bound of at least
+    #: ``self_report_cap_mm - report_gap_mm`` (inf: always tightened).
+    self_report_cap_mm: float = math.inf
     #: Distances up to ``margin + lookahead_mm`` are computed exactly during the safety pass
     #: (fewer bisections near the margin), mm.
     lookahead_mm: float = 10.0
@@ -148,6 +164,16 @@ class Scene:
     reach: np.ndarray
     moving: np.ndarray  # indices of parts that are not world obstacles
     options: CollisionOptions = field(default_factory=CollisionOptions)
+    #: (npairs, nq) bool: the joints that move the pair's two parts relative to each other (those
+    #: that carry exactly one of them; a joint carrying both moves the pair rigidly). None: all.
+    relative: np.ndarray | None = None
+    #: (npairs,) the part of a self pair on the joint up the chain (-1: none such, or an obstacle
+    #: pair): a joint between the two turns the other part relative to it, and the pair's distance
+    #: changes at most as fast as *either* part's points are far from that axis (module doc)
+    other: np.ndarray | None = None
+    #: (npairs, nq, nq) mm/rad: ``[k, j, i]`` bounds how fast joint i moves ``other[k]`` relative
+    #: to joint j's axis (the joints between that part and axis j; every configuration)
+    other_motion: np.ndarray | None = None
 
     @property
     def empty(self) -> bool:
@@ -171,7 +197,8 @@ class LegCollision:
     refused; +inf without obstacles); ``where``: the path parameter in [0, 1] (sample index /
     (k - 1), fractional between samples) of that minimum or of the violation; ``which``: (other,
     part). ``self_clearance_mm``, ``self_where``, ``self_which``: the same for the robot against
-    itself (and the tool against the arm; the safety pass's proven bound, not tightened).
+    itself and the tool against the arm (a proven lower bound within ``report_gap_mm`` of the
+    true minimum, below ``self_report_cap_mm``).
     ``guaranteed_mm``: the obstacle bound (= ``min_clearance_mm`` when accepted).
     """
 
@@ -331,8 +358,74 @@ def make_scene(cell: Cell, robot: RobotModel, options: CollisionOptions | None =
     if mov:
         reach[mov] = kin.reach_bounds(robot.model, [parts[i].joint for i in mov],
                                       [parts[i].reach_radius for i in mov])
-    return Scene(tuple(parts), np.array(pa, int), np.array(pb, int), np.array(margin, float),
-                 np.array(is_self, bool), reach, np.arange(n_moving), options)
+    carried = _carried(robot, parts)
+    pa, pb, is_self = np.array(pa, int), np.array(pb, int), np.array(is_self, bool)
+    other, other_motion = _other_side(robot, parts, pa, pb, is_self, carried)
+    return Scene(tuple(parts), pa, pb, np.array(margin, float), is_self, reach,
+                 np.arange(n_moving), options, carried[pa] != carried[pb], other, other_motion)
+
+
+def _other_side(robot: RobotModel, parts, pa, pb, is_self, carried):
+    """``Scene.other`` and ``Scene.other_motion`` (see there). The bound on how fast joint i
+    moves a part o relative to a joint j further down the chain: o's points are within
+    ``reach_radius`` of o's joint origin, which is within the summed joint offsets (and the
+    largest travels of the prismatic joints passed) of joint i's origin, every configuration;
+    a prismatic joint moves them by its travel."""
+    model, nq = robot.model, robot.nq
+    other = np.full(len(pa), -1)
+    motion = np.zeros((len(pa), nq, nq))
+    axes = kin.joint_axes(robot)
+    if axes is None:  # a joint kind without a known axis: no per-axis bound
+        return other, motion
+    qjoint, _, prismatic = axes
+    iq = {int(j): q for q, j in enumerate(qjoint)}
+
+    def chain(j):  # the joints from j up to the root, j first
+        out = []
+        while j > 0:
+            out.append(j)
+            j = model.parents[j]
+        return out
+
+    for k in np.flatnonzero(is_self):
+        a, b = pa[k], pb[k]
+        sa, sb = carried[a], carried[b]
+        if (sa <= sb).all() and (sa != sb).any():
+            o = a
+        elif (sb <= sa).all() and (sa != sb).any():
+            o = b
+        else:
+            continue
+        other[k] = o
+        jo = parts[o].joint
+        for qj in np.flatnonzero(sa != sb):
+            # the joints between o's joint and axis j (strictly up the chain from j)
+            length, offsets = 0.0, {}
+            for m in reversed(chain(int(qjoint[qj]))[1:]):  # from the root down to j's parent
+                if m == jo or m in chain(jo):
+                    continue
+                length += float(np.linalg.norm(model.jointPlacements[m].translation)) * 1000.0
+                offsets[iq[m]] = length
+                if prismatic[iq[m]]:  # it shifts the joints below it by up to its largest travel
+                    q = iq[m]
+                    length += 1000.0 * float(max(abs(model.lowerPositionLimit[q]), abs(model.upperPositionLimit[q])))
+            for qi, off in offsets.items():
+                motion[k, qj, qi] = _PRISMATIC_MM if prismatic[qi] else parts[o].reach_radius + off
+    return other, motion
+
+
+def _carried(robot: RobotModel, parts) -> np.ndarray:
+    """(nparts, nq) bool: the q indices of the joints that move each part (its joint and every
+    joint up the chain; none for the fixed base and the obstacles)."""
+    model = robot.model
+    out = np.zeros((len(parts), robot.nq), bool)
+    for k, p in enumerate(parts):
+        j = p.joint
+        while j > 0:
+            iq, nqj = model.joints[j].idx_q, model.joints[j].nq
+            out[k, iq:iq + nqj] = True
+            j = model.parents[j]
+    return out
 
 
 #: An obstacle whose highest point is at most this far above the base plane is the robot's stand.
@@ -549,6 +642,12 @@ def _interval_bound(Da, Db, delta):
     return np.where(delta <= np.abs(Da - Db), np.minimum(Da, Db), (Da + Db - delta) / 2)
 
 
+#: what cumulative sums of motion bounds may lose to rounding, mm
+_ROUNDING_MM = 1e-9
+#: in the report pass, a pair's distance is first computed at every so many of the points that
+#: need it (by rank); the bounds carried from those usually settle the others
+_STRIDE = 8
+
 #: mm of travel per unit of a prismatic joint's q (metres inside Pinocchio)
 _PRISMATIC_MM = 1000.0
 
@@ -557,9 +656,10 @@ class _Path:
     """The evaluated points of a joint path, sorted by path parameter, as arrays (m points):
     ``w`` (m,), ``Q`` (m, nq) rad, part placements ``R`` (m, nparts, 3, 3), ``t``, ``c`` (centres)
     (m, nparts, 3) mm, ``rho`` (m, nparts, nq) mm/rad: the distance bound of every point of a part
-    from each joint's axis at that configuration (module doc), and per pair ``D`` (m, npairs) a
-    lower bound of the distance, ``X`` whether it is exact, ``H`` the hull distance (nan: not
-    computed). The pieces are the intervals between consecutive points."""
+    from each joint's axis at that configuration, whether the joint carries it or not (module
+    doc), and per pair ``D`` (m, npairs) a lower bound of the distance, ``X`` whether it is
+    exact, ``H`` the hull distance (nan: not computed). The pieces are the intervals between
+    consecutive points."""
 
     def __init__(self, scene: Scene, robot: RobotModel, Q: np.ndarray, w: np.ndarray):
         self.scene, self.robot = scene, robot
@@ -591,7 +691,6 @@ class _Path:
             rel = c[:, :, None, :] - tj[:, qj][:, None, :, :]  # (m, nparts, nq, 3)
             rho = np.linalg.norm(np.cross(wax[:, None], rel), axis=-1) + st["radius"][None, :, None]
             rho[..., prismatic] = _PRISMATIC_MM
-            rho = np.minimum(rho, reach)  # zero where the joint does not carry the part
         ball = np.linalg.norm(c[:, scene.pa] - c[:, scene.pb], axis=-1) - st["radius"][scene.pa] - st["radius"][scene.pb]
         return R, t, c, rho, ball
 
@@ -603,10 +702,26 @@ class _Path:
         rw = reach[None] * dq[:, None, :]  # (p, nparts, nq)
         # motion of a part relative to joint j's frame: the joints after j (further down the chain)
         A = np.cumsum(rw[:, :, ::-1], axis=2)[:, :, ::-1] - rw
-        r0, r1 = self.rho[i0], self.rho[i1]
+        r0, r1 = np.minimum(self.rho[i0], reach), np.minimum(self.rho[i1], reach)  # 0: not carried
         up = np.where(np.abs(r0 - r1) <= A, (r0 + r1 + A) / 2, np.minimum(r0, r1) + A)
-        d = np.einsum("pbq,pq->pb", np.minimum(up, reach[None]), dq)
-        return d[:, self.scene.pa] + d[:, self.scene.pb]
+        d = np.minimum(up, reach[None]) * dq[:, None, :]  # (p, nparts, nq)
+        scene = self.scene
+        pa, pb, rel = scene.pa, scene.pb, scene.relative
+        if rel is None:
+            return d[:, pa].sum(-1) + d[:, pb].sum(-1)
+        per = d[:, pa] + d[:, pb]  # (p, npairs, nq)
+        if self.axes is not None and scene.other is not None:
+            # A joint between the two parts turns either relative to the other: the distance
+            # changes at most as fast as the nearer part's points are from the axis (the base,
+            # close to the first axes, against the long upper arm).
+            k = np.flatnonzero(scene.other >= 0)
+            o = scene.other[k]
+            ro = np.minimum(self.rho[i0][:, o], self.rho[i1][:, o])  # (p, nk, nq) at the ends
+            ro = ro + np.einsum("kji,pi->pkj", scene.other_motion[k], dq)  # and during the piece
+            per[:, k] = np.minimum(per[:, k], ro * dq[:, None, :])
+        # A pair's distance is invariant under a rigid motion of both parts, so only the joints
+        # between them count: e.g. the spindle against the wrist only by the last joint's turn.
+        return np.einsum("pkq,kq->pk", per, rel)
 
     def bounds(self, mask=None) -> np.ndarray:
         """(m - 1, npairs) lower bounds of every pair on every piece (+inf outside ``mask``)."""
@@ -647,6 +762,18 @@ class _Path:
                         continue
                 D[k] = _fcl_distance(A.exact, B.exact)
                 X[k] = True
+
+    def propagate(self) -> None:
+        """Carry the bounds along the path: a pair's distance changes by at most a piece's motion
+        bound across it, so ``D[j] >= D[i] - (the motion bounds of the pieces between)``; one
+        exact distance far above the target then clears many points around it."""
+        if len(self.w) < 3:
+            return
+        C = np.concatenate([np.zeros((1, self.D.shape[1])), np.cumsum(self.pdelta, axis=0)])
+        fwd = np.maximum.accumulate(self.D + C, axis=0) - C
+        bwd = np.maximum.accumulate((self.D - C)[::-1], axis=0)[::-1] + C
+        carried = np.maximum(fwd, bwd) - _ROUNDING_MM  # never above a proven bound by rounding
+        self.D = np.where(self.X, self.D, np.maximum(self.D, carried))
 
     def split(self, pieces: np.ndarray) -> None:
         """Insert the midpoints of ``pieces`` (indices of their first points): new points with
@@ -753,64 +880,112 @@ def check_leg(scene: Scene, robot: RobotModel, q_path, margin_mm: float | None =
                                 int(path.computed.sum()), float(low[i, j]))
         path.split(pieces)
 
-    # -- report pass: tighten the bound of a class of pairs to within report_gap of the exact
-    # minimum found (branch and bound: only pieces and pairs whose bound is below it)
+    # -- report pass: tighten the bounds of both classes of pairs (obstacles, self) at once, each
+    # to within report_gap of the smallest exact distance found in its class (branch and bound:
+    # only the pieces and pairs whose bound is below it; one round of evaluations and splits
+    # serves both classes)
     gap = options.report_gap_mm
+    classes = ((~scene.is_self, math.inf), (scene.is_self, options.self_report_cap_mm))
+    _seed(path, scene, [mask for mask, _ in classes])
 
-    def report(mask: np.ndarray, cap: float = math.inf):
+    def targets():  # (npairs,) mm: per pair, its class's smallest exact distance (or cap)
+        ex = np.where(path.X, path.D, np.inf).min(axis=0)
+        E = np.full(len(M), np.inf)
+        for mask, cap in classes:
+            if mask.any():
+                E[mask] = min(float(ex[mask].min()), cap)
+        return E
+
+    sparse = True
+    while True:
+        E = targets() - gap
+        loose = path.bounds() < E[None]
+        if not loose.any():
+            break
+        need = ends_of(loose) & ~(path.X | (path.D >= E[None]))
+        if need.any():
+            # a bound of at least E - gap is enough: exact distances only below it. First at
+            # every _STRIDE-th point that needs one, carried to the others; then where still needed
+            chosen = _sparse(need) if sparse else need
+            path.evaluate(chosen, E)
+            left = sparse and bool((chosen != need).any())
+            if left:  # some left out: carry the new bounds to them, then compute what remains
+                path.propagate()
+            sparse = not left
+            continue
+        pieces = np.flatnonzero(loose.any(axis=1))
+        # the safety net (and a single configuration's zero-length piece): keep a valid bound
+        pieces = pieces[(path.w[pieces + 1] - path.w[pieces]) >= min_len]
+        if not len(pieces):
+            break
+        path.split(pieces)
+        sparse = True
+    v = violation()  # an exact distance under the margin found while tightening: refused too
+    if v is not None:
+        return v
+
+    def report(mask: np.ndarray, cap: float):
         """(value, where, which) over the pairs in ``mask``: a proven lower bound within ``gap``
         of the smallest exact distance found, or, when that exceeds ``cap``, a proven bound of
         at least ``cap - gap``."""
         if not mask.any():
             return math.inf, None, None
-        if not math.isfinite(cap):
-            # A first exact distance where the (cheap, tight) projection bound is lowest: the
-            # minimum is most likely there, and every piece clear of it is then left alone.
-            # (at up to 16 points along the path: the seed only has to be good, not best)
-            loose = mask[None] & ~path.X
-            some = np.zeros(len(path.w), bool)
-            some[np.linspace(0, len(path.w) - 1, min(16, len(path.w))).round().astype(int)] = True
-            I, K = np.nonzero(loose & some[:, None])
-            if len(I):
-                gap_ = _separation(scene, path.R, path.t, path.c, I, K)
-                path.D[I, K] = np.maximum(path.D[I, K], gap_)
-            ex = np.where(path.X & mask[None], path.D, np.inf)
-            cand = np.where(loose & some[:, None], path.D, np.inf)
-            i, j = np.unravel_index(int(np.argmin(cand)), cand.shape)
-            if cand[i, j] < ex.min():
-                one = np.zeros(path.D.shape, bool)
-                one[i, j] = True
-                path.evaluate(one, np.full(len(M), np.inf))
-        while True:
-            ex = np.where(path.X & mask[None], path.D, np.inf)
-            E = min(float(ex.min()), cap)
-            low = path.bounds(mask)
-            loose = low < E - gap
-            if not loose.any():
-                break
-            need = ends_of(loose) & ~(path.X | (path.D >= E - gap))
-            if need.any():
-                path.evaluate(need, np.where(mask, E, np.inf))
-                continue
-            pieces = np.flatnonzero(loose.any(axis=1))
-            # the safety net (and a single configuration's zero-length piece): keep a valid bound
-            pieces = pieces[(path.w[pieces + 1] - path.w[pieces]) >= min_len]
-            if not len(pieces):
-                break
-            path.split(pieces)
+        ex = np.where(path.X & mask[None], path.D, np.inf)
+        low = path.bounds(mask)
         value = min(float(low.min()), float(ex.min()))
         if np.isfinite(ex).any() and float(ex.min()) <= cap:
-            i, j = np.unravel_index(int(np.argmin(ex)), ex.shape)
+            i, j = _first_min(ex)
             return value, float(path.w[i]), scene.pair_names(int(j))
-        i, j = np.unravel_index(int(np.argmin(low)), low.shape)  # where the bound is lowest
+        i, j = _first_min(low)  # where the bound is lowest
         return value, float((path.w[i] + path.w[i + 1]) / 2), scene.pair_names(int(j))
 
-    d_o, w_o, which_o = report(~scene.is_self)
-    v = violation()  # an exact distance under the margin found while tightening: refused too
-    if v is not None:
-        return v
-    # Self pairs (mesh against mesh, ~100x dearer) are not tightened: the figure is the safety
-    # pass's proven bound (at least self margin - tolerance). Tightening them to 1 mm costs ~4x
-    # the whole check on the example route even when capped at 12 mm (measured; README).
-    d_s, w_s, which_s = report(scene.is_self, options.self_margin_mm)
+    (d_o, w_o, which_o), (d_s, w_s, which_s) = (report(mask, cap) for mask, cap in classes)
     return LegCollision(True, d_o, w_o, which_o, "", int(path.computed.sum()), d_o, d_s, w_s, which_s)
+
+
+#: values this close to a minimum tie with it, mm (far below the 0.001 mm of the output)
+_TIE_MM = 1e-4
+
+
+def _first_min(A: np.ndarray) -> tuple[int, int]:
+    """(row, column) of the first entry of ``A`` (m, n), in row order (along the path), within
+    ``_TIE_MM`` of its minimum. A pair at a constant distance (the spindle against the wrist) has
+    its minimum at many points that differ only by rounding: the compiled and the numpy forward
+    kinematics (equal to ~1e-9) must still name the same one."""
+    flat = A.ravel()
+    k = int(np.flatnonzero(flat <= flat.min() + _TIE_MM)[0])
+    return k // A.shape[1], k % A.shape[1]
+
+
+def _sparse(need: np.ndarray) -> np.ndarray:
+    """Of the (point, pair) entries in ``need`` (m, npairs), every ``_STRIDE``-th of each pair's
+    (all of a pair's when it needs few): the others may be settled by the carried bounds."""
+    rank = np.cumsum(need, axis=0) - 1
+    keep = need & (rank % _STRIDE == 0)
+    few = need.sum(axis=0) <= _STRIDE
+    keep[:, few] = need[:, few]
+    return keep
+
+
+def _seed(path: _Path, scene: Scene, masks) -> None:
+    """A first exact distance per class of pairs where the (cheap, tight) projection bound is
+    lowest: the minimum is most likely there, and every piece clear of it is then left alone.
+    (at up to 16 points along the path: the seed only has to be good, not best)"""
+    m = len(path.w)
+    some = np.zeros(m, bool)
+    some[np.linspace(0, m - 1, min(16, m)).round().astype(int)] = True
+    loose = ~path.X & some[:, None]
+    I, K = np.nonzero(loose)
+    if len(I):
+        path.D[I, K] = np.maximum(path.D[I, K], _separation(scene, path.R, path.t, path.c, I, K))
+    one = np.zeros(path.D.shape, bool)
+    for mask in masks:
+        if not mask.any():
+            continue
+        ex = np.where(path.X & mask[None], path.D, np.inf)
+        cand = np.where(loose & mask[None], path.D, np.inf)
+        i, j = _first_min(cand)
+        if cand[i, j] < ex.min():
+            one[i, j] = True
+    if one.any():
+        path.evaluate(one, np.full(len(scene.pa), np.inf))
