@@ -613,6 +613,31 @@ def _support(part: Part, U: np.ndarray, R: np.ndarray, t: np.ndarray) -> np.ndar
     raise ValueError(kind)  # pragma: no cover - shape_geometry admits only these
 
 
+def _support_local(part: Part, ul: np.ndarray, na: int) -> np.ndarray:
+    """``_support`` without the offset, from directions ``ul`` (r, d, 3) already in the part's
+    frame -> (r, d) mm: along +u for the first ``na`` rows, along -u for the others."""
+    if part.hull_vertices is not None:
+        # one 2-D product (BLAS) rather than a stack of r small ones: twice as fast for large r,
+        # and each entry the same three-term dot product
+        HV = part.hull_vertices
+        P = (ul.reshape(-1, 3) @ HV.T).reshape(ul.shape[0], ul.shape[1], len(HV))  # (r, d, nv)
+        if na == len(ul):
+            return P.max(axis=-1)
+        if na == 0:
+            return -P.min(axis=-1)
+        return np.concatenate([P[:na].max(axis=-1), -P[na:].min(axis=-1)])
+    kind, size = part.primitive  # the primitives are symmetric: u and -u alike
+    if kind == "box":
+        return (np.abs(ul).reshape(-1, 3) @ (np.asarray(size) / 2)).reshape(ul.shape[:2])
+    if kind == "sphere":
+        return np.full(ul.shape[:2], size[0])
+    if kind == "cylinder":
+        return size[0] * np.hypot(ul[..., 0], ul[..., 1]) + size[1] / 2 * np.abs(ul[..., 2])
+    if kind == "capsule":
+        return size[0] + size[1] / 2 * np.abs(ul[..., 2])
+    raise ValueError(kind)  # pragma: no cover - shape_geometry admits only these
+
+
 def _separation(scene: Scene, R, t, c, I: np.ndarray, K: np.ndarray) -> np.ndarray:
     """A lower bound (N,) mm of the distance of pairs ``K`` at points ``I`` (placements ``R``,
     ``t``, centres ``c`` indexed [point, part]): the widest gap between the two parts' projections
@@ -624,16 +649,33 @@ def _separation(scene: Scene, R, t, c, I: np.ndarray, K: np.ndarray) -> np.ndarr
     v = cb - ca
     n = np.linalg.norm(v, axis=1)
     u0 = np.where(n[:, None] > 1e-9, v / np.maximum(n, 1e-9)[:, None], [0.0, 0.0, 1.0])
-    E = R[I, B].transpose(0, 2, 1)  # rows: the second part's axes in the world
+    RB = R[I, B]
+    E = RB.transpose(0, 2, 1)  # rows: the second part's axes in the world
     sign = np.where(np.einsum("nij,nj->ni", E, v) < 0, -1.0, 1.0)
     U = np.concatenate([u0[:, None], E * sign[..., None]], axis=1)  # (N, 4, 3), from A towards B
-    hA = np.empty((len(K), 4))
-    hB = np.empty_like(hA)
-    for idx, out, sgn in ((A, hA, 1.0), (B, hB, -1.0)):
-        for part in np.unique(idx):
-            rows = np.flatnonzero(idx == part)
-            out[rows] = _support(scene.parts[part], sgn * U[rows], R[I[rows], part], t[I[rows], part])
-    gap = -hB - hA  # min over B of u.y  minus  max over A of u.x
+    # Both sides at once, in as few numpy calls as possible (each call costs ~10 us, the data
+    # little): the directions in each part's frame and the offsets along them for every row, then
+    # one support evaluation per part over all the rows it appears in, on either side. Part B is
+    # seen along -u: its support there is minus its minimum along u (negation is exact, so this
+    # is bit-identical to evaluating it at -u).
+    N = len(K)
+    both = np.concatenate([A, B])
+    RR = np.concatenate([R[I, A], RB])
+    UU = np.concatenate([U, U])
+    ul = np.einsum("rji,rdj->rdi", RR, UU)  # R^T u: the directions in the part's frame
+    base = np.einsum("rdj,rj->rd", UU, np.concatenate([t[I, A], t[I, B]]))
+    S = np.empty((2 * N, 4))  # the support along +u (A) or -u (B), without the offset
+    order = np.argsort(both, kind="stable")  # per part: its rows as A, then as B
+    parts_sorted = both[order]
+    starts = np.flatnonzero(np.r_[True, parts_sorted[1:] != parts_sorted[:-1]])
+    ends = np.r_[starts[1:], len(order)]
+    for lo, hi in zip(starts.tolist(), ends.tolist()):
+        rows = order[lo:hi]
+        na = int(np.searchsorted(rows, N))  # rows < N: the part is the first of those pairs
+        S[rows] = _support_local(scene.parts[parts_sorted[lo]], ul[rows], na)
+    hA = S[:N] + base[:N]
+    neg_hB = base[N:] - S[N:]  # minus B's support along -u
+    gap = neg_hB - hA  # min over B of u.y  minus  max over A of u.x
     return gap.max(axis=1)
 
 
