@@ -731,7 +731,12 @@ class _Path:
             qj, axis, prismatic = self.axes
             wax = np.einsum("mqij,qj->mqi", Rj[:, qj], axis)  # (m, nq, 3) world axes
             rel = c[:, :, None, :] - tj[:, qj][:, None, :, :]  # (m, nparts, nq, 3)
-            rho = np.linalg.norm(np.cross(wax[:, None], rel), axis=-1) + st["radius"][None, :, None]
+            a = np.broadcast_to(wax[:, None], rel.shape)
+            # the cross product written out: np.cross costs ~150 us a call here (same operations)
+            cr = np.stack([a[..., 1] * rel[..., 2] - a[..., 2] * rel[..., 1],
+                           a[..., 2] * rel[..., 0] - a[..., 0] * rel[..., 2],
+                           a[..., 0] * rel[..., 1] - a[..., 1] * rel[..., 0]], axis=-1)
+            rho = np.linalg.norm(cr, axis=-1) + st["radius"][None, :, None]
             rho[..., prismatic] = _PRISMATIC_MM
         ball = np.linalg.norm(c[:, scene.pa] - c[:, scene.pb], axis=-1) - st["radius"][scene.pa] - st["radius"][scene.pb]
         return R, t, c, rho, ball
@@ -826,22 +831,32 @@ class _Path:
         carried = np.maximum(self.D[i0], self.D[i1]) - self.pdelta[pieces] / 2
         Qm = (self.Q[i0] + self.Q[i1]) / 2
         R, t, c, rho, ball = self._place(Qm)
-        at = i1
-        self.w = np.insert(self.w, at, (self.w[i0] + self.w[i1]) / 2)
-        self.Q = np.insert(self.Q, at, Qm, axis=0)
-        self.R = np.insert(self.R, at, R, axis=0)
-        self.t = np.insert(self.t, at, t, axis=0)
-        self.c = np.insert(self.c, at, c, axis=0)
-        self.rho = np.insert(self.rho, at, rho, axis=0)
-        self.D = np.insert(self.D, at, np.maximum(ball, carried), axis=0)
-        self.X = np.insert(self.X, at, False, axis=0)
-        self.H = np.insert(self.H, at, np.nan, axis=0)
-        self.computed = np.insert(self.computed, at, False)
+        n, m = len(pieces), len(self.w)
+        new = i1 + np.arange(n)  # the midpoints' indices after the insertion
+        # one permutation for every array (as np.insert, which costs ~30 us a call): output row
+        # -> row of the old array followed by the new rows
+        src = np.empty(m + n, np.intp)
+        keep = np.ones(m + n, bool)
+        keep[new] = False
+        src[keep] = np.arange(m)
+        src[new] = m + np.arange(n)
+
+        def grow(old, rows, src=src):
+            return np.concatenate([old, rows]).take(src, axis=0)
+
+        self.w = grow(self.w, (self.w[i0] + self.w[i1]) / 2)
+        self.Q = grow(self.Q, Qm)
+        self.R, self.t, self.c, self.rho = grow(self.R, R), grow(self.t, t), grow(self.c, c), grow(self.rho, rho)
+        self.D = grow(self.D, np.maximum(ball, carried))
+        self.X = grow(self.X, np.zeros((n,) + self.X.shape[1:], bool))
+        self.H = grow(self.H, np.full((n,) + self.H.shape[1:], np.nan))
+        self.computed = grow(self.computed, np.zeros(n, bool))
         # the split pieces' halves: the left one in the old row, the right one inserted after it
-        new = at + np.arange(len(at))  # the midpoints' indices now
-        self.pdelta = np.insert(self.pdelta, at, 0.0, axis=0)
-        self.pdelta[new - 1] = self.delta(new - 1, new)
-        self.pdelta[new] = self.delta(new, new + 1)
+        # (both halves' motion bounds in one call)
+        # pieces: the same permutation less the last point (never a new one)
+        self.pdelta = grow(self.pdelta, np.zeros((n,) + self.pdelta.shape[1:]), src[:-1] - ~keep[:-1])
+        halves = np.concatenate([new - 1, new])
+        self.pdelta[halves] = self.delta(halves, halves + 1)
 
 
 def check_leg(scene: Scene, robot: RobotModel, q_path, margin_mm: float | None = None,
