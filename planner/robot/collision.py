@@ -78,7 +78,7 @@ from planner.model import geometry as geo
 from planner.model.cell import Cell, Pose, Shape
 from planner.model.errors import Code, WspcError
 from planner.robot import kinematics as kin
-from planner.robot import meshes
+from planner.robot import collision_kernel, ik_kernel, meshes
 from planner.robot.kinematics import RobotModel
 
 __all__ = [
@@ -488,9 +488,22 @@ def _static(scene: Scene) -> dict:
                        "fixed": np.array([p.joint < 0 for p in parts]),
                        "R": np.stack([p.R for p in parts]), "t": np.stack([p.t for p in parts]),
                        "centre": np.stack([p.centre for p in parts]),
-                       "radius": np.array([p.radius for p in parts])})
+                       "radius": np.array([p.radius for p in parts]),
+                       **_padded_hulls(parts)})
         _STATIC[id(scene)] = hit
     return hit[1]
+
+
+def _padded_hulls(parts) -> dict:
+    """The mesh parts' hull vertices in one array for the compiled support loop: ``hull_V``
+    (nparts, maxv, 3) mm (zeros past a part's count), ``hull_nv`` (nparts,) int64 (0: a
+    primitive or an obstacle without a hull)."""
+    nv = np.array([0 if p.hull_vertices is None else len(p.hull_vertices) for p in parts], np.int64)
+    V = np.zeros((len(parts), max(int(nv.max(initial=0)), 1), 3))
+    for i, p in enumerate(parts):
+        if nv[i]:
+            V[i, :nv[i]] = p.hull_vertices
+    return {"hull_V": V, "hull_nv": nv}
 
 
 class _Placed:
@@ -665,9 +678,17 @@ def _separation(scene: Scene, R, t, c, I: np.ndarray, K: np.ndarray) -> np.ndarr
     ul = np.einsum("rji,rdj->rdi", RR, UU)  # R^T u: the directions in the part's frame
     base = np.einsum("rdj,rj->rd", UU, np.concatenate([t[I, A], t[I, B]]))
     S = np.empty((2 * N, 4))  # the support along +u (A) or -u (B), without the offset
-    order = np.argsort(both, kind="stable")  # per part: its rows as A, then as B
+    if ik_kernel.loaded() and collision_kernel.get() is not None:
+        # a long-running process: the mesh parts' rows by the compiled loop (the same dot
+        # products, bit for bit on FMA machines), only the primitives below
+        st = _static(scene)
+        collision_kernel.support_meshes(ul, both, N, st["hull_V"], st["hull_nv"], S)
+        prim = np.flatnonzero(st["hull_nv"][both] == 0)
+        order = prim[np.argsort(both[prim], kind="stable")]
+    else:
+        order = np.argsort(both, kind="stable")  # per part: its rows as A, then as B
     parts_sorted = both[order]
-    starts = np.flatnonzero(np.r_[True, parts_sorted[1:] != parts_sorted[:-1]])
+    starts = np.flatnonzero(np.r_[len(order) > 0, parts_sorted[1:] != parts_sorted[:-1]])
     ends = np.r_[starts[1:], len(order)]
     for lo, hi in zip(starts.tolist(), ends.tolist()):
         rows = order[lo:hi]
