@@ -494,16 +494,33 @@ def _static(scene: Scene) -> dict:
     return hit[1]
 
 
+_KINDS = {"box": collision_kernel.BOX, "sphere": collision_kernel.SPHERE,
+          "cylinder": collision_kernel.CYLINDER, "capsule": collision_kernel.CAPSULE}
+
+
 def _padded_hulls(parts) -> dict:
-    """The mesh parts' hull vertices in one array for the compiled support loop: ``hull_V``
-    (nparts, maxv, 3) mm (zeros past a part's count), ``hull_nv`` (nparts,) int64 (0: a
-    primitive or an obstacle without a hull)."""
+    """The parts' support data packed for the compiled projection bound: ``kind`` (nparts,)
+    int64 (``collision_kernel.MESH`` ...), ``size`` (nparts, 3) mm as ``_support_local`` uses
+    it (a box's half sizes; a sphere's radius; a cylinder's or capsule's radius and half
+    length), the meshes' hull vertices ``hull_V`` (nparts, maxv, 3) mm (zeros past a part's
+    count) and counts ``hull_nv`` (nparts,) int64 (0: a primitive)."""
     nv = np.array([0 if p.hull_vertices is None else len(p.hull_vertices) for p in parts], np.int64)
     V = np.zeros((len(parts), max(int(nv.max(initial=0)), 1), 3))
+    kind = np.full(len(parts), collision_kernel.MESH, np.int64)
+    size = np.zeros((len(parts), 3))
     for i, p in enumerate(parts):
         if nv[i]:
             V[i, :nv[i]] = p.hull_vertices
-    return {"hull_V": V, "hull_nv": nv}
+            continue
+        k, sz = p.primitive
+        kind[i] = _KINDS[k]
+        if k == "box":
+            size[i] = np.asarray(sz) / 2
+        elif k == "sphere":
+            size[i, 0] = sz[0]
+        else:
+            size[i, :2] = sz[0], sz[1] / 2
+    return {"hull_V": V, "hull_nv": nv, "kind": kind, "size": size}
 
 
 class _Placed:
@@ -657,6 +674,11 @@ def _separation(scene: Scene, R, t, c, I: np.ndarray, K: np.ndarray) -> np.ndarr
     onto a few directions (the centre-to-centre line and the axes of the second part, e.g. a
     box's face normals). Projection onto a line shortens distances, so each gap is a bound; for
     convex shapes the best direction gives the distance itself (separating plane)."""
+    if ik_kernel.loaded() and collision_kernel.get() is not None:
+        # a long-running process: the same arithmetic compiled (collision_kernel), one call
+        st = _static(scene)
+        return collision_kernel.separation(c, R, t, I, K, scene.pa, scene.pb, st["kind"], st["size"],
+                                           st["hull_V"], st["hull_nv"])
     A, B = scene.pa[K], scene.pb[K]
     ca, cb = c[I, A], c[I, B]
     v = cb - ca
@@ -678,15 +700,7 @@ def _separation(scene: Scene, R, t, c, I: np.ndarray, K: np.ndarray) -> np.ndarr
     ul = np.einsum("rji,rdj->rdi", RR, UU)  # R^T u: the directions in the part's frame
     base = np.einsum("rdj,rj->rd", UU, np.concatenate([t[I, A], t[I, B]]))
     S = np.empty((2 * N, 4))  # the support along +u (A) or -u (B), without the offset
-    if ik_kernel.loaded() and collision_kernel.get() is not None:
-        # a long-running process: the mesh parts' rows by the compiled loop (the same dot
-        # products, bit for bit on FMA machines), only the primitives below
-        st = _static(scene)
-        collision_kernel.support_meshes(ul, both, N, st["hull_V"], st["hull_nv"], S)
-        prim = np.flatnonzero(st["hull_nv"][both] == 0)
-        order = prim[np.argsort(both[prim], kind="stable")]
-    else:
-        order = np.argsort(both, kind="stable")  # per part: its rows as A, then as B
+    order = np.argsort(both, kind="stable")  # per part: its rows as A, then as B
     parts_sorted = both[order]
     starts = np.flatnonzero(np.r_[len(order) > 0, parts_sorted[1:] != parts_sorted[:-1]])
     ends = np.r_[starts[1:], len(order)]

@@ -23,60 +23,113 @@ Output ``out`` (r, d): max over the vertices of u . x (rows before ``first_b``),
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-__all__ = ["get", "loaded", "support_meshes", "warm"]
+__all__ = ["BOX", "CAPSULE", "CYLINDER", "MESH", "SPHERE", "get", "loaded", "separation", "warm"]
+
+#: part kinds of the packed arrays
+MESH, BOX, SPHERE, CYLINDER, CAPSULE = 0, 1, 2, 3, 4
 
 _KERNEL = None
 _FAILED = False
+_JITTED = False
+#: numba's fused multiply-add (an LLVM intrinsic), set by ``_build`` before the loops compile
+_fma = None
+
+
+def _side(p, Rp, tp, U, ul, base, S, sgn, kind, size, V, nv):  # pragma: no cover - compiled
+    # the directions U (4, 3) in part p's frame (R^T u), the offsets u . t, and the support
+    # along sgn * u without the offset, each sum in the numpy reference's order
+    for d in range(4):
+        for i in range(3):
+            ul[d, i] = (Rp[0, i] * U[d, 0] + Rp[1, i] * U[d, 1]) + Rp[2, i] * U[d, 2]
+        base[d] = (U[d, 0] * tp[0] + U[d, 1] * tp[1]) + U[d, 2] * tp[2]
+        k = kind[p]
+        if k == MESH:  # a mesh: over its hull's vertices, the dot products as BLAS does them
+            n = nv[p]
+            if sgn > 0:
+                hi = -np.inf
+                for v in range(n):
+                    x = _fma(ul[d, 2], V[p, v, 2], _fma(ul[d, 1], V[p, v, 1], _fma(ul[d, 0], V[p, v, 0], 0.0)))
+                    if x > hi:
+                        hi = x
+                S[d] = hi
+            else:
+                lo = np.inf
+                for v in range(n):
+                    x = _fma(ul[d, 2], V[p, v, 2], _fma(ul[d, 1], V[p, v, 1], _fma(ul[d, 0], V[p, v, 0], 0.0)))
+                    if x < lo:
+                        lo = x
+                S[d] = -lo
+        elif k == BOX:  # a box: |u| . half sizes, in BLAS's (gemv) order
+            S[d] = _fma(abs(ul[d, 2]), size[p, 2],
+                       _fma(abs(ul[d, 0]), size[p, 0], abs(ul[d, 1]) * size[p, 1]))
+        elif k == SPHERE:  # a sphere
+            S[d] = size[p, 0]
+        elif k == CYLINDER:  # a cylinder: radius, half length
+            S[d] = size[p, 0] * math.hypot(ul[d, 0], ul[d, 1]) + size[p, 1] * abs(ul[d, 2])
+        else:  # a capsule
+            S[d] = size[p, 0] + size[p, 1] * abs(ul[d, 2])
+
+def _separation(c, R, t, I, K, pa, pb, kind, size, V, nv, out):  # pragma: no cover - compiled
+    U = np.empty((4, 3))
+    ul = np.empty((4, 3))
+    baseA = np.empty(4)
+    baseB = np.empty(4)
+    SA = np.empty(4)
+    SB = np.empty(4)
+    for r in range(I.shape[0]):
+        i, a, b = I[r], pa[K[r]], pb[K[r]]
+        v0, v1, v2 = c[i, b, 0] - c[i, a, 0], c[i, b, 1] - c[i, a, 1], c[i, b, 2] - c[i, a, 2]
+        n = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+        if n > 1e-9:
+            U[0, 0], U[0, 1], U[0, 2] = v0 / n, v1 / n, v2 / n
+        else:
+            U[0, 0], U[0, 1], U[0, 2] = 0.0, 0.0, 1.0
+        for d in range(3):  # the second part's axes, pointing from A towards B
+            e0, e1, e2 = R[i, b, 0, d], R[i, b, 1, d], R[i, b, 2, d]
+            sign = -1.0 if (e0 * v0 + e1 * v1) + e2 * v2 < 0 else 1.0
+            U[d + 1, 0], U[d + 1, 1], U[d + 1, 2] = e0 * sign, e1 * sign, e2 * sign
+        _side(a, R[i, a], t[i, a], U, ul, baseA, SA, 1.0, kind, size, V, nv)
+        _side(b, R[i, b], t[i, b], U, ul, baseB, SB, -1.0, kind, size, V, nv)
+        g = -np.inf
+        for d in range(4):
+            x = (baseB[d] - SB[d]) - (SA[d] + baseA[d])
+            if x > g:
+                g = x
+        out[r] = g
 
 
 def _build():
     """Compile (or load from the cache) the loop; None when numba cannot be imported."""
-    global _KERNEL, _FAILED
+    global _KERNEL, _FAILED, _JITTED
     if _KERNEL is not None or _FAILED:
         return _KERNEL
-    try:
-        import numba
-        from numba.core import types
-        from numba.extending import intrinsic
-    except ImportError:  # numba is a dependency; without it the numpy reference is used
-        _FAILED = True
-        return None
+    g = globals()
+    if not _JITTED:
+        try:
+            import numba
+            from numba.core import types
+            from numba.extending import intrinsic
+        except ImportError:  # numba is a dependency; without it the numpy reference is used
+            _FAILED = True
+            return None
 
-    @intrinsic
-    def fma(typingctx, a, b, c):  # pragma: no cover - compiled
-        # LLVM's fused multiply-add, one rounding: what the BLAS kernels do for a dot product
-        def codegen(context, builder, signature, args):
-            return builder.fma(*args)
+        @intrinsic
+        def fma(typingctx, a, b, c):  # pragma: no cover - compiled
+            # LLVM's fused multiply-add, one rounding: what the BLAS kernels do in a dot product
+            def codegen(context, builder, signature, args):
+                return builder.fma(*args)
 
-        return types.float64(types.float64, types.float64, types.float64), codegen
+            return types.float64(types.float64, types.float64, types.float64), codegen
 
-    @numba.njit(cache=True, nogil=True)
-    def _support(ul, part, first_b, V, nv, out):  # pragma: no cover - compiled
-        for r in range(ul.shape[0]):
-            p = part[r]
-            n = nv[p]
-            if n == 0:
-                continue
-            for d in range(ul.shape[1]):
-                a0, a1, a2 = ul[r, d, 0], ul[r, d, 1], ul[r, d, 2]
-                if r >= first_b:
-                    lo = np.inf
-                    for v in range(n):
-                        x = fma(a2, V[p, v, 2], fma(a1, V[p, v, 1], fma(a0, V[p, v, 0], 0.0)))
-                        if x < lo:
-                            lo = x
-                    out[r, d] = -lo
-                else:
-                    hi = -np.inf
-                    for v in range(n):
-                        x = fma(a2, V[p, v, 2], fma(a1, V[p, v, 1], fma(a0, V[p, v, 0], 0.0)))
-                        if x > hi:
-                            hi = x
-                    out[r, d] = hi
-
-    _KERNEL = _support
+        g["_fma"] = fma
+        g["_side"] = numba.njit(cache=True, nogil=True, inline="always")(g["_side"])
+        g["_separation"] = numba.njit(cache=True, nogil=True)(g["_separation"])
+        _JITTED = True
+    _KERNEL = g["_separation"]
     return _KERNEL
 
 
@@ -103,13 +156,19 @@ def warm() -> bool:
 
 
 def _smoke(kernel) -> None:
-    """A tiny call: numba compiles or loads on the first call, with these exact types."""
-    kernel(np.zeros((1, 1, 3)), np.zeros(1, np.int64), 1, np.zeros((1, 1, 3)), np.ones(1, np.int64),
-           np.zeros((1, 1)))
+    """A tiny call (one pair of spheres): numba compiles or loads on the first call."""
+    one = np.zeros(1, np.int64)
+    kernel(np.zeros((1, 2, 3)), np.broadcast_to(np.eye(3), (1, 2, 3, 3)).copy(), np.zeros((1, 2, 3)), one, one,
+           one, np.ones(1, np.int64), np.full(2, 2, np.int64), np.ones((2, 3)), np.zeros((2, 1, 3)),
+           np.zeros(2, np.int64), np.empty(1))
 
 
-def support_meshes(ul: np.ndarray, part: np.ndarray, first_b: int, V: np.ndarray, nv: np.ndarray,
-                   out: np.ndarray) -> None:
-    """Fill ``out`` (r, d) at the mesh rows (module doc); ``get()`` must have returned the loop."""
-    _KERNEL(np.ascontiguousarray(ul, dtype=np.float64), np.ascontiguousarray(part, dtype=np.int64),
-            int(first_b), V, nv, out)
+def separation(c: np.ndarray, R: np.ndarray, t: np.ndarray, I: np.ndarray, K: np.ndarray, pa: np.ndarray,
+               pb: np.ndarray, kind: np.ndarray, size: np.ndarray, V: np.ndarray, nv: np.ndarray) -> np.ndarray:
+    """``collision._separation`` compiled (module doc): (N,) mm. ``get()`` must have returned
+    the loop."""
+    out = np.empty(len(I))
+    _KERNEL(np.ascontiguousarray(c, np.float64), np.ascontiguousarray(R, np.float64),
+            np.ascontiguousarray(t, np.float64), np.ascontiguousarray(I, np.int64),
+            np.ascontiguousarray(K, np.int64), pa, pb, kind, size, V, nv, out)
+    return out
