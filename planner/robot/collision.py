@@ -50,7 +50,9 @@ point j it is at least ``d_i`` minus the deltas of the pieces between i and j.
 Branch and bound over all pieces of the path at once (``_Path``): a piece whose bound is too low
 first gets better distances at its ends, level by level and only for the pairs concerned (ball,
 then the vectorised projection bound ``_separation``, then the hull, then the exact shape), and
-is bisected only when its ends are exact.
+is bisected only when its ends are exact. In a process that loaded the compiled IK
+(``ik_kernel.loaded()``), the projection bound is compiled too (``collision_kernel``: the same
+operations in the same order, one call per round); numpy's is the reference.
 
 * **Safety**: until every piece's bound clears the pair's margin minus ``tolerance_mm``, or an
   exact distance violates the margin (refused).

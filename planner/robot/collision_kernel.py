@@ -1,25 +1,30 @@
-"""The support function of the mesh parts, compiled by numba: the inner loop of the collision
-check's projection bound (``collision._separation``).
+"""The collision check's projection bound (``collision._separation``) compiled by numba: one
+call per round of the branch and bound instead of ~40 numpy calls and a (rows, 4, vertices)
+temporary per part.
 
-Same arithmetic as the numpy reference (``collision._support_local``: one BLAS product of the
-directions with the hull's vertices, then the largest or smallest entry per direction): each
-dot product ``u . x`` is the chain ``fma(u2, x2, fma(u1, x1, fma(u0, x0, 0)))``, the order in
-which OpenBLAS's FMA kernels (Haswell and later) accumulate a product of inner dimension 3, so on
-those machines the two paths are bit-identical (tests/robot/test_collision_kernel.py compares
-them); elsewhere they agree to rounding (1e-13 mm), as the compiled and the numpy forward
-kinematics do. The loop allocates nothing: no (rows, 4, vertices) temporary, no numpy call per
-part, ~5x faster than the reference on the example cell.
+Same operations, in the same order, as the numpy reference (``collision._separation`` with
+``_support_local``): per (point, pair) row the centre-to-centre direction and the second part's
+three axes (pointing from the first part towards it), each turned into both parts' frames
+(``R^T u``, summed j = 0, 1, 2 as numpy's einsum does), the offsets ``u . t``, the supports (a
+mesh: the largest or smallest ``u . x`` over its hull's vertices, each dot product the chain
+``fma(u2, x2, fma(u1, x1, fma(u0, x0, 0)))`` in which OpenBLAS's FMA kernels accumulate a
+product of inner dimension 3; a box ``|u| . h`` in OpenBLAS's gemv order; the round shapes by
+their closed forms) and the widest gap. On this machine (OpenBLAS, Haswell kernels) the two
+paths are bit-identical (0 differences in 44,444 rows recorded from the example routes, and in
+168 whole leg checks); a BLAS that orders a dot product otherwise would make them differ by
+rounding (~1e-13 mm), as the compiled and the numpy forward kinematics do, and
+tests/robot/test_collision_kernel.py allows 1e-9 mm.
 
 Loaded like ``ik_kernel``: numba is imported lazily and the loop compiled with ``cache=True``
-(once after an install, then loaded from numba's cache), and the collision check uses it only in
-a process that loaded the compiled IK (``ik_kernel.loaded()``: a long-running one, which has
-paid for numba's import already), so that a one-off command does not. No fastmath.
+(once after an install, then loaded from numba's cache in well under a second), and the
+collision check uses it only in a process that loaded the compiled IK (``ik_kernel.loaded()``:
+a long-running one, which has paid for numba's import already), so that a one-off command does
+not. No fastmath (it would allow reassociation: other sums, other bounds).
 
-Units: mm. Inputs: directions ``ul`` (r, d, 3) in each row's part frame, ``part`` (r,) int64,
-the rows from ``first_b`` on seen along -u; the mesh parts' hull vertices in one padded array
-``V`` (nparts, maxv, 3) with their counts ``nv`` (nparts,) (0: not a mesh, the row is skipped).
-Output ``out`` (r, d): max over the vertices of u . x (rows before ``first_b``), minus the min
-(the others).
+Units: mm. Inputs: centres ``c`` (m, nparts, 3), placements ``R`` (m, nparts, 3, 3) and ``t``
+(m, nparts, 3), rows ``I`` (points) and ``K`` (pairs) (N,), the pairs' parts ``pa``, ``pb``, and
+the parts packed by ``collision._padded_hulls``: ``kind`` (nparts,), ``size`` (nparts, 3), hull
+vertices ``V`` (nparts, maxv, 3) and counts ``nv`` (nparts,). Output (N,) mm.
 """
 from __future__ import annotations
 
