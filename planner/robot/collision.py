@@ -496,6 +496,12 @@ def _static(scene: Scene) -> dict:
     return hit[1]
 
 
+def _compiled() -> bool:
+    """Use the compiled loops (``collision_kernel``): in a process that loaded the compiled IK
+    (long-running; numba's import paid), where numba is there."""
+    return ik_kernel.loaded() and collision_kernel.get() is not None
+
+
 _KINDS = {"box": collision_kernel.BOX, "sphere": collision_kernel.SPHERE,
           "cylinder": collision_kernel.CYLINDER, "capsule": collision_kernel.CAPSULE}
 
@@ -676,7 +682,7 @@ def _separation(scene: Scene, R, t, c, I: np.ndarray, K: np.ndarray) -> np.ndarr
     onto a few directions (the centre-to-centre line and the axes of the second part, e.g. a
     box's face normals). Projection onto a line shortens distances, so each gap is a bound; for
     convex shapes the best direction gives the distance itself (separating plane)."""
-    if ik_kernel.loaded() and collision_kernel.get() is not None:
+    if _compiled():
         # a long-running process: the same arithmetic compiled (collision_kernel), one call
         st = _static(scene)
         return collision_kernel.separation(c, R, t, I, K, scene.pa, scene.pb, st["kind"], st["size"],
@@ -767,6 +773,10 @@ class _Path:
         else:
             qj, axis, prismatic = self.axes
             wax = np.einsum("mqij,qj->mqi", Rj[:, qj], axis)  # (m, nq, 3) world axes
+            if _compiled():  # the same operations in one call (collision_kernel)
+                rho, ball = collision_kernel.axis_distance(c, tj[:, qj], wax, st["radius"], prismatic,
+                                                           scene.pa, scene.pb)
+                return R, t, c, rho, ball
             rel = c[:, :, None, :] - tj[:, qj][:, None, :, :]  # (m, nparts, nq, 3)
             a = np.broadcast_to(wax[:, None], rel.shape)
             # the cross product written out: np.cross costs ~150 us a call here (same operations)
@@ -783,17 +793,15 @@ class _Path:
         between points i0 and i1 (both parts' motion bounds)."""
         reach = self.scene.reach
         dq = np.abs(self.Q[i1] - self.Q[i0])  # (p, nq)
-        rw = reach[None] * dq[:, None, :]  # (p, nparts, nq)
-        # motion of a part relative to joint j's frame: the joints after j (further down the chain)
-        A = np.cumsum(rw[:, :, ::-1], axis=2)[:, :, ::-1] - rw
-        r0, r1 = np.minimum(self.rho[i0], reach), np.minimum(self.rho[i1], reach)  # 0: not carried
-        up = np.where(np.abs(r0 - r1) <= A, (r0 + r1 + A) / 2, np.minimum(r0, r1) + A)
-        d = np.minimum(up, reach[None]) * dq[:, None, :]  # (p, nparts, nq)
         scene = self.scene
         pa, pb, rel = scene.pa, scene.pb, scene.relative
-        if rel is None:
-            return d[:, pa].sum(-1) + d[:, pb].sum(-1)
-        per = d[:, pa] + d[:, pb]  # (p, npairs, nq)
+        if rel is not None and _compiled():  # the same operations in one call (collision_kernel)
+            per = collision_kernel.motion(dq, self.rho, reach, i0, i1, pa, pb)  # (p, npairs, nq)
+        else:
+            d = self._motion(dq, i0, i1)
+            if rel is None:
+                return d[:, pa].sum(-1) + d[:, pb].sum(-1)
+            per = d[:, pa] + d[:, pb]  # (p, npairs, nq)
         if self.axes is not None and scene.other is not None:
             # A joint between the two parts turns either relative to the other: the distance
             # changes at most as fast as the nearer part's points are from the axis (the base,
@@ -806,6 +814,16 @@ class _Path:
         # A pair's distance is invariant under a rigid motion of both parts, so only the joints
         # between them count: e.g. the spindle against the wrist only by the last joint's turn.
         return np.einsum("pkq,kq->pk", per, rel)
+
+    def _motion(self, dq, i0, i1) -> np.ndarray:
+        """(p, nparts, nq) mm: every part's motion bound per joint on each piece."""
+        reach = self.scene.reach
+        rw = reach[None] * dq[:, None, :]  # (p, nparts, nq)
+        # motion of a part relative to joint j's frame: the joints after j (further down the chain)
+        A = np.cumsum(rw[:, :, ::-1], axis=2)[:, :, ::-1] - rw
+        r0, r1 = np.minimum(self.rho[i0], reach), np.minimum(self.rho[i1], reach)  # 0: not carried
+        up = np.where(np.abs(r0 - r1) <= A, (r0 + r1 + A) / 2, np.minimum(r0, r1) + A)
+        return np.minimum(up, reach[None]) * dq[:, None, :]
 
     def bounds(self, mask=None) -> np.ndarray:
         """(m - 1, npairs) lower bounds of every pair on every piece (+inf outside ``mask``)."""

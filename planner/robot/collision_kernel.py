@@ -32,8 +32,11 @@ import math
 
 import numpy as np
 
-__all__ = ["BOX", "CAPSULE", "CYLINDER", "MESH", "SPHERE", "get", "loaded", "separation", "warm"]
+__all__ = ["BOX", "CAPSULE", "CYLINDER", "MESH", "SPHERE", "axis_distance", "get", "loaded", "motion", "separation",
+           "warm"]
 
+#: mm of travel per unit of a prismatic joint's q (collision._PRISMATIC_MM)
+_PRISMATIC_MM = 1000.0
 #: part kinds of the packed arrays
 MESH, BOX, SPHERE, CYLINDER, CAPSULE = 0, 1, 2, 3, 4
 
@@ -107,6 +110,48 @@ def _separation(c, R, t, I, K, pa, pb, kind, size, V, nv, out):  # pragma: no co
         out[r] = g
 
 
+def _axis_distance(c, tq, wax, radius, prismatic, prismatic_mm, pa, pb, rho, ball):  # pragma: no cover - compiled
+    # collision._Path._place's elementwise tail: rho[m, n, q] = |wax[m, q] x (c[m, n] - tq[m, q])|
+    # + radius[n] (a prismatic joint: prismatic_mm), ball[m, k] = |c[m, pa] - c[m, pb]| - ra - rb
+    for m in range(c.shape[0]):
+        for n in range(c.shape[1]):
+            for q in range(tq.shape[1]):
+                if prismatic[q]:
+                    rho[m, n, q] = prismatic_mm
+                    continue
+                r0, r1, r2 = c[m, n, 0] - tq[m, q, 0], c[m, n, 1] - tq[m, q, 1], c[m, n, 2] - tq[m, q, 2]
+                a0, a1, a2 = wax[m, q, 0], wax[m, q, 1], wax[m, q, 2]
+                x0, x1, x2 = a1 * r2 - a2 * r1, a2 * r0 - a0 * r2, a0 * r1 - a1 * r0
+                rho[m, n, q] = math.sqrt((x0 * x0 + x1 * x1) + x2 * x2) + radius[n]
+        for k in range(pa.shape[0]):
+            a, b = pa[k], pb[k]
+            v0, v1, v2 = c[m, a, 0] - c[m, b, 0], c[m, a, 1] - c[m, b, 1], c[m, a, 2] - c[m, b, 2]
+            ball[m, k] = (math.sqrt((v0 * v0 + v1 * v1) + v2 * v2) - radius[a]) - radius[b]
+
+
+def _motion(dq, rho, reach, i0, i1, pa, pb, per):  # pragma: no cover - compiled
+    # collision._Path.delta's elementwise head: every part's motion bound d[b, q] on each piece
+    # (joint q's turn, the joints after q added), then per[p, k, q] = d[pa[k], q] + d[pb[k], q]
+    nparts, nq = reach.shape
+    d = np.empty((nparts, nq))
+    for p in range(dq.shape[0]):
+        for b in range(nparts):
+            acc = 0.0
+            for q in range(nq - 1, -1, -1):  # the sum of the joints from q on, numpy's cumsum order
+                rw = reach[b, q] * dq[p, q]
+                acc = rw if q == nq - 1 else acc + rw
+                A = acc - rw
+                r0, r1 = min(rho[i0[p], b, q], reach[b, q]), min(rho[i1[p], b, q], reach[b, q])
+                if abs(r0 - r1) <= A:
+                    up = (r0 + r1 + A) / 2
+                else:
+                    up = min(r0, r1) + A
+                d[b, q] = min(up, reach[b, q]) * dq[p, q]
+        for k in range(pa.shape[0]):
+            for q in range(nq):
+                per[p, k, q] = d[pa[k], q] + d[pb[k], q]
+
+
 def _build():
     """Compile (or load from the cache) the loop; None when numba cannot be imported."""
     global _KERNEL, _FAILED, _JITTED
@@ -132,7 +177,8 @@ def _build():
 
         g["_fma"] = fma
         g["_side"] = numba.njit(cache=True, nogil=True, inline="always")(g["_side"])
-        g["_separation"] = numba.njit(cache=True, nogil=True)(g["_separation"])
+        for name in ("_separation", "_axis_distance", "_motion"):
+            g[name] = numba.njit(cache=True, nogil=True)(g[name])
         _JITTED = True
     _KERNEL = g["_separation"]
     return _KERNEL
@@ -166,6 +212,9 @@ def _smoke(kernel) -> None:
     kernel(np.zeros((1, 2, 3)), np.broadcast_to(np.eye(3), (1, 2, 3, 3)).copy(), np.zeros((1, 2, 3)), one, one,
            one, np.ones(1, np.int64), np.full(2, 2, np.int64), np.ones((2, 3)), np.zeros((2, 1, 3)),
            np.zeros(2, np.int64), np.empty(1))
+    axis_distance(np.zeros((1, 2, 3)), np.zeros((1, 1, 3)), np.zeros((1, 1, 3)), np.ones(2), np.zeros(1, np.bool_),
+                  one, one)
+    motion(np.zeros((1, 1)), np.zeros((2, 2, 1)), np.ones((2, 1)), one, one + 1, one, one)
 
 
 def separation(c: np.ndarray, R: np.ndarray, t: np.ndarray, I: np.ndarray, K: np.ndarray, pa: np.ndarray,
@@ -177,3 +226,23 @@ def separation(c: np.ndarray, R: np.ndarray, t: np.ndarray, I: np.ndarray, K: np
             np.ascontiguousarray(t, np.float64), np.ascontiguousarray(I, np.int64),
             np.ascontiguousarray(K, np.int64), pa, pb, kind, size, V, nv, out)
     return out
+
+
+def axis_distance(c, tq, wax, radius, prismatic, pa, pb) -> tuple[np.ndarray, np.ndarray]:
+    """``collision._Path._place``'s distance bounds from the joint axes and ball bounds,
+    compiled: ``rho`` (m, nparts, nq) mm, ``ball`` (m, npairs) mm (module doc)."""
+    m, n, nq = c.shape[0], c.shape[1], tq.shape[1]
+    rho, ball = np.empty((m, n, nq)), np.empty((m, len(pa)))
+    g = globals()
+    g["_axis_distance"](np.ascontiguousarray(c), np.ascontiguousarray(tq), np.ascontiguousarray(wax), radius,
+                        prismatic, _PRISMATIC_MM, pa, pb, rho, ball)
+    return rho, ball
+
+
+def motion(dq, rho, reach, i0, i1, pa, pb) -> np.ndarray:
+    """``collision._Path.delta``'s per-pair, per-joint motion bounds (p, npairs, nq) mm before
+    the pair's own refinements, compiled."""
+    per = np.empty((len(dq), len(pa), reach.shape[1]))
+    globals()["_motion"](np.ascontiguousarray(dq), np.ascontiguousarray(rho), reach, np.ascontiguousarray(i0, np.int64),
+                         np.ascontiguousarray(i1, np.int64), pa, pb, per)
+    return per
