@@ -113,3 +113,40 @@ def test_leg_checks_agree_with_and_without_the_kernel(every_kind, monkeypatch):
             a, b = getattr(fast, f), getattr(ref, f)
             assert (a is None and b is None) or a == pytest.approx(b, abs=ROUNDING_MM), f
     assert compared == 8 and 0 < refused < compared  # both kinds of verdict compared
+
+
+def _paths(scene, robot, Q, monkeypatch):
+    """The same path built and bisected with the compiled loops and with the numpy ones."""
+    out = []
+    for compiled in (True, False):
+        with monkeypatch.context() as m:
+            if not compiled:
+                m.setattr(col.collision_kernel, "get", lambda: None)
+            path = col._Path(scene, robot, Q, np.linspace(0, 1, len(Q)))
+            path.split(np.array([0, 2, len(Q) - 2]))
+            out.append(path)
+    return out
+
+
+def test_placements_and_motion_bounds_agree_with_the_numpy_ones(every_kind, tmp_path, monkeypatch):
+    """The compiled axis distances, ball bounds and piece motion bounds (``_Path._place``,
+    ``_Path.delta``) equal numpy's, on the UR5 with every kind of part and on a UR5 on a
+    prismatic rail (the rail's fixed bound), after bisections too."""
+    from test_prismatic import ARM, UR5_SRDF, rail_urdf  # tests/robot
+
+    from planner.robot import kinematics as kin
+
+    assert ik_kernel.warm() and collision_kernel.warm()
+    rail = kin.load_robot(RobotSpec(urdf=str(rail_urdf(tmp_path / "rail.urdf")), srdf=UR5_SRDF, tcp=Pose(z=100),
+                                    start_joints=(500.0, *ARM)))
+    rail_scene = make_scene(Cell(WorkspaceSet(()), robot=rail.spec, obstacles=(
+        Shape("box", (650.0, 1200.0, 40.0), Pose(475, 0, -140), "table"),)), rail)
+    rng = np.random.default_rng(5)
+    for scene, robot in (every_kind, (rail_scene, rail)):
+        Q = kin.to_model(robot, rng.uniform(-120, 120, (9, robot.nq)) + np.r_[[600.0] * (robot.nq - 6), [0.0] * 6])
+        fast, ref = _paths(scene, robot, Q, monkeypatch)
+        assert len(fast.w) == len(ref.w) == 12
+        for name in ("rho", "D", "pdelta", "c"):
+            a, b = getattr(fast, name), getattr(ref, name)
+            assert a.shape == b.shape and np.abs(a - b).max() <= ROUNDING_MM, name
+        assert (ref.pdelta > 0).all() and (ref.rho > 0).all()
