@@ -51,8 +51,9 @@ Branch and bound over all pieces of the path at once (``_Path``): a piece whose 
 first gets better distances at its ends, level by level and only for the pairs concerned (ball,
 then the vectorised projection bound ``_separation``, then the hull, then the exact shape), and
 is bisected only when its ends are exact. In a process that loaded the compiled IK
-(``ik_kernel.loaded()``), the projection bound is compiled too (``collision_kernel``: the same
-operations in the same order, one call per round); numpy's is the reference.
+(``ik_kernel.loaded()``), the projection bound and the elementwise parts of placing points and
+bounding the pieces' motion are compiled too (``collision_kernel``: the same operations in the
+same order, one call each); numpy's are the reference.
 
 * **Safety**: until every piece's bound clears the pair's margin minus ``tolerance_mm``, or an
   exact distance violates the margin (refused).

@@ -1,18 +1,24 @@
-"""The collision check's projection bound (``collision._separation``) compiled by numba: one
-call per round of the branch and bound instead of ~40 numpy calls and a (rows, 4, vertices)
-temporary per part.
+"""The collision check's inner loops compiled by numba: the projection bound
+(``collision._separation``: one call per round of the branch and bound instead of ~40 numpy
+calls and a (rows, 4, vertices) temporary per part), and the elementwise parts of placing new
+points (``_Path._place``: each part's distance bound from every joint axis, the ball bounds) and
+of the pieces' motion bounds (``_Path.delta``: per part and joint, before the pair's own
+refinements, which stay in numpy with their einsums). Each is the numpy reference's operations
+in the same order, without FMA contraction (numba's default), so the results are the same to
+the bit wherever numpy's own sums are the plain left-to-right ones (as here).
 
-Same operations, in the same order, as the numpy reference (``collision._separation`` with
-``_support_local``): per (point, pair) row the centre-to-centre direction and the second part's
-three axes (pointing from the first part towards it), each turned into both parts' frames
-(``R^T u``, summed j = 0, 1, 2 as numpy's einsum does), the offsets ``u . t``, the supports (a
-mesh: the largest or smallest ``u . x`` over its hull's vertices, each dot product the chain
-``fma(u2, x2, fma(u1, x1, fma(u0, x0, 0)))`` in which OpenBLAS's FMA kernels accumulate a
-product of inner dimension 3; a box ``|u| . h`` in OpenBLAS's gemv order; the round shapes by
-their closed forms) and the widest gap. On this machine (OpenBLAS, Haswell kernels) the two
-paths are bit-identical (0 differences in 44,444 rows recorded from the example routes, and in
-168 whole leg checks); a BLAS that orders a dot product otherwise would make them differ by
-rounding (~1e-13 mm), as the compiled and the numpy forward kinematics do, and
+The projection bound: the same operations, in the same order, as the numpy reference
+(``collision._separation`` with ``_support_local``): per (point, pair) row the centre-to-centre
+direction and the second part's three axes (pointing from the first part towards it), each
+turned into both parts' frames (``R^T u``, summed j = 0, 1, 2 as numpy's einsum does), the
+offsets ``u . t``, the supports (a mesh: the largest or smallest ``u . x`` over its hull's
+vertices, each dot product the chain ``fma(u2, x2, fma(u1, x1, fma(u0, x0, 0)))`` in which
+OpenBLAS's FMA kernels accumulate a product of inner dimension 3; a box ``|u| . h`` in
+OpenBLAS's gemv order; the round shapes by their closed forms) and the widest gap. On this
+machine (OpenBLAS, Haswell kernels) the two paths are bit-identical (0 differences in 44,444
+rows recorded from the example routes, and, with all three loops, in the verdicts and figures of
+168 whole leg checks on five cells); a BLAS that orders a dot product otherwise would make them
+differ by rounding (~1e-13 mm), as the compiled and the numpy forward kinematics do, and
 tests/robot/test_collision_kernel.py allows 1e-9 mm.
 
 Loaded like ``ik_kernel``: numba is imported lazily and the loop compiled with ``cache=True``
@@ -21,7 +27,7 @@ collision check uses it only in a process that loaded the compiled IK (``ik_kern
 a long-running one, which has paid for numba's import already), so that a one-off command does
 not. No fastmath (it would allow reassociation: other sums, other bounds).
 
-Units: mm. Inputs: centres ``c`` (m, nparts, 3), placements ``R`` (m, nparts, 3, 3) and ``t``
+Units: mm. The projection bound's inputs: centres ``c`` (m, nparts, 3), placements ``R`` (m, nparts, 3, 3) and ``t``
 (m, nparts, 3), rows ``I`` (points) and ``K`` (pairs) (N,), the pairs' parts ``pa``, ``pb``, and
 the parts packed by ``collision._padded_hulls``: ``kind`` (nparts,), ``size`` (nparts, 3), hull
 vertices ``V`` (nparts, maxv, 3) and counts ``nv`` (nparts,). Output (N,) mm.
