@@ -492,7 +492,7 @@ def _static(scene: Scene) -> dict:
                        "R": np.stack([p.R for p in parts]), "t": np.stack([p.t for p in parts]),
                        "centre": np.stack([p.centre for p in parts]),
                        "radius": np.array([p.radius for p in parts]),
-                       **_padded_hulls(parts)})
+                       **_packed_parts(parts)})
         _STATIC[id(scene)] = hit
     return hit[1]
 
@@ -507,7 +507,7 @@ _KINDS = {"box": collision_kernel.BOX, "sphere": collision_kernel.SPHERE,
           "cylinder": collision_kernel.CYLINDER, "capsule": collision_kernel.CAPSULE}
 
 
-def _padded_hulls(parts) -> dict:
+def _packed_parts(parts) -> dict:
     """The parts' support data packed for the compiled projection bound: ``kind`` (nparts,)
     int64 (``collision_kernel.MESH`` ...), ``size`` (nparts, 3) mm as ``_support_local`` uses
     it (a box's half sizes; a sphere's radius; a cylinder's or capsule's radius and half

@@ -29,7 +29,7 @@ not. No fastmath (it would allow reassociation: other sums, other bounds).
 
 Units: mm. The projection bound's inputs: centres ``c`` (m, nparts, 3), placements ``R`` (m, nparts, 3, 3) and ``t``
 (m, nparts, 3), rows ``I`` (points) and ``K`` (pairs) (N,), the pairs' parts ``pa``, ``pb``, and
-the parts packed by ``collision._padded_hulls``: ``kind`` (nparts,), ``size`` (nparts, 3), hull
+the parts packed by ``collision._packed_parts``: ``kind`` (nparts,), ``size`` (nparts, 3), hull
 vertices ``V`` (nparts, maxv, 3) and counts ``nv`` (nparts,). Output (N,) mm.
 """
 from __future__ import annotations
