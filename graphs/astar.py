@@ -13,18 +13,35 @@ workspaces is relaxed twice, harmlessly. Nodes ``0 .. n-1`` are the graph's; ``n
 ``n + 1`` the goal. The weight of an edge is the distance of its ends, the heuristic the
 distance to the goal: admissible and consistent (triangle inequality), so the first time the
 goal is popped its path is shortest.
+
+``dist_to_goal`` is one Dijkstra backwards from the goal over the same edges: every node's exact
+remaining length. Used as the heuristic of later searches on the same graph with edges or nodes
+hidden (``astar_members_h``; the alternatives of a query, the classic k-shortest-paths trick), it
+stays admissible and consistent — hiding edges only lengthens routes, and ``h(u) <= w(u, v) +
+h(v)`` holds on every edge of the full graph, hence of any part of it — and it is much tighter
+than the straight distance: a deviation search expands little more than the nodes whose detour
+is shorter than the route it finds. A node that cannot reach the goal (``inf``) is never queued.
 """
 from __future__ import annotations
 
 import heapq
 import math
 
-__all__ = ["astar_members"]
+__all__ = ["astar_members", "astar_members_h", "dist_to_goal"]
 
 
 def astar_members(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arrive, t_ptr, t_dst,
                   px, py, pz, hidden_keys, blocked_n, s_nbr, g_in, direct, n,
                   dist, parent, closed):
+    """``astar_members_h`` with the straight distance to the goal as heuristic (interpreted)."""
+    return astar_members_h(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arrive, t_ptr,
+                           t_dst, px, py, pz, hidden_keys, blocked_n, s_nbr, g_in, direct, n,
+                           dist, parent, closed, px, False)
+
+
+def astar_members_h(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arrive, t_ptr, t_dst,
+                    px, py, pz, hidden_keys, blocked_n, s_nbr, g_in, direct, n,
+                    dist, parent, closed, hg, use_hg):
     """Shortest path start -> goal; returns the number of nodes on it (0: none).
 
     Parameters
@@ -40,6 +57,8 @@ def astar_members(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arrive
     n : number of graph nodes
     dist, parent, closed : (n + 2,) work arrays, filled with inf, -1, False by the caller;
         on return ``parent`` holds the path backwards from the goal (``parent[n] == -1``).
+    hg, use_hg : with ``use_hg``, ``hg`` (n + 2,) mm is the heuristic (``dist_to_goal`` of a
+        graph containing this one; inf: cannot reach the goal); else the straight distance.
     """
     start = n
     goal = n + 1
@@ -51,8 +70,10 @@ def astar_members(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arrive
     gz = pz[goal]
 
     dist[start] = 0.0
-    heap = [(math.sqrt((px[start] - gx) ** 2 + (py[start] - gy) ** 2 + (pz[start] - gz) ** 2),
-             start)]
+    h0 = math.sqrt((px[start] - gx) ** 2 + (py[start] - gy) ** 2 + (pz[start] - gz) ** 2)
+    if use_hg:
+        h0 = hg[start]
+    heap = [(h0, start)]
     # Inner functions, so the hidden-edge test and the relaxation are written once for the
     # member loop and the transfer loop: numba compiles (inlines) closures called locally,
     # but could not call a plain module-level Python function.
@@ -71,9 +92,14 @@ def astar_members(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arrive
     def relax(u, v, du, ux, uy, uz):
         nd = du + math.sqrt((px[v] - ux) ** 2 + (py[v] - uy) ** 2 + (pz[v] - uz) ** 2)
         if nd < dist[v]:
+            if use_hg:
+                h = hg[v]
+                if h == math.inf:  # no way to the goal even in the full graph
+                    return
+            else:
+                h = math.sqrt((px[v] - gx) ** 2 + (py[v] - gy) ** 2 + (pz[v] - gz) ** 2)
             dist[v] = nd
             parent[v] = u
-            h = math.sqrt((px[v] - gx) ** 2 + (py[v] - gy) ** 2 + (pz[v] - gz) ** 2)
             heapq.heappush(heap, (nd + h, v))
 
     while len(heap) > 0:
@@ -129,3 +155,60 @@ def astar_members(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arrive
                 parent[goal] = u
                 heapq.heappush(heap, (nd, goal))
     return 0
+
+
+def dist_to_goal(nw_ptr, nw_slot, ws_ptr, ws_nodes, leave, arrive, r_ptr, r_src,
+                 px, py, pz, g_in, n, out, closed):
+    """Exact remaining length (mm) from every graph node to the goal (node ``n + 1``): Dijkstra
+    backwards over the inside edges (u -> v needs ``leave[u]``, ``arrive[v]``, a common
+    workspace), the transfers (``r_ptr``, ``r_src``: the transfers *into* each node, CSR) and
+    the edges into the goal (``g_in``). Every membership counts (no moved points).
+
+    out, closed : (n + 2,) work arrays filled with inf and False by the caller; on return
+    ``out[v]`` is v's length to the goal (inf: none), ``out[n + 1] == 0``; ``out[n]`` (the
+    start) is left to the caller. Returns the number of nodes that reach the goal.
+    """
+    goal = n + 1
+    gx = px[goal]
+    gy = py[goal]
+    gz = pz[goal]
+    out[goal] = 0.0
+    heap = [(0.0, goal)]
+    heap.pop()
+    for u in range(n):
+        if g_in[u]:
+            d = math.sqrt((px[u] - gx) ** 2 + (py[u] - gy) ** 2 + (pz[u] - gz) ** 2)
+            if d < out[u]:
+                out[u] = d
+                heapq.heappush(heap, (d, u))
+
+    def relax(u, dv, vx, vy, vz):
+        nd = dv + math.sqrt((px[u] - vx) ** 2 + (py[u] - vy) ** 2 + (pz[u] - vz) ** 2)
+        if nd < out[u]:
+            out[u] = nd
+            heapq.heappush(heap, (nd, u))
+
+    reached = 0
+    while len(heap) > 0:
+        item = heapq.heappop(heap)
+        v = item[1]
+        if closed[v]:
+            continue
+        closed[v] = True
+        reached += 1
+        dv = out[v]
+        vx = px[v]
+        vy = py[v]
+        vz = pz[v]
+        if arrive[v]:
+            for j in range(nw_ptr[v], nw_ptr[v + 1]):
+                k = nw_slot[j]
+                for i in range(ws_ptr[k], ws_ptr[k + 1]):
+                    u = ws_nodes[i]
+                    if u != v and leave[u] and not closed[u]:
+                        relax(u, dv, vx, vy, vz)
+        for e in range(r_ptr[v], r_ptr[v + 1]):
+            u = r_src[e]
+            if not closed[u]:
+                relax(u, dv, vx, vy, vz)
+    return reached

@@ -13,20 +13,21 @@ from __future__ import annotations
 
 import numpy as np
 
-from graphs.astar import astar_members
+from graphs.astar import astar_members_h, dist_to_goal
 
-__all__ = ["MIN_EDGES_TO_LOAD", "as_lists", "search", "warm"]
+__all__ = ["MIN_EDGES_TO_LOAD", "as_lists", "search", "to_goal", "warm"]
 
 #: Graph size (memberships) from which a search loads the compiled kernel even in a fresh
 #: process (~10,000 random boxes).
 MIN_EDGES_TO_LOAD = 100_000
 
 _KERNEL = None
+_TO_GOAL = None
 _FAILED = False
 
 
 def _build():
-    global _KERNEL, _FAILED
+    global _KERNEL, _TO_GOAL, _FAILED
     if _KERNEL is not None or _FAILED:
         return _KERNEL
     try:
@@ -34,14 +35,17 @@ def _build():
     except ImportError:  # a dependency; without it the interpreted search is used
         _FAILED = True
         return None
-    kern = numba.njit(cache=True, nogil=True)(astar_members)
+    kern = numba.njit(cache=True, nogil=True)(astar_members_h)
+    _TO_GOAL = numba.njit(cache=True, nogil=True)(dist_to_goal)
     _KERNEL = kern
-    # One tiny search loads the cached machine code (or compiles it, once after an install).
+    # Tiny searches load the cached machine code (or compile it, once after an install).
     from graphs.arrays import point_arrays
 
-    search(point_arrays(["a"], [(0.0, 0.0, 0.0)], [(1,)], ["point"]),
-           np.zeros((3, 3)), None, None, np.zeros(3, dtype=bool), np.zeros(1, dtype=np.int64),
-           np.ones(1, dtype=bool), False, compiled=True)
+    A = point_arrays(["a"], [(0.0, 0.0, 0.0)], [(1,)], ["point"])
+    args = (A, np.zeros((3, 3)), None, None, np.zeros(3, dtype=bool), np.zeros(1, dtype=np.int64),
+            np.ones(1, dtype=bool), False)
+    search(*args, compiled=True)
+    search(*args, hg=to_goal(A, args[1], args[6], compiled=True), compiled=True)
     return kern
 
 
@@ -51,8 +55,56 @@ def warm() -> bool:
     return _build() is not None
 
 
+def _runtime(A, compiled):
+    if compiled is None:
+        return _KERNEL is not None or (A.n_memberships >= MIN_EDGES_TO_LOAD and _build() is not None)
+    if compiled and _build() is None:
+        raise RuntimeError("numba is not available")
+    return compiled
+
+
+def _reverse_transfers(A):
+    """The transfers into each node as CSR (r_ptr (n + 1,), r_src (T,)), cached on ``A``."""
+    hit = A._cache.get("reverse_transfers")
+    if hit is None:
+        n = A.n_nodes
+        src = np.repeat(np.arange(n, dtype=np.int64), np.diff(A.t_ptr))
+        order = np.argsort(A.t_dst, kind="stable")
+        r_ptr = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(np.bincount(A.t_dst, minlength=n)[:n], out=r_ptr[1:])
+        hit = (r_ptr, np.ascontiguousarray(src[order], dtype=np.int64))
+        A._cache["reverse_transfers"] = hit
+    return hit
+
+
+def to_goal(A, P, g_in, *, lists=None, compiled: bool | None = None) -> np.ndarray:
+    """(n + 2,) mm: each node's shortest length to the goal (node n + 1) over ``A`` with every
+    membership counting (``graphs.astar.dist_to_goal``); inf where none; the start's entry
+    (n) is 0, so the array is an admissible, consistent heuristic for ``search(hg=...)`` on
+    this graph with any edges or nodes hidden. P, g_in as in ``search``."""
+    n = A.n_nodes
+    out = np.full(n + 2, np.inf)
+    closed = np.zeros(n + 2, dtype=np.bool_)
+    P = np.ascontiguousarray(P, dtype=np.float64)
+    r_ptr, r_src = _reverse_transfers(A)
+    if _runtime(A, compiled):
+        _TO_GOAL(A.nw_ptr, A.nw_slot, A.ws_ptr, A.ws_nodes, A.leave, A.arrive, r_ptr, r_src,
+                 P[:, 0].copy(), P[:, 1].copy(), P[:, 2].copy(),
+                 np.ascontiguousarray(g_in, dtype=np.bool_), n, out, closed)
+    else:
+        L = lists if lists is not None else as_lists(A)
+        res = out.tolist()
+        dist_to_goal(L["nw_ptr"], L["nw_slot"], L["ws_ptr"], L["ws_nodes"], L["leave"],
+                     L["arrive"], r_ptr.tolist(), r_src.tolist(), P[:, 0].tolist(),
+                     P[:, 1].tolist(), P[:, 2].tolist(), np.asarray(g_in).tolist(), n, res,
+                     closed.tolist())
+        out = np.asarray(res, dtype=np.float64)
+    out[n] = 0.0
+    return out
+
+
 def search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct: bool, hidden_keys=None, *,
-           lists=None, compiled: bool | None = None) -> list[int]:
+           lists=None, compiled: bool | None = None, hg=None) -> list[int]:
     """Node ids of the shortest start -> goal path (start = n, goal = n + 1), [] if none.
 
     A : ``graphs.arrays.PointArrays`` (its pruning masks decide the inside edges)
@@ -61,11 +113,14 @@ def search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct: bool, hidden_keys
     arguments as in ``graphs.astar.astar_members``.
     lists : optional dict of ``A``'s arrays as Python lists (cached by the caller) for the
         interpreted runtime. compiled : force a runtime (tests); default chooses (module doc).
+    hg : optional (n + 2,) heuristic from ``to_goal`` on ``A`` (or a graph containing this
+        search's), instead of the straight distance to the goal: same lengths, fewer nodes.
     """
     n = A.n_nodes
     M = A.n_memberships
-    if compiled is None:
-        compiled = _KERNEL is not None or (M >= MIN_EDGES_TO_LOAD and _build() is not None)
+    compiled = _runtime(A, compiled)
+    use_hg = hg is not None
+    hg = np.zeros(1) if hg is None else np.ascontiguousarray(hg, dtype=np.float64)
     ones = None
     if nw_ok is None or wn_ok is None:
         ones = np.ones(M, dtype=np.bool_)
@@ -78,25 +133,22 @@ def search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct: bool, hidden_keys
     P = np.ascontiguousarray(P, dtype=np.float64)
     c = np.ascontiguousarray
     if compiled:
-        kern = _build()
-        if kern is None:
-            raise RuntimeError("numba is not available")
-        count = kern(A.nw_ptr, A.nw_slot, c(nw_ok, dtype=np.bool_), A.ws_ptr, A.ws_nodes,
+        count = _KERNEL(A.nw_ptr, A.nw_slot, c(nw_ok, dtype=np.bool_), A.ws_ptr, A.ws_nodes,
                      c(wn_ok, dtype=np.bool_), A.leave, A.arrive, A.t_ptr, A.t_dst,
                      P[:, 0].copy(), P[:, 1].copy(), P[:, 2].copy(), c(hidden_keys, dtype=np.int64),
                      c(blocked_n, dtype=np.bool_), c(s_nbr, dtype=np.int64),
-                     c(g_in, dtype=np.bool_), bool(direct), n, dist, parent, closed)
+                     c(g_in, dtype=np.bool_), bool(direct), n, dist, parent, closed, hg, use_hg)
         par = parent
     else:
         L = lists if lists is not None else as_lists(A)
         par = parent.tolist()
-        count = astar_members(L["nw_ptr"], L["nw_slot"], np.asarray(nw_ok).tolist(), L["ws_ptr"],
+        count = astar_members_h(L["nw_ptr"], L["nw_slot"], np.asarray(nw_ok).tolist(), L["ws_ptr"],
                               L["ws_nodes"], np.asarray(wn_ok).tolist(), L["leave"], L["arrive"],
                               L["t_ptr"], L["t_dst"], P[:, 0].tolist(), P[:, 1].tolist(),
                               P[:, 2].tolist(), np.asarray(hidden_keys).tolist(),
                               np.asarray(blocked_n).tolist(), np.asarray(s_nbr).tolist(),
                               np.asarray(g_in).tolist(), bool(direct), n, dist.tolist(), par,
-                              closed.tolist())
+                              closed.tolist(), hg.tolist(), use_hg)
     if not count:
         return []
     path = [n + 1]

@@ -113,6 +113,8 @@ class QueryGraph:
         self.moved: dict = {}
         #: True once an inside edge was hidden: search the unpruned arrays (module docstring)
         self.unpruned = False
+        #: A.pruned -> exact lengths to the goal (``_exact_h``), valid while nothing moved
+        self._h_cache: dict = {}
         self.nodes = _Nodes(self)
         self.edges = _Edges(self)
 
@@ -203,9 +205,15 @@ class QueryGraph:
         return float(sum(math.dist(self.pos(a), self.pos(b)) for a, b in zip(path, path[1:])))
 
     # -- search ------------------------------------------------------------------------------
-    def search(self, hidden_edges=(), hidden_nodes=()) -> list:
+    def search(self, hidden_edges=(), hidden_nodes=(), exact_h: bool = False) -> list:
         """Names of a shortest start -> goal path with ``hidden_edges`` ((u, v) name pairs) and
         every edge into ``hidden_nodes`` hidden, at the current positions.
+
+        ``exact_h``: use every node's exact length to the goal with nothing hidden as the A*
+        heuristic (one backward Dijkstra, ``fastsearch.to_goal``, kept for this query's arrays
+        until a point moves): the same length, far fewer nodes expanded when many searches
+        differ from the first only by a few hidden items (``graphs.search.alternative_paths``).
+        Without it, or once a point has moved, the straight distance.
 
         Raises nx.NetworkXNoPath when none is left."""
         n = self.n
@@ -253,11 +261,21 @@ class QueryGraph:
                     g_in[m] = False
         s_nbr = self.s_nbr if not s_drop else \
             np.array([v for v in self.s_nbr.tolist() if v not in s_drop], dtype=np.int64)
+        hg = self._exact_h(A, P) if exact_h and not self.moved else None
         path = fastsearch.search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct, hidden_keys,
-                                 lists=self.rg.lists(A))
+                                 lists=self.rg.lists(A), hg=hg)
         if not path:
             raise nx.NetworkXNoPath("no route from 'start' to 'goal'")
         return [self.name(i) for i in path]
+
+    def _exact_h(self, A, P) -> np.ndarray:
+        """``fastsearch.to_goal`` on ``A`` with this query's edges into the goal (nothing
+        hidden: a lower bound for every search that hides something), cached per arrays."""
+        hit = self._h_cache.get(A.pruned)
+        if hit is None:
+            hit = fastsearch.to_goal(A, P, self.g_in, lists=self.rg.lists(A))
+            self._h_cache[A.pruned] = hit
+        return hit
 
     # -- networkx forms (tests, baselines, display) -------------------------------------------
     def overlay(self) -> nx.DiGraph:

@@ -1041,7 +1041,9 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
 
     for attempt in range(options.max_reroutes + 1):
         def search(h_edges, h_nodes):
-            return q.search(vetoed | h_edges, h_nodes)
+            # The exact heuristic: the alternatives differ from the first path by a few hidden
+            # pivots, so each search expands little more than its own detour.
+            return q.search(vetoed | h_edges, h_nodes, exact_h=True)
 
         try:
             paths = gsearch.alternative_paths(

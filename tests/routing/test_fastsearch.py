@@ -118,3 +118,52 @@ def test_compiled_search_equals_interpreted():
             if frac == 0.0:
                 assert a and math.isclose(q.length([q.name(i) for i in a]),
                                           q.length(q.search()), rel_tol=1e-12)
+
+
+@pytest.mark.parametrize("seed,n", [(1, 16), (3, 120)])
+@pytest.mark.parametrize("compiled", [False, True])
+def test_exact_heuristic_is_the_length_to_the_goal(seed, n, compiled):
+    """``fastsearch.to_goal`` equals networkx's Dijkstra backwards from the goal on the same
+    (pruned) graph materialised, links included, node by node; searches using it as the
+    heuristic, with pivots hidden as the alternatives hide them, have the lengths of networkx
+    on the full reference graph (no pruning)."""
+    if compiled and not fastsearch.warm():  # pragma: no cover - numba is a dependency
+        pytest.skip("numba not importable")
+    wset, rg, queries = _case(seed, n)
+    rng = np.random.default_rng(seed)
+    for s, g in queries:
+        sw = routing._containing(wset, s, rg.active)
+        gw = routing._containing(wset, g, rg.active)
+        q = routing._attach(rg, s, g, sw, gw)
+        U = _reference_graph(wset, rg, q)
+        ref = nx.single_source_dijkstra_path_length(q.materialise().reverse(copy=False), "goal")
+        P = np.vstack([rg.A.pos, [s[:3], g[:3]]])
+        h = fastsearch.to_goal(rg.A, P, q.g_in, compiled=compiled)
+        for i, name in enumerate(rg.A.names):
+            if name in ref:
+                assert h[i] == pytest.approx(ref[name], rel=1e-9, abs=1e-9)
+            else:
+                assert h[i] == math.inf
+        try:
+            path = q.search()
+        except nx.NetworkXNoPath:
+            continue
+        assert q.length(q.search(exact_h=True)) == pytest.approx(q.length(path), rel=1e-12)
+        inner = path[1:-1]
+        for _ in range(4):
+            nodes = set(rng.choice(inner, min(2, len(inner)), replace=False).tolist()) \
+                if inner else set()
+            k = int(rng.integers(len(path) - 1))
+            edges = {(path[k], path[k + 1])}
+            w = gsearch.hide_edges("weight", edges, nodes=nodes)
+            try:
+                want = nx.dijkstra_path_length(U, "start", "goal", weight=w)
+            except nx.NetworkXNoPath:
+                want = None
+            try:
+                got = q.length(q.search(edges, nodes, exact_h=True))
+            except nx.NetworkXNoPath:
+                got = None
+            assert (got is None) == (want is None)
+            if want is not None:
+                assert got == pytest.approx(want, rel=1e-9)
