@@ -903,23 +903,33 @@ def _repair(rg: RouteGraph, G, chain, length: float, vetoed):
     return chain, length, changed
 
 
-def _realise(rg: RouteGraph, G: QueryGraph, path: list, start: np.ndarray, goal: np.ndarray,
-             options: RouteOptions, robot: str, vetoed=frozenset(), repair: bool = True):
-    """Graph path -> (verified Route, per move the graph edges it came from, the solved
-    crossing corners {node: (3,) mm} — empty when the solver was not used or failed).
+@dataclass
+class _Solved:
+    """A graph path after the corner solve (and maybe the repair), before it is emitted.
 
-    After the corner solve the box sequence is repaired locally (``_repair``), so the route's
-    corners and ``path_nodes`` may name crossing points that the searched path did not;
-    ``vetoed`` edges are never re-introduced by the repair."""
-    wset = rg.wset
+    ``chain`` = (path names, segments, per segment the graph edges it came from, corners
+    (n, 3) mm, free (n,) bool); ``length`` mm = the polyline through the corners (unrounded);
+    ``solved`` = the solver's optimum was used (``chain`` may then be repaired)."""
+
+    chain: tuple
+    length: float
+    solved: bool
+    repaired: bool
+    graph_len: float
+    seq: tuple
+    notes: list
+
+
+def _solve(rg: RouteGraph, G: QueryGraph, path: list, options: RouteOptions,
+           vetoed=frozenset(), repair: bool = True) -> _Solved:
+    """The corner solve of a graph path, then (``repair``) the local repair (``_repair``)."""
     segs, seq = _label(G, path)
     P = np.array([G.nodes[n]["pos"] for n in path], dtype=float)
     graph_len = float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum()) if len(P) > 1 else 0.0
     free = np.array([G.nodes[n]["kind"] == "crossing" for n in path])
     notes: list[str] = []
-    refined = False
-    corners: dict = {}
     orig = [[(u, v)] for _, _, u, v in segs]
+    out = _Solved((list(path), segs, orig, P, free), graph_len, False, False, graph_len, seq, notes)
     if free.any() and options.refine:
         best = None
         for cand in _relabelings(G, path, segs):
@@ -929,15 +939,74 @@ def _realise(rg: RouteGraph, G: QueryGraph, path: list, start: np.ndarray, goal:
                 best = (res, cand)
         res, segs = best
         if res.refined:
-            chain = (list(path), list(segs), orig, res.points, free)
+            out = _Solved((list(path), list(segs), orig, res.points, free), res.length, True,
+                          False, graph_len, _sequence(G, path, segs), notes)
             if repair:
-                chain, _, _ = _repair(rg, G, chain, res.length, vetoed)
-            path, segs, orig, P, free = chain
-            refined = True
-            corners = {path[k]: P[k].copy() for k in np.flatnonzero(free)}
-        elif res.status != "no free corner":
-            notes.append(f"crossing points not optimised ({res.status}); representative points used")
-        seq = _sequence(G, path, segs)
+                out = _repaired(rg, G, out, vetoed)
+        else:
+            if res.status != "no free corner":
+                notes.append(f"crossing points not optimised ({res.status}); "
+                             "representative points used")
+            out.seq = _sequence(G, path, segs)
+            out.chain = (list(path), segs, orig, P, free)
+    return out
+
+
+def _repaired(rg: RouteGraph, G: QueryGraph, sol: _Solved, vetoed) -> _Solved:
+    """``sol`` after the local repair (unchanged if it was not solved or already repaired)."""
+    if not sol.solved or sol.repaired:
+        return sol
+    chain, length, _ = _repair(rg, G, sol.chain, sol.length, vetoed)
+    return _Solved(chain, length, True, True, sol.graph_len, _sequence(G, chain[0], chain[1]),
+                   sol.notes)
+
+
+#: mm per corner: how far rounding to 0.001 mm (and merging collinear corners) can move an
+#: emitted route's length from its solved length — a bound, with margin (each corner moves
+#: <= 0.00087 mm, so each segment changes by <= 0.0018 mm). Alternatives whose solved length
+#: is this close to the best's are emitted and compared as emitted, as always.
+_EMIT_SLACK_MM = 0.005
+
+
+def _slack(sol: _Solved) -> float:
+    return _EMIT_SLACK_MM * (len(sol.chain[0]) + 1)
+
+
+def _emit_ranked(rg: RouteGraph, G: QueryGraph, sols: list, start, goal, options: RouteOptions,
+                 robot: str, everything: bool = True) -> list:
+    """[(route, origin, corners, index in sols)] sorted by emitted length (ties: by index).
+    ``everything`` False: only the solved paths that might be the shortest once emitted (solved
+    length within ``_slack`` of the shortest emitted one); the first item is the same."""
+    order = sorted(range(len(sols)), key=lambda i: sols[i].length)
+    out: list = []
+    for i in order:
+        if not everything and out and \
+                sols[i].length - _slack(sols[i]) > min(f[0].length_mm for f in out):
+            break  # sorted by solved length: every later one is longer still
+        out.append(_emit(rg, G, sols[i], start, goal, options, robot) + (i,))
+    out.sort(key=lambda f: (f[0].length_mm, f[3]))
+    return out
+
+
+def _realise(rg: RouteGraph, G: QueryGraph, path: list, start: np.ndarray, goal: np.ndarray,
+             options: RouteOptions, robot: str, vetoed=frozenset(), repair: bool = True):
+    """Graph path -> (verified Route, per move the graph edges it came from, the solved
+    crossing corners {node: (3,) mm} — empty when the solver was not used or failed).
+
+    After the corner solve the box sequence is repaired locally (``_repair``), so the route's
+    corners and ``path_nodes`` may name crossing points that the searched path did not;
+    ``vetoed`` edges are never re-introduced by the repair."""
+    return _emit(rg, G, _solve(rg, G, path, options, vetoed, repair), start, goal, options,
+                 robot)
+
+
+def _emit(rg: RouteGraph, G: QueryGraph, sol: _Solved, start: np.ndarray, goal: np.ndarray,
+          options: RouteOptions, robot: str):
+    """A solved path -> (verified Route, origins, corners) as ``_realise`` returns them."""
+    wset = rg.wset
+    path, segs, orig, P, free = sol.chain
+    refined, notes, seq, graph_len = sol.solved, list(sol.notes), sol.seq, sol.graph_len
+    corners = {path[k]: P[k].copy() for k in np.flatnonzero(free)} if refined else {}
     # Poses, rounded as the program writes them (the start stays exact: the robot is there).
     ypr = _orientations(options, wset.convention, start, goal, P)
     poses = np.hstack([P, ypr])
@@ -996,10 +1065,13 @@ def _realise(rg: RouteGraph, G: QueryGraph, path: list, start: np.ndarray, goal:
 
 
 def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions(),
-                leg_check: Callable[[Move], str | None] | None = None) -> list[Route]:
+                leg_check: Callable[[Move], str | None] | None = None, *,
+                best_only: bool = False) -> list[Route]:
     """Up to ``options.k`` legal routes with distinct workspace sequences, shortest first.
 
     See ``plan_route``; this returns the alternatives too (the first is ``plan_route``'s).
+    ``best_only`` (``plan_route``): without ``leg_check`` only the first is needed, so the
+    alternatives that cannot be shorter once emitted are not emitted (nor returned).
     """
     wset, robot, _ = _unpack(cell_or_set)
     _check_options(wset, options)
@@ -1041,9 +1113,11 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
 
     for attempt in range(options.max_reroutes + 1):
         def search(h_edges, h_nodes):
-            # The exact heuristic: the alternatives differ from the first path by a few hidden
-            # pivots, so each search expands little more than its own detour.
-            return q.search(vetoed | h_edges, h_nodes, exact_h=True)
+            # The exact heuristic for the alternatives (one backward Dijkstra, ~2 searches'
+            # cost): each differs from the first path by a few hidden pivots, so each search
+            # expands little more than its own detour. The first search (k = 1: the only one)
+            # does not need it.
+            return q.search(vetoed | h_edges, h_nodes, exact_h=bool(h_edges or h_nodes))
 
         try:
             paths = gsearch.alternative_paths(
@@ -1058,15 +1132,25 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
         # Alternatives are compared after one corner solve each; only the shortest is repaired
         # (and alternated): a repair costs several solves, and repairing every alternative
         # found nothing shorter on the peer problems (REPAIR_ALL = True restores it).
-        found = [_realise(rg, q, p, start, goal, options, robot, vetoed,
-                          repair=REPAIR_ALL or len(paths) == 1) for p in paths]
-        found.sort(key=lambda ro: ro[0].length_mm)
+        sols = [_solve(rg, q, p, options, vetoed, repair=REPAIR_ALL or len(paths) == 1)
+                for p in paths]
+        found = _emit_ranked(rg, q, sols, start, goal, options, robot,
+                             everything=not best_only or leg_check is not None)
         if len(paths) > 1 and not REPAIR_ALL and options.refine:
-            found[0] = _realise(rg, q, list(found[0][0].path_nodes), start, goal, options, robot,
-                                vetoed)
+            i0 = found[0][3]  # the best as emitted; its repair starts from its own solve
+            found[0] = _emit(rg, q, _repaired(rg, q, sols[i0], vetoed), start, goal, options,
+                             robot) + (i0,)
         if options.refine:
-            found[0] = _alternate(rg, q, found[0], vetoed, start, goal, options, robot)
+            found[0] = _alternate(rg, q, found[0][:3], vetoed, start, goal, options, robot) \
+                + (found[0][3],)
+            if best_only and leg_check is None:
+                # Only what could still be shorter than the best once emitted.
+                done = {f[3] for f in found}
+                found += [_emit(rg, q, sols[i], start, goal, options, robot) + (i,)
+                          for i in range(len(sols)) if i not in done
+                          and sols[i].length - _slack(sols[i]) <= found[0][0].length_mm]
             found.sort(key=lambda ro: ro[0].length_mm)
+        found = [f[:3] for f in found]
         if leg_check is None:
             return [_with_notes(r, notes, "") if notes else r for r, _, _ in found]
         ok = []
@@ -1162,4 +1246,4 @@ def plan_route(cell_or_set, start, goal, options: RouteOptions = RouteOptions(),
     RouteInternalError
         The router built a move the legality check refuses (a bug; nothing is emitted).
     """
-    return plan_routes(cell_or_set, start, goal, options, leg_check)[0]
+    return plan_routes(cell_or_set, start, goal, options, leg_check, best_only=True)[0]
