@@ -197,12 +197,34 @@ class QueryGraph:
         return {"kind": kind, "workspaces": ws,
                 "weight": float(np.linalg.norm(np.subtract(self._raw_pos(iv), self._raw_pos(iu))))}
 
+    def is_transfer(self, u, v) -> bool:
+        """Whether u -> v, an edge of this graph, is a transfer (``raw_edge(u, v)["kind"]``
+        without building the edge's attributes)."""
+        iu, iv = self.id(u), self.id(v)
+        n = self.n
+        if iu == n and iv == n + 1:
+            return self.direct is not None and self.direct[0] == "transfer"
+        if iu == n:
+            return iv in self.s_tr
+        if iv == n + 1:
+            return iu in self.g_tr
+        return self._arrays().is_transfer(iu, iv)
+
     def _raw_pos(self, i):
         return self._end_pos[i - self.n] if i >= self.n else self.A.pos[i]
 
     def length(self, path) -> float:
         """Length (mm) of a path of names at the current positions."""
-        return float(sum(math.dist(self.pos(a), self.pos(b)) for a, b in zip(path, path[1:])))
+        if self.moved:
+            return float(sum(math.dist(self.pos(a), self.pos(b)) for a, b in zip(path, path[1:])))
+        # Nothing moved (the alternatives' ranking): the stored positions, one array operation.
+        n = self.n
+        ids = np.array([self.id(a) for a in path], dtype=np.int64)
+        P = self.A.pos[np.minimum(ids, n - 1)] if n else np.zeros((len(ids), 3))
+        ends = ids >= n
+        P[ends] = self._end_pos[ids[ends] - n]
+        P = P.tolist()
+        return float(sum(math.dist(a, b) for a, b in zip(P, P[1:])))
 
     # -- search ------------------------------------------------------------------------------
     def search(self, hidden_edges=(), hidden_nodes=(), exact_h: bool = False) -> list:

@@ -529,10 +529,11 @@ def _query(rg: RouteGraph, start: np.ndarray, goal: np.ndarray, start_ws, goal_w
 def _pivots(G: nx.DiGraph, path: list) -> list:
     """What identifies a route for the k-alternatives: its transfers and crossing points."""
     out = []
+    fast = isinstance(G, QueryGraph)
     for u, v in zip(path, path[1:]):
-        if G.edges[u, v]["kind"] == "transfer":
+        if (G.is_transfer(u, v) if fast else G.edges[u, v]["kind"] == "transfer"):
             out.append((u, v))
-        elif G.nodes[v]["kind"] == "crossing":
+        elif (G.kind(G.id(v)) if fast else G.nodes[v]["kind"]) == "crossing":
             out.append(v)
     return out
 
