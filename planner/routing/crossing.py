@@ -67,6 +67,20 @@ def _csc(A: np.ndarray) -> sp.csc_matrix:
     return sp.csc_matrix((A.T[c, r], r.astype(np.int32), ptr), shape=A.shape, copy=False)
 
 
+_ZEROS: dict = {}
+
+
+def _zero_csc(n: int) -> sp.csc_matrix:
+    """The (n, n) zero matrix (the objective has no quadratic part), built once per size: the
+    solver only reads it, and scipy's constructor costs as much as a small solve's set-up."""
+    hit = _ZEROS.get(n)
+    if hit is None:
+        hit = sp.csc_matrix((np.zeros(0), np.zeros(0, dtype=np.int32),
+                             np.zeros(n + 1, dtype=np.int32)), shape=(n, n), copy=False)
+        _ZEROS[n] = hit
+    return hit
+
+
 def _stacked(halfspaces, fk: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The free corners' half-spaces as (nf, h, 3), (nf, h) arrays. ``halfspaces`` is either
     that pair already (the router's form) or one ``(A, b)`` per corner; corners with fewer
@@ -165,8 +179,7 @@ def shortest_polyline(points, free, halfspaces, *, max_iter: int = 100,
     b[(r0 + 1)[:, None] + xyz] = const
     A = _csc(A)
     q = np.concatenate([np.zeros(nx_), np.ones(nt)])
-    Pm = sp.csc_matrix((np.zeros(0), np.zeros(0, dtype=np.int32), np.zeros(nvar + 1, dtype=np.int32)),
-                       shape=(nvar, nvar), copy=False)
+    Pm = _zero_csc(nvar)
     cones = ([clarabel.NonnegativeConeT(n_half)] if n_half else []) + \
         [clarabel.SecondOrderConeT(4)] * nt
     settings = clarabel.DefaultSettings()
@@ -175,6 +188,10 @@ def shortest_polyline(points, free, halfspaces, *, max_iter: int = 100,
     settings.tol_feas = SOLVER_TOL
     settings.tol_gap_abs = SOLVER_TOL
     settings.tol_gap_rel = SOLVER_TOL
+    # No iterative refinement of the KKT solves: ~15 % of the solve on these small, well
+    # scaled problems, and the optima moved by < 1.1e-11 relative on 121 router solves (peer
+    # problems 8-256 boxes, random oriented sets), same statuses; the tolerances still decide.
+    settings.iterative_refinement_enable = False
     try:
         sol = clarabel.DefaultSolver(Pm, q, A, b, cones, settings).solve()
     except Exception as exc:  # noqa: BLE001 - a solver crash must not lose the (feasible) graph route

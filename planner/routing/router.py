@@ -526,6 +526,22 @@ def _query(rg: RouteGraph, start: np.ndarray, goal: np.ndarray, start_ws, goal_w
     yield _attach(rg, start, goal, start_ws, goal_ws).materialise()
 
 
+def _reaches(rg: RouteGraph, start_ws, goal_ws) -> bool:
+    """``_reachable`` with each start workspace's reachable set cached on the graph (a
+    breadth-first search of the workspace graph costs more than the rest of a small query)."""
+    from scipy.sparse.csgraph import breadth_first_order
+
+    pos = rg.wset.position_of
+    goals = {pos(w) for w in goal_ws}
+    for w in start_ws:
+        i = pos(w)
+        seen = rg._once(("reach_from", i), lambda: frozenset(breadth_first_order(
+            rg.reach, i, directed=True, return_predecessors=False).tolist()))
+        if not goals.isdisjoint(seen):
+            return True
+    return False
+
+
 def _pivots(G: nx.DiGraph, path: list) -> list:
     """What identifies a route for the k-alternatives: its transfers and crossing points."""
     out = []
@@ -1104,7 +1120,7 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
         notes.append(f"goal moved {np.linalg.norm(rounded[:3] - goal[:3]):.4f} mm into "
                      f"workspace {w} so that its 3-decimal form is inside")
     goal = rounded
-    if not _reachable(rg, start_ws, goal_ws):
+    if not _reaches(rg, start_ws, goal_ws):
         raise NoRoute(f"no legal route from workspace(s) {list(start_ws)} to "
                       f"workspace(s) {list(goal_ws)}: no chain of exit->entry paths "
                       "and intersections joins them")
