@@ -15,6 +15,7 @@ from itertools import islice
 from typing import Callable, Hashable, Iterable
 
 import heapq
+import math
 from itertools import count
 
 import networkx as nx
@@ -360,10 +361,32 @@ def alternative_paths(search: Callable, length: Callable[[list], float], k: int,
     key = key or (lambda p: tuple(pivots(p)))
     budget = max_searches if max_searches is not None else 10 * k + 10
     tie = count()
+    # Lazy branching: a branch is queued as a request with a lower bound on its length and only
+    # searched when it reaches the top of the heap, so a branch that cannot be among the k is
+    # never searched. Bounds: the parent's length (hiding more never shortens a route) and the
+    # length found with the branch's own pivot hidden alone (a subset of what it hides), when
+    # that search was run. A popped request's bound is <= its true length, so paths come out
+    # in the order of their lengths, as if every branch had been searched.
     heap = [(length(first), next(tie), first, frozenset(), frozenset())]
+    alone: dict = {}  # pivot -> length with only it hidden (math.inf: no path left)
     out, seen, tried = [], set(), set()
     while heap and len(out) < k:
-        _, _, path, h_edges, h_nodes = heapq.heappop(heap)
+        bound, _, path, h_edges, h_nodes = heapq.heappop(heap)
+        if path is None:  # a request: search it now
+            if budget <= 0:
+                continue
+            budget -= 1
+            try:
+                p = search(h_edges, h_nodes)
+            except nx.NetworkXNoPath:
+                if len(h_edges) + len(h_nodes) == 1:
+                    alone[next(iter(h_edges | h_nodes))] = math.inf
+                continue
+            L = length(p)
+            if len(h_edges) + len(h_nodes) == 1:
+                alone[next(iter(h_edges | h_nodes))] = L
+            heapq.heappush(heap, (L, next(tie), p, h_edges, h_nodes))
+            continue
         tag = key(path)
         if tag in seen:
             continue
@@ -372,20 +395,15 @@ def alternative_paths(search: Callable, length: Callable[[list], float], k: int,
         if len(out) == k:
             break
         for item in pivots(path):
-            if budget <= 0:
-                break
             edge = isinstance(item, tuple) and len(item) == 2 and is_edge(item)
             e2 = h_edges | {item} if edge else h_edges
             n2 = h_nodes if edge else h_nodes | {item}
             if (e2, n2) in tried:
                 continue
             tried.add((e2, n2))
-            budget -= 1
-            try:
-                p = search(e2, n2)
-            except nx.NetworkXNoPath:
-                continue
-            heapq.heappush(heap, (length(p), next(tie), p, e2, n2))
+            lb = max(bound, alone.get(item, bound))
+            if lb < math.inf:
+                heapq.heappush(heap, (lb, next(tie), None, e2, n2))
     return out
 
 

@@ -235,3 +235,70 @@ def test_dot_uses_the_pictures_colours_and_integer_weights():
     weights = re.findall(r'\bweight="([^"]+)"', dot)
     assert weights == ["225", "7"]
     assert 'weight_exact="225.4"' in dot
+
+
+def _eager_alternative_paths(search, length, k, pivots, budget):
+    """The branching of ``alternative_paths`` as it was before the lazy requests (a frozen
+    reference copy): every pivot of every route taken is searched at once."""
+    import heapq
+
+    first = search(frozenset(), frozenset())
+    tie = itertools.count()
+    heap = [(length(first), next(tie), first, frozenset(), frozenset())]
+    out, seen, tried = [], set(), set()
+    while heap and len(out) < k:
+        _, _, path, h_edges, h_nodes = heapq.heappop(heap)
+        tag = tuple(pivots(path))
+        if tag in seen:
+            continue
+        seen.add(tag)
+        out.append(path)
+        if len(out) == k:
+            break
+        for item in pivots(path):
+            if budget <= 0:
+                break
+            n2 = h_nodes | {item}
+            if (h_edges, n2) in tried:
+                continue
+            tried.add((h_edges, n2))
+            budget -= 1
+            try:
+                p = search(h_edges, n2)
+            except nx.NetworkXNoPath:
+                continue
+            heapq.heappush(heap, (length(p), next(tie), p, h_edges, n2))
+    return out
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_lazy_alternatives_equal_the_eager_branching_with_fewer_searches(seed):
+    """``alternative_paths`` (branches searched only when their lower bound reaches the top)
+    returns the routes of the eager branching, in the same order (random real weights: no
+    ties), with at most as many searches; nodes are the pivots, as in the router."""
+    rng = np.random.default_rng(seed)
+    # A grid: long routes with many near alternatives (a random sparse graph often has one hop).
+    G = nx.convert_node_labels_to_integers(nx.grid_2d_graph(7, 7)).to_directed()
+    for u, v in G.edges:
+        G.edges[u, v]["weight"] = float(rng.uniform(1.0, 10.0))
+    calls = []
+
+    def search(h_edges, h_nodes):
+        calls.append(1)
+        w = gs.hide_edges("weight", h_edges, nodes=h_nodes)
+        return nx.dijkstra_path(G, 0, 48, weight=w)
+
+    def pivots(p):
+        return p[1:-1]
+
+    saved = []
+    for k in (2, 3, 5, 8):
+        calls.clear()
+        ref = _eager_alternative_paths(search, lambda p: gs.route_length(G, p), k, pivots, 10 * k + 10)
+        n_eager = len(calls)
+        calls.clear()
+        got = gs.alternative_paths(search, lambda p: gs.route_length(G, p), k, pivots=pivots)
+        assert got == ref
+        assert len(calls) <= n_eager
+        saved.append(n_eager - len(calls))
+    assert sum(saved) > 0  # the bounds do skip searches
