@@ -990,11 +990,19 @@ def _slack(sol: _Solved) -> float:
 
 
 def _emit_ranked(rg: RouteGraph, G: QueryGraph, sols: list, start, goal, options: RouteOptions,
-                 robot: str, everything: bool = True) -> list:
+                 robot: str, everything: bool = True, replaced: bool = False) -> list:
     """[(route, origin, corners, index in sols)] sorted by emitted length (ties: by index).
     ``everything`` False: only the solved paths that might be the shortest once emitted (solved
-    length within ``_slack`` of the shortest emitted one); the first item is the same."""
+    length within ``_slack`` of the shortest emitted one); the first item is the same.
+    ``replaced`` (with ``everything`` False: the caller replaces the first item by its repair):
+    when a single path can be the shortest once emitted, it is not emitted at all — the
+    first item is then ``(None, None, None, index)``."""
     order = sorted(range(len(sols)), key=lambda i: sols[i].length)
+    if replaced and not everything:
+        i0 = order[0]
+        top = sols[i0].length + _slack(sols[i0])
+        if all(sols[i].length - _slack(sols[i]) > top for i in order[1:]):
+            return [(None, None, None, i0)]
     out: list = []
     for i in order:
         if not everything and out and \
@@ -1151,9 +1159,10 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
         # found nothing shorter on the peer problems (REPAIR_ALL = True restores it).
         sols = [_solve(rg, q, p, options, vetoed, repair=REPAIR_ALL or len(paths) == 1)
                 for p in paths]
+        replace = len(paths) > 1 and not REPAIR_ALL and options.refine
         found = _emit_ranked(rg, q, sols, start, goal, options, robot,
-                             everything=not best_only or leg_check is not None)
-        if len(paths) > 1 and not REPAIR_ALL and options.refine:
+                             everything=not best_only or leg_check is not None, replaced=replace)
+        if replace:
             i0 = found[0][3]  # the best as emitted; its repair starts from its own solve
             found[0] = _emit(rg, q, _repaired(rg, q, sols[i0], vetoed), start, goal, options,
                              robot) + (i0,)

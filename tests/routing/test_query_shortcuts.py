@@ -1,0 +1,72 @@
+"""The query's shortcuts (issue 17) give the answers of the long way round.
+
+``plan_route`` emits only the alternatives that can still be the shortest once rounded (and
+none when one alternative's solved length settles it); ``plan_routes`` emits and returns them
+all. The first route must be the same, move for move, on oriented sets with links and on the
+peer benchmark's axis-aligned problems."""
+import numpy as np
+import pytest
+
+from benchmarks import peer_problems as pp
+from benchmarks.routes import _queries
+from planner.model.random_sets import random_workspace_set
+from planner.routing import router as routing
+from planner.routing.route import NoRoute
+
+
+def _same(a, b):
+    assert a.moves == b.moves
+    assert a.length_mm == b.length_mm
+    assert a.path_nodes == b.path_nodes
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("k", [1, 3, 5])
+def test_plan_route_is_the_first_of_plan_routes_oriented(seed, k):
+    rng = np.random.default_rng(seed)
+    wset = random_workspace_set(rng, 30)
+    queries, _ = _queries(wset, rng, 6)
+    opts = routing.RouteOptions(k=k, max_workspaces=None)
+    done = 0
+    for s, g in queries:
+        try:
+            one = routing.plan_route(wset, s, g, opts)
+        except NoRoute:
+            continue
+        _same(one, routing.plan_routes(wset, s, g, opts)[0])
+        done += 1
+    assert done >= 3
+
+
+@pytest.mark.parametrize("n,seed", [(16, 0), (64, 0), (64, 1), (256, 3)])
+@pytest.mark.parametrize("k", [3, 5])
+def test_plan_route_is_the_first_of_plan_routes_peers(n, seed, k):
+    prob = pp.make_problem(n, seed)
+    opts = routing.RouteOptions(k=k, max_workspaces=None, orientation="keep")
+    s, g = prob.pose(prob.start), prob.pose(prob.goal)
+    _same(routing.plan_route(prob.wset, s, g, opts), routing.plan_routes(prob.wset, s, g, opts)[0])
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_emitted_length_is_within_the_slack_of_the_solved_length(seed):
+    """The bound the shortcut relies on: rounding to 0.001 mm and merging collinear corners
+    move a route's length by less than ``_slack`` from its solved length."""
+    rng = np.random.default_rng(seed)
+    wset = random_workspace_set(rng, 30)
+    queries, _ = _queries(wset, rng, 8)
+    opts = routing.RouteOptions(k=1, max_workspaces=None)
+    rg = routing.route_graph(wset, opts)
+    checked = 0
+    for s, g in queries:
+        sw = routing._containing(wset, s, rg.active)
+        gw = routing._containing(wset, np.round(g, 3), rg.active)
+        if not sw or not gw or not routing._reaches(rg, sw, gw):
+            continue
+        q = routing._attach(rg, s, np.round(g, 3), sw, gw)
+        for path in [q.search()]:
+            for repair in (False, True):
+                sol = routing._solve(rg, q, path, opts, repair=repair)
+                route = routing._emit(rg, q, sol, s, np.round(g, 3), opts, "")[0]
+                assert abs(route.length_mm - sol.length) <= routing._slack(sol)
+                checked += 1
+    assert checked >= 4
