@@ -292,7 +292,8 @@ def alternative_routes(G: nx.DiGraph, source, target, k: int, weight="weight", *
     crossing points a route uses). From each route found, one search per pivot runs with that
     pivot hidden (on top of the pivots hidden to reach that route); the shortest results not
     seen before are taken in order. Each route costs at most ``len(pivots)`` searches, so the
-    total is bounded by ``k * max pivots`` shortest-path runs. The first route is the shortest
+    total is bounded by ``k * max pivots`` shortest-path runs; a branch whose lower bound (its
+    parent's length, or its pivot's length hidden alone) is above the k-th route is not run. The first route is the shortest
     route; later ones are good distinct alternatives, not necessarily the exact k-th best.
 
     Parameters
