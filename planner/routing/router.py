@@ -987,6 +987,45 @@ def _repaired(rg: RouteGraph, G: QueryGraph, sol: _Solved, vetoed) -> _Solved:
 _EMIT_SLACK_MM = 0.005
 
 
+#: mm added to the lower-bound test of an alternative (``plan_routes``): far more than the
+#: rounding of the corners a repair can insert could change (0.005 mm per corner).
+_LB_MARGIN_MM = 1.0
+
+
+def _lower_bound(rg: RouteGraph, G: QueryGraph, path: list) -> float:
+    """A proven lower bound (mm) on the corner-solved length of a graph path, without solving.
+
+    The fixed corners (start, exit/entry points, goal) split the route into stretches; in a
+    stretch from p to r every free corner x lies in both boxes a, b of its region (a ∩ b), so
+    the stretch is at least |p - x| + |x - r| >= max(d(p, a), d(p, b)) + max(d(r, a), d(r, b))
+    (d: distance to the whole box, a superset of the shrunk region), and at least |p - r|.
+    The bound is the sum over stretches of the largest of these."""
+    segs, _ = _label(G, path)
+    P = np.array([G.nodes[n]["pos"] for n in path], dtype=float)
+    free = np.array([G.nodes[n]["kind"] == "crossing" for n in path])
+    fixed = np.flatnonzero(~free)
+    if len(fixed) < 2:
+        return 0.0
+    total = float(np.linalg.norm(np.diff(P[fixed], axis=0), axis=1).sum())
+    fk = np.flatnonzero(free)
+    if not len(fk):
+        return total
+    w = rg.wset
+    pos = w.position_of
+    boxes = np.array([[pos(segs[k - 1][1][-1]), pos(segs[k][1][0])] for k in fk], dtype=np.int64)
+    j = np.searchsorted(fixed, fk)  # stretch of each free corner: fixed[j - 1] .. fixed[j]
+    ends = np.stack([P[fixed[j - 1]], P[fixed[j]]], axis=1)                   # (nf, 2, 3)
+    o, R, d = w.origins[boxes], w.rotations[boxes], w.dims[boxes]             # (nf, 2, ...)
+    # u[f, e, b] = R_b^T (end e - o_b): local coordinates (R's columns are the local axes).
+    u = np.einsum("fbji,fej->febi", R, ends) - np.einsum("fbji,fbj->fbi", R, o)[:, None]
+    dist = np.linalg.norm(u - np.clip(u, 0.0, d[:, None]), axis=-1).max(axis=2)  # (nf, 2)
+    via = dist.sum(axis=1)
+    straight = np.linalg.norm(ends[:, 1] - ends[:, 0], axis=1)
+    gain = np.zeros(len(fixed) - 1)
+    np.maximum.at(gain, j - 1, via - straight)
+    return total + float(np.maximum(gain, 0.0).sum())
+
+
 def _slack(sol: _Solved) -> float:
     return _EMIT_SLACK_MM * (len(sol.chain[0]) + 1)
 
@@ -1159,9 +1198,22 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
         # Alternatives are compared after one corner solve each; only the shortest is repaired
         # (and alternated): a repair costs several solves, and repairing every alternative
         # found nothing shorter on the peer problems (REPAIR_ALL = True restores it).
-        sols = [_solve(rg, q, p, options, vetoed, repair=REPAIR_ALL or len(paths) == 1)
-                for p in paths]
         replace = len(paths) > 1 and not REPAIR_ALL and options.refine
+        if replace and best_only and leg_check is None:
+            # Only the best is wanted: an alternative whose proven lower bound is above the
+            # best solved so far (by more than what rounding and the repair's margin could
+            # change) can be neither the best nor a near tie: it is not solved.
+            sols = []
+            for p in paths:
+                if sols:
+                    b = min(sols, key=lambda x: x.length)
+                    if _lower_bound(rg, q, p) - _EMIT_SLACK_MM * (len(p) + 1) \
+                            > b.length + _slack(b) + _LB_MARGIN_MM:
+                        continue
+                sols.append(_solve(rg, q, p, options, vetoed, repair=False))
+        else:
+            sols = [_solve(rg, q, p, options, vetoed, repair=REPAIR_ALL or len(paths) == 1)
+                    for p in paths]
         found = _emit_ranked(rg, q, sols, start, goal, options, robot,
                              everything=not best_only or leg_check is not None, replaced=replace)
         if replace:

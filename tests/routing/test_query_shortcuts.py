@@ -70,3 +70,52 @@ def test_emitted_length_is_within_the_slack_of_the_solved_length(seed):
                 assert abs(route.length_mm - sol.length) <= routing._slack(sol)
                 checked += 1
     assert checked >= 4
+
+
+def _box_distance(wset, w, x):
+    """Distance (mm) from x to box w, by the set's own local frame (independent of the
+    router's vectorised form)."""
+    u = wset.to_local(w, x)
+    d = wset.dims[wset.position_of(w)]
+    return float(np.linalg.norm(u - np.clip(u, 0.0, d)))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 4])
+def test_lower_bound_is_below_the_solved_length(seed):
+    """``_lower_bound`` (the bound that lets plan_route skip an alternative's solve) never
+    exceeds the solved length of the path, on oriented sets with links; and for a path with
+    one free corner between start and goal it is the closed form by the set's own frames."""
+    rng = np.random.default_rng(seed)
+    wset = random_workspace_set(rng, 30)
+    queries, _ = _queries(wset, rng, 8)
+    opts = routing.RouteOptions(k=5, max_workspaces=None)
+    rg = routing.route_graph(wset, opts)
+    from graphs import search as gsearch
+
+    checked = tight = 0
+    for s, g in queries:
+        g = np.round(g, 3)
+        sw = routing._containing(wset, s, rg.active)
+        gw = routing._containing(wset, g, rg.active)
+        if not sw or not gw or not routing._reaches(rg, sw, gw):
+            continue
+        q = routing._attach(rg, s, g, sw, gw)
+        paths = gsearch.alternative_paths(lambda e, n: q.search(e, n), q.length, 5,
+                                          pivots=lambda p: routing._pivots(q, p))
+        for path in paths:
+            lb = routing._lower_bound(rg, q, path)
+            sol = routing._solve(rg, q, path, opts, repair=False)
+            assert lb <= sol.length + 1e-9
+            checked += 1
+            tight += lb > np.linalg.norm(np.subtract(g[:3], s[:3])) + 1e-6
+            kinds = [q.nodes[n]["kind"] for n in path]
+            if kinds.count("crossing") == 1 and len(path) == 3:
+                segs, _ = routing._label(q, path)
+                a, b = segs[0][1][-1], segs[1][1][0]
+                p0, p1 = np.asarray(s[:3]), np.asarray(g[:3])
+                ref = max(np.linalg.norm(p1 - p0),
+                          max(_box_distance(wset, a, p0), _box_distance(wset, b, p0))
+                          + max(_box_distance(wset, a, p1), _box_distance(wset, b, p1)))
+                assert lb == pytest.approx(ref, rel=1e-9, abs=1e-9)
+    assert checked >= 10
+    assert tight >= 1  # the bound is more than the straight distance somewhere
