@@ -115,6 +115,8 @@ class QueryGraph:
         self.unpruned = False
         #: A.pruned -> exact lengths to the goal (``_exact_h``), valid while nothing moved
         self._h_cache: dict = {}
+        #: the router's per-path results (labels) for this query, cleared when a point moves
+        self.memo: dict = {}
         self.nodes = _Nodes(self)
         self.edges = _Edges(self)
 
@@ -158,6 +160,7 @@ class QueryGraph:
         """Put crossing point ``node`` at ``pos`` (mm) for the rest of this query; it stays in
         ``workspaces`` (those of its own that still contain the new position)."""
         self.moved[self.id(node)] = (tuple(float(c) for c in pos), tuple(workspaces))
+        self.memo.clear()  # what was derived from the old positions
 
     # -- edges -------------------------------------------------------------------------------
     def _arrays(self):
@@ -245,6 +248,7 @@ class QueryGraph:
                 d = self.raw_edge(u, v)
                 if d is not None and d["kind"] == "inside":
                     self.unpruned = True
+                    self.memo.clear()
                     break
         A = self._arrays()
         blocked_n = np.zeros(n + 2, dtype=bool)

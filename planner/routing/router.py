@@ -558,7 +558,20 @@ def _pivots(G: nx.DiGraph, path: list) -> list:
 
 def _label(G: nx.DiGraph, path: list) -> tuple[list, tuple[int, ...]]:
     """Choose one workspace per inside edge (fewest changes, greedy with look-ahead) and the
-    workspace sequence. Returns (segments, sequence); a segment is (kind, ws tuple, u, v)."""
+    workspace sequence. Returns (segments, sequence); a segment is (kind, ws tuple, u, v).
+    On a ``QueryGraph`` memoised per path until a point moves (the alternatives' key, their
+    lower bound and their solve label the same path)."""
+    if isinstance(G, QueryGraph):
+        key = tuple(path)
+        hit = G.memo.get(("label", key))
+        if hit is None:
+            hit = _label_edges(G, path)
+            G.memo[("label", key)] = hit
+        return list(hit[0]), hit[1]
+    return _label_edges(G, path)
+
+
+def _label_edges(G, path: list) -> tuple[list, tuple[int, ...]]:
     edges = [(u, v, G.edges[u, v]) for u, v in zip(path, path[1:])]
     segs, prev = [], None
     for i, (u, v, d) in enumerate(edges):
@@ -609,6 +622,8 @@ def _relabelings(G, path: list, segs: list):
     given decides the corner's region (a start in boxes 4 and 6 going to box 2 may cross
     through 4 ∩ 2 or 6 ∩ 2). Each variant stays legal: every label holds both ends."""
     yield segs
+    if MAX_RELABELS <= 0:
+        return  # (the scan below reads every edge's workspaces: not free on a long path)
     tried = 0
     for i, (kind, ws, u, v) in enumerate(segs):
         if kind != "inside":
