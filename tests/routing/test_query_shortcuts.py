@@ -119,3 +119,43 @@ def test_lower_bound_is_below_the_solved_length(seed):
                 assert lb == pytest.approx(ref, rel=1e-9, abs=1e-9)
     assert checked >= 10
     assert tight >= 1  # the bound is more than the straight distance somewhere
+
+
+def test_label_memo_follows_moved_points():
+    """The per-query memo of ``_label`` answers as a fresh labelling does, before and after
+    crossing points move (a moved point keeps only the workspaces still holding it)."""
+    moved = 0
+    for n, seed in [(64, 0), (64, 1), (256, 0)]:
+        prob = pp.make_problem(n, seed)
+        wset = prob.wset
+        opts = routing.RouteOptions(k=1, max_workspaces=None)
+        rg = routing.route_graph(wset, opts)
+        s, g = prob.pose(prob.start), np.round(prob.pose(prob.goal), 3)
+        sw = routing._containing(wset, s, rg.active)
+        gw = routing._containing(wset, g, rg.active)
+        q = routing._attach(rg, s, g, sw, gw)
+        path = q.search()
+        assert routing._label(q, path) == routing._label_edges(q, path)
+        assert routing._label(q, path) == routing._label_edges(q, path)  # from the memo
+        for name in path:
+            if q.nodes[name]["kind"] != "crossing":
+                continue
+            i = q.id(name)
+            try:
+                routing._label(q, path)  # memoised before the move
+            except (KeyError, IndexError):
+                break  # an earlier move left an edge of the path without a workspace
+            # Keep the point in one of its two workspaces only (the other one alternately).
+            ws = rg.A.node_ws[i]
+            if len(ws) < 2:
+                continue
+            keep = ws[moved % 2]
+            q.move(name, rg.A.pos[i], (keep,))
+            assert not q.memo  # nothing derived from the old positions survives a move
+            moved += 1
+            try:
+                fresh = routing._label_edges(q, path)
+            except (KeyError, IndexError):
+                continue  # an edge of the path lost its last workspace: no labelling at all
+            assert routing._label(q, path) == fresh
+    assert moved >= 3
