@@ -113,6 +113,10 @@ class QueryGraph:
         self.moved: dict = {}
         #: True once an inside edge was hidden: search the unpruned arrays (module docstring)
         self.unpruned = False
+        #: A.pruned -> exact lengths to the goal (``_exact_h``), valid while nothing moved
+        self._h_cache: dict = {}
+        #: the router's per-path results (labels) for this query, cleared when a point moves
+        self.memo: dict = {}
         self.nodes = _Nodes(self)
         self.edges = _Edges(self)
 
@@ -156,6 +160,7 @@ class QueryGraph:
         """Put crossing point ``node`` at ``pos`` (mm) for the rest of this query; it stays in
         ``workspaces`` (those of its own that still contain the new position)."""
         self.moved[self.id(node)] = (tuple(float(c) for c in pos), tuple(workspaces))
+        self.memo.clear()  # what was derived from the old positions
 
     # -- edges -------------------------------------------------------------------------------
     def _arrays(self):
@@ -195,17 +200,45 @@ class QueryGraph:
         return {"kind": kind, "workspaces": ws,
                 "weight": float(np.linalg.norm(np.subtract(self._raw_pos(iv), self._raw_pos(iu))))}
 
+    def is_transfer(self, u, v) -> bool:
+        """Whether u -> v, an edge of this graph, is a transfer (``raw_edge(u, v)["kind"]``
+        without building the edge's attributes)."""
+        iu, iv = self.id(u), self.id(v)
+        n = self.n
+        if iu == n and iv == n + 1:
+            return self.direct is not None and self.direct[0] == "transfer"
+        if iu == n:
+            return iv in self.s_tr
+        if iv == n + 1:
+            return iu in self.g_tr
+        return self._arrays().is_transfer(iu, iv)
+
     def _raw_pos(self, i):
         return self._end_pos[i - self.n] if i >= self.n else self.A.pos[i]
 
     def length(self, path) -> float:
         """Length (mm) of a path of names at the current positions."""
-        return float(sum(math.dist(self.pos(a), self.pos(b)) for a, b in zip(path, path[1:])))
+        if self.moved:
+            return float(sum(math.dist(self.pos(a), self.pos(b)) for a, b in zip(path, path[1:])))
+        # Nothing moved (the alternatives' ranking): the stored positions, one array operation.
+        n = self.n
+        ids = np.array([self.id(a) for a in path], dtype=np.int64)
+        P = self.A.pos[np.minimum(ids, n - 1)] if n else np.zeros((len(ids), 3))
+        ends = ids >= n
+        P[ends] = self._end_pos[ids[ends] - n]
+        P = P.tolist()
+        return float(sum(math.dist(a, b) for a, b in zip(P, P[1:])))
 
     # -- search ------------------------------------------------------------------------------
-    def search(self, hidden_edges=(), hidden_nodes=()) -> list:
+    def search(self, hidden_edges=(), hidden_nodes=(), exact_h: bool = False) -> list:
         """Names of a shortest start -> goal path with ``hidden_edges`` ((u, v) name pairs) and
         every edge into ``hidden_nodes`` hidden, at the current positions.
+
+        ``exact_h``: use every node's exact length to the goal with nothing hidden as the A*
+        heuristic (one backward Dijkstra, ``fastsearch.to_goal``, kept for this query's arrays
+        until a point moves): the same length, far fewer nodes expanded when many searches
+        differ from the first only by a few hidden items (``graphs.search.alternative_paths``).
+        Without it, or once a point has moved, the straight distance.
 
         Raises nx.NetworkXNoPath when none is left."""
         n = self.n
@@ -215,6 +248,7 @@ class QueryGraph:
                 d = self.raw_edge(u, v)
                 if d is not None and d["kind"] == "inside":
                     self.unpruned = True
+                    self.memo.clear()
                     break
         A = self._arrays()
         blocked_n = np.zeros(n + 2, dtype=bool)
@@ -253,11 +287,21 @@ class QueryGraph:
                     g_in[m] = False
         s_nbr = self.s_nbr if not s_drop else \
             np.array([v for v in self.s_nbr.tolist() if v not in s_drop], dtype=np.int64)
+        hg = self._exact_h(A, P) if exact_h and not self.moved else None
         path = fastsearch.search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct, hidden_keys,
-                                 lists=self.rg.lists(A))
+                                 lists=self.rg.lists(A), hg=hg)
         if not path:
             raise nx.NetworkXNoPath("no route from 'start' to 'goal'")
         return [self.name(i) for i in path]
+
+    def _exact_h(self, A, P) -> np.ndarray:
+        """``fastsearch.to_goal`` on ``A`` with this query's edges into the goal (nothing
+        hidden: a lower bound for every search that hides something), cached per arrays."""
+        hit = self._h_cache.get(A.pruned)
+        if hit is None:
+            hit = fastsearch.to_goal(A, P, self.g_in, lists=self.rg.lists(A))
+            self._h_cache[A.pruned] = hit
+        return hit
 
     # -- networkx forms (tests, baselines, display) -------------------------------------------
     def overlay(self) -> nx.DiGraph:

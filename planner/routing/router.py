@@ -21,7 +21,9 @@ workspace, or an exit -> linked entry transfer (rule 13.2).
    ``planner.routing.fastsearch``); with ``k > 1`` alternatives by branching on the route's
    pivots (its transfers and crossing points, ``graphs.search.alternative_paths``),
    deduplicated by workspace sequence — Yen's k shortest simple paths drown in detour
-   variants on large graphs (minutes at 1,000 workspaces).
+   variants on large graphs (minutes at 1,000 workspaces). A branch is searched only when its
+   lower bound reaches the top of the queue, and with every node's exact length to the goal
+   (one backward Dijkstra per query) as the A* heuristic.
 3. **Refine**: the crossing points of each candidate are free corners; ``planner.routing.crossing``
    solves the little SOCP for the shortest polyline through them (Clarabel). The shortest
    refined candidate wins; a solver failure falls back to the representative points
@@ -526,20 +528,50 @@ def _query(rg: RouteGraph, start: np.ndarray, goal: np.ndarray, start_ws, goal_w
     yield _attach(rg, start, goal, start_ws, goal_ws).materialise()
 
 
+def _reaches(rg: RouteGraph, start_ws, goal_ws) -> bool:
+    """``_reachable`` with each start workspace's reachable set cached on the graph (a
+    breadth-first search of the workspace graph costs more than the rest of a small query)."""
+    from scipy.sparse.csgraph import breadth_first_order
+
+    pos = rg.wset.position_of
+    goals = {pos(w) for w in goal_ws}
+    for w in start_ws:
+        i = pos(w)
+        seen = rg._once(("reach_from", i), lambda: frozenset(breadth_first_order(
+            rg.reach, i, directed=True, return_predecessors=False).tolist()))
+        if not goals.isdisjoint(seen):
+            return True
+    return False
+
+
 def _pivots(G: nx.DiGraph, path: list) -> list:
     """What identifies a route for the k-alternatives: its transfers and crossing points."""
     out = []
+    fast = isinstance(G, QueryGraph)
     for u, v in zip(path, path[1:]):
-        if G.edges[u, v]["kind"] == "transfer":
+        if (G.is_transfer(u, v) if fast else G.edges[u, v]["kind"] == "transfer"):
             out.append((u, v))
-        elif G.nodes[v]["kind"] == "crossing":
+        elif (G.kind(G.id(v)) if fast else G.nodes[v]["kind"]) == "crossing":
             out.append(v)
     return out
 
 
 def _label(G: nx.DiGraph, path: list) -> tuple[list, tuple[int, ...]]:
     """Choose one workspace per inside edge (fewest changes, greedy with look-ahead) and the
-    workspace sequence. Returns (segments, sequence); a segment is (kind, ws tuple, u, v)."""
+    workspace sequence. Returns (segments, sequence); a segment is (kind, ws tuple, u, v).
+    On a ``QueryGraph`` memoised per path until a point moves (the alternatives' key, their
+    lower bound and their solve label the same path)."""
+    if isinstance(G, QueryGraph):
+        key = tuple(path)
+        hit = G.memo.get(("label", key))
+        if hit is None:
+            hit = _label_edges(G, path)
+            G.memo[("label", key)] = hit
+        return list(hit[0]), hit[1]
+    return _label_edges(G, path)
+
+
+def _label_edges(G, path: list) -> tuple[list, tuple[int, ...]]:
     edges = [(u, v, G.edges[u, v]) for u, v in zip(path, path[1:])]
     segs, prev = [], None
     for i, (u, v, d) in enumerate(edges):
@@ -590,6 +622,8 @@ def _relabelings(G, path: list, segs: list):
     given decides the corner's region (a start in boxes 4 and 6 going to box 2 may cross
     through 4 ∩ 2 or 6 ∩ 2). Each variant stays legal: every label holds both ends."""
     yield segs
+    if MAX_RELABELS <= 0:
+        return  # (the scan below reads every edge's workspaces: not free on a long path)
     tried = 0
     for i, (kind, ws, u, v) in enumerate(segs):
         if kind != "inside":
@@ -903,23 +937,33 @@ def _repair(rg: RouteGraph, G, chain, length: float, vetoed):
     return chain, length, changed
 
 
-def _realise(rg: RouteGraph, G: QueryGraph, path: list, start: np.ndarray, goal: np.ndarray,
-             options: RouteOptions, robot: str, vetoed=frozenset(), repair: bool = True):
-    """Graph path -> (verified Route, per move the graph edges it came from, the solved
-    crossing corners {node: (3,) mm} — empty when the solver was not used or failed).
+@dataclass
+class _Solved:
+    """A graph path after the corner solve (and maybe the repair), before it is emitted.
 
-    After the corner solve the box sequence is repaired locally (``_repair``), so the route's
-    corners and ``path_nodes`` may name crossing points that the searched path did not;
-    ``vetoed`` edges are never re-introduced by the repair."""
-    wset = rg.wset
+    ``chain`` = (path names, segments, per segment the graph edges it came from, corners
+    (n, 3) mm, free (n,) bool); ``length`` mm = the polyline through the corners (unrounded);
+    ``solved`` = the solver's optimum was used (``chain`` may then be repaired)."""
+
+    chain: tuple
+    length: float
+    solved: bool
+    repaired: bool
+    graph_len: float
+    seq: tuple
+    notes: list
+
+
+def _solve(rg: RouteGraph, G: QueryGraph, path: list, options: RouteOptions,
+           vetoed=frozenset(), repair: bool = True) -> _Solved:
+    """The corner solve of a graph path, then (``repair``) the local repair (``_repair``)."""
     segs, seq = _label(G, path)
     P = np.array([G.nodes[n]["pos"] for n in path], dtype=float)
     graph_len = float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum()) if len(P) > 1 else 0.0
     free = np.array([G.nodes[n]["kind"] == "crossing" for n in path])
     notes: list[str] = []
-    refined = False
-    corners: dict = {}
     orig = [[(u, v)] for _, _, u, v in segs]
+    out = _Solved((list(path), segs, orig, P, free), graph_len, False, False, graph_len, seq, notes)
     if free.any() and options.refine:
         best = None
         for cand in _relabelings(G, path, segs):
@@ -929,15 +973,121 @@ def _realise(rg: RouteGraph, G: QueryGraph, path: list, start: np.ndarray, goal:
                 best = (res, cand)
         res, segs = best
         if res.refined:
-            chain = (list(path), list(segs), orig, res.points, free)
+            out = _Solved((list(path), list(segs), orig, res.points, free), res.length, True,
+                          False, graph_len, _sequence(G, path, segs), notes)
             if repair:
-                chain, _, _ = _repair(rg, G, chain, res.length, vetoed)
-            path, segs, orig, P, free = chain
-            refined = True
-            corners = {path[k]: P[k].copy() for k in np.flatnonzero(free)}
-        elif res.status != "no free corner":
-            notes.append(f"crossing points not optimised ({res.status}); representative points used")
-        seq = _sequence(G, path, segs)
+                out = _repaired(rg, G, out, vetoed)
+        else:
+            if res.status != "no free corner":
+                notes.append(f"crossing points not optimised ({res.status}); "
+                             "representative points used")
+            out.seq = _sequence(G, path, segs)
+            out.chain = (list(path), segs, orig, P, free)
+    return out
+
+
+def _repaired(rg: RouteGraph, G: QueryGraph, sol: _Solved, vetoed) -> _Solved:
+    """``sol`` after the local repair (unchanged if it was not solved or already repaired)."""
+    if not sol.solved or sol.repaired:
+        return sol
+    chain, length, _ = _repair(rg, G, sol.chain, sol.length, vetoed)
+    return _Solved(chain, length, True, True, sol.graph_len, _sequence(G, chain[0], chain[1]),
+                   sol.notes)
+
+
+#: mm per corner: how far rounding to 0.001 mm (and merging collinear corners) can move an
+#: emitted route's length from its solved length — a bound, with margin (each corner moves
+#: <= 0.00087 mm, so each segment changes by <= 0.0018 mm). Alternatives whose solved length
+#: is this close to the best's are emitted and compared as emitted, as always.
+_EMIT_SLACK_MM = 0.005
+
+
+#: mm added to the lower-bound test of an alternative (``plan_routes``): far more than the
+#: rounding of the corners a repair can insert could change (0.005 mm per corner).
+_LB_MARGIN_MM = 1.0
+
+
+def _lower_bound(rg: RouteGraph, G: QueryGraph, path: list) -> float:
+    """A proven lower bound (mm) on the corner-solved length of a graph path, without solving.
+
+    The fixed corners (start, exit/entry points, goal) split the route into stretches; in a
+    stretch from p to r every free corner x lies in both boxes a, b of its region (a ∩ b), so
+    the stretch is at least |p - x| + |x - r| >= max(d(p, a), d(p, b)) + max(d(r, a), d(r, b))
+    (d: distance to the whole box, a superset of the shrunk region), and at least |p - r|.
+    The bound is the sum over stretches of the largest of these."""
+    segs, _ = _label(G, path)
+    P = np.array([G.nodes[n]["pos"] for n in path], dtype=float)
+    free = np.array([G.nodes[n]["kind"] == "crossing" for n in path])
+    fixed = np.flatnonzero(~free)
+    if len(fixed) < 2:
+        return 0.0
+    total = float(np.linalg.norm(np.diff(P[fixed], axis=0), axis=1).sum())
+    fk = np.flatnonzero(free)
+    if not len(fk):
+        return total
+    w = rg.wset
+    pos = w.position_of
+    boxes = np.array([[pos(segs[k - 1][1][-1]), pos(segs[k][1][0])] for k in fk], dtype=np.int64)
+    j = np.searchsorted(fixed, fk)  # stretch of each free corner: fixed[j - 1] .. fixed[j]
+    ends = np.stack([P[fixed[j - 1]], P[fixed[j]]], axis=1)                   # (nf, 2, 3)
+    o, R, d = w.origins[boxes], w.rotations[boxes], w.dims[boxes]             # (nf, 2, ...)
+    # u[f, e, b] = R_b^T (end e - o_b): local coordinates (R's columns are the local axes).
+    u = np.einsum("fbji,fej->febi", R, ends) - np.einsum("fbji,fbj->fbi", R, o)[:, None]
+    dist = np.linalg.norm(u - np.clip(u, 0.0, d[:, None]), axis=-1).max(axis=2)  # (nf, 2)
+    via = dist.sum(axis=1)
+    straight = np.linalg.norm(ends[:, 1] - ends[:, 0], axis=1)
+    gain = np.zeros(len(fixed) - 1)
+    np.maximum.at(gain, j - 1, via - straight)
+    return total + float(np.maximum(gain, 0.0).sum())
+
+
+def _slack(sol: _Solved) -> float:
+    return _EMIT_SLACK_MM * (len(sol.chain[0]) + 1)
+
+
+def _emit_ranked(rg: RouteGraph, G: QueryGraph, sols: list, start, goal, options: RouteOptions,
+                 robot: str, everything: bool = True, replaced: bool = False) -> list:
+    """[(route, origin, corners, index in sols)] sorted by emitted length (ties: by index).
+    ``everything`` False: only the solved paths that might be the shortest once emitted (solved
+    length within ``_slack`` of the shortest emitted one); the first item is the same.
+    ``replaced`` (with ``everything`` False: the caller replaces the first item by its repair):
+    when a single path can be the shortest once emitted, it is not emitted at all — the
+    first item is then ``(None, None, None, index)``."""
+    order = sorted(range(len(sols)), key=lambda i: sols[i].length)
+    if replaced and not everything:
+        i0 = order[0]
+        top = sols[i0].length + _slack(sols[i0])
+        if all(sols[i].length - _slack(sols[i]) > top for i in order[1:]):
+            return [(None, None, None, i0)]
+    out: list = []
+    for i in order:
+        if not everything and out and \
+                sols[i].length - _slack(sols[i]) > min(f[0].length_mm for f in out):
+            break  # sorted by solved length: every later one is longer still
+        out.append(_emit(rg, G, sols[i], start, goal, options, robot) + (i,))
+    out.sort(key=lambda f: (f[0].length_mm, f[3]))
+    return out
+
+
+def _realise(rg: RouteGraph, G: QueryGraph, path: list, start: np.ndarray, goal: np.ndarray,
+             options: RouteOptions, robot: str, vetoed=frozenset(), repair: bool = True):
+    """Graph path -> (verified Route, per move the graph edges it came from, the solved
+    crossing corners {node: (3,) mm} — empty when the solver was not used or failed).
+
+    After the corner solve the box sequence is repaired locally (``_repair``), so the route's
+    corners and ``path_nodes`` may name crossing points that the searched path did not;
+    ``vetoed`` edges are never re-introduced by the repair."""
+    return _emit(rg, G, _solve(rg, G, path, options, vetoed, repair), start, goal, options,
+                 robot)
+
+
+def _emit(rg: RouteGraph, G: QueryGraph, sol: _Solved, start: np.ndarray, goal: np.ndarray,
+          options: RouteOptions, robot: str):
+    """A solved path -> (verified Route, origins, corners) as ``_realise`` returns them."""
+    wset = rg.wset
+    path, segs, orig, P, free = sol.chain
+    refined, notes, seq, graph_len = sol.solved, list(sol.notes), sol.seq, sol.graph_len
+    corners = {path[k]: P[k].copy() for k in np.flatnonzero(free)} if refined else {}
     # Poses, rounded as the program writes them (the start stays exact: the robot is there).
     ypr = _orientations(options, wset.convention, start, goal, P)
     poses = np.hstack([P, ypr])
@@ -996,10 +1146,13 @@ def _realise(rg: RouteGraph, G: QueryGraph, path: list, start: np.ndarray, goal:
 
 
 def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions(),
-                leg_check: Callable[[Move], str | None] | None = None) -> list[Route]:
+                leg_check: Callable[[Move], str | None] | None = None, *,
+                best_only: bool = False) -> list[Route]:
     """Up to ``options.k`` legal routes with distinct workspace sequences, shortest first.
 
     See ``plan_route``; this returns the alternatives too (the first is ``plan_route``'s).
+    ``best_only`` (``plan_route``): without ``leg_check`` only the first is needed, so the
+    alternatives that cannot be shorter once emitted are not emitted (nor returned).
     """
     wset, robot, _ = _unpack(cell_or_set)
     _check_options(wset, options)
@@ -1031,7 +1184,7 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
         notes.append(f"goal moved {np.linalg.norm(rounded[:3] - goal[:3]):.4f} mm into "
                      f"workspace {w} so that its 3-decimal form is inside")
     goal = rounded
-    if not _reachable(rg, start_ws, goal_ws):
+    if not _reaches(rg, start_ws, goal_ws):
         raise NoRoute(f"no legal route from workspace(s) {list(start_ws)} to "
                       f"workspace(s) {list(goal_ws)}: no chain of exit->entry paths "
                       "and intersections joins them")
@@ -1041,7 +1194,11 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
 
     for attempt in range(options.max_reroutes + 1):
         def search(h_edges, h_nodes):
-            return q.search(vetoed | h_edges, h_nodes)
+            # The exact heuristic for the alternatives (one backward Dijkstra, ~2 searches'
+            # cost): each differs from the first path by a few hidden pivots, so each search
+            # expands little more than its own detour. The first search (k = 1: the only one)
+            # does not need it.
+            return q.search(vetoed | h_edges, h_nodes, exact_h=bool(h_edges or h_nodes))
 
         try:
             paths = gsearch.alternative_paths(
@@ -1056,15 +1213,39 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
         # Alternatives are compared after one corner solve each; only the shortest is repaired
         # (and alternated): a repair costs several solves, and repairing every alternative
         # found nothing shorter on the peer problems (REPAIR_ALL = True restores it).
-        found = [_realise(rg, q, p, start, goal, options, robot, vetoed,
-                          repair=REPAIR_ALL or len(paths) == 1) for p in paths]
-        found.sort(key=lambda ro: ro[0].length_mm)
-        if len(paths) > 1 and not REPAIR_ALL and options.refine:
-            found[0] = _realise(rg, q, list(found[0][0].path_nodes), start, goal, options, robot,
-                                vetoed)
+        replace = len(paths) > 1 and not REPAIR_ALL and options.refine
+        if replace and best_only and leg_check is None:
+            # Only the best is wanted: an alternative whose proven lower bound is above the
+            # best solved so far (by more than what rounding and the repair's margin could
+            # change) can be neither the best nor a near tie: it is not solved.
+            sols = []
+            for p in paths:
+                if sols:
+                    b = min(sols, key=lambda x: x.length)
+                    if _lower_bound(rg, q, p) - _EMIT_SLACK_MM * (len(p) + 1) \
+                            > b.length + _slack(b) + _LB_MARGIN_MM:
+                        continue
+                sols.append(_solve(rg, q, p, options, vetoed, repair=False))
+        else:
+            sols = [_solve(rg, q, p, options, vetoed, repair=REPAIR_ALL or len(paths) == 1)
+                    for p in paths]
+        found = _emit_ranked(rg, q, sols, start, goal, options, robot,
+                             everything=not best_only or leg_check is not None, replaced=replace)
+        if replace:
+            i0 = found[0][3]  # the best as emitted; its repair starts from its own solve
+            found[0] = _emit(rg, q, _repaired(rg, q, sols[i0], vetoed), start, goal, options,
+                             robot) + (i0,)
         if options.refine:
-            found[0] = _alternate(rg, q, found[0], vetoed, start, goal, options, robot)
+            found[0] = _alternate(rg, q, found[0][:3], vetoed, start, goal, options, robot) \
+                + (found[0][3],)
+            if best_only and leg_check is None:
+                # Only what could still be shorter than the best once emitted.
+                done = {f[3] for f in found}
+                found += [_emit(rg, q, sols[i], start, goal, options, robot) + (i,)
+                          for i in range(len(sols)) if i not in done
+                          and sols[i].length - _slack(sols[i]) <= found[0][0].length_mm]
             found.sort(key=lambda ro: ro[0].length_mm)
+        found = [f[:3] for f in found]
         if leg_check is None:
             return [_with_notes(r, notes, "") if notes else r for r, _, _ in found]
         ok = []
@@ -1160,4 +1341,4 @@ def plan_route(cell_or_set, start, goal, options: RouteOptions = RouteOptions(),
     RouteInternalError
         The router built a move the legality check refuses (a bug; nothing is emitted).
     """
-    return plan_routes(cell_or_set, start, goal, options, leg_check)[0]
+    return plan_routes(cell_or_set, start, goal, options, leg_check, best_only=True)[0]
