@@ -663,15 +663,20 @@ def _newton(robot: RobotModel, oMdes: pin.SE3, q: np.ndarray, lo: np.ndarray, hi
     (needed for large errors, i.e. cold starts); a warm sample's error is tiny and the plain
     Jacobian is enough there (``_newton_warm``, the same iterates with fewer calls).
     """
-    if not exact:
-        return _newton_warm(robot.model, robot.data, robot.frame_id, oMdes, q, lo, hi, max_iter,
-                            tol_p, tol_r, _EYE6 * damping)
-    model, data, fid = robot.model, robot.data, robot.frame_id
-    eye = _EYE6 * damping
+    return _newton_warm(robot.model, robot.data, robot.frame_id, oMdes, q, lo, hi, max_iter,
+                        tol_p, tol_r, _EYE6 * damping, exact)
+
+
+def _newton_warm(model, data, fid: int, oMdes: pin.SE3, q: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                 max_iter: int, tol_p: float, tol_r: float, eye: np.ndarray, exact: bool = False):
+    """``_newton`` on Pinocchio's objects directly (the warm loop calls it per sample), with few
+    calls: ``computeJointJacobians`` does the forward kinematics too (its placements are
+    bit-identical to ``forwardKinematics``'), so one pass per iteration gives the error and,
+    if needed, the Jacobian; the convergence test runs on Python floats. ``eye``: damping * I;
+    ``exact``: the step through Jlog6 (cold starts)."""
     q = q.copy()
     J = None
     for it in range(max_iter + 1):
-        # computeJointJacobians does the forward kinematics too (bit-identical placements)
         pin.computeJointJacobians(model, data, q)
         iMd = pin.updateFramePlacement(model, data, fid).actInv(oMdes)
         err = pin.log6(iMd).vector
@@ -683,42 +688,15 @@ def _newton(robot: RobotModel, oMdes: pin.SE3, q: np.ndarray, lo: np.ndarray, hi
         if it == max_iter:
             break
         J = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL)
-        # d/dq log6(oMf^-1 oMdes) = -Jlog6(oMdes^-1 oMf) J: the step solves Jl dq = err.
-        Jl = pin.Jlog6(iMd.inverse()) @ J
+        # d/dq log6(oMf^-1 oMdes) = -Jlog6(oMdes^-1 oMf) J: the exact step solves Jl dq = err;
+        # a warm sample's error is tiny and the plain Jacobian is enough there.
+        Jl = pin.Jlog6(iMd.inverse()) @ J if exact else J
         # lapack's SPD solve directly: numpy.linalg.solve spends ~4 us in Python-side checks.
         A = Jl @ Jl.T + eye
         x, info = lapack.dposv(A, err)[1:]
         if info != 0:
             x = np.linalg.lstsq(A, err, rcond=None)[0]
         q += Jl.T @ x
-        np.minimum(np.maximum(q, lo, out=q), hi, out=q)
-    return q, False, J
-
-
-def _newton_warm(model, data, fid: int, oMdes: pin.SE3, q: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                 max_iter: int, tol_p: float, tol_r: float, eye: np.ndarray):
-    """``_newton`` with ``exact=False`` (a warm sample), the same iterates and result, with fewer
-    calls: ``computeJointJacobians`` does the forward kinematics too (its placements are
-    bit-identical to ``forwardKinematics``'), so one pass per iteration gives the error and,
-    if needed, the Jacobian; the convergence test runs on Python floats. ``eye``: damping * I."""
-    q = q.copy()
-    J = None
-    for it in range(max_iter + 1):
-        pin.computeJointJacobians(model, data, q)
-        err = pin.log6(pin.updateFramePlacement(model, data, fid).actInv(oMdes)).vector
-        e0, e1, e2, e3, e4, e5 = err.tolist()
-        if math.sqrt(e0 * e0 + e1 * e1 + e2 * e2) < tol_p and math.sqrt(e3 * e3 + e4 * e4 + e5 * e5) < tol_r:
-            if J is None:
-                J = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL)
-            return q, True, J
-        if it == max_iter:
-            break
-        J = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL)
-        A = J @ J.T + eye
-        x, info = lapack.dposv(A, err)[1:]
-        if info != 0:
-            x = np.linalg.lstsq(A, err, rcond=None)[0]
-        q += J.T @ x
         np.minimum(np.maximum(q, lo, out=q), hi, out=q)
     return q, False, J
 
