@@ -608,39 +608,6 @@ def _sequence(G, path: list, segs: list) -> tuple[int, ...]:
     return tuple(seq)
 
 
-#: How many other labellings of a path's inside edges the corner solve tries besides the
-#: greedy one (one edge next to a free corner given another of its workspaces at a time).
-#: 0 since the local repair (``_repair``): each variant cost a whole corner solve, and with the
-#: repair they found nothing shorter on the peer problems or the exhaustive oriented reference
-#: (tests/routing/test_exhaustive_oriented.py, test_optimal_routes.py seed 12 included).
-MAX_RELABELS = 0
-
-
-def _relabelings(G, path: list, segs: list):
-    """The greedy labelling, then variants: a free corner between segments labelled a and b
-    must lie in a ∩ b, so when an inside edge lies in several workspaces, which one it is
-    given decides the corner's region (a start in boxes 4 and 6 going to box 2 may cross
-    through 4 ∩ 2 or 6 ∩ 2). Each variant stays legal: every label holds both ends."""
-    yield segs
-    if MAX_RELABELS <= 0:
-        return  # (the scan below reads every edge's workspaces: not free on a long path)
-    tried = 0
-    for i, (kind, ws, u, v) in enumerate(segs):
-        if kind != "inside":
-            continue
-        if G.nodes[u]["kind"] != "crossing" and G.nodes[v]["kind"] != "crossing":
-            continue
-        for w in G.edges[u, v]["workspaces"]:
-            if w == ws[0]:
-                continue
-            if tried >= MAX_RELABELS:
-                return
-            tried += 1
-            alt = list(segs)
-            alt[i] = ("inside", (w,), u, v)
-            yield alt
-
-
 def _orientations(options: RouteOptions, conv: str, start: np.ndarray, goal: np.ndarray,
                   P: np.ndarray) -> np.ndarray:
     """(n, 3) yaw, pitch, roll per corner."""
@@ -965,13 +932,12 @@ def _solve(rg: RouteGraph, G: QueryGraph, path: list, options: RouteOptions,
     orig = [[(u, v)] for _, _, u, v in segs]
     out = _Solved((list(path), segs, orig, P, free), graph_len, False, False, graph_len, seq, notes)
     if free.any() and options.refine:
-        best = None
-        for cand in _relabelings(G, path, segs):
-            res = shortest_polyline(P, free, _regions(rg, cand, free))
-            if best is None or (res.refined and (not best[0].refined
-                                                 or res.length < best[0].length - 1e-9)):
-                best = (res, cand)
-        res, segs = best
+        # One solve with the greedy labelling (``_label``). Trying other labellings of an
+        # inside edge that lies in several workspaces (which intersection its free corner
+        # uses) cost a whole solve each and, since the local repair, found nothing shorter on
+        # the peer problems or the exhaustive oriented reference (test_optimal_routes.py seed
+        # 12 included): the repair's box insertion reaches those corners.
+        res = shortest_polyline(P, free, _regions(rg, segs, free))
         if res.refined:
             out = _Solved((list(path), list(segs), orig, res.points, free), res.length, True,
                           False, graph_len, _sequence(G, path, segs), notes)
@@ -1212,8 +1178,8 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
             raise NoRoute(f"every route found was vetoed; last: {last_reason}") from None
         # Alternatives are compared after one corner solve each; only the shortest is repaired
         # (and alternated): a repair costs several solves, and repairing every alternative
-        # found nothing shorter on the peer problems (REPAIR_ALL = True restores it).
-        replace = len(paths) > 1 and not REPAIR_ALL and options.refine
+        # found nothing shorter on the peer problems.
+        replace = len(paths) > 1 and options.refine
         if replace and best_only and leg_check is None:
             # Only the best is wanted: an alternative whose proven lower bound is above the
             # best solved so far (by more than what rounding and the repair's margin could
@@ -1227,8 +1193,7 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
                         continue
                 sols.append(_solve(rg, q, p, options, vetoed, repair=False))
         else:
-            sols = [_solve(rg, q, p, options, vetoed, repair=REPAIR_ALL or len(paths) == 1)
-                    for p in paths]
+            sols = [_solve(rg, q, p, options, vetoed, repair=len(paths) == 1) for p in paths]
         found = _emit_ranked(rg, q, sols, start, goal, options, robot,
                              everything=not best_only or leg_check is not None, replaced=replace)
         if replace:
@@ -1266,9 +1231,6 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
             return [_with_notes(r, notes, "") if notes else r for r in ok]
     raise NoRoute(f"no route survived {options.max_reroutes} re-routes; last: {last_reason}")
 
-
-#: Repair every k-alternative, not only the shortest (plan_routes).
-REPAIR_ALL = False
 
 #: How many times the corners move onto the solver's optimum and the search runs again.
 MAX_ALTERNATIONS = 8

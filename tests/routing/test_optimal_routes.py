@@ -70,9 +70,9 @@ def _oriented_problem(seed, n=7):
 
 @pytest.mark.parametrize("seed", [0, 3, 7, 12, 15, 21])
 def test_route_never_longer_than_exhaustive_reference_on_oriented_sets(seed):
-    """k=1 (no alternatives): search, corner solve with relabelling, alternation. Seed 12 was
-    1.3 % longer before the relabelling (a start in two boxes; the corner was confined to the
-    wrong pair's intersection)."""
+    """k=1 (no alternatives): search, corner solve, local repair, alternation. Seed 12 was
+    1.3 % longer in session 3 before the relabelling that the local repair has since replaced
+    (a start in two boxes; the corner was confined to the wrong pair's intersection)."""
     prob = _oriented_problem(seed)
     if prob is None:
         pytest.fail("the generator gave no component of 3 boxes: choose another seed")
