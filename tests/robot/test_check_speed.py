@@ -15,6 +15,7 @@ from planner.robot import meshes
 from planner.robot.collision import CollisionOptions, check_leg, make_scene
 from planner.rules.validation import load_cell
 
+from bound_checks import assert_projection_bound_below_exact, worst_displacement_ratio  # tests/robot
 from reference_check import reference_check_leg  # tests/robot
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
@@ -41,24 +42,12 @@ def test_motion_bound_encloses_every_mesh_vertex_displacement(ur5):
     configurations on the piece (dense samples), on random pieces of up to 30 deg per joint."""
     cell = Cell(WorkspaceSet(()), robot=RobotSpec(), obstacles=(Shape("sphere", (1.0,), Pose(5000, 0, 0), "far"),))
     scene = make_scene(cell, ur5)
-    lm = meshes.link_meshes(ur5)
     rng = np.random.default_rng(7)
-    obst = [k for k in range(len(scene.pa)) if not scene.is_self[k]]
-    worst = 0.0
+    pieces = []
     for _ in range(8):
         qa = rng.uniform(-170, 170, 6)
-        qb = qa + rng.uniform(-30, 30, 6)
-        path = col._Path(scene, ur5, np.radians(np.stack([qa, qb])), np.array([0.0, 1.0]))
-        delta = path.delta(np.array([0]), np.array([1]))[0]
-        S = np.linspace(qa, qb, 25)
-        R, t = kin.joint_transforms_many(ur5, S)
-        for k in obst:
-            part = scene.parts[scene.pa[k]]
-            V = next(m for m in lm if m.name == part.name).vertices
-            P = np.einsum("sij,nj->sni", R[:, part.joint], V) + t[:, part.joint][:, None]
-            moved = max(np.linalg.norm(P - P[0], axis=-1).max(), np.linalg.norm(P - P[-1], axis=-1).max())
-            assert moved <= delta[k] + 1e-6, (part.name, moved, delta[k])
-            worst = max(worst, moved / delta[k])
+        pieces.append((qa, qa + rng.uniform(-30, 30, 6)))
+    worst = worst_displacement_ratio(scene, ur5, pieces)
     assert worst > 0.3  # the bound is not vacuous: within ~3x of the real motion somewhere
 
 
@@ -118,14 +107,7 @@ def test_projection_bound_never_exceeds_the_exact_distance(name):
     ctx = make_context(cell)
     scene, robot = ctx.scene, ctx.robot
     Q = np.radians(np.random.default_rng(4).uniform(-170, 170, (6, robot.nq)))
-    path = col._Path(scene, robot, Q, np.linspace(0, 1, len(Q)))
-    I, K = np.nonzero(np.ones(path.D.shape, bool))
-    gap = col._separation(scene, path.R, path.t, path.c, I, K)
-    path.evaluate(np.ones(path.D.shape, bool), np.full(len(scene.pa), np.inf))
-    exact = path.D[I, K]
-    assert path.X.all()
-    assert (gap <= exact + 1e-6).all(), np.max(gap - exact)
-    assert (np.abs(gap - exact) < 1.0).sum() >= 3  # not vacuous
+    assert_projection_bound_below_exact(scene, robot, Q)
 
 
 def test_fixed_base_links_against_obstacles_E605(ur5):

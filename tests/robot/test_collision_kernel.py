@@ -17,6 +17,8 @@ from planner.robot.context import make_context
 from planner.robot.kinematics import load_robot
 from planner.rules.validation import load_cell
 
+from bound_checks import assert_projection_bound_below_exact  # tests/robot
+
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 #: the two paths do the same operations in the same order; on a machine whose BLAS does a dot
 #: product otherwise than the kernel's fused chain they may differ by rounding (~1e-13 mm)
@@ -81,14 +83,7 @@ def test_the_kernel_bound_never_exceeds_the_exact_distance(name, every_kind):
         scene, robot = ctx.scene, ctx.robot
     assert ik_kernel.warm() and collision_kernel.warm()
     Q = np.radians(np.random.default_rng(3).uniform(-170, 170, (8, robot.nq)))
-    path = col._Path(scene, robot, Q, np.linspace(0, 1, len(Q)))
-    I, K = np.nonzero(np.ones(path.D.shape, bool))
-    gap = col._separation(scene, path.R, path.t, path.c, I, K)
-    path.evaluate(np.ones(path.D.shape, bool), np.full(len(scene.pa), np.inf))
-    exact = path.D[I, K]
-    assert path.X.all()
-    assert (gap <= exact + 1e-6).all(), np.max(gap - exact)
-    assert (np.abs(gap - exact) < 1.0).sum() >= 3  # not vacuous: tight somewhere
+    assert_projection_bound_below_exact(scene, robot, Q)  # the compiled bound (ik loaded)
 
 
 def test_leg_checks_agree_with_and_without_the_kernel(every_kind, monkeypatch):

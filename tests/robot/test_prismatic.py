@@ -8,12 +8,12 @@ import pytest
 from planner.model.cell import Cell, Pose, RobotSpec, Shape
 from planner.model.errors import WspcError
 from planner.model.workspace import Workspace, WorkspaceSet
-from planner.robot import collision as col
 from planner.robot import kinematics as kin
-from planner.robot import meshes
 from planner.robot.collision import make_scene
 from planner.robot.context import make_context
 from planner.robot.recovery import plan_recovery, recovery_program
+
+from bound_checks import worst_displacement_ratio  # tests/robot
 
 RAIL_MM = 2000.0
 RAIL_V_MM_S = 500.0
@@ -168,23 +168,7 @@ def _displacement_check(robot, pieces):
     """The per-piece motion bound ``_Path.delta`` encloses the largest displacement of any vertex
     of each link's real mesh between any two configurations on the piece (dense samples)."""
     cell = Cell(WorkspaceSet(()), robot=robot.spec, obstacles=(Shape("sphere", (1.0,), Pose(9000, 0, 0), "far"),))
-    scene = make_scene(cell, robot)
-    lm = meshes.link_meshes(robot)
-    obst = [k for k in range(len(scene.pa)) if not scene.is_self[k]]
-    worst = 0.0
-    for qa, qb in pieces:
-        path = col._Path(scene, robot, kin.to_model(robot, np.stack([qa, qb])), np.array([0.0, 1.0]))
-        delta = path.delta(np.array([0]), np.array([1]))[0]
-        S = np.linspace(qa, qb, 25)
-        R, t = kin.joint_transforms_many(robot, S)
-        for k in obst:
-            part = scene.parts[scene.pa[k]]
-            V = next(m for m in lm if m.name == part.name).vertices
-            P = np.einsum("sij,nj->sni", R[:, part.joint], V) + t[:, part.joint][:, None]
-            moved = max(np.linalg.norm(P - P[0], axis=-1).max(), np.linalg.norm(P - P[-1], axis=-1).max())
-            assert moved <= delta[k] + 1e-6, (part.name, moved, delta[k])
-            worst = max(worst, moved / delta[k])
-    return worst
+    return worst_displacement_ratio(make_scene(cell, robot), robot, pieces)
 
 
 def test_motion_bound_encloses_a_rail_step(robot):
