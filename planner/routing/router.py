@@ -761,11 +761,10 @@ def _insertions(rg: RouteGraph, G, path, segs, P, free, vetoed, speculative=Fals
             c = nums[i]
             if c in (a, b):
                 continue
-            n_ac, n_cb = _crossing_name(G, a, c), _crossing_name(G, c, b)
-            if n_ac is None or n_cb is None or n_ac == n_cb or n_ac in taken or n_cb in taken:
+            names = _via(G, a, c, b, taken, (segs[k - 1][2], segs[k][3]), vetoed)
+            if names is None:
                 continue
-            if {(segs[k - 1][2], n_ac), (n_ac, n_cb), (n_cb, segs[k][3])} & vetoed:
-                continue
+            n_ac, n_cb = names
             ia, ib = rg.wset.position_of(a), rg.wset.position_of(b)
             A13, b13 = HA[[ia, i]].reshape(-1, 3), Hb[[ia, i]].reshape(-1)
             A23, b23 = HA[[i, ib]].reshape(-1, 3), Hb[[i, ib]].reshape(-1)
@@ -778,6 +777,19 @@ def _insertions(rg: RouteGraph, G, path, segs, P, free, vetoed, speculative=Fals
             out.append((k,) + best[1:])
             used.update(best[2:4])
     return out
+
+
+def _via(G, a, c, b, used, ends, vetoed):
+    """The crossing points (names a∩c, c∩b) through which a path from ``ends[0]`` to
+    ``ends[1]`` could go through box c instead of meeting a and b directly: None when either
+    does not exist, they are one point, one is already on the path (``used``) or an edge of
+    the detour is vetoed."""
+    n_ac, n_cb = _crossing_name(G, a, c), _crossing_name(G, c, b)
+    if n_ac is None or n_cb is None or n_ac == n_cb or n_ac in used or n_cb in used:
+        return None
+    if {(ends[0], n_ac), (n_ac, n_cb), (n_cb, ends[1])} & vetoed:
+        return None
+    return n_ac, n_cb
 
 
 def _common_neighbours(rg: RouteGraph, a: int, b: int) -> np.ndarray:
@@ -801,11 +813,10 @@ def _detour_box(rg: RouteGraph, G, a, b, x, p0, p1, used, uv, vetoed):
         c = nums[i]
         if c in (a, b):
             continue
-        n_ac, n_cb = _crossing_name(G, a, c), _crossing_name(G, c, b)
-        if n_ac is None or n_cb is None or n_ac == n_cb or n_ac in used or n_cb in used:
+        names = _via(G, a, c, b, used, uv, vetoed)
+        if names is None:
             continue
-        if {(uv[0], n_ac), (n_ac, n_cb), (n_cb, uv[1])} & vetoed:
-            continue
+        n_ac, n_cb = names
         r_ac, r_cb = np.asarray(G.nodes[n_ac]["pos"]), np.asarray(G.nodes[n_cb]["pos"])
         est = np.linalg.norm(r_ac - p0) + np.linalg.norm(r_cb - r_ac) + np.linalg.norm(p1 - r_cb)
         if est < here - 1e-9 and (best is None or est < best[0]):
