@@ -157,8 +157,7 @@ def _search_times(rg: routing.RouteGraph, queries, *, baseline: bool):
             sw = routing._containing(wset, s, rg.active)
             gw = routing._containing(wset, g, rg.active)
             q = routing._attach(rg, s, g, sw, gw)
-            U = nx.compose(q.overlay(), rg.G)
-            U.add_edges_from(q.overlay().edges(data=True))
+            U = q.materialise()  # the networkx union of the query and the graph
             t0 = time.perf_counter()
             L = nx.dijkstra_path_length(U, "start", "goal", weight="weight")
             base.append((time.perf_counter() - t0, L))

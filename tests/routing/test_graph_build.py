@@ -142,6 +142,5 @@ def test_benchmark_queries_all_have_a_point_level_route(seed, n):
         sw = routing._containing(wset, s, rg.active)
         gw = routing._containing(wset, g, rg.active)
         q = routing._attach(rg, s, g, sw, gw)
-        U = nx.compose(q.overlay(), rg.G)
-        U.add_edges_from(q.overlay().edges(data=True))
+        U = q.materialise()  # the networkx union of the query and the graph
         assert nx.has_path(U, "start", "goal")
