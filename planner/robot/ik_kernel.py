@@ -38,7 +38,7 @@ _FAILED = False
 _JITTED = False
 #: the module's functions compiled by ``_build``, callees first (numba resolves each callee
 #: among this module's globals when it compiles the caller)
-_COMPILED = ("_fk", "_log6", "_jacobian", "_absdet", "_yoshikawa", "_cholesky_solve", "_samples",
+_COMPILED = ("_fk", "_log6", "_jacobian", "_absdet", "_gram", "_yoshikawa", "_cholesky_solve", "_samples",
              "_fk_many")
 
 
@@ -174,6 +174,17 @@ def _absdet(A):  # pragma: no cover
     return abs(det)
 
 
+def _gram(J, nq, S):  # pragma: no cover
+    """S (6, 6) = J J^T of J (6, nq), each entry summed over the joints in order (the
+    manipulability and the damped step use the same products)."""
+    for a in range(6):
+        for b in range(6):
+            x = 0.0
+            for c in range(nq):
+                x += J[a, c] * J[b, c]
+            S[a, b] = x
+
+
 def _yoshikawa(J, S):  # pragma: no cover
     """sqrt(det(J J^T)) of J (6, nq): |det J| when square. ``S`` (6, 6) scratch."""
     nq = J.shape[1]
@@ -182,12 +193,7 @@ def _yoshikawa(J, S):  # pragma: no cover
             for b in range(6):
                 S[a, b] = J[a, b]
         return _absdet(S)
-    for a in range(6):
-        for b in range(6):
-            x = 0.0
-            for c in range(nq):
-                x += J[a, c] * J[b, c]
-            S[a, b] = x
+    _gram(J, nq, S)
     return np.sqrt(max(_absdet(S), 0.0))
 
 
@@ -259,12 +265,8 @@ def _samples(i0, out, Rm, pm, parents, Rpl, tpl, axis, prism, iq, support, fj, R
                 break
             _jacobian(oR, ot, axis, prism, iq, support, Rt, tt, J)
             have_j = True
+            _gram(J, nq, A)
             for a in range(6):
-                for b in range(6):
-                    s = 0.0
-                    for c in range(nq):
-                        s += J[a, c] * J[b, c]
-                    A[a, b] = s
                 A[a, a] += damping
             if not _cholesky_solve(A, err, x, L, y):
                 return NEED_PY, i, min_w, 0.0
