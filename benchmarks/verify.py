@@ -1,7 +1,7 @@
 """Robot checks on the UR5 example cell: warm-started IK, leg verification, end to end.
 
 * ``ik_us_per_sample``: ``kinematics.ik_along_segment`` (warm start, linear extrapolation) over
-  the legs, per sample (best of 5 passes), with the compiled loop (``ik_kernel.warm()``: this is
+  the legs, per sample (best of 5 passes), with the compiled loops (``planner.robot.warm()``: this is
   a long-running process); ``ik_interpreted_us_per_sample`` the same with the interpreted
   (Pinocchio) loop that a one-off command uses; baseline: ``solve_ik`` cold (full restart loop,
   seeded by the previous sample so that it stays on the same branch) at the same samples.
@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from planner import robot
 from planner.robot import ik_kernel
 from planner.robot import kinematics as kin
 from planner.routing import router as routing
@@ -160,7 +161,7 @@ def _end_to_end(cell_path, ctx, pairs, naive: bool):
 
 
 def run(quick: bool) -> dict:
-    ik_kernel.warm()  # a long-running process: the compiled IK loop (loaded once, ~1 s)
+    robot.warm()  # a long-running process: the compiled IK and collision loops (loaded once, ~1 s)
     rng = np.random.default_rng(5)
     t0 = time.perf_counter()
     ctx = make_context(load_cell(CELL))

@@ -21,11 +21,12 @@ rows recorded from the example routes, and, with all three loops, in the verdict
 differ by rounding (~1e-13 mm), as the compiled and the numpy forward kinematics do, and
 tests/robot/test_collision_kernel.py allows 1e-9 mm.
 
-Loaded like ``ik_kernel``: numba is imported lazily and the loop compiled with ``cache=True``
-(once after an install, then loaded from numba's cache in well under a second), and the
+Loaded like ``ik_kernel``, by the shared loader ``planner.model.jit`` (numba imported lazily,
+``cache=True``: compiled once after an install, then loaded in well under a second), and the
 collision check uses it only in a process that loaded the compiled IK (``ik_kernel.loaded()``:
 a long-running one, which has paid for numba's import already), so that a one-off command does
-not. No fastmath (it would allow reassociation: other sums, other bounds).
+not; ``planner.robot.warm()`` loads both. No fastmath (it would allow reassociation: other
+sums, other bounds).
 
 Units: mm. The projection bound's inputs: centres ``c`` (m, nparts, 3), placements ``R`` (m, nparts, 3, 3) and ``t``
 (m, nparts, 3), rows ``I`` (points) and ``K`` (pairs) (N,), the pairs' parts ``pa``, ``pb``, and
@@ -38,6 +39,8 @@ import math
 
 import numpy as np
 
+from planner.model import jit
+
 __all__ = ["BOX", "CAPSULE", "CYLINDER", "MESH", "SPHERE", "axis_distance", "get", "loaded", "motion", "separation",
            "warm"]
 
@@ -47,8 +50,6 @@ _PRISMATIC_MM = 1000.0
 MESH, BOX, SPHERE, CYLINDER, CAPSULE = 0, 1, 2, 3, 4
 
 _KERNEL = None
-_FAILED = False
-_JITTED = False
 #: numba's fused multiply-add (an LLVM intrinsic), set by ``_build`` before the loops compile
 _fma = None
 
@@ -158,35 +159,29 @@ def _motion(dq, rho, reach, i0, i1, pa, pb, per):  # pragma: no cover - compiled
                 per[p, k, q] = d[pa[k], q] + d[pb[k], q]
 
 
+def _fma_intrinsic(numba) -> dict:
+    """LLVM's fused multiply-add (one rounding: what the BLAS kernels do in a dot product), as
+    the ``_fma`` the loops call."""
+    from numba.core import types
+    from numba.extending import intrinsic
+
+    @intrinsic
+    def fma(typingctx, a, b, c):  # pragma: no cover - compiled
+        def codegen(context, builder, signature, args):
+            return builder.fma(*args)
+
+        return types.float64(types.float64, types.float64, types.float64), codegen
+
+    return {"_fma": fma}
+
+
 def _build():
-    """Compile (or load from the cache) the loop; None when numba cannot be imported."""
-    global _KERNEL, _FAILED, _JITTED
-    if _KERNEL is not None or _FAILED:
-        return _KERNEL
-    g = globals()
-    if not _JITTED:
-        try:
-            import numba
-            from numba.core import types
-            from numba.extending import intrinsic
-        except ImportError:  # numba is a dependency; without it the numpy reference is used
-            _FAILED = True
-            return None
-
-        @intrinsic
-        def fma(typingctx, a, b, c):  # pragma: no cover - compiled
-            # LLVM's fused multiply-add, one rounding: what the BLAS kernels do in a dot product
-            def codegen(context, builder, signature, args):
-                return builder.fma(*args)
-
-            return types.float64(types.float64, types.float64, types.float64), codegen
-
-        g["_fma"] = fma
-        g["_side"] = numba.njit(cache=True, nogil=True, inline="always")(g["_side"])
-        for name in ("_separation", "_axis_distance", "_motion"):
-            g[name] = numba.njit(cache=True, nogil=True)(g[name])
-        _JITTED = True
-    _KERNEL = g["_separation"]
+    """Compile (or load from the cache) the loop (``planner.model.jit``); None without numba."""
+    global _KERNEL
+    if _KERNEL is None and jit.compile_globals(
+            globals(), ("_side", "_separation", "_axis_distance", "_motion"), inline=("_side",),
+            prepare=_fma_intrinsic):
+        _KERNEL = _separation
     return _KERNEL
 
 

@@ -26,6 +26,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from planner.model import jit
+
 __all__ = ["DONE", "JUMP", "NEED_PY", "SINGULAR", "UNREACHABLE", "loaded", "run", "warm"]
 
 #: Status of a run: all samples done; sample i unreachable, a joint jump at i, a singularity at
@@ -34,8 +36,6 @@ DONE, UNREACHABLE, JUMP, SINGULAR, NEED_PY = 0, 1, 2, 3, 4
 
 _KERNEL = None
 _FK_MANY = None
-_FAILED = False
-_JITTED = False
 #: the module's functions compiled by ``_build``, callees first (numba resolves each callee
 #: among this module's globals when it compiles the caller)
 _COMPILED = ("_fk", "_log6", "_jacobian", "_absdet", "_gram", "_yoshikawa", "_cholesky_solve", "_samples",
@@ -304,22 +304,11 @@ def _fk_many(Q, parents, Rpl, tpl, axis, prism, iq, R0, t0, R, t):  # pragma: no
 
 
 def _build():
-    """Compile (or load from the cache) the kernel; None when numba cannot be imported."""
-    global _KERNEL, _FK_MANY, _FAILED, _JITTED
-    if _KERNEL is not None or _FAILED:
-        return _KERNEL
-    g = globals()
-    if not _JITTED:
-        try:
-            import numba
-        except ImportError:  # numba is a dependency; without it the interpreted loop is used
-            _FAILED = True
-            return None
-        for name in _COMPILED:
-            g[name] = numba.njit(cache=True, nogil=True)(g[name])
-        _JITTED = True
-    _FK_MANY = g["_fk_many"]
-    _KERNEL = g["_samples"]  # set last: ``loaded()`` (tests switch the compiled loop off by it)
+    """Compile (or load from the cache) the kernel (``planner.model.jit``); None without numba."""
+    global _KERNEL, _FK_MANY
+    if _KERNEL is None and jit.compile_globals(globals(), _COMPILED):
+        _FK_MANY = _fk_many
+        _KERNEL = _samples  # set last: ``loaded()`` (tests switch the compiled loop off by it)
     return _KERNEL
 
 

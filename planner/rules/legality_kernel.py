@@ -37,11 +37,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from planner.model import jit
+
 __all__ = ["MIN_WORK_TO_LOAD", "kernel_available", "loaded", "pack_boxes", "pack_links",
            "segments_inside_compiled", "straight_verdicts_compiled", "warm", "worth_it"]
 
 _KERNEL = None
-_FAILED = False
 
 #: Relative rounding margin of the bounding-sphere cull (mm per mm of coordinate size). The
 #: distance computation errs by a few ulps of the coordinates (~1e-16 relative); 1e-9 is far
@@ -95,154 +96,148 @@ def pack_links(src, dst, ex, en) -> np.ndarray:
     return out
 
 
-def _build():
-    """Compile (or load from the cache) the kernel; None when numba cannot be imported."""
-    global _KERNEL, _FAILED
-    if _KERNEL is not None or _FAILED:
-        return _KERNEL
-    try:
-        import numba
-    except ImportError:  # numba is a dependency; without it the numpy reference is used
-        _FAILED = True
-        return None
-
-    @numba.njit(cache=True, nogil=True)
-    def _verdicts(p0, p1, box, active, links, out):  # pragma: no cover - compiled
-        """out[0, k] = 1 inside, 2 transfer (out[1, k] its link), 0 refused. Returns False (and
-        stops) at the first non-finite coordinate: the caller then uses the reference."""
-        n = p0.shape[0]
-        m = box.shape[1]
-        n_links = links.shape[0]
-        s_buf = np.empty(m)
-        e_buf = np.empty(m)
-        near = np.empty(m, dtype=np.bool_)
-        for k in range(n):
-            x0, y0, z0 = p0[k, 0], p0[k, 1], p0[k, 2]
-            x1, y1, z1 = p1[k, 0], p1[k, 1], p1[k, 2]
-            if not (np.isfinite(x0) and np.isfinite(y0) and np.isfinite(z0)
-                    and np.isfinite(x1) and np.isfinite(y1) and np.isfinite(z1)):
-                return False
-            dx, dy, dz = x1 - x0, y1 - y0, z1 - z0
-            len2 = dx * dx + dy * dy + dz * dz
-            inv_len2 = 1.0 / len2 if len2 > 0.0 else 0.0
-            size = max(abs(x0), abs(y0), abs(z0), abs(x1), abs(y1), abs(z1))
-            margin = 1e-9 * size
-            cnt = 0
-            whole = False
-            # Bounding-sphere cull of every box first, in a loop without branches over the
-            # boxes' contiguous centre and radius rows (the compiler vectorises it): squared
-            # distance from the centre to the segment against the radius.
-            for j in range(m):
-                wx = box[16, j] - x0
-                wy = box[17, j] - y0
-                wz = box[18, j] - z0
-                t = min(max((wx * dx + wy * dy + wz * dz) * inv_len2, 0.0), 1.0)
-                qx = wx - t * dx
-                qy = wy - t * dy
-                qz = wz - t * dz
-                rr = box[19, j] + margin
-                near[j] = active[j] and not (qx * qx + qy * qy + qz * qz > rr * rr)
-            for j in range(m):
-                if not near[j]:
-                    continue
-                t_in = 0.0
-                t_out = 1.0
-                empty = False
-                for ax in range(3):
-                    # a = (p0 - o) . R[:, ax], v = (p1 - p0) . R[:, ax]  (box frame), the
-                    # reference's expressions term by term.
-                    ux, uy, uz = box[3 * ax, j], box[3 * ax + 1, j], box[3 * ax + 2, j]
-                    a = (x0 * ux + y0 * uy + z0 * uz) - box[9 + ax, j]
-                    v = dx * ux + dy * uy + dz * uz
-                    b_lo = box[15, j]
-                    b_hi = box[12 + ax, j]
-                    if v == 0.0:
-                        # Parallel to the slab: all or nothing.
-                        if a < b_lo or a > b_hi:
-                            empty = True
-                            break
-                        continue
-                    inv = 1.0 / v
-                    t1 = (b_lo - a) * inv
-                    t2 = (b_hi - a) * inv
-                    if t1 > t2:
-                        t1, t2 = t2, t1
-                    if t1 > t_in:  # noqa: PLR1730 - explicit compares, as the reference orders them
-                        t_in = t1
-                    if t2 < t_out:  # noqa: PLR1730
-                        t_out = t2
-                    if t_in > t_out:
+def _verdicts(p0, p1, box, active, links, out):  # pragma: no cover - compiled
+    """out[0, k] = 1 inside, 2 transfer (out[1, k] its link), 0 refused. Returns False (and
+    stops) at the first non-finite coordinate: the caller then uses the reference."""
+    n = p0.shape[0]
+    m = box.shape[1]
+    n_links = links.shape[0]
+    s_buf = np.empty(m)
+    e_buf = np.empty(m)
+    near = np.empty(m, dtype=np.bool_)
+    for k in range(n):
+        x0, y0, z0 = p0[k, 0], p0[k, 1], p0[k, 2]
+        x1, y1, z1 = p1[k, 0], p1[k, 1], p1[k, 2]
+        if not (np.isfinite(x0) and np.isfinite(y0) and np.isfinite(z0)
+                and np.isfinite(x1) and np.isfinite(y1) and np.isfinite(z1)):
+            return False
+        dx, dy, dz = x1 - x0, y1 - y0, z1 - z0
+        len2 = dx * dx + dy * dy + dz * dz
+        inv_len2 = 1.0 / len2 if len2 > 0.0 else 0.0
+        size = max(abs(x0), abs(y0), abs(z0), abs(x1), abs(y1), abs(z1))
+        margin = 1e-9 * size
+        cnt = 0
+        whole = False
+        # Bounding-sphere cull of every box first, in a loop without branches over the
+        # boxes' contiguous centre and radius rows (the compiler vectorises it): squared
+        # distance from the centre to the segment against the radius.
+        for j in range(m):
+            wx = box[16, j] - x0
+            wy = box[17, j] - y0
+            wz = box[18, j] - z0
+            t = min(max((wx * dx + wy * dy + wz * dz) * inv_len2, 0.0), 1.0)
+            qx = wx - t * dx
+            qy = wy - t * dy
+            qz = wz - t * dz
+            rr = box[19, j] + margin
+            near[j] = active[j] and not (qx * qx + qy * qy + qz * qz > rr * rr)
+        for j in range(m):
+            if not near[j]:
+                continue
+            t_in = 0.0
+            t_out = 1.0
+            empty = False
+            for ax in range(3):
+                # a = (p0 - o) . R[:, ax], v = (p1 - p0) . R[:, ax]  (box frame), the
+                # reference's expressions term by term.
+                ux, uy, uz = box[3 * ax, j], box[3 * ax + 1, j], box[3 * ax + 2, j]
+                a = (x0 * ux + y0 * uy + z0 * uz) - box[9 + ax, j]
+                v = dx * ux + dy * uy + dz * uz
+                b_lo = box[15, j]
+                b_hi = box[12 + ax, j]
+                if v == 0.0:
+                    # Parallel to the slab: all or nothing.
+                    if a < b_lo or a > b_hi:
                         empty = True
                         break
-                if empty:
                     continue
-                if t_in <= 0.0 and t_out >= 1.0:
-                    whole = True  # one box holds the whole segment
+                inv = 1.0 / v
+                t1 = (b_lo - a) * inv
+                t2 = (b_hi - a) * inv
+                if t1 > t2:
+                    t1, t2 = t2, t1
+                if t1 > t_in:  # noqa: PLR1730 - explicit compares, as the reference orders them
+                    t_in = t1
+                if t2 < t_out:  # noqa: PLR1730
+                    t_out = t2
+                if t_in > t_out:
+                    empty = True
                     break
-                # Insertion into the sorted buffer (a handful of intervals per segment).
-                i = cnt
-                while i > 0 and s_buf[i - 1] > t_in:
-                    s_buf[i] = s_buf[i - 1]
-                    e_buf[i] = e_buf[i - 1]
-                    i -= 1
-                s_buf[i] = t_in
-                e_buf[i] = t_out
-                cnt += 1
-            ok = whole
-            if not whole:
-                reach = 0.0
-                ok = True
-                for i in range(cnt):
-                    if s_buf[i] > reach:
-                        ok = False  # sorted by start: a hole that no later interval can fill
-                        break
-                    if e_buf[i] > reach:  # noqa: PLR1730
-                        reach = e_buf[i]
-                    if reach >= 1.0:
-                        break
-                ok = ok and reach >= 1.0
-            out[1, k] = -1
-            if ok:
-                out[0, k] = 1
+            if empty:
                 continue
-            out[0, k] = 0
-            for q in range(n_links):
-                js = int(links[q, 0])
-                jd = int(links[q, 1])
-                if not (active[js] and active[jd]):
-                    continue
-                found = True
-                for end in range(2):
-                    if end == 0:
-                        px, py, pz, jb = x0, y0, z0, js
-                        cx, cy, cz = links[q, 2], links[q, 3], links[q, 4]
-                    else:
-                        px, py, pz, jb = x1, y1, z1, jd
-                        cx, cy, cz = links[q, 5], links[q, 6], links[q, 7]
-                    ex_, ey_, ez_ = px - cx, py - cy, pz - cz
-                    if not (np.sqrt(ex_ * ex_ + ey_ * ey_ + ez_ * ez_) < box[20, jb]):
+            if t_in <= 0.0 and t_out >= 1.0:
+                whole = True  # one box holds the whole segment
+                break
+            # Insertion into the sorted buffer (a handful of intervals per segment).
+            i = cnt
+            while i > 0 and s_buf[i - 1] > t_in:
+                s_buf[i] = s_buf[i - 1]
+                e_buf[i] = e_buf[i - 1]
+                i -= 1
+            s_buf[i] = t_in
+            e_buf[i] = t_out
+            cnt += 1
+        ok = whole
+        if not whole:
+            reach = 0.0
+            ok = True
+            for i in range(cnt):
+                if s_buf[i] > reach:
+                    ok = False  # sorted by start: a hole that no later interval can fill
+                    break
+                if e_buf[i] > reach:  # noqa: PLR1730
+                    reach = e_buf[i]
+                if reach >= 1.0:
+                    break
+            ok = ok and reach >= 1.0
+        out[1, k] = -1
+        if ok:
+            out[0, k] = 1
+            continue
+        out[0, k] = 0
+        for q in range(n_links):
+            js = int(links[q, 0])
+            jd = int(links[q, 1])
+            if not (active[js] and active[jd]):
+                continue
+            found = True
+            for end in range(2):
+                if end == 0:
+                    px, py, pz, jb = x0, y0, z0, js
+                    cx, cy, cz = links[q, 2], links[q, 3], links[q, 4]
+                else:
+                    px, py, pz, jb = x1, y1, z1, jd
+                    cx, cy, cz = links[q, 5], links[q, 6], links[q, 7]
+                ex_, ey_, ez_ = px - cx, py - cy, pz - cz
+                if not (np.sqrt(ex_ * ex_ + ey_ * ey_ + ez_ * ez_) < box[20, jb]):
+                    found = False
+                    break
+                for ax in range(3):
+                    u = (px * box[3 * ax, jb] + py * box[3 * ax + 1, jb]
+                         + pz * box[3 * ax + 2, jb]) - box[9 + ax, jb]
+                    if not (u >= box[15, jb] and u <= box[12 + ax, jb]):
                         found = False
                         break
-                    for ax in range(3):
-                        u = (px * box[3 * ax, jb] + py * box[3 * ax + 1, jb]
-                             + pz * box[3 * ax + 2, jb]) - box[9 + ax, jb]
-                        if not (u >= box[15, jb] and u <= box[12 + ax, jb]):
-                            found = False
-                            break
-                    if not found:
-                        break
-                if found:
-                    out[0, k] = 2
-                    out[1, k] = q
+                if not found:
                     break
-        return True
+            if found:
+                out[0, k] = 2
+                out[1, k] = q
+                break
+    return True
 
-    # One tiny call loads the cached machine code (or compiles it, once after an install), so
-    # the cost lands here and not in the first real query.
-    one = np.zeros((1, 3))
-    _verdicts(one, one, pack_boxes(one, np.eye(3)[None], np.ones((1, 3)), np.zeros(1)),
-              np.ones(1, dtype=np.bool_), np.zeros((0, LINK_COLS)), np.zeros((2, 1), dtype=np.int64))
-    _KERNEL = _verdicts
+
+def _build():
+    """Compile (or load from the cache) the kernel (``planner.model.jit``); None when numba
+    cannot be imported."""
+    global _KERNEL
+    if _KERNEL is None and jit.compile_globals(globals(), ("_verdicts",)):
+        # One tiny call loads the cached machine code (or compiles it, once after an install),
+        # so the cost lands here and not in the first real query.
+        one = np.zeros((1, 3))
+        _verdicts(one, one, pack_boxes(one, np.eye(3)[None], np.ones((1, 3)), np.zeros(1)),
+                  np.ones(1, dtype=np.bool_), np.zeros((0, LINK_COLS)), np.zeros((2, 1), dtype=np.int64))
+        _KERNEL = _verdicts
     return _KERNEL
 
 
@@ -264,7 +259,7 @@ def worth_it(work: int) -> bool:
     the work pays for loading it (and numba is importable)."""
     if _KERNEL is not None:
         return True
-    if _FAILED or work < MIN_WORK_TO_LOAD:
+    if work < MIN_WORK_TO_LOAD:
         return False
     return _build() is not None
 
