@@ -33,6 +33,13 @@ def recover(req: RecoverRequest, loader) -> Answer:
     name = cell.robot.name if cell.robot is not None else cell.robot_name
     program = recovery_program(name, plan.moves)
     body = {"robot": name, "workspace": plan.workspace, "workspaces": [plan.workspace],
-            "moves": [{"axis": a, "target_deg": t} for a, t in plan.moves],
+            "moves": [_move(ctx.robot, a, t) for a, t in plan.moves],
             "tcp_end": round_program(plan.tcp_end).tolist(), "program": program}
     return Answer("recover", "ok", body, detail={"plan": plan, "program": program})
+
+
+def _move(robot, axis: int, target: float) -> dict:
+    """One single-axis move; the key names the axis's unit (the names carry their units):
+    ``target_deg`` for a revolute axis, ``target_mm`` for a prismatic one (a track)."""
+    unit = "mm" if bool(robot.prismatic[axis - 1]) else "deg"
+    return {"axis": axis, f"target_{unit}": target}

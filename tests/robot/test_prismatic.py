@@ -234,3 +234,26 @@ def test_unlocked_panda_fingers_are_mm_and_bounded():
         qb[7:] = np.clip(qb[7:], 0, 40)
         pieces.append((qa, qb))
     _displacement_check(robot, pieces)
+
+
+def test_recover_answer_names_the_rail_target_in_mm(spec, robot):
+    """The recover answer's JSON carries the unit in the key: ``target_mm`` for the rail,
+    ``target_deg`` for the arm's joints; both forms fit the shipped schema."""
+    from planner.requests import RecoverRequest, answer
+    from planner.requests.loading import LoadedCell
+    from planner.requests.schemas import check
+
+    p = kin.tcp_pose(robot, np.r_[400.0, ARM])[:3]
+    ws = WorkspaceSet((Workspace(1, (p[0] - 150, p[1] - 150, p[2] - 150, 0, 0, 0), (300, 300, 300), 5.0),))
+    cell = Cell(ws, robot=spec, obstacles=(Shape("sphere", (1.0,), Pose(-5000, 0, 0), "far"),))
+    entry = LoadedCell("rail.toml", cell, [])
+    q0 = "1900,0,-60,30,-90,-90,0"
+    ans = answer(RecoverRequest("rail.toml", q0), lambda _p: entry)
+    assert ans.status == "ok", ans.body
+    moves = ans.body["moves"]
+    assert any(m["axis"] == 1 for m in moves)  # the rail moves (the arm alone cannot reach)
+    assert all(set(m) == ({"axis", "target_mm"} if m["axis"] == 1 else {"axis", "target_deg"})
+               for m in moves)
+    assert [(m["axis"], m.get("target_mm", m.get("target_deg"))) for m in moves] == \
+        [tuple(x) for x in ans.detail["plan"].moves]
+    check(ans.to_json(), "recover")
