@@ -43,7 +43,8 @@ class VerifiedRoute:
 
     route : the legal route (detours included as ordinary inside moves)
     legs : one ``LegReport`` per move of ``route.moves``: ``min_clearance_mm``,
-        ``max_joint_step_deg``, ``min_manipulability``, ``q_path`` (k, n) deg (mm on a prismatic joint)
+        ``max_joint_step_deg`` (revolute joints), ``max_joint_step_mm`` (prismatic joints),
+        ``min_manipulability``, ``q_path`` (k, n) deg (mm on a prismatic joint)
     q_start : (n,) deg / mm, the joints at the start
     detoured : indices of the moves that come from OMPL detours
     """
@@ -69,6 +70,8 @@ class VerifiedRoute:
         out = self.route.moves[i].to_json()
         out["clearance_mm"] = _finite(leg.min_clearance_mm)
         out["max_joint_step_deg"] = round(float(leg.max_joint_step_deg), 3)
+        if leg.max_joint_step_mm > 0.0:  # a prismatic joint (a track) moved on this leg
+            out["max_joint_step_mm"] = round(float(leg.max_joint_step_mm), 3)
         out["min_manipulability"] = float(f"{leg.min_manipulability:.6g}")
         out["self_clearance_mm"] = _finite(leg.self_clearance_mm)
         out["max_tcp_speed_mm_s"] = _finite(leg.max_tcp_speed_mm_s)

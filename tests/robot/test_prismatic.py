@@ -162,6 +162,17 @@ def test_verified_leg_along_the_rail(spec, robot):
     assert rep.max_tcp_speed_mm_s <= rail_bound * (1 + 1e-9) and rail_bound < 600.0
     fast = verify_leg(ctx, a, b, q0, VerifyOptions(velocity_mm_s=600.0))
     assert not fast.ok and fast.stage == "speed"
+    # the route JSON of that move names the rail's step in mm beside the arm's in degrees
+    from planner.requests.schemas import check
+    from planner.robot.verified_route import VerifiedRoute
+    from planner.routing.route import Move, Route
+
+    move = Move("inside", (1,), tuple(a), tuple(b))
+    js = VerifiedRoute(Route((move,), (1,), move.length, "ROBOT", tuple(a), tuple(b)), (rep,), q0).move_json(0)
+    assert js["max_joint_step_mm"] == round(rep.max_joint_step_mm, 3) > 0
+    assert js["max_joint_step_deg"] == round(rep.max_joint_step_deg, 3)
+    check({"kind": "route", "status": "ok", "robot": "ROBOT", "workspaces": [1], "length_mm": move.length,
+           "moves": [js], "transfers": 0, "notes": [], "program": ""}, "route")
 
 
 def _displacement_check(robot, pieces):
