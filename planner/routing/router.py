@@ -736,10 +736,10 @@ def _split_gain(x, p_prev, p_next, A13, b13, A23, b23, atol: float = 1e-5) -> fl
     return float(rnorm)
 
 
-def _insertions(rg: RouteGraph, G, path, segs, P, free, vetoed, speculative=False) -> list:
-    """[(corner k, box c, name a∩c, name c∩b[, start a∩c, start c∩b])]: at each bend k between
-    boxes a and b, the box c holding the corner whose insertion the first-order test says
-    shortens the most; with ``speculative``, where no such box exists, ``_detour_box``'s."""
+def _insertions(rg: RouteGraph, G, path, segs, P, free, vetoed) -> list:
+    """[(corner k, box c, name a∩c, name c∩b)]: at each bend k between boxes a and b, the
+    box c holding the corner whose insertion the first-order test says shortens the most
+    (boxes that do not hold it: ``_window_moves``)."""
     HA, Hb = _box_tables(rg)
     nums = rg.wset.numbers
     out = []
@@ -754,7 +754,7 @@ def _insertions(rg: RouteGraph, G, path, segs, P, free, vetoed, speculative=Fals
         a, b = segs[k - 1][1][0], segs[k][1][0]
         taken = used - {path[k]}  # the corner itself is replaced: its name may be reused
         # A box holding x (in a ∩ b) meets a and b: only their common neighbours are tested.
-        near = _common_neighbours(rg, a, b)
+        near = np.array(_common_neighbours(rg, a, b), dtype=np.int64)
         inside = near[(np.einsum("mij,j->mi", HA[near], x) - Hb[near]).max(axis=1) <= 1e-9]
         best = None
         for i in inside.tolist():
@@ -771,8 +771,6 @@ def _insertions(rg: RouteGraph, G, path, segs, P, free, vetoed, speculative=Fals
             gain = _split_gain(x, p0, p1, A13, b13, A23, b23)
             if gain > 1.0 + _GAIN_TOL and (best is None or gain > best[0]):
                 best = (gain, c, n_ac, n_cb)
-        if best is None and speculative:
-            best = _detour_box(rg, G, a, b, x, p0, p1, taken, (segs[k - 1][2], segs[k][3]), vetoed)
         if best is not None:
             out.append((k,) + best[1:])
             used.update(best[2:4])
@@ -792,36 +790,172 @@ def _via(G, a, c, b, used, ends, vetoed):
     return n_ac, n_cb
 
 
-def _common_neighbours(rg: RouteGraph, a: int, b: int) -> np.ndarray:
-    """Positions of the active boxes that meet both workspaces a and b (intersection or link,
-    the workspace graph ``rg.reach``); sorted."""
-    W, pos = rg.reach, rg.wset.position_of
-    ia, ib = pos(a), pos(b)
-    both = np.intersect1d(W.indices[W.indptr[ia]:W.indptr[ia + 1]],
-                          W.indices[W.indptr[ib]:W.indptr[ib + 1]])
-    return both[rg.active[both]]
+def _crossing_partners(rg: RouteGraph, a: int) -> frozenset:
+    """Positions of the workspaces that have a crossing point with workspace a (a graph
+    node "x:..."; not every intersecting pair has one: active, shrunk intersection non-empty).
+    Memoised per graph and box: the repair asks for the same boxes in every round and query
+    (a deterministic value, so two threads filling one entry agree)."""
+    memo = rg._once("crossing_partners", dict)
+    hit = memo.get(a)
+    if hit is None:
+        W, pos, nums, index = rg.reach, rg.wset.position_of, rg.wset.numbers, rg.A.index
+        ia = pos(a)
+        hit = frozenset(i for i in W.indices[W.indptr[ia]:W.indptr[ia + 1]].tolist()
+                        if f"x:{min(a, nums[i])}&{max(a, nums[i])}" in index)
+        memo[a] = hit
+    return hit
 
 
-def _detour_box(rg: RouteGraph, G, a, b, x, p0, p1, used, uv, vetoed):
-    """A box c meeting both a and b that does not hold the corner x (the dual test cannot see
-    it), chosen when the polyline through c's crossing points (at their current positions) is
-    already shorter than the one through x: (estimate, c, name a∩c, name c∩b), or None."""
+def _common_neighbours(rg: RouteGraph, a: int, b: int) -> list:
+    """Positions (sorted) of the workspaces other than a and b that have a crossing point
+    with both a and b: the only boxes a detour a -> c -> b can use (``_via``)."""
+    pos = rg.wset.position_of
+    both = _crossing_partners(rg, a) & _crossing_partners(rg, b)
+    return sorted(both - {pos(a), pos(b)})
+
+
+#: mm: a window move must shorten its window by more than this (the re-solve then decides).
+_WINDOW_TOL = 1e-5
+
+
+def _box_dist(rg: RouteGraph, pts: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+    """Distance (mm) of points (k, 3) to whole (unshrunk) boxes at positions ``boxes`` (k,)."""
+    w = rg.wset
+    u = np.einsum("kj,kji->ki", pts - w.origins[boxes], w.rotations[boxes])
+    return np.linalg.norm(u - np.clip(u, 0.0, w.dims[boxes]), axis=1)
+
+
+def _window_candidates(rg: RouteGraph, G, chain, vetoed) -> list:
+    """The window moves of a solved chain: [(i0, i1, names, labels)] — corners i0 .. i1-1
+    (free, between inside segments) replaced by the crossing points ``names`` and the
+    segments from corner i0-1 to corner i1 relabelled ``labels`` (one more than names):
+    insert a box c at a bend (a, b -> a, c, b; the corner need not lie in c, unlike the dual
+    test), drop a box met between two boxes that meet (a, b, c -> a, c), swap a box for a
+    common neighbour of its two neighbours (a, b, c -> a, b', c)."""
+    path, segs, _, _, free = chain
+    lab = [s[1][0] if s[0] == "inside" else None for s in segs]
     nums = rg.wset.numbers
-    here = np.linalg.norm(x - p0) + np.linalg.norm(p1 - x)
-    best = None
-    for i in _common_neighbours(rg, a, b).tolist():
-        c = nums[i]
+    on_path = set(path)
+    out = []
+
+    def others(x, y, skip):
+        return [nums[i] for i in _common_neighbours(rg, x, y) if nums[i] not in skip]
+
+    for k in np.flatnonzero(free).tolist():
+        a, b = lab[k - 1], lab[k]
+        if a is None or b is None or a == b:
+            continue
+        u, v = segs[k - 1][2], segs[k][3]
+        taken = on_path - {path[k]}
+        for c in others(a, b, (a, b)):
+            names = _via(G, a, c, b, taken, (u, v), vetoed)
+            if names is not None:
+                out.append((k, k + 1, list(names), [a, c, b]))
+        if k + 1 >= len(path) - 1 or not free[k + 1] or lab[k + 1] is None:
+            continue
+        c = lab[k + 1]
         if c in (a, b):
+            continue  # a box met twice: _restructure's
+        v = segs[k + 1][3]
+        taken = on_path - {path[k], path[k + 1]}
+        name = _crossing_name(G, a, c)
+        if name is not None and name not in taken and not {(u, name), (name, v)} & vetoed:
+            out.append((k, k + 2, [name], [a, c]))
+        for b2 in others(a, c, (a, b, c)):
+            names = _via(G, a, b2, c, taken, (u, v), vetoed)
+            if names is not None:
+                out.append((k, k + 2, list(names), [a, b2, c]))
+    return out
+
+
+def _splice(chain, i0: int, i1: int, names: list, labels: list, X: np.ndarray):
+    """``chain`` with corners i0 .. i1-1 replaced by ``names`` at X (len(names), 3) and the
+    segments between corner i0-1 and corner i1 relabelled ``labels``."""
+    path, segs, orig, P, free = chain
+    nodes = [path[i0 - 1]] + list(names) + [path[i1]]
+    old = [e for o in orig[i0 - 1:i1] for e in o]  # a veto of a new move hides these
+    new_segs = [("inside", (w,), nodes[t], nodes[t + 1]) for t, w in enumerate(labels)]
+    return (path[:i0] + list(names) + path[i1:], segs[:i0 - 1] + new_segs + segs[i1:],
+            orig[:i0 - 1] + [list(old) for _ in labels] + orig[i1:],
+            np.vstack([P[:i0], X, P[i1:]]), np.r_[free[:i0], np.ones(len(names), bool), free[i1:]])
+
+
+def _window_moves(rg: RouteGraph, G, chain, length: float, vetoed):
+    """One round of window moves (``_window_candidates``), or None: every candidate's window
+    — its free corners between the two current corners around it, held fixed — is solved
+    exactly, all in one conic solve (the windows are independent blocks of one polyline);
+    the best non-overlapping ones that shorten their window are spliced in (the result is
+    feasible and shorter by the sum of their gains) and the whole chain is re-solved.
+    Candidates whose window cannot be shorter (a lower bound from the distances of its ends
+    to its boxes) are not solved. Returns (chain, length) or None."""
+    cands = _window_candidates(rg, G, chain, vetoed)
+    if not cands:
+        return None
+    path, segs, orig, P, free = chain
+    pos = rg.wset.position_of
+    seg = np.linalg.norm(np.diff(P, axis=0), axis=1)
+    cum = np.r_[0.0, np.cumsum(seg)]
+    i0 = np.array([c[0] for c in cands])
+    i1 = np.array([c[1] for c in cands])
+    here = cum[i1] - cum[i0 - 1]
+    p, r = P[i0 - 1], P[i1]
+    # Lower bound: the first new corner lies in both boxes of its region, so at least the
+    # larger distance of p to them away (the last new corner likewise from r).
+    first = np.array([[pos(c[3][0]), pos(c[3][1])] for c in cands])
+    last = np.array([[pos(c[3][-2]), pos(c[3][-1])] for c in cands])
+    def dist(x, bx):  # to the region (both boxes): at least to the farther box
+        return np.maximum(_box_dist(rg, x, bx[:, 0]), _box_dist(rg, x, bx[:, 1]))
+
+    lb = np.maximum.reduce([np.linalg.norm(r - p, axis=1), dist(p, first) + dist(r, last),
+                            dist(p, first) + dist(r, first), dist(p, last) + dist(r, last)])
+    keep = np.flatnonzero(lb < here - _WINDOW_TOL).tolist()
+    if not keep:
+        return None
+    HA, Hb = _box_tables(rg)
+    pts, fr, reg, spans = [], [], [], []
+    for j in keep:
+        _, _, names, labels = cands[j]
+        n0 = len(pts)
+        pts.append(p[j])
+        fr.append(False)
+        for t, nm in enumerate(names):
+            pts.append(np.asarray(G.nodes[nm]["pos"], dtype=float))
+            fr.append(True)
+            reg.append([pos(labels[t]), pos(labels[t + 1])])
+        pts.append(r[j])
+        fr.append(False)
+        spans.append((n0, len(pts)))
+    reg = np.array(reg, dtype=np.int64)
+    res = shortest_polyline(np.array(pts), np.array(fr), (HA[reg].reshape(-1, 12, 3),
+                            Hb[reg].reshape(-1, 12)), start_feasible=False)
+    if not res.refined:
+        return None
+    gains = []
+    for j, (s0, s1) in zip(keep, spans):
+        Q = res.points[s0:s1]
+        g = here[j] - float(np.linalg.norm(np.diff(Q, axis=0), axis=1).sum())
+        if g > _WINDOW_TOL:
+            gains.append((g, j, Q[1:-1]))
+    if not gains:
+        return None
+    chosen, names_used = [], set()
+    for g, j, X in sorted(gains, key=lambda t: (-t[0], t[1])):
+        a0, a1 = i0[j] - 1, i1[j]
+        names = cands[j][2]
+        if names_used.intersection(names) or any(not (a1 <= b0 or b1 <= a0)
+                                                 for b0, b1, *_ in chosen):
             continue
-        names = _via(G, a, c, b, used, uv, vetoed)
-        if names is None:
-            continue
-        n_ac, n_cb = names
-        r_ac, r_cb = np.asarray(G.nodes[n_ac]["pos"]), np.asarray(G.nodes[n_cb]["pos"])
-        est = np.linalg.norm(r_ac - p0) + np.linalg.norm(r_cb - r_ac) + np.linalg.norm(p1 - r_cb)
-        if est < here - 1e-9 and (best is None or est < best[0]):
-            best = (est, c, n_ac, n_cb, r_ac, r_cb)
-    return best
+        chosen.append((a0, a1, j, X))
+        names_used.update(names)
+    new = chain
+    for _, _, j, X in sorted(chosen, key=lambda t: -t[0]):
+        k0, k1, names, labels = cands[j]
+        new = _splice(new, k0, k1, names, labels, X)
+    path, segs, orig, P, free = new
+    res = shortest_polyline(P, free, _regions(rg, segs, free), start_feasible=False)
+    if not res.refined or res.length > length - _WINDOW_TOL:
+        return None
+    return (path, segs, orig, res.points, free), res.length
 
 
 def _restructure(G, chain, vetoed):
@@ -875,7 +1009,7 @@ def _repair(rg: RouteGraph, G, chain, length: float, vetoed):
     (n, 3) mm, free (n,) bool). Every accepted round is feasible and not longer (a structural
     step keeps the old corners feasible or merges coincident ones; an insertion keeps the old
     polyline as a feasible point of the new problem). Returns (chain, length, changed)."""
-    changed = tried_detours = False
+    changed = tried_windows = False
     for _ in range(MAX_REPAIRS):
         new = chain
         while True:  # structural steps first: each only removes boxes and corners
@@ -885,13 +1019,17 @@ def _repair(rg: RouteGraph, G, chain, length: float, vetoed):
             new = nxt
         path, segs, orig, P, free = new
         ins = _insertions(rg, G, path, segs, P, free, vetoed)
-        if new is chain and not ins and not tried_detours:
-            # Last resort, once: boxes that do not hold the corner (a re-solve decides).
-            ins = _insertions(rg, G, path, segs, P, free, vetoed, speculative=True)
-            tried_detours = True
         if new is chain and not ins:
-            break
-        for k, c, n_ac, n_cb, *start in sorted(ins, reverse=True, key=lambda t: t[0]):
+            if tried_windows:
+                break
+            tried_windows = True
+            moved = _window_moves(rg, G, chain, length, vetoed)
+            if moved is None:
+                break
+            chain, length = moved
+            changed, tried_windows = True, False
+            continue
+        for k, c, n_ac, n_cb in sorted(ins, reverse=True, key=lambda t: t[0]):
             u, v = segs[k - 1][2], segs[k][3]
             a, b = segs[k - 1][1][0], segs[k][1][0]
             path = path[:k] + [n_ac, n_cb] + path[k + 1:]
@@ -899,8 +1037,6 @@ def _repair(rg: RouteGraph, G, chain, length: float, vetoed):
                                    ("inside", (b,), n_cb, v)] + segs[k + 1:]
             orig = orig[:k - 1] + [orig[k - 1], orig[k - 1] + orig[k], orig[k]] + orig[k + 1:]
             P = np.vstack([P[:k], P[k][None], P[k:]])
-            if start:
-                P[k], P[k + 1] = start
             free = np.r_[free[:k], True, free[k:]]
         if not free.any():
             res_len = float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum())
