@@ -818,11 +818,44 @@ def _common_neighbours(rg: RouteGraph, a: int, b: int) -> list:
 _WINDOW_TOL = 1e-5
 
 
-def _box_dist(rg: RouteGraph, pts: np.ndarray, boxes: np.ndarray) -> np.ndarray:
-    """Distance (mm) of points (k, 3) to whole (unshrunk) boxes at positions ``boxes`` (k,)."""
+def _frames_along(d: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Orthonormal frames (k, 3, 3), rows e_1 along d (k, 3), e_2 along t's part
+    perpendicular to d (any perpendicular when there is none), e_3 = e_1 x e_2."""
+    def unit(v, alt):
+        n = np.linalg.norm(v, axis=1, keepdims=True)
+        return np.where(n > 1e-9, v / np.maximum(n, 1e-300), alt)
+
+    e1 = unit(d, np.array([1.0, 0.0, 0.0]))
+    # A fallback perpendicular: e1 x (the world axis least aligned with e1).
+    ax = np.eye(3)[np.argmin(np.abs(e1), axis=1)]
+    e2 = unit(t - (t * e1).sum(1, keepdims=True) * e1, unit(np.cross(e1, ax), ax))
+    return np.stack([e1, e2, np.cross(e1, e2)], axis=1)
+
+
+def _window_bound(rg: RouteGraph, p: np.ndarray, r: np.ndarray, regions: np.ndarray,
+                  E: np.ndarray) -> np.ndarray:
+    """A lower bound (mm, (q,)) on the length of any polyline from p to r (q, 3) that meets
+    two regions, each the intersection of two boxes (positions ``regions`` (q, 2, 2)).
+
+    Along a unit direction e the polyline's coordinate e·x starts at e·p, ends at e·r and
+    reaches at least max_j min(e·R_j) and at most min_j max(e·R_j) (R_j's support, bounded by
+    its boxes'), so it varies by TV(e) >= 2 (M - m) - |e·(r - p)| with M, m the highest and
+    lowest of those values. For orthonormal e_1..e_3 the length is >= sqrt(sum TV(e_i)^2)
+    (|x'| = |(|e_i·x'|)_i|, and the norm of an integral is at most the integral of the norm).
+    E (q, f, 3, 3): per window f orthonormal frames (rows e_1..e_3); the best is taken."""
     w = rg.wset
-    u = np.einsum("kj,kji->ki", pts - w.origins[boxes], w.rotations[boxes])
-    return np.linalg.norm(u - np.clip(u, 0.0, w.dims[boxes]), axis=1)
+    ob = w.origins[regions]                                        # (q, 2, 2, 3)
+    Rb, db = w.rotations[regions], w.dims[regions]                 # (q, 2, 2, 3, 3), (q, 2, 2, 3)
+    c = np.einsum("qfij,qrbj->qfrbi", E, ob)                       # e_i · o
+    M = np.einsum("qfij,qrbjk->qfrbik", E, Rb) * db[:, None, :, :, None, :]
+    lo = (c + np.minimum(M, 0.0).sum(-1)).max(axis=3)              # (q, f, 2, 3): per region
+    hi = (c + np.maximum(M, 0.0).sum(-1)).min(axis=3)
+    ep = np.einsum("qfij,qj->qfi", E, p)
+    er = np.einsum("qfij,qj->qfi", E, r)
+    top = np.maximum(np.maximum(ep, er), lo.max(axis=2))
+    bot = np.minimum(np.minimum(ep, er), hi.min(axis=2))
+    tv = np.maximum(2.0 * (top - bot) - np.abs(er - ep), 0.0)      # (q, f, 3)
+    return np.maximum(np.sqrt((tv ** 2).sum(-1)).max(axis=1), np.linalg.norm(r - p, axis=1))
 
 
 def _window_candidates(rg: RouteGraph, G, chain, vetoed) -> list:
@@ -899,15 +932,18 @@ def _window_moves(rg: RouteGraph, G, chain, length: float, vetoed):
     i1 = np.array([c[1] for c in cands])
     here = cum[i1] - cum[i0 - 1]
     p, r = P[i0 - 1], P[i1]
-    # Lower bound: the first new corner lies in both boxes of its region, so at least the
-    # larger distance of p to them away (the last new corner likewise from r).
-    first = np.array([[pos(c[3][0]), pos(c[3][1])] for c in cands])
-    last = np.array([[pos(c[3][-2]), pos(c[3][-1])] for c in cands])
-    def dist(x, bx):  # to the region (both boxes): at least to the farther box
-        return np.maximum(_box_dist(rg, x, bx[:, 0]), _box_dist(rg, x, bx[:, 1]))
-
-    lb = np.maximum.reduce([np.linalg.norm(r - p, axis=1), dist(p, first) + dist(r, last),
-                            dist(p, first) + dist(r, first), dist(p, last) + dist(r, last)])
+    regions = np.array([[[pos(c[3][t]), pos(c[3][t + 1])] for t in (0, len(c[3]) - 2)]
+                        for c in cands], dtype=np.int64)                      # (q, 2, 2)
+    # Frames: the middle box's axes, and one along p -> r with its second axis towards the
+    # new corners' representative points (a region off the line shows up there).
+    # (The graph's own positions: only a direction and a solver start, so a point the query
+    # moved need not be looked up.)
+    A_pos, index = rg.A.pos, rg.A.index
+    ends = np.array([[index[c[2][0]], index[c[2][-1]]] for c in cands], dtype=np.int64)
+    mid = rg.wset.rotations[[pos(c[3][len(c[3]) // 2]) for c in cands]]
+    toward = (A_pos[ends[:, 0]] + A_pos[ends[:, 1]]) / 2
+    lb = _window_bound(rg, p, r, regions, np.stack([np.swapaxes(mid, 1, 2),
+                                                    _frames_along(r - p, toward - p)], axis=1))
     keep = np.flatnonzero(lb < here - _WINDOW_TOL).tolist()
     if not keep:
         return None
@@ -919,7 +955,7 @@ def _window_moves(rg: RouteGraph, G, chain, length: float, vetoed):
         pts.append(p[j])
         fr.append(False)
         for t, nm in enumerate(names):
-            pts.append(np.asarray(G.nodes[nm]["pos"], dtype=float))
+            pts.append(A_pos[index[nm]])
             fr.append(True)
             reg.append([pos(labels[t]), pos(labels[t + 1])])
         pts.append(r[j])
