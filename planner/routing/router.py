@@ -739,38 +739,46 @@ def _split_gain(x, p_prev, p_next, A13, b13, A23, b23, atol: float = 1e-5) -> fl
 def _insertions(rg: RouteGraph, G, path, segs, P, free, vetoed) -> list:
     """[(corner k, box c, name a∩c, name c∩b)]: at each bend k between boxes a and b, the
     box c holding the corner whose insertion the first-order test says shortens the most
-    (boxes that do not hold it: ``_window_moves``)."""
+    (boxes that do not hold it: ``_window_moves``). The bend and containment tests run on
+    every corner and candidate at once; the dual test only on the few boxes that hold one."""
+    ks = np.array([k for k in np.flatnonzero(free).tolist()
+                   if segs[k - 1][0] == "inside" and segs[k][0] == "inside"], dtype=np.int64)
+    if not len(ks):
+        return []
+    x, p0, p1 = P[ks], P[ks - 1], P[ks + 1]
+    d0, d1 = np.linalg.norm(x - p0, axis=1), np.linalg.norm(p1 - x, axis=1)
+    bend = (np.minimum(d0, d1) >= _MERGE_MM) & \
+        (d0 + d1 - np.linalg.norm(p1 - p0, axis=1) > _KINK_MM)
+    ks, x = ks[bend], x[bend]
+    if not len(ks):
+        return []
     HA, Hb = _box_tables(rg)
-    nums = rg.wset.numbers
+    nums, pos = rg.wset.numbers, rg.wset.position_of
+    # A box holding x (in a ∩ b) meets a and b: only their common neighbours are tested.
+    near = [_common_neighbours(rg, segs[k - 1][1][0], segs[k][1][0]) for k in ks.tolist()]
+    flat = np.fromiter((i for n in near for i in n), dtype=np.int64)
+    owner = np.repeat(np.arange(len(ks)), [len(n) for n in near])
+    holds = (np.einsum("mij,mj->mi", HA[flat], x[owner]) - Hb[flat]).max(axis=1) <= 1e-9
     out = []
     used = set(path)
-    for k in np.flatnonzero(free).tolist():
-        if segs[k - 1][0] != "inside" or segs[k][0] != "inside":
-            continue
-        x, p0, p1 = P[k], P[k - 1], P[k + 1]
-        d0, d1 = np.linalg.norm(x - p0), np.linalg.norm(p1 - x)
-        if min(d0, d1) < _MERGE_MM or d0 + d1 - np.linalg.norm(p1 - p0) <= _KINK_MM:
+    for j, k in enumerate(ks.tolist()):
+        inside = flat[holds & (owner == j)].tolist()
+        if not inside:
             continue
         a, b = segs[k - 1][1][0], segs[k][1][0]
         taken = used - {path[k]}  # the corner itself is replaced: its name may be reused
-        # A box holding x (in a ∩ b) meets a and b: only their common neighbours are tested.
-        near = np.array(_common_neighbours(rg, a, b), dtype=np.int64)
-        inside = near[(np.einsum("mij,j->mi", HA[near], x) - Hb[near]).max(axis=1) <= 1e-9]
+        ia, ib = pos(a), pos(b)
         best = None
-        for i in inside.tolist():
+        for i in inside:
             c = nums[i]
-            if c in (a, b):
-                continue
             names = _via(G, a, c, b, taken, (segs[k - 1][2], segs[k][3]), vetoed)
             if names is None:
                 continue
-            n_ac, n_cb = names
-            ia, ib = rg.wset.position_of(a), rg.wset.position_of(b)
             A13, b13 = HA[[ia, i]].reshape(-1, 3), Hb[[ia, i]].reshape(-1)
             A23, b23 = HA[[i, ib]].reshape(-1, 3), Hb[[i, ib]].reshape(-1)
-            gain = _split_gain(x, p0, p1, A13, b13, A23, b23)
+            gain = _split_gain(x[j], P[k - 1], P[k + 1], A13, b13, A23, b23)
             if gain > 1.0 + _GAIN_TOL and (best is None or gain > best[0]):
-                best = (gain, c, n_ac, n_cb)
+                best = (gain, c) + names
         if best is not None:
             out.append((k,) + best[1:])
             used.update(best[2:4])
@@ -806,12 +814,16 @@ def _crossing_partners(rg: RouteGraph, a: int) -> frozenset:
     return hit
 
 
-def _common_neighbours(rg: RouteGraph, a: int, b: int) -> list:
+def _common_neighbours(rg: RouteGraph, a: int, b: int) -> tuple:
     """Positions (sorted) of the workspaces other than a and b that have a crossing point
     with both a and b: the only boxes a detour a -> c -> b can use (``_via``)."""
-    pos = rg.wset.position_of
-    both = _crossing_partners(rg, a) & _crossing_partners(rg, b)
-    return sorted(both - {pos(a), pos(b)})
+    memo = rg._once("common_neighbours", dict)  # per graph: the same pairs every round
+    hit = memo.get((a, b))
+    if hit is None:
+        pos = rg.wset.position_of
+        both = _crossing_partners(rg, a) & _crossing_partners(rg, b)
+        hit = memo[(a, b)] = tuple(sorted(both - {pos(a), pos(b)}))
+    return hit
 
 
 #: mm: a window move must shorten its window by more than this (the re-solve then decides).
@@ -863,8 +875,9 @@ def _window_candidates(rg: RouteGraph, G, chain, vetoed) -> list:
     (free, between inside segments) replaced by the crossing points ``names`` and the
     segments from corner i0-1 to corner i1 relabelled ``labels`` (one more than names):
     insert a box c at a bend (a, b -> a, c, b; the corner need not lie in c, unlike the dual
-    test), drop a box met between two boxes that meet (a, b, c -> a, c), swap a box for a
-    common neighbour of its two neighbours (a, b, c -> a, b', c)."""
+    test), drop a box met between two boxes that meet (a, b, c -> a, c). (Swapping a box for
+    a common neighbour of its neighbours, a, b, c -> a, b', c, cost a third of the windows
+    solved and found nothing that an insertion and a drop did not, on the peer problems.)"""
     path, segs, _, _, free = chain
     lab = [s[1][0] if s[0] == "inside" else None for s in segs]
     nums = rg.wset.numbers
@@ -894,10 +907,6 @@ def _window_candidates(rg: RouteGraph, G, chain, vetoed) -> list:
         name = _crossing_name(G, a, c)
         if name is not None and name not in taken and not {(u, name), (name, v)} & vetoed:
             out.append((k, k + 2, [name], [a, c]))
-        for b2 in others(a, c, (a, b, c)):
-            names = _via(G, a, b2, c, taken, (u, v), vetoed)
-            if names is not None:
-                out.append((k, k + 2, list(names), [a, b2, c]))
     return out
 
 
