@@ -878,11 +878,18 @@ def _window_candidates(rg: RouteGraph, G, chain, vetoed) -> list:
     test), drop a box met between two boxes that meet (a, b, c -> a, c). (Swapping a box for
     a common neighbour of its neighbours, a, b, c -> a, b', c, cost a third of the windows
     solved and found nothing that an insertion and a drop did not, on the peer problems.)"""
-    path, segs, _, _, free = chain
+    path, segs, _, P, free = chain
     lab = [s[1][0] if s[0] == "inside" else None for s in segs]
     nums = rg.wset.numbers
     on_path = set(path)
     out = []
+    # A window can only be shortened if it bends: a straight one is as short as can be. So
+    # only windows holding a bend (a corner off the line of its neighbours) are candidates.
+    bends = np.zeros(len(P), dtype=bool)
+    if len(P) > 2:
+        d0 = np.linalg.norm(P[1:-1] - P[:-2], axis=1)
+        d1 = np.linalg.norm(P[2:] - P[1:-1], axis=1)
+        bends[1:-1] = d0 + d1 - np.linalg.norm(P[2:] - P[:-2], axis=1) > _KINK_MM
 
     def others(x, y, skip):
         return [nums[i] for i in _common_neighbours(rg, x, y) if nums[i] not in skip]
@@ -893,11 +900,12 @@ def _window_candidates(rg: RouteGraph, G, chain, vetoed) -> list:
             continue
         u, v = segs[k - 1][2], segs[k][3]
         taken = on_path - {path[k]}
-        for c in others(a, b, (a, b)):
+        for c in (others(a, b, (a, b)) if bends[k] else ()):
             names = _via(G, a, c, b, taken, (u, v), vetoed)
             if names is not None:
                 out.append((k, k + 1, list(names), [a, c, b]))
-        if k + 1 >= len(path) - 1 or not free[k + 1] or lab[k + 1] is None:
+        if k + 1 >= len(path) - 1 or not free[k + 1] or lab[k + 1] is None \
+                or not (bends[k] or bends[k + 1]):
             continue
         c = lab[k + 1]
         if c in (a, b):
