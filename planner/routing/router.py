@@ -1056,7 +1056,9 @@ def _repair(rg: RouteGraph, G, chain, length: float, vetoed):
     """Local repair of a solved box sequence until nothing changes (issue 17): skip a box met
     twice, drop a box met in one point, insert a box at a bend where the first-order (dual)
     test says it shortens — fastpathplanning's polygonal phase, for oriented boxes and with
-    our fixed corners (start, exit/entry points, goal) — and re-solve the corners.
+    our fixed corners (start, exit/entry points, goal) — and re-solve the corners; when those
+    find nothing, the window moves (``_window_moves``: boxes the dual test cannot see, boxes
+    that can be dropped though not met in a point), each window solved exactly.
 
     ``chain`` = (path names, segments, per segment the graph edges it came from, corners
     (n, 3) mm, free (n,) bool). Every accepted round is feasible and not longer (a structural
