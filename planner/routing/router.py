@@ -959,9 +959,14 @@ def _window_moves(rg: RouteGraph, G, chain, length: float, vetoed):
     ends = np.array([[index[c[2][0]], index[c[2][-1]]] for c in cands], dtype=np.int64)
     mid = rg.wset.rotations[[pos(c[3][len(c[3]) // 2]) for c in cands]]
     toward = (A_pos[ends[:, 0]] + A_pos[ends[:, 1]]) / 2
-    lb = _window_bound(rg, p, r, regions, np.stack([np.swapaxes(mid, 1, 2),
-                                                    _frames_along(r - p, toward - p)], axis=1))
-    keep = np.flatnonzero(lb < here - _WINDOW_TOL).tolist()
+    # Two stages: the boxes' own frames first, the frame along the window for what is left.
+    live = np.flatnonzero(_window_bound(rg, p, r, regions, np.swapaxes(mid, 1, 2)[:, None])
+                          < here - _WINDOW_TOL)
+    if len(live):
+        lb = _window_bound(rg, p[live], r[live], regions[live],
+                           _frames_along(r[live] - p[live], toward[live] - p[live])[:, None])
+        live = live[lb < here[live] - _WINDOW_TOL]
+    keep = live.tolist()
     if not keep:
         return None
     HA, Hb = _box_tables(rg)
