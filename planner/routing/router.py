@@ -682,12 +682,24 @@ def _regions(rg: RouteGraph, segs: list, free: np.ndarray) -> tuple[np.ndarray, 
     """The free corners' regions, stacked for ``shortest_polyline``: (nf, 12, 3), (nf, 12). A
     free corner between segments labelled a and b lies in a ∩ b (both shrunk; a twice when
     a = b: a repeated row changes nothing)."""
-    HA, Hb = _box_tables(rg)
     pos = rg.wset.position_of
     fk = np.flatnonzero(free).tolist()
     idx = np.array([[pos(segs[k - 1][1][-1]), pos(segs[k][1][0])] for k in fk],
                    dtype=np.int64).reshape(-1, 2)
-    return HA[idx].reshape(len(fk), 12, 3), Hb[idx].reshape(len(fk), 12)
+    return _pair_regions(rg, idx)
+
+
+def _pair_regions(rg: RouteGraph, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The intersections of the shrunk boxes of each pair of positions ``idx`` (nf, 2) as
+    stacked half-spaces for ``shortest_polyline``: (nf, 12, 3), (nf, 12); or (nf, 6, 3),
+    (nf, 6) when every pair's two boxes have the same axes (axis-aligned sets): the
+    intersection is then a box, the tighter of each two parallel faces — the same region with
+    half the rows, so a smaller conic program (the solver's cost grows with its rows)."""
+    HA, Hb = _box_tables(rg)
+    A2, b2 = HA[idx], Hb[idx]                                   # (nf, 2, 6, 3), (nf, 2, 6)
+    if len(idx) and np.array_equal(A2[:, 0], A2[:, 1]):
+        return A2[:, 0], b2.min(axis=1)
+    return A2.reshape(len(idx), 12, 3), b2.reshape(len(idx), 12)
 
 
 #: Rounds of the local repair (each: structural changes, then one corner solve).
@@ -969,7 +981,6 @@ def _window_moves(rg: RouteGraph, G, chain, length: float, vetoed):
     keep = live.tolist()
     if not keep:
         return None
-    HA, Hb = _box_tables(rg)
     pts, fr, reg, spans = [], [], [], []
     for j in keep:
         _, _, names, labels = cands[j]
@@ -984,8 +995,8 @@ def _window_moves(rg: RouteGraph, G, chain, length: float, vetoed):
         fr.append(False)
         spans.append((n0, len(pts)))
     reg = np.array(reg, dtype=np.int64)
-    res = shortest_polyline(np.array(pts), np.array(fr), (HA[reg].reshape(-1, 12, 3),
-                            Hb[reg].reshape(-1, 12)), start_feasible=False)
+    res = shortest_polyline(np.array(pts), np.array(fr), _pair_regions(rg, reg),
+                            start_feasible=False)
     if not res.refined:
         return None
     gains = []
