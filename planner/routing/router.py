@@ -679,9 +679,9 @@ def _box_tables(rg: RouteGraph):
 
 
 def _regions(rg: RouteGraph, segs: list, free: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The free corners' regions, stacked for ``shortest_polyline``: (nf, 12, 3), (nf, 12). A
-    free corner between segments labelled a and b lies in a ∩ b (both shrunk; a twice when
-    a = b: a repeated row changes nothing)."""
+    """The free corners' regions, stacked for ``shortest_polyline`` (``_pair_regions``: (nf,
+    12, 3), (nf, 12), or 6 rows when every pair shares its axes). A free corner between
+    segments labelled a and b lies in a ∩ b (both shrunk; a twice when a = b)."""
     pos = rg.wset.position_of
     fk = np.flatnonzero(free).tolist()
     idx = np.array([[pos(segs[k - 1][1][-1]), pos(segs[k][1][0])] for k in fk],
