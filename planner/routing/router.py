@@ -948,8 +948,8 @@ def _window_moves(rg: RouteGraph, G, chain, length: float, vetoed):
     exactly, all in one conic solve (the windows are independent blocks of one polyline);
     the best non-overlapping ones that shorten their window are spliced in (the result is
     feasible and shorter by the sum of their gains) and the whole chain is re-solved.
-    Candidates whose window cannot be shorter (a lower bound from the distances of its ends
-    to its boxes) are not solved. Returns (chain, length) or None."""
+    Candidates whose window cannot be shorter (``_window_bound``, in the frames of the boxes
+    and along the window) are not solved. Returns (chain, length) or None."""
     cands = _window_candidates(rg, G, chain, vetoed)
     if not cands:
         return None
