@@ -679,15 +679,27 @@ def _box_tables(rg: RouteGraph):
 
 
 def _regions(rg: RouteGraph, segs: list, free: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The free corners' regions, stacked for ``shortest_polyline``: (nf, 12, 3), (nf, 12). A
-    free corner between segments labelled a and b lies in a ∩ b (both shrunk; a twice when
-    a = b: a repeated row changes nothing)."""
-    HA, Hb = _box_tables(rg)
+    """The free corners' regions, stacked for ``shortest_polyline`` (``_pair_regions``: (nf,
+    12, 3), (nf, 12), or 6 rows when every pair shares its axes). A free corner between
+    segments labelled a and b lies in a ∩ b (both shrunk; a twice when a = b)."""
     pos = rg.wset.position_of
     fk = np.flatnonzero(free).tolist()
     idx = np.array([[pos(segs[k - 1][1][-1]), pos(segs[k][1][0])] for k in fk],
                    dtype=np.int64).reshape(-1, 2)
-    return HA[idx].reshape(len(fk), 12, 3), Hb[idx].reshape(len(fk), 12)
+    return _pair_regions(rg, idx)
+
+
+def _pair_regions(rg: RouteGraph, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The intersections of the shrunk boxes of each pair of positions ``idx`` (nf, 2) as
+    stacked half-spaces for ``shortest_polyline``: (nf, 12, 3), (nf, 12); or (nf, 6, 3),
+    (nf, 6) when every pair's two boxes have the same axes (axis-aligned sets): the
+    intersection is then a box, the tighter of each two parallel faces — the same region with
+    half the rows, so a smaller conic program (the solver's cost grows with its rows)."""
+    HA, Hb = _box_tables(rg)
+    A2, b2 = HA[idx], Hb[idx]                                   # (nf, 2, 6, 3), (nf, 2, 6)
+    if len(idx) and np.array_equal(A2[:, 0], A2[:, 1]):
+        return A2[:, 0], b2.min(axis=1)
+    return A2.reshape(len(idx), 12, 3), b2.reshape(len(idx), 12)
 
 
 #: Rounds of the local repair (each: structural changes, then one corner solve).
@@ -736,43 +748,49 @@ def _split_gain(x, p_prev, p_next, A13, b13, A23, b23, atol: float = 1e-5) -> fl
     return float(rnorm)
 
 
-def _insertions(rg: RouteGraph, G, path, segs, P, free, vetoed, speculative=False) -> list:
-    """[(corner k, box c, name a∩c, name c∩b[, start a∩c, start c∩b])]: at each bend k between
-    boxes a and b, the box c holding the corner whose insertion the first-order test says
-    shortens the most; with ``speculative``, where no such box exists, ``_detour_box``'s."""
+def _insertions(rg: RouteGraph, G, path, segs, P, free, vetoed) -> list:
+    """[(corner k, box c, name a∩c, name c∩b)]: at each bend k between boxes a and b, the
+    box c holding the corner whose insertion the first-order test says shortens the most
+    (boxes that do not hold it: ``_window_moves``). The bend and containment tests run on
+    every corner and candidate at once; the dual test only on the few boxes that hold one."""
+    ks = np.array([k for k in np.flatnonzero(free).tolist()
+                   if segs[k - 1][0] == "inside" and segs[k][0] == "inside"], dtype=np.int64)
+    if not len(ks):
+        return []
+    x, p0, p1 = P[ks], P[ks - 1], P[ks + 1]
+    d0, d1 = np.linalg.norm(x - p0, axis=1), np.linalg.norm(p1 - x, axis=1)
+    bend = (np.minimum(d0, d1) >= _MERGE_MM) & \
+        (d0 + d1 - np.linalg.norm(p1 - p0, axis=1) > _KINK_MM)
+    ks, x = ks[bend], x[bend]
+    if not len(ks):
+        return []
     HA, Hb = _box_tables(rg)
-    nums = rg.wset.numbers
+    nums, pos = rg.wset.numbers, rg.wset.position_of
+    # A box holding x (in a ∩ b) meets a and b: only their common neighbours are tested.
+    near = [_common_neighbours(rg, segs[k - 1][1][0], segs[k][1][0]) for k in ks.tolist()]
+    flat = np.fromiter((i for n in near for i in n), dtype=np.int64)
+    owner = np.repeat(np.arange(len(ks)), [len(n) for n in near])
+    holds = (np.einsum("mij,mj->mi", HA[flat], x[owner]) - Hb[flat]).max(axis=1) <= 1e-9
     out = []
     used = set(path)
-    for k in np.flatnonzero(free).tolist():
-        if segs[k - 1][0] != "inside" or segs[k][0] != "inside":
-            continue
-        x, p0, p1 = P[k], P[k - 1], P[k + 1]
-        d0, d1 = np.linalg.norm(x - p0), np.linalg.norm(p1 - x)
-        if min(d0, d1) < _MERGE_MM or d0 + d1 - np.linalg.norm(p1 - p0) <= _KINK_MM:
+    for j, k in enumerate(ks.tolist()):
+        inside = flat[holds & (owner == j)].tolist()
+        if not inside:
             continue
         a, b = segs[k - 1][1][0], segs[k][1][0]
         taken = used - {path[k]}  # the corner itself is replaced: its name may be reused
-        # A box holding x (in a ∩ b) meets a and b: only their common neighbours are tested.
-        near = _common_neighbours(rg, a, b)
-        inside = near[(np.einsum("mij,j->mi", HA[near], x) - Hb[near]).max(axis=1) <= 1e-9]
+        ia, ib = pos(a), pos(b)
         best = None
-        for i in inside.tolist():
+        for i in inside:
             c = nums[i]
-            if c in (a, b):
-                continue
             names = _via(G, a, c, b, taken, (segs[k - 1][2], segs[k][3]), vetoed)
             if names is None:
                 continue
-            n_ac, n_cb = names
-            ia, ib = rg.wset.position_of(a), rg.wset.position_of(b)
             A13, b13 = HA[[ia, i]].reshape(-1, 3), Hb[[ia, i]].reshape(-1)
             A23, b23 = HA[[i, ib]].reshape(-1, 3), Hb[[i, ib]].reshape(-1)
-            gain = _split_gain(x, p0, p1, A13, b13, A23, b23)
+            gain = _split_gain(x[j], P[k - 1], P[k + 1], A13, b13, A23, b23)
             if gain > 1.0 + _GAIN_TOL and (best is None or gain > best[0]):
-                best = (gain, c, n_ac, n_cb)
-        if best is None and speculative:
-            best = _detour_box(rg, G, a, b, x, p0, p1, taken, (segs[k - 1][2], segs[k][3]), vetoed)
+                best = (gain, c) + names
         if best is not None:
             out.append((k,) + best[1:])
             used.update(best[2:4])
@@ -792,36 +810,221 @@ def _via(G, a, c, b, used, ends, vetoed):
     return n_ac, n_cb
 
 
-def _common_neighbours(rg: RouteGraph, a: int, b: int) -> np.ndarray:
-    """Positions of the active boxes that meet both workspaces a and b (intersection or link,
-    the workspace graph ``rg.reach``); sorted."""
-    W, pos = rg.reach, rg.wset.position_of
-    ia, ib = pos(a), pos(b)
-    both = np.intersect1d(W.indices[W.indptr[ia]:W.indptr[ia + 1]],
-                          W.indices[W.indptr[ib]:W.indptr[ib + 1]])
-    return both[rg.active[both]]
+def _crossing_partners(rg: RouteGraph, a: int) -> frozenset:
+    """Positions of the workspaces that have a crossing point with workspace a (a graph
+    node "x:..."; not every intersecting pair has one: active, shrunk intersection non-empty).
+    Memoised per graph and box: the repair asks for the same boxes in every round and query
+    (a deterministic value, so two threads filling one entry agree)."""
+    memo = rg._once("crossing_partners", dict)
+    hit = memo.get(a)
+    if hit is None:
+        W, pos, nums, index = rg.reach, rg.wset.position_of, rg.wset.numbers, rg.A.index
+        ia = pos(a)
+        hit = frozenset(i for i in W.indices[W.indptr[ia]:W.indptr[ia + 1]].tolist()
+                        if f"x:{min(a, nums[i])}&{max(a, nums[i])}" in index)
+        memo[a] = hit
+    return hit
 
 
-def _detour_box(rg: RouteGraph, G, a, b, x, p0, p1, used, uv, vetoed):
-    """A box c meeting both a and b that does not hold the corner x (the dual test cannot see
-    it), chosen when the polyline through c's crossing points (at their current positions) is
-    already shorter than the one through x: (estimate, c, name a∩c, name c∩b), or None."""
+def _common_neighbours(rg: RouteGraph, a: int, b: int) -> tuple:
+    """Positions (sorted) of the workspaces other than a and b that have a crossing point
+    with both a and b: the only boxes a detour a -> c -> b can use (``_via``)."""
+    memo = rg._once("common_neighbours", dict)  # per graph: the same pairs every round
+    hit = memo.get((a, b))
+    if hit is None:
+        pos = rg.wset.position_of
+        both = _crossing_partners(rg, a) & _crossing_partners(rg, b)
+        hit = memo[(a, b)] = tuple(sorted(both - {pos(a), pos(b)}))
+    return hit
+
+
+#: mm: a window move must shorten its window by more than this (the re-solve then decides).
+_WINDOW_TOL = 1e-5
+
+
+def _frames_along(d: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Orthonormal frames (k, 3, 3), rows e_1 along d (k, 3), e_2 along t's part
+    perpendicular to d (any perpendicular when there is none), e_3 = e_1 x e_2."""
+    def unit(v, alt):
+        n = np.linalg.norm(v, axis=1, keepdims=True)
+        return np.where(n > 1e-9, v / np.maximum(n, 1e-300), alt)
+
+    e1 = unit(d, np.array([1.0, 0.0, 0.0]))
+    # A fallback perpendicular: e1 x (the world axis least aligned with e1).
+    ax = np.eye(3)[np.argmin(np.abs(e1), axis=1)]
+    e2 = unit(t - (t * e1).sum(1, keepdims=True) * e1, unit(np.cross(e1, ax), ax))
+    return np.stack([e1, e2, np.cross(e1, e2)], axis=1)
+
+
+def _window_bound(rg: RouteGraph, p: np.ndarray, r: np.ndarray, regions: np.ndarray,
+                  E: np.ndarray) -> np.ndarray:
+    """A lower bound (mm, (q,)) on the length of any polyline from p to r (q, 3) that meets
+    two regions, each the intersection of two boxes (positions ``regions`` (q, 2, 2)).
+
+    Along a unit direction e the polyline's coordinate e·x starts at e·p, ends at e·r and
+    reaches at least max_j min(e·R_j) and at most min_j max(e·R_j) (R_j's support, bounded by
+    its boxes'), so it varies by TV(e) >= 2 (M - m) - |e·(r - p)| with M, m the highest and
+    lowest of those values. For orthonormal e_1..e_3 the length is >= sqrt(sum TV(e_i)^2)
+    (|x'| = |(|e_i·x'|)_i|, and the norm of an integral is at most the integral of the norm).
+    E (q, f, 3, 3): per window f orthonormal frames (rows e_1..e_3); the best is taken."""
+    w = rg.wset
+    ob = w.origins[regions]                                        # (q, 2, 2, 3)
+    Rb, db = w.rotations[regions], w.dims[regions]                 # (q, 2, 2, 3, 3), (q, 2, 2, 3)
+    c = np.einsum("qfij,qrbj->qfrbi", E, ob)                       # e_i · o
+    M = np.einsum("qfij,qrbjk->qfrbik", E, Rb) * db[:, None, :, :, None, :]
+    lo = (c + np.minimum(M, 0.0).sum(-1)).max(axis=3)              # (q, f, 2, 3): per region
+    hi = (c + np.maximum(M, 0.0).sum(-1)).min(axis=3)
+    ep = np.einsum("qfij,qj->qfi", E, p)
+    er = np.einsum("qfij,qj->qfi", E, r)
+    top = np.maximum(np.maximum(ep, er), lo.max(axis=2))
+    bot = np.minimum(np.minimum(ep, er), hi.min(axis=2))
+    tv = np.maximum(2.0 * (top - bot) - np.abs(er - ep), 0.0)      # (q, f, 3)
+    return np.maximum(np.sqrt((tv ** 2).sum(-1)).max(axis=1), np.linalg.norm(r - p, axis=1))
+
+
+def _window_candidates(rg: RouteGraph, G, chain, vetoed) -> list:
+    """The window moves of a solved chain: [(i0, i1, names, labels)] — corners i0 .. i1-1
+    (free, between inside segments) replaced by the crossing points ``names`` and the
+    segments from corner i0-1 to corner i1 relabelled ``labels`` (one more than names):
+    insert a box c at a bend (a, b -> a, c, b; the corner need not lie in c, unlike the dual
+    test), drop a box met between two boxes that meet (a, b, c -> a, c). (Swapping a box for
+    a common neighbour of its neighbours, a, b, c -> a, b', c, cost a third of the windows
+    solved and found nothing that an insertion and a drop did not, on the peer problems.)"""
+    path, segs, _, P, free = chain
+    lab = [s[1][0] if s[0] == "inside" else None for s in segs]
     nums = rg.wset.numbers
-    here = np.linalg.norm(x - p0) + np.linalg.norm(p1 - x)
-    best = None
-    for i in _common_neighbours(rg, a, b).tolist():
-        c = nums[i]
+    on_path = set(path)
+    out = []
+    # A window can only be shortened if it bends: a straight one is as short as can be. So
+    # only windows holding a bend (a corner off the line of its neighbours) are candidates.
+    bends = np.zeros(len(P), dtype=bool)
+    if len(P) > 2:
+        d0 = np.linalg.norm(P[1:-1] - P[:-2], axis=1)
+        d1 = np.linalg.norm(P[2:] - P[1:-1], axis=1)
+        bends[1:-1] = d0 + d1 - np.linalg.norm(P[2:] - P[:-2], axis=1) > _KINK_MM
+
+    def others(x, y, skip):
+        return [nums[i] for i in _common_neighbours(rg, x, y) if nums[i] not in skip]
+
+    for k in np.flatnonzero(free).tolist():
+        a, b = lab[k - 1], lab[k]
+        if a is None or b is None or a == b:
+            continue
+        u, v = segs[k - 1][2], segs[k][3]
+        taken = on_path - {path[k]}
+        for c in (others(a, b, (a, b)) if bends[k] else ()):
+            names = _via(G, a, c, b, taken, (u, v), vetoed)
+            if names is not None:
+                out.append((k, k + 1, list(names), [a, c, b]))
+        if k + 1 >= len(path) - 1 or not free[k + 1] or lab[k + 1] is None \
+                or not (bends[k] or bends[k + 1]):
+            continue
+        c = lab[k + 1]
         if c in (a, b):
+            continue  # a box met twice: _restructure's
+        v = segs[k + 1][3]
+        taken = on_path - {path[k], path[k + 1]}
+        name = _crossing_name(G, a, c)
+        if name is not None and name not in taken and not {(u, name), (name, v)} & vetoed:
+            out.append((k, k + 2, [name], [a, c]))
+    return out
+
+
+def _splice(chain, i0: int, i1: int, names: list, labels: list, X: np.ndarray):
+    """``chain`` with corners i0 .. i1-1 replaced by ``names`` at X (len(names), 3) and the
+    segments between corner i0-1 and corner i1 relabelled ``labels``."""
+    path, segs, orig, P, free = chain
+    nodes = [path[i0 - 1]] + list(names) + [path[i1]]
+    old = [e for o in orig[i0 - 1:i1] for e in o]  # a veto of a new move hides these
+    new_segs = [("inside", (w,), nodes[t], nodes[t + 1]) for t, w in enumerate(labels)]
+    return (path[:i0] + list(names) + path[i1:], segs[:i0 - 1] + new_segs + segs[i1:],
+            orig[:i0 - 1] + [list(old) for _ in labels] + orig[i1:],
+            np.vstack([P[:i0], X, P[i1:]]), np.r_[free[:i0], np.ones(len(names), bool), free[i1:]])
+
+
+def _window_moves(rg: RouteGraph, G, chain, length: float, vetoed):
+    """One round of window moves (``_window_candidates``), or None: every candidate's window
+    — its free corners between the two current corners around it, held fixed — is solved
+    exactly, all in one conic solve (the windows are independent blocks of one polyline);
+    the best non-overlapping ones that shorten their window are spliced in (the result is
+    feasible and shorter by the sum of their gains) and the whole chain is re-solved.
+    Candidates whose window cannot be shorter (``_window_bound``, in the frames of the boxes
+    and along the window) are not solved. Returns (chain, length) or None."""
+    cands = _window_candidates(rg, G, chain, vetoed)
+    if not cands:
+        return None
+    path, segs, orig, P, free = chain
+    pos = rg.wset.position_of
+    seg = np.linalg.norm(np.diff(P, axis=0), axis=1)
+    cum = np.r_[0.0, np.cumsum(seg)]
+    i0 = np.array([c[0] for c in cands])
+    i1 = np.array([c[1] for c in cands])
+    here = cum[i1] - cum[i0 - 1]
+    p, r = P[i0 - 1], P[i1]
+    regions = np.array([[[pos(c[3][t]), pos(c[3][t + 1])] for t in (0, len(c[3]) - 2)]
+                        for c in cands], dtype=np.int64)                      # (q, 2, 2)
+    # Frames: the middle box's axes, and one along p -> r with its second axis towards the
+    # new corners' representative points (a region off the line shows up there).
+    # (The graph's own positions: only a direction and a solver start, so a point the query
+    # moved need not be looked up.)
+    A_pos, index = rg.A.pos, rg.A.index
+    ends = np.array([[index[c[2][0]], index[c[2][-1]]] for c in cands], dtype=np.int64)
+    mid = rg.wset.rotations[[pos(c[3][len(c[3]) // 2]) for c in cands]]
+    toward = (A_pos[ends[:, 0]] + A_pos[ends[:, 1]]) / 2
+    # Two stages: the boxes' own frames first, the frame along the window for what is left.
+    live = np.flatnonzero(_window_bound(rg, p, r, regions, np.swapaxes(mid, 1, 2)[:, None])
+                          < here - _WINDOW_TOL)
+    if len(live):
+        lb = _window_bound(rg, p[live], r[live], regions[live],
+                           _frames_along(r[live] - p[live], toward[live] - p[live])[:, None])
+        live = live[lb < here[live] - _WINDOW_TOL]
+    keep = live.tolist()
+    if not keep:
+        return None
+    pts, fr, reg, spans = [], [], [], []
+    for j in keep:
+        _, _, names, labels = cands[j]
+        n0 = len(pts)
+        pts.append(p[j])
+        fr.append(False)
+        for t, nm in enumerate(names):
+            pts.append(A_pos[index[nm]])
+            fr.append(True)
+            reg.append([pos(labels[t]), pos(labels[t + 1])])
+        pts.append(r[j])
+        fr.append(False)
+        spans.append((n0, len(pts)))
+    reg = np.array(reg, dtype=np.int64)
+    res = shortest_polyline(np.array(pts), np.array(fr), _pair_regions(rg, reg),
+                            start_feasible=False)
+    if not res.refined:
+        return None
+    gains = []
+    for j, (s0, s1) in zip(keep, spans):
+        Q = res.points[s0:s1]
+        g = here[j] - float(np.linalg.norm(np.diff(Q, axis=0), axis=1).sum())
+        if g > _WINDOW_TOL:
+            gains.append((g, j, Q[1:-1]))
+    if not gains:
+        return None
+    chosen, names_used = [], set()
+    for g, j, X in sorted(gains, key=lambda t: (-t[0], t[1])):
+        a0, a1 = i0[j] - 1, i1[j]
+        names = cands[j][2]
+        if names_used.intersection(names) or any(not (a1 <= b0 or b1 <= a0)
+                                                 for b0, b1, *_ in chosen):
             continue
-        names = _via(G, a, c, b, used, uv, vetoed)
-        if names is None:
-            continue
-        n_ac, n_cb = names
-        r_ac, r_cb = np.asarray(G.nodes[n_ac]["pos"]), np.asarray(G.nodes[n_cb]["pos"])
-        est = np.linalg.norm(r_ac - p0) + np.linalg.norm(r_cb - r_ac) + np.linalg.norm(p1 - r_cb)
-        if est < here - 1e-9 and (best is None or est < best[0]):
-            best = (est, c, n_ac, n_cb, r_ac, r_cb)
-    return best
+        chosen.append((a0, a1, j, X))
+        names_used.update(names)
+    new = chain
+    for _, _, j, X in sorted(chosen, key=lambda t: -t[0]):
+        k0, k1, names, labels = cands[j]
+        new = _splice(new, k0, k1, names, labels, X)
+    path, segs, orig, P, free = new
+    res = shortest_polyline(P, free, _regions(rg, segs, free), start_feasible=False)
+    if not res.refined or res.length > length - _WINDOW_TOL:
+        return None
+    return (path, segs, orig, res.points, free), res.length
 
 
 def _restructure(G, chain, vetoed):
@@ -869,13 +1072,15 @@ def _repair(rg: RouteGraph, G, chain, length: float, vetoed):
     """Local repair of a solved box sequence until nothing changes (issue 17): skip a box met
     twice, drop a box met in one point, insert a box at a bend where the first-order (dual)
     test says it shortens — fastpathplanning's polygonal phase, for oriented boxes and with
-    our fixed corners (start, exit/entry points, goal) — and re-solve the corners.
+    our fixed corners (start, exit/entry points, goal) — and re-solve the corners; when those
+    find nothing, the window moves (``_window_moves``: boxes the dual test cannot see, boxes
+    that can be dropped though not met in a point), each window solved exactly.
 
     ``chain`` = (path names, segments, per segment the graph edges it came from, corners
     (n, 3) mm, free (n,) bool). Every accepted round is feasible and not longer (a structural
     step keeps the old corners feasible or merges coincident ones; an insertion keeps the old
     polyline as a feasible point of the new problem). Returns (chain, length, changed)."""
-    changed = tried_detours = False
+    changed = tried_windows = False
     for _ in range(MAX_REPAIRS):
         new = chain
         while True:  # structural steps first: each only removes boxes and corners
@@ -885,13 +1090,17 @@ def _repair(rg: RouteGraph, G, chain, length: float, vetoed):
             new = nxt
         path, segs, orig, P, free = new
         ins = _insertions(rg, G, path, segs, P, free, vetoed)
-        if new is chain and not ins and not tried_detours:
-            # Last resort, once: boxes that do not hold the corner (a re-solve decides).
-            ins = _insertions(rg, G, path, segs, P, free, vetoed, speculative=True)
-            tried_detours = True
         if new is chain and not ins:
-            break
-        for k, c, n_ac, n_cb, *start in sorted(ins, reverse=True, key=lambda t: t[0]):
+            if tried_windows:
+                break
+            tried_windows = True
+            moved = _window_moves(rg, G, chain, length, vetoed)
+            if moved is None:
+                break
+            chain, length = moved
+            changed, tried_windows = True, False
+            continue
+        for k, c, n_ac, n_cb in sorted(ins, reverse=True, key=lambda t: t[0]):
             u, v = segs[k - 1][2], segs[k][3]
             a, b = segs[k - 1][1][0], segs[k][1][0]
             path = path[:k] + [n_ac, n_cb] + path[k + 1:]
@@ -899,8 +1108,6 @@ def _repair(rg: RouteGraph, G, chain, length: float, vetoed):
                                    ("inside", (b,), n_cb, v)] + segs[k + 1:]
             orig = orig[:k - 1] + [orig[k - 1], orig[k - 1] + orig[k], orig[k]] + orig[k + 1:]
             P = np.vstack([P[:k], P[k][None], P[k:]])
-            if start:
-                P[k], P[k + 1] = start
             free = np.r_[free[:k], True, free[k:]]
         if not free.any():
             res_len = float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum())
