@@ -277,9 +277,9 @@ def _check(problem: pp.PeerProblem, res: dict) -> dict:
 def _warm_up() -> None:
     """First calls pay imports and cvxpy/Clarabel set-up: spend them outside the timings (and
     numba's start-up for our compiled search, as a long-running planning process would)."""
-    from planner.routing import fastsearch
+    from planner import routing
 
-    fastsearch.warm()
+    routing.warm()  # every routing kernel: search, legality re-check, corner solver
     p = pp.make_problem(8, 999)
     solve_ours(p, K)
     solve_fpp(p)

@@ -167,3 +167,14 @@ def test_exact_heuristic_is_the_length_to_the_goal(seed, n, compiled):
             assert (got is None) == (want is None)
             if want is not None:
                 assert got == pytest.approx(want, rel=1e-9)
+
+
+def test_routing_warm_loads_every_routing_kernel():
+    # planner.routing.warm(): the search and the legality re-check of emitted moves both run
+    # compiled afterwards (the re-check once ran the numpy reference in every small query).
+    from planner import routing as routing_pkg
+    from planner.rules import legality_kernel
+
+    assert routing_pkg.warm()
+    assert fastsearch._KERNEL is not None and fastsearch._TO_GOAL is not None
+    assert legality_kernel.loaded()
