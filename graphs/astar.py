@@ -21,6 +21,10 @@ stays admissible and consistent — hiding edges only lengthens routes, and ``h(
 h(v)`` holds on every edge of the full graph, hence of any part of it — and it is much tighter
 than the straight distance: a deviation search expands little more than the nodes whose detour
 is shorter than the route it finds. A node that cannot reach the goal (``inf``) is never queued.
+Bounded by a radius (``dist_to_goal``'s docstring), it settles only the nodes on some route at
+most that long (A* towards the start) and bounds the rest below: still admissible and
+consistent, the same lengths; as tight as the exact one for every search whose route is no
+longer than the radius.
 """
 from __future__ import annotations
 
@@ -158,20 +162,38 @@ def astar_members_h(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arri
 
 
 def dist_to_goal(nw_ptr, nw_slot, ws_ptr, ws_nodes, leave, arrive, r_ptr, r_src,
-                 px, py, pz, g_in, n, out, closed):
-    """Exact remaining length (mm) from every graph node to the goal (node ``n + 1``): Dijkstra
+                 px, py, pz, g_in, n, out, closed, radius):
+    """Remaining length (mm) from the graph nodes to the goal (node ``n + 1``): a search
     backwards over the inside edges (u -> v needs ``leave[u]``, ``arrive[v]``, a common
     workspace), the transfers (``r_ptr``, ``r_src``: the transfers *into* each node, CSR) and
     the edges into the goal (``g_in``). Every membership counts (no moved points).
 
+    It is A* towards the start (node n; heuristic ``s(u)`` = straight distance u -> start,
+    consistent), so nodes settle in the order of ``f(u) = d(u) + s(u)``, the shortest route
+    through u as far as is known, each with its exact length ``d(u)`` to the goal.
+
+    radius : mm. When the next node to settle has ``f = R > radius``, the search stops: every
+    node left has ``f >= R`` (A* order), so none lies on a start -> goal route of length
+    <= radius; each gets the lower bound ``h(u) = max(t(u), R - s(u))`` (t: straight distance
+    to the goal). ``h`` stays consistent, ``h(u) <= w(u, v) + h(v)`` on every edge: both
+    settled, exact lengths; neither, t and ``R - s`` are each consistent (triangle
+    inequality), so is their max; u settled, ``d(u) <= radius - s(u) < R - s(u) <=
+    R - s(v) + w <= h(v) + w``; v settled, ``t(u) <= w + t(v) <= w + d(v)`` and ``R - s(u)
+    <= d(u) <= w + d(v)``. A search whose route is no longer than ``radius`` expands the
+    same nodes as with the exact lengths (g(u) + h(u) >= s(u) + R - s(u) > radius for every
+    node left). ``inf``: every node settles (inf where the goal cannot be reached).
+
     out, closed : (n + 2,) work arrays filled with inf and False by the caller; on return
-    ``out[v]`` is v's length to the goal (inf: none), ``out[n + 1] == 0``; ``out[n]`` (the
-    start) is left to the caller. Returns the number of nodes that reach the goal.
+    ``out[v]`` as above, ``out[n + 1] == 0``; ``out[n]`` (the start) is left to the caller.
+    Returns the number of nodes settled.
     """
     goal = n + 1
     gx = px[goal]
     gy = py[goal]
     gz = pz[goal]
+    sx = px[n]
+    sy = py[n]
+    sz = pz[n]
     out[goal] = 0.0
     heap = [(0.0, goal)]
     heap.pop()
@@ -180,13 +202,18 @@ def dist_to_goal(nw_ptr, nw_slot, ws_ptr, ws_nodes, leave, arrive, r_ptr, r_src,
             d = math.sqrt((px[u] - gx) ** 2 + (py[u] - gy) ** 2 + (pz[u] - gz) ** 2)
             if d < out[u]:
                 out[u] = d
-                heapq.heappush(heap, (d, u))
+                heapq.heappush(heap, (d + math.sqrt((px[u] - sx) ** 2 + (py[u] - sy) ** 2
+                                                    + (pz[u] - sz) ** 2), u))
 
     def relax(u, dv, vx, vy, vz):
-        nd = dv + math.sqrt((px[u] - vx) ** 2 + (py[u] - vy) ** 2 + (pz[u] - vz) ** 2)
+        ux = px[u]
+        uy = py[u]
+        uz = pz[u]
+        nd = dv + math.sqrt((ux - vx) ** 2 + (uy - vy) ** 2 + (uz - vz) ** 2)
         if nd < out[u]:
             out[u] = nd
-            heapq.heappush(heap, (nd, u))
+            heapq.heappush(heap, (nd + math.sqrt((ux - sx) ** 2 + (uy - sy) ** 2
+                                                 + (uz - sz) ** 2), u))
 
     reached = 0
     while len(heap) > 0:
@@ -194,6 +221,17 @@ def dist_to_goal(nw_ptr, nw_slot, ws_ptr, ws_nodes, leave, arrive, r_ptr, r_src,
         v = item[1]
         if closed[v]:
             continue
+        if item[0] > radius:
+            R = item[0]  # the smallest f left (docstring): the bound of every node left
+            for u in range(n):
+                if not closed[u]:
+                    ux = px[u]
+                    uy = py[u]
+                    uz = pz[u]
+                    t = math.sqrt((ux - gx) ** 2 + (uy - gy) ** 2 + (uz - gz) ** 2)
+                    b = R - math.sqrt((ux - sx) ** 2 + (uy - sy) ** 2 + (uz - sz) ** 2)
+                    out[u] = t if t > b else b
+            return reached
         closed[v] = True
         reached += 1
         dv = out[v]

@@ -11,6 +11,8 @@ next to ``graphs/astar.py`` or in numba's user-wide cache directory) and loaded 
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from graphs.astar import astar_members_h, dist_to_goal
@@ -77,11 +79,15 @@ def _reverse_transfers(A):
     return hit
 
 
-def to_goal(A, P, g_in, *, lists=None, compiled: bool | None = None) -> np.ndarray:
+def to_goal(A, P, g_in, *, radius: float = math.inf, lists=None,
+            compiled: bool | None = None) -> np.ndarray:
     """(n + 2,) mm: each node's shortest length to the goal (node n + 1) over ``A`` with every
     membership counting (``graphs.astar.dist_to_goal``); inf where none; the start's entry
     (n) is 0, so the array is an admissible, consistent heuristic for ``search(hg=...)`` on
-    this graph with any edges or nodes hidden. P, g_in as in ``search``."""
+    this graph with any edges or nodes hidden. P, g_in as in ``search``.
+    ``radius`` (mm): exact only up to it, the nodes farther get a lower bound
+    (``dist_to_goal``): the same heuristic properties, a fraction of the work when the
+    searches that use it end within the radius."""
     n = A.n_nodes
     out = np.full(n + 2, np.inf)
     closed = np.zeros(n + 2, dtype=np.bool_)
@@ -90,14 +96,14 @@ def to_goal(A, P, g_in, *, lists=None, compiled: bool | None = None) -> np.ndarr
     if _runtime(A, compiled):
         _TO_GOAL(A.nw_ptr, A.nw_slot, A.ws_ptr, A.ws_nodes, A.leave, A.arrive, r_ptr, r_src,
                  P[:, 0].copy(), P[:, 1].copy(), P[:, 2].copy(),
-                 np.ascontiguousarray(g_in, dtype=np.bool_), n, out, closed)
+                 np.ascontiguousarray(g_in, dtype=np.bool_), n, out, closed, float(radius))
     else:
         L = lists if lists is not None else as_lists(A)
         res = out.tolist()
         dist_to_goal(L["nw_ptr"], L["nw_slot"], L["ws_ptr"], L["ws_nodes"], L["leave"],
                      L["arrive"], r_ptr.tolist(), r_src.tolist(), P[:, 0].tolist(),
                      P[:, 1].tolist(), P[:, 2].tolist(), np.asarray(g_in).tolist(), n, res,
-                     closed.tolist())
+                     closed.tolist(), float(radius))
         out = np.asarray(res, dtype=np.float64)
     out[n] = 0.0
     return out

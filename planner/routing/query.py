@@ -113,7 +113,7 @@ class QueryGraph:
         self.moved: dict = {}
         #: True once an inside edge was hidden: search the unpruned arrays (module docstring)
         self.unpruned = False
-        #: A.pruned -> exact lengths to the goal (``_exact_h``), valid while nothing moved
+        #: A.pruned -> (radius, lengths to the goal) (``_exact_h``), valid while nothing moved
         self._h_cache: dict = {}
         #: the router's per-path results (labels) for this query, cleared when a point moves
         self.memo: dict = {}
@@ -230,7 +230,8 @@ class QueryGraph:
         return float(sum(math.dist(a, b) for a, b in zip(P, P[1:])))
 
     # -- search ------------------------------------------------------------------------------
-    def search(self, hidden_edges=(), hidden_nodes=(), exact_h: bool = False) -> list:
+    def search(self, hidden_edges=(), hidden_nodes=(), exact_h: bool = False,
+               h_radius: float = math.inf) -> list:
         """Names of a shortest start -> goal path with ``hidden_edges`` ((u, v) name pairs) and
         every edge into ``hidden_nodes`` hidden, at the current positions.
 
@@ -238,7 +239,11 @@ class QueryGraph:
         heuristic (one backward Dijkstra, ``fastsearch.to_goal``, kept for this query's arrays
         until a point moves): the same length, far fewer nodes expanded when many searches
         differ from the first only by a few hidden items (``graphs.search.alternative_paths``).
-        Without it, or once a point has moved, the straight distance.
+        Without it, or once a point has moved, the straight distance. ``h_radius`` (mm): the
+        lengths are exact only up to it and bounded below beyond (``fastsearch.to_goal``) —
+        the same path, as fast as the exact heuristic for a search whose route is no longer,
+        and the backward Dijkstra stops there; the first radius asked for is kept (a larger
+        one later recomputes it).
 
         Raises nx.NetworkXNoPath when none is left."""
         n = self.n
@@ -287,21 +292,23 @@ class QueryGraph:
                     g_in[m] = False
         s_nbr = self.s_nbr if not s_drop else \
             np.array([v for v in self.s_nbr.tolist() if v not in s_drop], dtype=np.int64)
-        hg = self._exact_h(A, P) if exact_h and not self.moved else None
+        hg = self._exact_h(A, P, h_radius) if exact_h and not self.moved else None
         path = fastsearch.search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct, hidden_keys,
                                  lists=self.rg.lists(A), hg=hg)
         if not path:
             raise nx.NetworkXNoPath("no route from 'start' to 'goal'")
         return [self.name(i) for i in path]
 
-    def _exact_h(self, A, P) -> np.ndarray:
+    def _exact_h(self, A, P, radius: float = math.inf) -> np.ndarray:
         """``fastsearch.to_goal`` on ``A`` with this query's edges into the goal (nothing
-        hidden: a lower bound for every search that hides something), cached per arrays."""
+        hidden: a lower bound for every search that hides something), settled up to
+        ``radius`` mm, cached per arrays (reused for any radius up to the cached one)."""
         hit = self._h_cache.get(A.pruned)
-        if hit is None:
-            hit = fastsearch.to_goal(A, P, self.g_in, lists=self.rg.lists(A))
+        if hit is None or hit[0] < radius:
+            hit = (radius, fastsearch.to_goal(A, P, self.g_in, radius=radius,
+                                              lists=self.rg.lists(A)))
             self._h_cache[A.pruned] = hit
-        return hit
+        return hit[1]
 
     # -- networkx forms (tests, baselines, display) -------------------------------------------
     def overlay(self) -> nx.DiGraph:

@@ -984,6 +984,15 @@ _EMIT_SLACK_MM = 0.005
 _LB_MARGIN_MM = 1.0
 
 
+#: The alternatives' heuristic is exact on the nodes of routes up to this times the first path's
+#: length (``QueryGraph.search(h_radius=...)``), a lower bound elsewhere: any radius gives the
+#: same paths (tests/routing/test_fastsearch.py); a search that ends beyond it expands more
+#: nodes. On the peer problems (k = 3, 64-1,000 boxes, 5 seeds) 1.1 settles 1/9-1/3 of the
+#: nodes the whole backward search did, and the searches expand 0-35 % more nodes; nodes
+#: settled in both, summed: 0.4-0.75 of the unbounded (1.05: a little less, 1.25: 0.4-0.8).
+_H_RADIUS = 1.1
+
+
 def _lower_bound(rg: RouteGraph, G: QueryGraph, path: list) -> float:
     """A proven lower bound (mm) on the corner-solved length of a graph path, without solving.
 
@@ -1170,12 +1179,19 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
     q = _attach(rg, start, goal, start_ws, goal_ws)
 
     for attempt in range(options.max_reroutes + 1):
+        first_len = []
+
         def search(h_edges, h_nodes):
             # The exact heuristic for the alternatives (one backward Dijkstra, ~2 searches'
             # cost): each differs from the first path by a few hidden pivots, so each search
             # expands little more than its own detour. The first search (k = 1: the only one)
-            # does not need it.
-            return q.search(vetoed | h_edges, h_nodes, exact_h=bool(h_edges or h_nodes))
+            # does not need it; its length sets how far the backward Dijkstra settles nodes.
+            if not (h_edges or h_nodes):
+                path = q.search(vetoed)
+                first_len[:] = [q.length(path)]
+                return path
+            return q.search(vetoed | h_edges, h_nodes, exact_h=True,
+                            h_radius=first_len[0] * _H_RADIUS)
 
         try:
             paths = gsearch.alternative_paths(

@@ -178,3 +178,53 @@ def test_routing_warm_loads_every_routing_kernel():
     assert routing_pkg.warm()
     assert fastsearch._KERNEL is not None and fastsearch._TO_GOAL is not None
     assert legality_kernel.loaded()
+
+
+@pytest.mark.parametrize("seed,n", [(1, 16), (3, 120), (5, 300)])
+@pytest.mark.parametrize("compiled", [False, True])
+def test_bounded_heuristic_is_consistent_and_keeps_the_paths(seed, n, compiled):
+    """``to_goal(radius=...)``: exact where settled, a lower bound on networkx's length to the
+    goal everywhere, consistent on every edge of the query's graph; the alternatives
+    (``alternative_paths`` as the router runs it) are the same paths with any radius as with
+    the unbounded heuristic."""
+    if compiled and not fastsearch.warm():  # pragma: no cover - numba is a dependency
+        pytest.skip("numba not importable")
+    wset, rg, queries = _case(seed, n)
+    for s, g in queries:
+        sw = routing._containing(wset, s, rg.active)
+        gw = routing._containing(wset, g, rg.active)
+        q = routing._attach(rg, s, g, sw, gw)
+        M = q.materialise()
+        ref = nx.single_source_dijkstra_path_length(M.reverse(copy=False), "goal")
+        P = np.vstack([rg.A.pos, [s[:3], g[:3]]])
+        try:
+            L1 = q.length(q.search())
+        except nx.NetworkXNoPath:
+            continue
+        exact = fastsearch.to_goal(rg.A, P, q.g_in, compiled=compiled)
+        ids = {name: i for i, name in enumerate(rg.A.names)}
+        ids.update(start=q.n, goal=q.n + 1)
+        for f in (0.0, 0.5, 1.0, 1.1, 1.5):
+            h = fastsearch.to_goal(rg.A, P, q.g_in, radius=L1 * f, compiled=compiled)
+            assert (h <= exact + 1e-9).all()
+            # Exact on every node of a route within the radius (those are settled).
+            through = exact + np.linalg.norm(P - P[q.n], axis=1)
+            near = through < L1 * f - 1e-6
+            np.testing.assert_allclose(h[near], exact[near], rtol=1e-12)
+            for name, i in ids.items():
+                assert h[i] <= ref.get(name, math.inf) + 1e-9
+            for u, v, d in M.edges(data=True):
+                assert h[ids[u]] <= d["weight"] + h[ids[v]] + 1e-9, (u, v)
+
+        def alternatives(radius):
+            def search(e, nodes):
+                if not (e or nodes):
+                    return q.search()
+                return q.search(e, nodes, exact_h=True, h_radius=radius)
+            q._h_cache.clear()
+            return gsearch.alternative_paths(search, q.length, 4,
+                                             pivots=lambda p: routing._pivots(q, p))
+
+        want = alternatives(math.inf)
+        for f in (0.0, 0.9, 1.1, 1.25):
+            assert alternatives(L1 * f) == want
