@@ -79,6 +79,25 @@ def _reverse_transfers(A):
     return hit
 
 
+def _columns(P) -> tuple:
+    """(px, py, pz) contiguous float64 columns of P: (n + 2, 3) mm, or those columns already
+    (a query keeps them between its searches: one copy per query, not three per search)."""
+    if isinstance(P, tuple):
+        return P
+    P = np.asarray(P, dtype=np.float64)
+    return P[:, 0].copy(), P[:, 1].copy(), P[:, 2].copy()
+
+
+def _ones(A) -> np.ndarray:
+    """(M,) True: every membership counts; cached on ``A`` (the searches only read it; not
+    flagged read-only, which numba would compile as another signature)."""
+    hit = A._cache.get("ones_m")
+    if hit is None:
+        hit = np.ones(A.n_memberships, dtype=np.bool_)
+        A._cache["ones_m"] = hit
+    return hit
+
+
 def to_goal(A, P, g_in, *, radius: float = math.inf, lists=None,
             compiled: bool | None = None) -> np.ndarray:
     """(n + 2,) mm: each node's shortest length to the goal (node n + 1) over ``A`` with every
@@ -91,19 +110,19 @@ def to_goal(A, P, g_in, *, radius: float = math.inf, lists=None,
     n = A.n_nodes
     out = np.full(n + 2, np.inf)
     closed = np.zeros(n + 2, dtype=np.bool_)
-    P = np.ascontiguousarray(P, dtype=np.float64)
+    px, py, pz = _columns(P)
     r_ptr, r_src = _reverse_transfers(A)
     if _runtime(A, compiled):
         _TO_GOAL(A.nw_ptr, A.nw_slot, A.ws_ptr, A.ws_nodes, A.leave, A.arrive, r_ptr, r_src,
-                 P[:, 0].copy(), P[:, 1].copy(), P[:, 2].copy(),
-                 np.ascontiguousarray(g_in, dtype=np.bool_), n, out, closed, float(radius))
+                 px, py, pz, np.ascontiguousarray(g_in, dtype=np.bool_), n, out, closed,
+                 float(radius))
     else:
         L = lists if lists is not None else as_lists(A)
         res = out.tolist()
         dist_to_goal(L["nw_ptr"], L["nw_slot"], L["ws_ptr"], L["ws_nodes"], L["leave"],
-                     L["arrive"], r_ptr.tolist(), r_src.tolist(), P[:, 0].tolist(),
-                     P[:, 1].tolist(), P[:, 2].tolist(), np.asarray(g_in).tolist(), n, res,
-                     closed.tolist(), float(radius))
+                     L["arrive"], r_ptr.tolist(), r_src.tolist(), px.tolist(), py.tolist(),
+                     pz.tolist(), np.asarray(g_in).tolist(), n, res, closed.tolist(),
+                     float(radius))
         out = np.asarray(res, dtype=np.float64)
     out[n] = 0.0
     return out
@@ -114,7 +133,7 @@ def search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct: bool, hidden_keys
     """Node ids of the shortest start -> goal path (start = n, goal = n + 1), [] if none.
 
     A : ``graphs.arrays.PointArrays`` (its pruning masks decide the inside edges)
-    P : (n + 2, 3) float mm; nw_ok, wn_ok : (M,) bool or None (every membership counts);
+    P : (n + 2, 3) float mm, or its three columns as a tuple of (n + 2,) float64; nw_ok, wn_ok : (M,) bool or None (every membership counts);
     hidden_keys : sorted int64 keys ``u * (n + 2) + v`` of hidden edges, or None; the other
     arguments as in ``graphs.astar.astar_members``.
     lists : optional dict of ``A``'s arrays as Python lists (cached by the caller) for the
@@ -127,21 +146,20 @@ def search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct: bool, hidden_keys
     compiled = _runtime(A, compiled)
     use_hg = hg is not None
     hg = np.zeros(1) if hg is None else np.ascontiguousarray(hg, dtype=np.float64)
-    ones = None
-    if nw_ok is None or wn_ok is None:
-        ones = np.ones(M, dtype=np.bool_)
-    nw_ok = ones if nw_ok is None else nw_ok
-    wn_ok = ones if wn_ok is None else wn_ok
+    if nw_ok is None:
+        nw_ok = _ones(A) if M else np.ones(0, dtype=np.bool_)
+    if wn_ok is None:
+        wn_ok = _ones(A) if M else np.ones(0, dtype=np.bool_)
     hidden_keys = np.zeros(0, dtype=np.int64) if hidden_keys is None else hidden_keys
     dist = np.full(n + 2, np.inf)
     parent = np.full(n + 2, -1, dtype=np.int64)
     closed = np.zeros(n + 2, dtype=np.bool_)
-    P = np.ascontiguousarray(P, dtype=np.float64)
+    px, py, pz = _columns(P)
     c = np.ascontiguousarray
     if compiled:
         count = _KERNEL(A.nw_ptr, A.nw_slot, c(nw_ok, dtype=np.bool_), A.ws_ptr, A.ws_nodes,
                      c(wn_ok, dtype=np.bool_), A.leave, A.arrive, A.t_ptr, A.t_dst,
-                     P[:, 0].copy(), P[:, 1].copy(), P[:, 2].copy(), c(hidden_keys, dtype=np.int64),
+                     px, py, pz, c(hidden_keys, dtype=np.int64),
                      c(blocked_n, dtype=np.bool_), c(s_nbr, dtype=np.int64),
                      c(g_in, dtype=np.bool_), bool(direct), n, dist, parent, closed, hg, use_hg)
         par = parent
@@ -150,8 +168,8 @@ def search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct: bool, hidden_keys
         par = parent.tolist()
         count = astar_members_h(L["nw_ptr"], L["nw_slot"], np.asarray(nw_ok).tolist(), L["ws_ptr"],
                               L["ws_nodes"], np.asarray(wn_ok).tolist(), L["leave"], L["arrive"],
-                              L["t_ptr"], L["t_dst"], P[:, 0].tolist(), P[:, 1].tolist(),
-                              P[:, 2].tolist(), np.asarray(hidden_keys).tolist(),
+                              L["t_ptr"], L["t_dst"], px.tolist(), py.tolist(),
+                              pz.tolist(), np.asarray(hidden_keys).tolist(),
                               np.asarray(blocked_n).tolist(), np.asarray(s_nbr).tolist(),
                               np.asarray(g_in).tolist(), bool(direct), n, dist.tolist(), par,
                               closed.tolist(), hg.tolist(), use_hg)

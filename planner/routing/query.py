@@ -32,6 +32,15 @@ from planner.routing import fastsearch
 __all__ = ["QueryGraph", "inside_shrunk"]
 
 
+def _pos_tuples(A) -> list:
+    """``A.pos`` as a list of (x, y, z) float tuples, mm: cached on ``A`` (read-only, shared
+    by every query; the accessors and lengths read single points, which numpy makes slow)."""
+    hit = A._cache.get("pos_tuples")
+    if hit is None:
+        hit = list(map(tuple, A.pos.tolist()))
+        A._cache["pos_tuples"] = hit
+    return hit
+
 
 class _Nodes:
     def __init__(self, q: QueryGraph):
@@ -40,7 +49,7 @@ class _Nodes:
     def __getitem__(self, name):
         q = self._q
         i = q.id(name)
-        return {"pos": q.pos(name), "workspaces": q.ws(i), "kind": q.kind(i)}
+        return {"pos": q.pos(i), "workspaces": q.ws(i), "kind": q.kind(i)}
 
     def __contains__(self, name) -> bool:
         return name in self._q._ids or name in ("start", "goal")
@@ -61,13 +70,8 @@ class _Edges:
         iu, iv = q.id(u), q.id(v)
         if iu not in q.moved and iv not in q.moved:
             return d
-        ws = d["workspaces"]
-        if d["kind"] == "inside":
-            for i in (iu, iv):
-                if i in q.moved:
-                    keep = set(q.moved[i][1])
-                    ws = tuple(w for w in ws if w in keep)
-        return {**d, "workspaces": ws, "weight": math.dist(q.pos(u), q.pos(v))}
+        kind, ws = q.kind_ws(u, v)
+        return {**d, "workspaces": ws, "weight": math.dist(q.pos(iu), q.pos(iv))}
 
 
 class QueryGraph:
@@ -92,6 +96,8 @@ class QueryGraph:
         self.start_ws = tuple(start_ws)
         self.goal_ws = tuple(goal_ws)
         self._end_pos = np.array([start, goal], dtype=float).reshape(2, 3)
+        self._end_t = tuple(map(tuple, self._end_pos.tolist()))
+        self._pt = _pos_tuples(A)
         self.s_tr = dict(s_tr or {})
         self.g_tr = dict(g_tr or {})
         self.direct = direct
@@ -117,6 +123,8 @@ class QueryGraph:
         self._h_cache: dict = {}
         #: the router's per-path results (labels) for this query, cleared when a point moves
         self.memo: dict = {}
+        #: the search's (x, y, z) columns (n + 2,) mm at the current positions, made on first use
+        self._xyz = None
         self.nodes = _Nodes(self)
         self.edges = _Edges(self)
 
@@ -148,57 +156,93 @@ class QueryGraph:
         return self.A.kinds[i]
 
     def pos(self, name) -> tuple:
-        i = self.id(name) if not isinstance(name, (int, np.integer)) else int(name)
+        """(x, y, z) floats mm of a node (name or id) at its current position."""
+        if type(name) is int:
+            i = name
+        else:
+            i = int(name) if isinstance(name, np.integer) else self.id(name)
         if i >= self.n:
-            return tuple(float(c) for c in self._end_pos[i - self.n])
-        m = self.moved.get(i)
-        if m is not None:
-            return m[0]
-        return tuple(float(c) for c in self.A.pos[i])
+            return self._end_t[i - self.n]
+        if self.moved:
+            m = self.moved.get(i)
+            if m is not None:
+                return m[0]
+        return self._pt[i]
 
     def move(self, node, pos, workspaces) -> None:
         """Put crossing point ``node`` at ``pos`` (mm) for the rest of this query; it stays in
         ``workspaces`` (those of its own that still contain the new position)."""
         self.moved[self.id(node)] = (tuple(float(c) for c in pos), tuple(workspaces))
         self.memo.clear()  # what was derived from the old positions
+        self._xyz = None
 
     # -- edges -------------------------------------------------------------------------------
     def _arrays(self):
         return self.A.unpruned() if self.unpruned else self.A
 
-    def raw_edge(self, u, v):
-        """The edge's attributes as built (ignoring moves), or None."""
-        iu, iv = self.id(u), self.id(v)
+    def _kind_ws(self, iu: int, iv: int):
+        """(kind, workspaces) of the edge iu -> iv as built (ignoring moves), or None."""
         n = self.n
         if iu == n and iv == n + 1:
             if self.direct is None:
                 return None
             kind, ws = self.direct
-            return {"kind": kind, "workspaces": tuple(ws), "weight": math.dist(self.pos(u), self.pos(v))}
+            return kind, tuple(ws)
         if iu == n:
             if iv in self.s_tr:
-                kind, ws = "transfer", self.s_tr[iv]
-            elif iv in self._s_set:
-                kind, ws = "inside", tuple(w for w in self.A.node_ws[iv] if w in self.start_ws)
-            else:
-                return None
-        elif iv == n + 1:
-            if iu in self.g_tr:
-                kind, ws = "transfer", self.g_tr[iu]
-            elif iu < n and self.g_inside[iu]:
-                kind, ws = "inside", tuple(w for w in self.A.node_ws[iu] if w in self.goal_ws)
-            else:
-                return None
-        elif iu >= n or iv >= n:
+                return "transfer", self.s_tr[iv]
+            if iv in self._s_set:
+                sw = self.start_ws
+                return "inside", tuple(w for w in self.A.node_ws[iv] if w in sw)
             return None
+        if iv == n + 1:
+            if iu in self.g_tr:
+                return "transfer", self.g_tr[iu]
+            if iu < n and self.g_inside[iu]:
+                gw = self.goal_ws
+                return "inside", tuple(w for w in self.A.node_ws[iu] if w in gw)
+            return None
+        if iu >= n or iv >= n:
+            return None
+        A = self._arrays()
+        if not A.has_edge(iu, iv):
+            return None
+        return ("transfer" if A.is_transfer(iu, iv) else "inside"), A.edge_workspaces(iu, iv)
+
+    def raw_edge(self, u, v):
+        """The edge's attributes as built (ignoring moves), or None."""
+        iu, iv = self.id(u), self.id(v)
+        kw = self._kind_ws(iu, iv)
+        if kw is None:
+            return None
+        n = self.n
+        if iu == n and iv == n + 1:
+            w = math.dist(self.pos(iu), self.pos(iv))
         else:
-            A = self._arrays()
-            if not A.has_edge(iu, iv):
-                return None
-            kind = "transfer" if A.is_transfer(iu, iv) else "inside"
-            ws = A.edge_workspaces(iu, iv)
-        return {"kind": kind, "workspaces": ws,
-                "weight": float(np.linalg.norm(np.subtract(self._raw_pos(iv), self._raw_pos(iu))))}
+            w = float(np.linalg.norm(np.subtract(self._raw_pos(iv), self._raw_pos(iu))))
+        return {"kind": kw[0], "workspaces": kw[1], "weight": w}
+
+    def has_edge(self, u, v) -> bool:
+        """Whether u -> v is an edge of this query's graph as built (``raw_edge`` not None)."""
+        return self._kind_ws(self.id(u), self.id(v)) is not None
+
+    def kind_ws(self, u, v) -> tuple:
+        """(kind, workspaces) of edge u -> v at the current positions (``edges[u, v]``
+        without the weight): an inside edge keeps the workspaces that still hold its moved
+        ends. Raises KeyError when there is no such edge."""
+        iu, iv = self.id(u), self.id(v)
+        kw = self._kind_ws(iu, iv)
+        if kw is None:
+            raise KeyError(f"no edge {u!r} -> {v!r}")
+        moved = self.moved
+        if not moved or kw[0] != "inside" or (iu not in moved and iv not in moved):
+            return kw
+        ws = kw[1]
+        for i in (iu, iv):
+            if i in moved:
+                keep = moved[i][1]
+                ws = tuple(w for w in ws if w in keep)
+        return "inside", ws
 
     def is_transfer(self, u, v) -> bool:
         """Whether u -> v, an edge of this graph, is a transfer (``raw_edge(u, v)["kind"]``
@@ -218,15 +262,7 @@ class QueryGraph:
 
     def length(self, path) -> float:
         """Length (mm) of a path of names at the current positions."""
-        if self.moved:
-            return float(sum(math.dist(self.pos(a), self.pos(b)) for a, b in zip(path, path[1:])))
-        # Nothing moved (the alternatives' ranking): the stored positions, one array operation.
-        n = self.n
-        ids = np.array([self.id(a) for a in path], dtype=np.int64)
-        P = self.A.pos[np.minimum(ids, n - 1)] if n else np.zeros((len(ids), 3))
-        ends = ids >= n
-        P[ends] = self._end_pos[ids[ends] - n]
-        P = P.tolist()
+        P = [self.pos(a) for a in path]
         return float(sum(math.dist(a, b) for a, b in zip(P, P[1:])))
 
     # -- search ------------------------------------------------------------------------------
@@ -271,7 +307,7 @@ class QueryGraph:
             elif iu < n and iv < n:
                 keys.append(iu * (n + 2) + iv)
         hidden_keys = np.unique(np.asarray(keys, dtype=np.int64)) if keys else None
-        P = np.vstack([A.pos, self._end_pos])
+        P = self._columns()
         nw_ok = wn_ok = None
         if self.moved:
             # A moved point leaves the workspaces that no longer hold it, in both directions
@@ -279,7 +315,6 @@ class QueryGraph:
             nw_ok = np.ones(A.n_memberships, dtype=bool)
             wn_ok = np.ones(A.n_memberships, dtype=bool)
             for m, (p, keep) in self.moved.items():
-                P[m] = p
                 keep = set(keep)
                 lo, hi = int(A.nw_ptr[m]), int(A.nw_ptr[m + 1])
                 for j, w in zip(range(lo, hi), A.node_ws[m]):
@@ -298,6 +333,23 @@ class QueryGraph:
         if not path:
             raise nx.NetworkXNoPath("no route from 'start' to 'goal'")
         return [self.name(i) for i in path]
+
+    def _columns(self) -> tuple:
+        """(px, py, pz): (n + 2,) float mm each, the nodes at their current positions (the
+        start at n, the goal at n + 1), made once per query and again after a move."""
+        if self._xyz is None:
+            n = self.n
+            cols = []
+            for c in range(3):
+                x = np.empty(n + 2)
+                x[:n] = self.A.pos[:, c]
+                x[n:] = self._end_pos[:, c]
+                cols.append(x)
+            for m, (p, _) in self.moved.items():
+                for c in range(3):
+                    cols[c][m] = p[c]
+            self._xyz = tuple(cols)
+        return self._xyz
 
     def _exact_h(self, A, P, radius: float = math.inf) -> np.ndarray:
         """``fastsearch.to_goal`` on ``A`` with this query's edges into the goal (nothing
@@ -341,13 +393,14 @@ class QueryGraph:
 def inside_shrunk(wset, point, workspaces, inset: float) -> tuple[int, ...]:
     """The workspaces among ``workspaces`` whose box shrunk by ``inset`` (mm) holds ``point``
     (1e-9 mm slack for float noise, as the graph's memberships)."""
-    p = np.asarray(point, dtype=float)
-    out = []
-    for w in workspaces:
-        i = wset.position_of(w)
-        u = (p - wset.origins[i]) @ wset.rotations[i]
-        d = wset.dims[i]
-        lo = np.minimum(inset, d / 2)
-        if np.all(u >= lo - 1e-9) and np.all(u <= d - lo + 1e-9):
-            out.append(int(w))
-    return tuple(out)
+    ws = [int(w) for w in workspaces]
+    if not ws:
+        return ()
+    idx = [wset.position_of(w) for w in ws]
+    # u[k] = R_k^T (p - o_k): the point in each box's frame, all boxes at once.
+    u = np.einsum("kj,kji->ki", np.asarray(point, dtype=float)[None, :3] - wset.origins[idx],
+                  wset.rotations[idx])
+    d = wset.dims[idx]
+    lo = np.minimum(inset, d / 2)
+    ok = np.all((u >= lo - 1e-9) & (u <= d - lo + 1e-9), axis=1)
+    return tuple(w for w, hit in zip(ws, ok.tolist()) if hit)

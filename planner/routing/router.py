@@ -494,7 +494,8 @@ def _unpack(cell_or_set):
 
 def _containing(wset: WorkspaceSet, p, active: np.ndarray) -> tuple[int, ...]:
     mask = wset.contains(np.asarray(p, dtype=float)[None, :3])[0] & active
-    return tuple(int(n) for n, hit in zip(wset.numbers, mask) if hit)
+    numbers = wset.numbers
+    return tuple(int(numbers[i]) for i in np.flatnonzero(mask).tolist())
 
 
 def _attach(rg: RouteGraph, start: np.ndarray, goal: np.ndarray, start_ws, goal_ws) -> QueryGraph:
@@ -572,22 +573,25 @@ def _label(G: nx.DiGraph, path: list) -> tuple[list, tuple[int, ...]]:
 
 
 def _label_edges(G, path: list) -> tuple[list, tuple[int, ...]]:
-    edges = [(u, v, G.edges[u, v]) for u, v in zip(path, path[1:])]
+    if isinstance(G, QueryGraph):  # (kind, workspaces) without building attribute dicts
+        edges = [(u, v, G.kind_ws(u, v)) for u, v in zip(path, path[1:])]
+    else:
+        edges = [(u, v, (d["kind"], d["workspaces"]))
+                 for u, v, d in ((u, v, G.edges[u, v]) for u, v in zip(path, path[1:]))]
     segs, prev = [], None
-    for i, (u, v, d) in enumerate(edges):
-        if d["kind"] == "transfer":
-            src, dst = d["workspaces"]
+    for i, (u, v, (kind, cands)) in enumerate(edges):
+        if kind == "transfer":
+            src, dst = cands
             segs.append(("transfer", (src, dst), u, v))
             prev = dst
             continue
-        cands = d["workspaces"]
         if prev in cands:
             lab = prev
         else:
             nxt = set()
             if i + 1 < len(edges):
-                dn = edges[i + 1][2]
-                nxt = {dn["workspaces"][0]} if dn["kind"] == "transfer" else set(dn["workspaces"])
+                kn, wn = edges[i + 1][2]
+                nxt = {wn[0]} if kn == "transfer" else set(wn)
             common = [w for w in cands if w in nxt]
             lab = common[0] if common else cands[0]
         segs.append(("inside", (lab,), u, v))
@@ -1089,7 +1093,7 @@ def _emit(rg: RouteGraph, G: QueryGraph, sol: _Solved, start: np.ndarray, goal: 
         moves.append([kind, ws, emitted[k], emitted[k + 1]])
         # A veto hides the move's own graph edge when the graph has it, else the edges of the
         # searched path that the repair replaced by this move.
-        origin.append([(u, v)] if G.raw_edge(u, v) is not None else list(orig[k]))
+        origin.append([(u, v)] if G.has_edge(u, v) else list(orig[k]))
     # Merge a crossing move with the following inside move when the corner is collinear.
     i = 0
     while i + 1 < len(moves):
