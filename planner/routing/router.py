@@ -991,10 +991,11 @@ _LB_MARGIN_MM = 1.0
 #: The alternatives' heuristic is exact on the nodes of routes up to this times the first path's
 #: length (``QueryGraph.search(h_radius=...)``), a lower bound elsewhere: any radius gives the
 #: same paths (tests/routing/test_fastsearch.py); a search that ends beyond it expands more
-#: nodes. On the peer problems (k = 3, 64-1,000 boxes, 5 seeds) 1.1 settles 1/9-1/3 of the
-#: nodes the whole backward search did, and the searches expand 0-35 % more nodes; nodes
-#: settled in both, summed: 0.4-0.75 of the unbounded (1.05: a little less, 1.25: 0.4-0.8).
-_H_RADIUS = 1.1
+#: nodes. Nodes settled by the backward search plus those expanded by the searches, summed
+#: over the peer problems (k = 3; 64-1,000 boxes 5 seeds, 10,000 seed 0), against the
+#: unbounded backward search: 0.73, 0.36, 0.43 and 0.17 with 1.03 (1.02-1.05 within 3 %
+#: below 10,000; 1.1: 0.74, 0.39, 0.49, 0.24).
+_H_RADIUS = 1.03
 
 
 def _lower_bound(rg: RouteGraph, G: QueryGraph, path: list) -> float:
