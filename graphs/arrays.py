@@ -86,6 +86,22 @@ class PointArrays:
         b = set(self.node_ws[v])
         return tuple(w for w in self.node_ws[u] if w in b)
 
+    def edge_kind_ws(self, u: int, v: int):
+        """("transfer", (src, dst)) or ("inside", the workspaces holding both ends) of edge
+        u -> v, or None when there is no such edge: ``has_edge``, ``is_transfer`` and
+        ``edge_workspaces`` in one pass (a query labels every edge of every path it ranks)."""
+        t = self.transfer_ws.get((u, v))
+        if t is not None:
+            return "transfer", t
+        flags = self._cache.get("flags")
+        if flags is None:  # Python lists: indexing numpy bools one at a time is slow
+            flags = self._cache["flags"] = (self.leave.tolist(), self.arrive.tolist())
+        if u == v or not flags[0][u] or not flags[1][v]:
+            return None
+        b = set(self.node_ws[v])
+        ws = tuple(w for w in self.node_ws[u] if w in b)
+        return ("inside", ws) if ws else None
+
     def unpruned(self) -> PointArrays:
         """The same graph with every inside edge (both masks True); cached."""
         if not self.pruned:

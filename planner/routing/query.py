@@ -204,10 +204,7 @@ class QueryGraph:
             return None
         if iu >= n or iv >= n:
             return None
-        A = self._arrays()
-        if not A.has_edge(iu, iv):
-            return None
-        return ("transfer" if A.is_transfer(iu, iv) else "inside"), A.edge_workspaces(iu, iv)
+        return self._arrays().edge_kind_ws(iu, iv)
 
     def raw_edge(self, u, v):
         """The edge's attributes as built (ignoring moves), or None."""

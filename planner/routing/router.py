@@ -492,10 +492,33 @@ def _unpack(cell_or_set):
     return wset, getattr(cell_or_set, "robot_name", "ROBOT"), getattr(cell_or_set, "source", None)
 
 
-def _containing(wset: WorkspaceSet, p, active: np.ndarray) -> tuple[int, ...]:
-    mask = wset.contains(np.asarray(p, dtype=float)[None, :3])[0] & active
+def _containing(wset: WorkspaceSet, p, active: np.ndarray, rg: RouteGraph | None = None
+                ) -> tuple[int, ...]:
+    """Numbers of the active workspaces holding point p (``wset.contains``). With ``rg``, only
+    the boxes whose bounding ball (cached on ``rg``) holds p are tested: the same answer, a
+    fraction of the work on large sets (a query asks three times)."""
+    p3 = np.asarray(p, dtype=float)[None, :3]
+    if rg is None:
+        idx = np.flatnonzero(wset.contains(p3)[0] & active)
+    else:
+        c, r2, eps = rg._once("bounding_balls", lambda: _bounding_balls(wset))
+        cand = np.flatnonzero((((c - p3) ** 2).sum(axis=1) <= r2) & active)
+        hit = geo.points_in_boxes(p3, wset.origins[cand], wset.rotations[cand],
+                                  wset.dims[cand], eps[cand])[0]
+        idx = cand[hit]
     numbers = wset.numbers
-    return tuple(int(numbers[i]) for i in np.flatnonzero(mask).tolist())
+    return tuple(int(numbers[i]) for i in idx.tolist())
+
+
+def _bounding_balls(wset: WorkspaceSet):
+    """(centres (m, 3) mm, squared radii (m,) mm², surface_eps (m,) mm): a ball around each box
+    grown by its ``surface_eps`` (radius: half-diagonal + 2 eps > the grown half-diagonal,
+    + 1e-6 mm so that rounding never drops a box that holds the point)."""
+    d = wset.dims
+    eps = wset.surface_eps
+    c = wset.origins + np.einsum("mij,mj->mi", wset.rotations, d / 2.0)
+    r = np.linalg.norm(d, axis=1) / 2.0 + 2.0 * eps + 1e-6
+    return c, r * r, eps
 
 
 def _attach(rg: RouteGraph, start: np.ndarray, goal: np.ndarray, start_ws, goal_ws) -> QueryGraph:
@@ -1084,7 +1107,9 @@ def _emit(rg: RouteGraph, G: QueryGraph, sol: _Solved, start: np.ndarray, goal: 
     poses = np.hstack([P, ypr])
     poses[-1] = goal if options.orientation == "interpolate" else np.r_[goal[:3], start[3:]]
     poses[0] = start
-    emitted = [tuple(float(x) for x in start)] + [_fmt_pose(p) for p in poses[1:]]
+    # (as _fmt_pose, for every pose in one call)
+    emitted = [tuple(float(x) for x in start)] + \
+        list(map(tuple, (np.round(poses[1:], DECIMALS) + 0.0).tolist()))
     # Moves, with kinds; drop moves that do not move at all.
     moves, origin = [], []
     for k, (kind, ws, u, v) in enumerate(segs):
@@ -1152,23 +1177,23 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
     rg = route_graph(wset, options)
     if not rg.active.any():
         raise NoRoute("no workspace is active")
-    start_ws = _containing(wset, start, rg.active)
+    start_ws = _containing(wset, start, rg.active, rg)
     if not start_ws:
         raise WspcError(Code.START_OUTSIDE, f"the start {_fmt_pose(start)[:3]} is not inside any active "
                              f"workspace (nor at an exit point)")
-    exact_goal_ws = _containing(wset, goal, rg.active)
+    exact_goal_ws = _containing(wset, goal, rg.active, rg)
     if not exact_goal_ws:
         raise WspcError(Code.GOAL_OUTSIDE, f"the goal {_fmt_pose(goal)[:3]} is not inside any active workspace")
     notes: list[str] = []
     rounded = np.round(goal, DECIMALS) + 0.0  # what the program will write
-    goal_ws = _containing(wset, rounded, rg.active)
+    goal_ws = _containing(wset, rounded, rg.active, rg)
     if not goal_ws:
         # A goal on a face (an entry point, say) can round to just outside: nudge it inward
         # by the inset, as the router does with its own corners, and say so.
         w = exact_goal_ws[0]
         nudged = np.r_[_nudge(wset, w, wset.to_local(w, goal[:3]), rg.inset), goal[3:]]
         rounded = np.round(nudged, DECIMALS) + 0.0
-        goal_ws = _containing(wset, rounded, rg.active)
+        goal_ws = _containing(wset, rounded, rg.active, rg)
         if not goal_ws:  # pragma: no cover - the inset exceeds the rounding error
             raise WspcError(Code.GOAL_OUTSIDE, f"the goal {_fmt_pose(goal)[:3]} lies on a face of workspace "
                                  f"{w} and cannot be written with 3 decimals inside it")

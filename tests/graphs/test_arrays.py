@@ -53,10 +53,12 @@ def test_point_arrays_is_point_graph(seed, prune):
         assert A.has_edge(u, v)
         assert A.edge_workspaces(u, v) == d["workspaces"]
         assert A.is_transfer(u, v) == (d["kind"] == "transfer")
+        assert A.edge_kind_ws(u, v) == (d["kind"], d["workspaces"])
         assert math.isclose(math.dist(A.pos[u], A.pos[v]), d["weight"], rel_tol=1e-12)
     missing = [(u, v) for u in range(A.n_nodes) for v in range(A.n_nodes)
                if not G.has_edge(names[u], names[v])]
     assert not any(A.has_edge(u, v) for u, v in missing)
+    assert all(A.edge_kind_ws(u, v) is None for u, v in missing)
     # The two membership orders index the same entries.
     for j in range(A.n_memberships):
         assert A.ws_nodes[A.nw_pos[j]] == np.searchsorted(A.nw_ptr, j, side="right") - 1

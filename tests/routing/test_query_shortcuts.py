@@ -159,3 +159,31 @@ def test_label_memo_follows_moved_points():
                 continue  # an edge of the path lost its last workspace: no labelling at all
             assert routing._label(q, path) == fresh
     assert moved >= 3
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_containing_with_the_bounding_balls_is_wset_contains(seed):
+    """``_containing(..., rg)`` tests only the boxes whose bounding ball holds the point: the
+    same workspaces as ``wset.contains`` on every box, for points inside, outside, on faces
+    (the surface tolerance) and at the graph's nodes, with some workspaces inactive."""
+    rng = np.random.default_rng(seed)
+    wset = random_workspace_set(rng, 60)
+    active = rng.random(len(wset)) < 0.8
+    rg = routing._build_route_graph(wset, active, 0.01)
+    lo, hi = wset.origins.min(axis=0) - 50, wset.origins.max(axis=0) + 50
+    pts = [rng.uniform(lo, hi) for _ in range(300)] + list(rg.A.pos[:200])
+    for i in rng.choice(len(wset), 40).tolist():  # on a face, just in and just out of it
+        local = rng.uniform(0, 1, 3) * wset.dims[i]
+        local[int(rng.integers(3))] = 0.0
+        for off in (0.0, 0.5, 1.5):
+            u = local.copy()
+            u[np.argmin(local)] -= off * wset.surface_eps[i]
+            pts.append(wset.origins[i] + wset.rotations[i] @ u)
+    seen = 0
+    for p in pts:
+        want = tuple(int(n) for n, hit in zip(wset.numbers, wset.contains(p[None])[0] & active)
+                     if hit)
+        assert routing._containing(wset, p, active, rg) == want
+        assert routing._containing(wset, p, active) == want
+        seen += bool(want)
+    assert seen > 50
