@@ -501,8 +501,10 @@ def _containing(wset: WorkspaceSet, p, active: np.ndarray, rg: RouteGraph | None
     if rg is None:
         idx = np.flatnonzero(wset.contains(p3)[0] & active)
     else:
-        c, r2, eps = rg._once("bounding_balls", lambda: _bounding_balls(wset))
-        cand = np.flatnonzero((((c - p3) ** 2).sum(axis=1) <= r2) & active)
+        cx, cy, cz, r2, eps = rg._once("bounding_balls", lambda: _bounding_balls(wset))
+        x, y, z = p3[0].tolist()
+        # By columns: numpy's sum over an axis of length 3 is ten times slower.
+        cand = np.flatnonzero((((cx - x) ** 2 + (cy - y) ** 2 + (cz - z) ** 2) <= r2) & active)
         hit = geo.points_in_boxes(p3, wset.origins[cand], wset.rotations[cand],
                                   wset.dims[cand], eps[cand])[0]
         idx = cand[hit]
@@ -511,14 +513,14 @@ def _containing(wset: WorkspaceSet, p, active: np.ndarray, rg: RouteGraph | None
 
 
 def _bounding_balls(wset: WorkspaceSet):
-    """(centres (m, 3) mm, squared radii (m,) mm², surface_eps (m,) mm): a ball around each box
-    grown by its ``surface_eps`` (radius: half-diagonal + 2 eps > the grown half-diagonal,
-    + 1e-6 mm so that rounding never drops a box that holds the point)."""
+    """(centre x, y, z (m,) mm each, squared radii (m,) mm², surface_eps (m,) mm): a ball
+    around each box grown by its ``surface_eps`` (radius: half-diagonal + 2 eps > the grown
+    half-diagonal, + 1e-6 mm so that rounding never drops a box that holds the point)."""
     d = wset.dims
     eps = wset.surface_eps
     c = wset.origins + np.einsum("mij,mj->mi", wset.rotations, d / 2.0)
     r = np.linalg.norm(d, axis=1) / 2.0 + 2.0 * eps + 1e-6
-    return c, r * r, eps
+    return (*(np.ascontiguousarray(c[:, i]) for i in range(3)), r * r, eps)
 
 
 def _attach(rg: RouteGraph, start: np.ndarray, goal: np.ndarray, start_ws, goal_ws) -> QueryGraph:
@@ -1030,8 +1032,12 @@ def _lower_bound(rg: RouteGraph, G: QueryGraph, path: list) -> float:
     (d: distance to the whole box, a superset of the shrunk region), and at least |p - r|.
     The bound is the sum over stretches of the largest of these."""
     segs, _ = _label(G, path)
-    P = np.array([G.nodes[n]["pos"] for n in path], dtype=float)
-    free = np.array([G.nodes[n]["kind"] == "crossing" for n in path])
+    if isinstance(G, QueryGraph):  # without an attribute dict per node
+        P = np.array([G.pos(n) for n in path], dtype=float)
+        free = np.array([G.kind(G.id(n)) == "crossing" for n in path])
+    else:
+        P = np.array([G.nodes[n]["pos"] for n in path], dtype=float)
+        free = np.array([G.nodes[n]["kind"] == "crossing" for n in path])
     fixed = np.flatnonzero(~free)
     if len(fixed) < 2:
         return 0.0
@@ -1186,7 +1192,8 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
         raise WspcError(Code.GOAL_OUTSIDE, f"the goal {_fmt_pose(goal)[:3]} is not inside any active workspace")
     notes: list[str] = []
     rounded = np.round(goal, DECIMALS) + 0.0  # what the program will write
-    goal_ws = _containing(wset, rounded, rg.active, rg)
+    goal_ws = exact_goal_ws if np.array_equal(rounded[:3], goal[:3]) else \
+        _containing(wset, rounded, rg.active, rg)
     if not goal_ws:
         # A goal on a face (an entry point, say) can round to just outside: nudge it inward
         # by the inset, as the router does with its own corners, and say so.
