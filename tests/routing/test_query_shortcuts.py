@@ -162,10 +162,11 @@ def test_label_memo_follows_moved_points():
 
 
 @pytest.mark.parametrize("seed", [0, 1])
-def test_containing_with_the_bounding_balls_is_wset_contains(seed):
+def test_containing_with_the_bounding_balls_is_wset_contains(seed, monkeypatch):
     """``_containing(..., rg)`` tests only the boxes whose bounding ball holds the point: the
     same workspaces as ``wset.contains`` on every box, for points inside, outside, on faces
     (the surface tolerance) and at the graph's nodes, with some workspaces inactive."""
+    monkeypatch.setattr(routing, "_BALLS_FROM", 0)  # the ball test on this small set too
     rng = np.random.default_rng(seed)
     wset = random_workspace_set(rng, 60)
     active = rng.random(len(wset)) < 0.8
