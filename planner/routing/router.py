@@ -58,6 +58,7 @@ The 16-workspace limit is the controller's (rule 1): ``RouteOptions.max_workspac
 """
 from __future__ import annotations
 
+import bisect
 import math
 import threading
 from contextlib import contextmanager
@@ -1034,35 +1035,47 @@ def _lower_bound(rg: RouteGraph, G: QueryGraph, path: list) -> float:
     stretch from p to r every free corner x lies in both boxes a, b of its region (a ∩ b), so
     the stretch is at least |p - x| + |x - r| >= max(d(p, a), d(p, b)) + max(d(r, a), d(r, b))
     (d: distance to the whole box, a superset of the shrunk region), and at least |p - r|.
-    The bound is the sum over stretches of the largest of these."""
+    The bound is the sum over stretches of the largest of these. In plain floats: a few
+    corners per path, where numpy's per-call cost was most of the time."""
     segs, _ = _label(G, path)
     if isinstance(G, QueryGraph):  # without an attribute dict per node
-        P = np.array([G.pos(n) for n in path], dtype=float)
-        free = np.array([G.kind(G.id(n)) == "crossing" for n in path])
+        P = [G.pos(n) for n in path]
+        free = [G.kind(G.id(n)) == "crossing" for n in path]
     else:
-        P = np.array([G.nodes[n]["pos"] for n in path], dtype=float)
-        free = np.array([G.nodes[n]["kind"] == "crossing" for n in path])
-    fixed = np.flatnonzero(~free)
+        P = [tuple(float(c) for c in G.nodes[n]["pos"]) for n in path]
+        free = [G.nodes[n]["kind"] == "crossing" for n in path]
+    fixed = [i for i, f in enumerate(free) if not f]
     if len(fixed) < 2:
         return 0.0
-    total = float(np.linalg.norm(np.diff(P[fixed], axis=0), axis=1).sum())
-    fk = np.flatnonzero(free)
-    if not len(fk):
+    total = float(sum(math.dist(P[a], P[b]) for a, b in zip(fixed, fixed[1:])))
+    if len(fixed) == len(path):
         return total
-    w = rg.wset
-    pos = w.position_of
-    boxes = np.array([[pos(segs[k - 1][1][-1]), pos(segs[k][1][0])] for k in fk], dtype=np.int64)
-    j = np.searchsorted(fixed, fk)  # stretch of each free corner: fixed[j - 1] .. fixed[j]
-    ends = np.stack([P[fixed[j - 1]], P[fixed[j]]], axis=1)                   # (nf, 2, 3)
-    o, R, d = w.origins[boxes], w.rotations[boxes], w.dims[boxes]             # (nf, 2, ...)
-    # u[f, e, b] = R_b^T (end e - o_b): local coordinates (R's columns are the local axes).
-    u = np.einsum("fbji,fej->febi", R, ends) - np.einsum("fbji,fbj->fbi", R, o)[:, None]
-    dist = np.linalg.norm(u - np.clip(u, 0.0, d[:, None]), axis=-1).max(axis=2)  # (nf, 2)
-    via = dist.sum(axis=1)
-    straight = np.linalg.norm(ends[:, 1] - ends[:, 0], axis=1)
-    gain = np.zeros(len(fixed) - 1)
-    np.maximum.at(gain, j - 1, via - straight)
-    return total + float(np.maximum(gain, 0.0).sum())
+    O, R, D = rg._once("box_lists", lambda: (rg.wset.origins.tolist(),
+                                              rg.wset.rotations.tolist(), rg.wset.dims.tolist()))
+    pos = rg.wset.position_of
+
+    def to_box(x, b):
+        # Distance from x to box b: x in the box frame (R's columns are the local axes),
+        # minus its clamp to [0, d].
+        o, r, d = O[b], R[b], D[b]
+        s = 0.0
+        for c in range(3):
+            u = (r[0][c] * x[0] + r[1][c] * x[1] + r[2][c] * x[2]) \
+                - (r[0][c] * o[0] + r[1][c] * o[1] + r[2][c] * o[2])
+            e = u if u < 0.0 else (u - d[c] if u > d[c] else 0.0)
+            s += e * e
+        return math.sqrt(s)
+
+    gain = [0.0] * (len(fixed) - 1)
+    for k, f in enumerate(free):
+        if not f:
+            continue
+        j = bisect.bisect_left(fixed, k)  # stretch fixed[j - 1] .. fixed[j]
+        p, r = P[fixed[j - 1]], P[fixed[j]]
+        a, b = pos(segs[k - 1][1][-1]), pos(segs[k][1][0])
+        via = max(to_box(p, a), to_box(p, b)) + max(to_box(r, a), to_box(r, b))
+        gain[j - 1] = max(gain[j - 1], via - math.dist(p, r))
+    return total + float(sum(gain))
 
 
 def _slack(sol: _Solved) -> float:
