@@ -282,9 +282,9 @@ class QueryGraph:
         n = self.n
         hidden = [(self.id(u), self.id(v)) for u, v in hidden_edges]
         if not self.unpruned:
-            for u, v in hidden_edges:
-                d = self.raw_edge(u, v)
-                if d is not None and d["kind"] == "inside":
+            for iu, iv in hidden:
+                kw = self._kind_ws(iu, iv)
+                if kw is not None and kw[0] == "inside":
                     self.unpruned = True
                     self.memo.clear()
                     break

@@ -1128,7 +1128,8 @@ def _emit(rg: RouteGraph, G: QueryGraph, sol: _Solved, start: np.ndarray, goal: 
     # Poses, rounded as the program writes them (the start stays exact: the robot is there).
     ypr = _orientations(options, wset.convention, start, goal, P)
     poses = np.hstack([P, ypr])
-    poses[-1] = goal if options.orientation == "interpolate" else np.r_[goal[:3], start[3:]]
+    poses[-1, :3] = goal[:3]
+    poses[-1, 3:] = goal[3:] if options.orientation == "interpolate" else start[3:]
     poses[0] = start
     # (as _fmt_pose, for every pose in one call)
     emitted = [tuple(float(x) for x in start)] + \
@@ -1152,7 +1153,7 @@ def _emit(rg: RouteGraph, G: QueryGraph, sol: _Solved, start: np.ndarray, goal: 
             dvec = p2 - p0
             L = float(np.linalg.norm(dvec))
             if L > 0:
-                t = float(np.clip(np.dot(p1 - p0, dvec) / L**2, 0.0, 1.0))
+                t = min(max(float(np.dot(p1 - p0, dvec) / L**2), 0.0), 1.0)
                 off = float(np.linalg.norm(p0 + t * dvec - p1))
                 if off <= 1e-3 and bool(legality.straight_verdicts(
                         wset, p0[None], p2[None], rg.active).legal[0]):
@@ -1179,8 +1180,9 @@ def _emit(rg: RouteGraph, G: QueryGraph, sol: _Solved, start: np.ndarray, goal: 
                                      f"{out[j].workspaces}: {out[j].start} -> {out[j].end}); "
                                      "this is a bug, the route was not emitted")
     length = float(sum(m.length for m in out))
+    end = emitted[-1] if len(emitted) > 1 else _fmt_pose(poses[-1])
     route = Route(out, seq, length, robot, tuple(float(x) for x in start),
-                  _fmt_pose(poses[-1]), refined, graph_len, tuple(notes), tuple(path))
+                  end, refined, graph_len, tuple(notes), tuple(path))
     return route, origin, corners
 
 
