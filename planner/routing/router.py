@@ -58,6 +58,7 @@ The 16-workspace limit is the controller's (rule 1): ``RouteOptions.max_workspac
 """
 from __future__ import annotations
 
+import bisect
 import math
 import threading
 from contextlib import contextmanager
@@ -492,9 +493,39 @@ def _unpack(cell_or_set):
     return wset, getattr(cell_or_set, "robot_name", "ROBOT"), getattr(cell_or_set, "source", None)
 
 
-def _containing(wset: WorkspaceSet, p, active: np.ndarray) -> tuple[int, ...]:
-    mask = wset.contains(np.asarray(p, dtype=float)[None, :3])[0] & active
-    return tuple(int(n) for n, hit in zip(wset.numbers, mask) if hit)
+def _containing(wset: WorkspaceSet, p, active: np.ndarray, rg: RouteGraph | None = None
+                ) -> tuple[int, ...]:
+    """Numbers of the active workspaces holding point p (``wset.contains``). With ``rg``, only
+    the boxes whose bounding ball (cached on ``rg``) holds p are tested on sets of
+    ``_BALLS_FROM`` boxes or more: the same answer, 0.09 ms instead of 0.9 at 10,000 boxes
+    (below a few hundred the one test of every box is as fast)."""
+    p3 = np.asarray(p, dtype=float)[None, :3]
+    if rg is None or len(wset) < _BALLS_FROM:
+        idx = np.flatnonzero(wset.contains(p3)[0] & active)
+    else:
+        cx, cy, cz, r2, eps = rg._once("bounding_balls", lambda: _bounding_balls(wset))
+        x, y, z = p3[0].tolist()
+        # By columns: numpy's sum over an axis of length 3 is ten times slower.
+        cand = np.flatnonzero((((cx - x) ** 2 + (cy - y) ** 2 + (cz - z) ** 2) <= r2) & active)
+        hit = geo.points_in_boxes(p3, wset.origins[cand], wset.rotations[cand],
+                                  wset.dims[cand], eps[cand])[0]
+        idx = cand[hit]
+    numbers = wset.numbers
+    return tuple(int(numbers[i]) for i in idx.tolist())
+
+
+_BALLS_FROM = 256
+
+
+def _bounding_balls(wset: WorkspaceSet):
+    """(centre x, y, z (m,) mm each, squared radii (m,) mm², surface_eps (m,) mm): a ball
+    around each box grown by its ``surface_eps`` (radius: half-diagonal + 2 eps > the grown
+    half-diagonal, + 1e-6 mm so that rounding never drops a box that holds the point)."""
+    d = wset.dims
+    eps = wset.surface_eps
+    c = wset.origins + np.einsum("mij,mj->mi", wset.rotations, d / 2.0)
+    r = np.linalg.norm(d, axis=1) / 2.0 + 2.0 * eps + 1e-6
+    return (*(np.ascontiguousarray(c[:, i]) for i in range(3)), r * r, eps)
 
 
 def _attach(rg: RouteGraph, start: np.ndarray, goal: np.ndarray, start_ws, goal_ws) -> QueryGraph:
@@ -572,22 +603,25 @@ def _label(G: nx.DiGraph, path: list) -> tuple[list, tuple[int, ...]]:
 
 
 def _label_edges(G, path: list) -> tuple[list, tuple[int, ...]]:
-    edges = [(u, v, G.edges[u, v]) for u, v in zip(path, path[1:])]
+    if isinstance(G, QueryGraph):  # (kind, workspaces) without building attribute dicts
+        edges = [(u, v, G.kind_ws(u, v)) for u, v in zip(path, path[1:])]
+    else:
+        edges = [(u, v, (d["kind"], d["workspaces"]))
+                 for u, v, d in ((u, v, G.edges[u, v]) for u, v in zip(path, path[1:]))]
     segs, prev = [], None
-    for i, (u, v, d) in enumerate(edges):
-        if d["kind"] == "transfer":
-            src, dst = d["workspaces"]
+    for i, (u, v, (kind, cands)) in enumerate(edges):
+        if kind == "transfer":
+            src, dst = cands
             segs.append(("transfer", (src, dst), u, v))
             prev = dst
             continue
-        cands = d["workspaces"]
         if prev in cands:
             lab = prev
         else:
             nxt = set()
             if i + 1 < len(edges):
-                dn = edges[i + 1][2]
-                nxt = {dn["workspaces"][0]} if dn["kind"] == "transfer" else set(dn["workspaces"])
+                kn, wn = edges[i + 1][2]
+                nxt = {wn[0]} if kn == "transfer" else set(wn)
             common = [w for w in cands if w in nxt]
             lab = common[0] if common else cands[0]
         segs.append(("inside", (lab,), u, v))
@@ -1191,6 +1225,16 @@ _EMIT_SLACK_MM = 0.005
 _LB_MARGIN_MM = 1.0
 
 
+#: The alternatives' heuristic is exact on the nodes of routes up to this times the first path's
+#: length (``QueryGraph.search(h_radius=...)``), a lower bound elsewhere: any radius gives the
+#: same paths (tests/routing/test_fastsearch.py); a search that ends beyond it expands more
+#: nodes. Nodes settled by the backward search plus those expanded by the searches, summed
+#: over the peer problems (k = 3; 64-1,000 boxes 5 seeds, 10,000 seed 0), against the
+#: unbounded backward search: 0.73, 0.36, 0.43 and 0.17 with 1.03 (1.02-1.05 within 3 %
+#: below 10,000; 1.1: 0.74, 0.39, 0.49, 0.24).
+_H_RADIUS = 1.03
+
+
 def _lower_bound(rg: RouteGraph, G: QueryGraph, path: list) -> float:
     """A proven lower bound (mm) on the corner-solved length of a graph path, without solving.
 
@@ -1198,31 +1242,47 @@ def _lower_bound(rg: RouteGraph, G: QueryGraph, path: list) -> float:
     stretch from p to r every free corner x lies in both boxes a, b of its region (a ∩ b), so
     the stretch is at least |p - x| + |x - r| >= max(d(p, a), d(p, b)) + max(d(r, a), d(r, b))
     (d: distance to the whole box, a superset of the shrunk region), and at least |p - r|.
-    The bound is the sum over stretches of the largest of these."""
+    The bound is the sum over stretches of the largest of these. In plain floats: a few
+    corners per path, where numpy's per-call cost was most of the time."""
     segs, _ = _label(G, path)
-    P = np.array([G.nodes[n]["pos"] for n in path], dtype=float)
-    free = np.array([G.nodes[n]["kind"] == "crossing" for n in path])
-    fixed = np.flatnonzero(~free)
+    if isinstance(G, QueryGraph):  # without an attribute dict per node
+        P = [G.pos(n) for n in path]
+        free = [G.kind(G.id(n)) == "crossing" for n in path]
+    else:
+        P = [tuple(float(c) for c in G.nodes[n]["pos"]) for n in path]
+        free = [G.nodes[n]["kind"] == "crossing" for n in path]
+    fixed = [i for i, f in enumerate(free) if not f]
     if len(fixed) < 2:
         return 0.0
-    total = float(np.linalg.norm(np.diff(P[fixed], axis=0), axis=1).sum())
-    fk = np.flatnonzero(free)
-    if not len(fk):
+    total = float(sum(math.dist(P[a], P[b]) for a, b in zip(fixed, fixed[1:])))
+    if len(fixed) == len(path):
         return total
-    w = rg.wset
-    pos = w.position_of
-    boxes = np.array([[pos(segs[k - 1][1][-1]), pos(segs[k][1][0])] for k in fk], dtype=np.int64)
-    j = np.searchsorted(fixed, fk)  # stretch of each free corner: fixed[j - 1] .. fixed[j]
-    ends = np.stack([P[fixed[j - 1]], P[fixed[j]]], axis=1)                   # (nf, 2, 3)
-    o, R, d = w.origins[boxes], w.rotations[boxes], w.dims[boxes]             # (nf, 2, ...)
-    # u[f, e, b] = R_b^T (end e - o_b): local coordinates (R's columns are the local axes).
-    u = np.einsum("fbji,fej->febi", R, ends) - np.einsum("fbji,fbj->fbi", R, o)[:, None]
-    dist = np.linalg.norm(u - np.clip(u, 0.0, d[:, None]), axis=-1).max(axis=2)  # (nf, 2)
-    via = dist.sum(axis=1)
-    straight = np.linalg.norm(ends[:, 1] - ends[:, 0], axis=1)
-    gain = np.zeros(len(fixed) - 1)
-    np.maximum.at(gain, j - 1, via - straight)
-    return total + float(np.maximum(gain, 0.0).sum())
+    O, R, D = rg._once("box_lists", lambda: (rg.wset.origins.tolist(),
+                                              rg.wset.rotations.tolist(), rg.wset.dims.tolist()))
+    pos = rg.wset.position_of
+
+    def to_box(x, b):
+        # Distance from x to box b: x in the box frame (R's columns are the local axes),
+        # minus its clamp to [0, d].
+        o, r, d = O[b], R[b], D[b]
+        s = 0.0
+        for c in range(3):
+            u = (r[0][c] * x[0] + r[1][c] * x[1] + r[2][c] * x[2]) \
+                - (r[0][c] * o[0] + r[1][c] * o[1] + r[2][c] * o[2])
+            e = u if u < 0.0 else (u - d[c] if u > d[c] else 0.0)
+            s += e * e
+        return math.sqrt(s)
+
+    gain = [0.0] * (len(fixed) - 1)
+    for k, f in enumerate(free):
+        if not f:
+            continue
+        j = bisect.bisect_left(fixed, k)  # stretch fixed[j - 1] .. fixed[j]
+        p, r = P[fixed[j - 1]], P[fixed[j]]
+        a, b = pos(segs[k - 1][1][-1]), pos(segs[k][1][0])
+        via = max(to_box(p, a), to_box(p, b)) + max(to_box(r, a), to_box(r, b))
+        gain[j - 1] = max(gain[j - 1], via - math.dist(p, r))
+    return total + float(sum(gain))
 
 
 def _slack(sol: _Solved) -> float:
@@ -1275,9 +1335,12 @@ def _emit(rg: RouteGraph, G: QueryGraph, sol: _Solved, start: np.ndarray, goal: 
     # Poses, rounded as the program writes them (the start stays exact: the robot is there).
     ypr = _orientations(options, wset.convention, start, goal, P)
     poses = np.hstack([P, ypr])
-    poses[-1] = goal if options.orientation == "interpolate" else np.r_[goal[:3], start[3:]]
+    poses[-1, :3] = goal[:3]
+    poses[-1, 3:] = goal[3:] if options.orientation == "interpolate" else start[3:]
     poses[0] = start
-    emitted = [tuple(float(x) for x in start)] + [_fmt_pose(p) for p in poses[1:]]
+    # (as _fmt_pose, for every pose in one call)
+    emitted = [tuple(float(x) for x in start)] + \
+        list(map(tuple, (np.round(poses[1:], DECIMALS) + 0.0).tolist()))
     # Moves, with kinds; drop moves that do not move at all.
     moves, origin = [], []
     for k, (kind, ws, u, v) in enumerate(segs):
@@ -1287,7 +1350,7 @@ def _emit(rg: RouteGraph, G: QueryGraph, sol: _Solved, start: np.ndarray, goal: 
         moves.append([kind, ws, emitted[k], emitted[k + 1]])
         # A veto hides the move's own graph edge when the graph has it, else the edges of the
         # searched path that the repair replaced by this move.
-        origin.append([(u, v)] if G.raw_edge(u, v) is not None else list(orig[k]))
+        origin.append([(u, v)] if G.has_edge(u, v) else list(orig[k]))
     # Merge a crossing move with the following inside move when the corner is collinear.
     i = 0
     while i + 1 < len(moves):
@@ -1297,7 +1360,7 @@ def _emit(rg: RouteGraph, G: QueryGraph, sol: _Solved, start: np.ndarray, goal: 
             dvec = p2 - p0
             L = float(np.linalg.norm(dvec))
             if L > 0:
-                t = float(np.clip(np.dot(p1 - p0, dvec) / L**2, 0.0, 1.0))
+                t = min(max(float(np.dot(p1 - p0, dvec) / L**2), 0.0), 1.0)
                 off = float(np.linalg.norm(p0 + t * dvec - p1))
                 if off <= 1e-3 and bool(legality.straight_verdicts(
                         wset, p0[None], p2[None], rg.active).legal[0]):
@@ -1324,8 +1387,9 @@ def _emit(rg: RouteGraph, G: QueryGraph, sol: _Solved, start: np.ndarray, goal: 
                                      f"{out[j].workspaces}: {out[j].start} -> {out[j].end}); "
                                      "this is a bug, the route was not emitted")
     length = float(sum(m.length for m in out))
+    end = emitted[-1] if len(emitted) > 1 else _fmt_pose(poses[-1])
     route = Route(out, seq, length, robot, tuple(float(x) for x in start),
-                  _fmt_pose(poses[-1]), refined, graph_len, tuple(notes), tuple(path))
+                  end, refined, graph_len, tuple(notes), tuple(path))
     return route, origin, corners
 
 
@@ -1345,23 +1409,24 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
     rg = route_graph(wset, options)
     if not rg.active.any():
         raise NoRoute("no workspace is active")
-    start_ws = _containing(wset, start, rg.active)
+    start_ws = _containing(wset, start, rg.active, rg)
     if not start_ws:
         raise WspcError(Code.START_OUTSIDE, f"the start {_fmt_pose(start)[:3]} is not inside any active "
                              f"workspace (nor at an exit point)")
-    exact_goal_ws = _containing(wset, goal, rg.active)
+    exact_goal_ws = _containing(wset, goal, rg.active, rg)
     if not exact_goal_ws:
         raise WspcError(Code.GOAL_OUTSIDE, f"the goal {_fmt_pose(goal)[:3]} is not inside any active workspace")
     notes: list[str] = []
     rounded = np.round(goal, DECIMALS) + 0.0  # what the program will write
-    goal_ws = _containing(wset, rounded, rg.active)
+    goal_ws = exact_goal_ws if np.array_equal(rounded[:3], goal[:3]) else \
+        _containing(wset, rounded, rg.active, rg)
     if not goal_ws:
         # A goal on a face (an entry point, say) can round to just outside: nudge it inward
         # by the inset, as the router does with its own corners, and say so.
         w = exact_goal_ws[0]
         nudged = np.r_[_nudge(wset, w, wset.to_local(w, goal[:3]), rg.inset), goal[3:]]
         rounded = np.round(nudged, DECIMALS) + 0.0
-        goal_ws = _containing(wset, rounded, rg.active)
+        goal_ws = _containing(wset, rounded, rg.active, rg)
         if not goal_ws:  # pragma: no cover - the inset exceeds the rounding error
             raise WspcError(Code.GOAL_OUTSIDE, f"the goal {_fmt_pose(goal)[:3]} lies on a face of workspace "
                                  f"{w} and cannot be written with 3 decimals inside it")
@@ -1377,12 +1442,19 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
     q = _attach(rg, start, goal, start_ws, goal_ws)
 
     for attempt in range(options.max_reroutes + 1):
+        first_len = []
+
         def search(h_edges, h_nodes):
             # The exact heuristic for the alternatives (one backward Dijkstra, ~2 searches'
             # cost): each differs from the first path by a few hidden pivots, so each search
             # expands little more than its own detour. The first search (k = 1: the only one)
-            # does not need it.
-            return q.search(vetoed | h_edges, h_nodes, exact_h=bool(h_edges or h_nodes))
+            # does not need it; its length sets how far the backward Dijkstra settles nodes.
+            if not (h_edges or h_nodes):
+                path = q.search(vetoed)
+                first_len[:] = [q.length(path)]
+                return path
+            return q.search(vetoed | h_edges, h_nodes, exact_h=True,
+                            h_radius=first_len[0] * _H_RADIUS)
 
         try:
             paths = gsearch.alternative_paths(
