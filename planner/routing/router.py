@@ -214,7 +214,9 @@ _EDGE_START = np.array([[0, a, b] for a in (0, 1) for b in (0, 1)]
 def _slab(u0, du, lo, hi):
     """Parameter interval (t_in, t_out) of the segments u0 + t du (..., 3) inside the box
     [lo, hi] (..., 3) of their frame, over all t (clip to [0, 1] yourself). Empty: t_in > t_out."""
-    with np.errstate(divide="ignore", invalid="ignore"):
+    # A tiny non-zero du overflows to +-inf: the right limit (nearly parallel: the slab's
+    # parameters are huge), so neither that nor the 0/0 of flat axes (masked below) is an error.
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         t1, t2 = (lo - u0) / du, (hi - u0) / du
     flat = du == 0.0  # parallel to the slab: all of the line or none of it
     inside = (u0 >= lo) & (u0 <= hi)
