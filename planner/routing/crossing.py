@@ -81,6 +81,40 @@ def _zero_csc(n: int) -> sp.csc_matrix:
     return hit
 
 
+_CONES: dict = {}
+_SETTINGS: dict = {}
+
+
+def _cones(clarabel, n_half: int, nt: int) -> list:
+    """Clarabel's cone list (half-spaces, then one 4-D second-order cone per segment), built
+    once per (n_half, nt): the solver only reads it."""
+    hit = _CONES.get((n_half, nt))
+    if hit is None:
+        hit = ([clarabel.NonnegativeConeT(n_half)] if n_half else []) + \
+            [clarabel.SecondOrderConeT(4)] * nt
+        _CONES[(n_half, nt)] = hit
+    return hit
+
+
+def _settings(clarabel, max_iter: int):
+    """Clarabel's settings, built once per ``max_iter`` (the solver copies what it reads)."""
+    hit = _SETTINGS.get(max_iter)
+    if hit is None:
+        hit = clarabel.DefaultSettings()
+        hit.verbose = False
+        hit.max_iter = max_iter
+        hit.tol_feas = SOLVER_TOL
+        hit.tol_gap_abs = SOLVER_TOL
+        hit.tol_gap_rel = SOLVER_TOL
+        # No iterative refinement of the KKT solves: ~15 % of the solve on these small, well
+        # scaled problems, and the optima moved by < 1.1e-11 relative on 121 router solves
+        # (peer problems 8-256 boxes, random oriented sets), same statuses; the tolerances
+        # still decide.
+        hit.iterative_refinement_enable = False
+        _SETTINGS[max_iter] = hit
+    return hit
+
+
 def _stacked(halfspaces, fk: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The free corners' half-spaces as (nf, h, 3), (nf, h) arrays. ``halfspaces`` is either
     that pair already (the router's form) or one ``(A, b)`` per corner; corners with fewer
@@ -150,48 +184,55 @@ def shortest_polyline(points, free, halfspaces, *, max_iter: int = 100,
     nf = len(fk)
     HA, Hb = _stacked(halfspaces, fk)
     h = HA.shape[1]
-    var = -np.ones(n, dtype=np.int64)
-    var[fk] = np.arange(nf)
     nx_ = 3 * nf
     segs = np.flatnonzero(free[:-1] | free[1:])
     nt = len(segs)
     nvar = nx_ + nt
 
-    # The constraint matrix, dense then CSC in one C call (a few hundred rows), every block
-    # written by fancy indexing (no Python loop per corner or segment). Rows: the half-spaces
-    # of each free corner, then per segment s = b - A z = (t, x_{k+1} - x_k) for its cone.
+    # The constraint matrix straight in CSC form: its pattern is known in closed form. Rows:
+    # the half-spaces of each free corner (h per corner), then per segment s the four rows of
+    # b - A z = (t_s, x_{k+1} - x_k) for its cone. Column 3j + c (free corner j = corner k,
+    # coordinate c) holds, in row order: its h half-space coefficients, +-1 in the cone of the
+    # segment ending at k (if any) and in the cone of the segment starting at k (if any);
+    # column t_s holds -1 in its cone's first row. Exact zeros (padding rows) are left out, so
+    # the matrix is the one the dense construction gave (same pattern, same answers).
     n_half = nf * h
-    r = n_half + 4 * nt
-    A = np.zeros((r, nvar))
-    b = np.zeros(r)
-    rows = np.arange(n_half)[:, None]
-    cols = 3 * np.repeat(np.arange(nf), h)[:, None] + np.arange(3)[None, :]
-    A[rows, cols] = HA.reshape(-1, 3)
+    seg_of = -np.ones(n, dtype=np.int64)  # segment index starting at corner k
+    seg_of[segs] = np.arange(nt)
+    b = np.empty(n_half + 4 * nt)
     # Tightened by TIGHTEN_MM of distance (rows of A need not be unit normals).
     b[:n_half] = (Hb - HA @ shift - TIGHTEN_MM * np.linalg.norm(HA, axis=2)).reshape(-1)
-    r0 = n_half + 4 * np.arange(nt)
-    A[r0, nx_ + np.arange(nt)] = -1.0
-    xyz = np.arange(3)[None, :]
     nxt, cur = free[segs + 1], free[segs]
-    A[(r0[nxt] + 1)[:, None] + xyz, 3 * var[segs[nxt] + 1][:, None] + xyz] = -1.0
-    A[(r0[cur] + 1)[:, None] + xyz, 3 * var[segs[cur]][:, None] + xyz] = 1.0
-    const = np.where(nxt[:, None], 0.0, P[segs + 1]) - np.where(cur[:, None], 0.0, P[segs])
-    b[(r0 + 1)[:, None] + xyz] = const
-    A = _csc(A)
+    b[n_half:] = 0.0
+    bc = b[n_half:].reshape(nt, 4)
+    bc[:, 1:] = np.where(nxt[:, None], 0.0, P[segs + 1]) - np.where(cur[:, None], 0.0, P[segs])
+    # Per free corner and coordinate: h + 2 candidate entries (rows, values, present?).
+    prev_seg = np.where(fk > 0, seg_of[np.maximum(fk - 1, 0)], -1)
+    next_seg = np.where(fk < n - 1, seg_of[np.minimum(fk, n - 1)], -1)
+    cand_r = np.empty((nf, 3, h + 2), dtype=np.int32)
+    cand_v = np.empty((nf, 3, h + 2))
+    cand_r[:, :, :h] = (h * np.arange(nf, dtype=np.int32))[:, None, None] + \
+        np.arange(h, dtype=np.int32)[None, None, :]
+    cand_v[:, :, :h] = np.swapaxes(HA, 1, 2)
+    xyz = np.arange(1, 4, dtype=np.int32)[None, :]
+    cand_r[:, :, h] = n_half + 4 * prev_seg[:, None] + xyz
+    cand_v[:, :, h] = -1.0
+    cand_r[:, :, h + 1] = n_half + 4 * next_seg[:, None] + xyz
+    cand_v[:, :, h + 1] = 1.0
+    keep = cand_v != 0.0
+    keep[:, :, h] &= (prev_seg >= 0)[:, None]
+    keep[:, :, h + 1] &= (next_seg >= 0)[:, None]
+    counts = keep.sum(axis=2).reshape(-1)
+    ptr = np.zeros(nvar + 1, dtype=np.int32)
+    np.cumsum(counts, out=ptr[1:nx_ + 1])
+    ptr[nx_ + 1:] = ptr[nx_] + np.arange(1, nt + 1, dtype=np.int32)
+    rows = np.concatenate([cand_r[keep], (n_half + 4 * np.arange(nt)).astype(np.int32)])
+    vals = np.concatenate([cand_v[keep], -np.ones(nt)])
+    A = sp.csc_matrix((vals, rows, ptr), shape=(n_half + 4 * nt, nvar), copy=False)
     q = np.concatenate([np.zeros(nx_), np.ones(nt)])
     Pm = _zero_csc(nvar)
-    cones = ([clarabel.NonnegativeConeT(n_half)] if n_half else []) + \
-        [clarabel.SecondOrderConeT(4)] * nt
-    settings = clarabel.DefaultSettings()
-    settings.verbose = False
-    settings.max_iter = max_iter
-    settings.tol_feas = SOLVER_TOL
-    settings.tol_gap_abs = SOLVER_TOL
-    settings.tol_gap_rel = SOLVER_TOL
-    # No iterative refinement of the KKT solves: ~15 % of the solve on these small, well
-    # scaled problems, and the optima moved by < 1.1e-11 relative on 121 router solves (peer
-    # problems 8-256 boxes, random oriented sets), same statuses; the tolerances still decide.
-    settings.iterative_refinement_enable = False
+    cones = _cones(clarabel, n_half, nt)
+    settings = _settings(clarabel, max_iter)
     try:
         sol = clarabel.DefaultSolver(Pm, q, A, b, cones, settings).solve()
     except Exception as exc:  # noqa: BLE001 - a solver crash must not lose the (feasible) graph route
