@@ -8,11 +8,16 @@ shrunk by an inset), the shortest polyline is the second-order cone program
     subject to  || x_{k+1} - x_k || <= t_k        (one 4-dimensional cone per segment)
                 A_k x_k <= b_k                      (free corner k: 6 half-spaces per box)
 
-solved with Clarabel (interior point, sparse CSC data; cones ``NonnegativeConeT`` for the
-half-spaces first, then one ``SecondOrderConeT(4)`` per segment that has a free end). These are
-tiny problems — a few dozen variables — and solve in about a millisecond; interior point needs
-no warm start. This is the convex step of "Fast path planning through large collections of
-safe boxes" (Marcucci et al.) and of Drake's graph of convex sets, for a fixed box sequence.
+solved by the compiled primal-dual interior point of ``chain_socp`` (numba; Nesterov-Todd
+scaling, Mehrotra predictor-corrector, a block-tridiagonal Newton system in the corners: each
+run of free corners between fixed ones is its own problem, 10-20 iterations) or, when numba is
+missing or that kernel gives up, by Clarabel (interior point, sparse CSC data; cones
+``NonnegativeConeT`` for the half-spaces first, then one ``SecondOrderConeT(4)`` per segment
+that has a free end) — the status then says so. Both stop at ``SOLVER_TOL``; their optima
+agree to ~1e-11 relative (tests/routing/test_chain_socp.py). Clarabel stays the independent
+reference of the tests (``solver="clarabel"``). This is the convex step of "Fast path planning
+through large collections of safe boxes" (Marcucci et al.) and of Drake's graph of convex sets,
+for a fixed box sequence.
 
 If the solver fails or returns something not better than the starting corners (the graph's
 representative points, feasible by construction), the starting corners are returned and the
@@ -57,14 +62,6 @@ class PolylineResult:
     length: float
     refined: bool
     status: str
-
-
-def _csc(A: np.ndarray) -> sp.csc_matrix:
-    """Dense (r, c) -> CSC straight from its non-zeros, column by column (scipy's dense
-    constructor goes through COO and costs several times more on these small matrices)."""
-    c, r = np.nonzero(A.T)
-    ptr = np.searchsorted(c, np.arange(A.shape[1] + 1)).astype(np.int32)
-    return sp.csc_matrix((A.T[c, r], r.astype(np.int32), ptr), shape=A.shape, copy=False)
 
 
 _ZEROS: dict = {}
@@ -141,48 +138,15 @@ def _length(p: np.ndarray) -> float:
     return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) if len(p) > 1 else 0.0
 
 
-def shortest_polyline(points, free, halfspaces, *, max_iter: int = 100,
-                      start_feasible: bool = True) -> PolylineResult:
-    """Move the free corners of a polyline so that it is as short as possible.
-
-    Parameters
-    ----------
-    points : (n, 3) float, mm
-        Starting corners: fixed corners where they must be, free corners at feasible points.
-    free : (n,) bool
-        Which corners may move.
-    halfspaces : sequence of n items, or a pair of arrays
-        For a free corner, ``(A (h, 3), b (h,))`` with ``A x <= b`` its region (stack the
-        half-spaces of every box it must lie in); ignored for fixed corners. Or, for the free
-        corners only, in order: ``(A (nf, h, 3), b (nf, h))``.
-    start_feasible : bool
-        True: the starting free corners are feasible, and a solver result longer than them is
-        refused (they are returned instead). False (the router's local repair, whose starting
-        corners may be a hair outside a changed region): the solver's optimum is returned
-        whenever it is feasible; nothing is compared with the start.
-
-    Returns
-    -------
-    PolylineResult
-    """
-    P0 = np.asarray(points, dtype=float).reshape(-1, 3)
-    free = np.asarray(free, dtype=bool).reshape(-1)
-    n = len(P0)
-    if free.shape != (n,):
-        raise ValueError(f"free must have shape ({n},), got {free.shape}")
-    start_len = _length(P0)
-    if not free.any() or n < 2:
-        return PolylineResult(P0.copy(), start_len, False, "no free corner")
+def _clarabel_corners(P, free, fk, HA, bt, max_iter: int):
+    """The free corners' optimum by Clarabel, (nf, 3) and its status; (None, why) when it
+    fails. P (n, 3) centred mm, HA (nf, h, 3), bt (nf, h) the tightened half-spaces."""
     try:
         import clarabel
     except ImportError:  # pragma: no cover - clarabel is a dependency
-        return PolylineResult(P0.copy(), start_len, False, "fallback: clarabel not installed")
-
-    shift = P0.mean(axis=0)  # centre the data: better conditioned for the solver
-    P = P0 - shift
-    fk = np.flatnonzero(free)
+        return None, "fallback: clarabel not installed"
+    n = len(P)
     nf = len(fk)
-    HA, Hb = _stacked(halfspaces, fk)
     h = HA.shape[1]
     nx_ = 3 * nf
     segs = np.flatnonzero(free[:-1] | free[1:])
@@ -200,8 +164,7 @@ def shortest_polyline(points, free, halfspaces, *, max_iter: int = 100,
     seg_of = -np.ones(n, dtype=np.int64)  # segment index starting at corner k
     seg_of[segs] = np.arange(nt)
     b = np.empty(n_half + 4 * nt)
-    # Tightened by TIGHTEN_MM of distance (rows of A need not be unit normals).
-    b[:n_half] = (Hb - HA @ shift - TIGHTEN_MM * np.linalg.norm(HA, axis=2)).reshape(-1)
+    b[:n_half] = bt.reshape(-1)
     nxt, cur = free[segs + 1], free[segs]
     b[n_half:] = 0.0
     bc = b[n_half:].reshape(nt, 4)
@@ -236,14 +199,80 @@ def shortest_polyline(points, free, halfspaces, *, max_iter: int = 100,
     try:
         sol = clarabel.DefaultSolver(Pm, q, A, b, cones, settings).solve()
     except Exception as exc:  # noqa: BLE001 - a solver crash must not lose the (feasible) graph route
-        return PolylineResult(P0.copy(), start_len, False, f"fallback: solver error {exc}")
+        return None, f"fallback: solver error {exc}"
     status = str(sol.status)
     if status not in ("Solved", "AlmostSolved"):
-        return PolylineResult(P0.copy(), start_len, False, f"fallback: solver status {status}")
-    x = np.asarray(sol.x, dtype=float)[:nx_].reshape(-1, 3)
-    out = P.copy()
-    out[free] = x
-    out += shift
+        return None, f"fallback: solver status {status}"
+    return np.asarray(sol.x, dtype=float)[:nx_].reshape(-1, 3), status
+
+
+def shortest_polyline(points, free, halfspaces, *, max_iter: int = 100,
+                      start_feasible: bool = True, solver: str = "auto") -> PolylineResult:
+    """Move the free corners of a polyline so that it is as short as possible.
+
+    Parameters
+    ----------
+    points : (n, 3) float, mm
+        Starting corners: fixed corners where they must be, free corners at feasible points.
+    free : (n,) bool
+        Which corners may move.
+    halfspaces : sequence of n items, or a pair of arrays
+        For a free corner, ``(A (h, 3), b (h,))`` with ``A x <= b`` its region (stack the
+        half-spaces of every box it must lie in); ignored for fixed corners. Or, for the free
+        corners only, in order: ``(A (nf, h, 3), b (nf, h))``.
+    start_feasible : bool
+        True: the starting free corners are feasible, and a solver result longer than them is
+        refused (they are returned instead). False (the router's local repair, whose starting
+        corners may be a hair outside a changed region): the solver's optimum is returned
+        whenever it is feasible; nothing is compared with the start.
+    solver : "auto", "compiled" or "clarabel"
+        "auto": the compiled interior point (``chain_socp``) when numba is importable, Clarabel
+        when it is not or when the kernel gives up (the status then says so). "compiled" /
+        "clarabel": that one only (tests, benchmarks). ``max_iter`` is Clarabel's cap.
+
+    Returns
+    -------
+    PolylineResult
+    """
+    P0 = np.asarray(points, dtype=float).reshape(-1, 3)
+    free = np.asarray(free, dtype=bool).reshape(-1)
+    n = len(P0)
+    if free.shape != (n,):
+        raise ValueError(f"free must have shape ({n},), got {free.shape}")
+    start_len = _length(P0)
+    if not free.any() or n < 2:
+        return PolylineResult(P0.copy(), start_len, False, "no free corner")
+    if solver not in ("auto", "compiled", "clarabel"):
+        raise ValueError(f"solver must be 'auto', 'compiled' or 'clarabel', got {solver!r}")
+    shift = P0.mean(axis=0)  # centre the data: better conditioned for the solver
+    P = P0 - shift
+    fk = np.flatnonzero(free)
+    HA, Hb = _stacked(halfspaces, fk)
+    # Tightened by TIGHTEN_MM of distance (rows of A need not be unit normals).
+    bt = Hb - HA @ shift - TIGHTEN_MM * np.linalg.norm(HA, axis=2)
+    x, status = None, ""
+    if solver != "clarabel":
+        from planner.routing import chain_socp
+
+        got = chain_socp.solve_chain(P, free, HA, bt, SOLVER_TOL)
+        why = "numba not available" if got is None else chain_socp.STATUS_NAMES[got[1]]
+        if got is not None and got[1] == chain_socp.SOLVED:
+            viol = np.einsum("fhc,fc->fh", HA, got[0] + shift) - Hb
+            if viol.size and viol.max() > 0.0:  # (never seen: its residuals are ~1e-12 mm)
+                why = f"point {int(fk[int(np.argmax(viol.max(axis=1)))])} infeasible"
+            else:
+                x, status = got[0], "Solved"
+        if x is None and solver == "compiled":
+            return PolylineResult(P0.copy(), start_len, False, f"fallback: compiled solver {why}")
+        if x is None:  # the kernel gave up (or numba is missing): Clarabel answers, and says so
+            status = f" (compiled solver: {why}; Clarabel used)"
+    if x is None:
+        x, st = _clarabel_corners(P, free, fk, HA, bt, max_iter)
+        if x is None:
+            return PolylineResult(P0.copy(), start_len, False, st + status)
+        status = st + status
+    out = P0.copy()  # the fixed corners exactly as given (not shifted and back)
+    out[free] = x + shift
     # The solver saw every half-space tightened by TIGHTEN_MM, so its noise (~1e-10 mm)
     # cannot take a corner out of the true region. A solved corner is never moved back
     # towards its starting point (that pull-back once undid the whole optimisation when the

@@ -192,6 +192,7 @@ def test_stacked_halfspaces_and_infeasible_starts_give_the_same_optimum(seed):
     assert abs(out.length - ref.length) <= 1e-6 * ref.length
     short = list(hs)
     short[fk[0]] = (hs[fk[0]][0][:6], hs[fk[0]][1][:6])  # one box only: a larger region
-    assert shortest_polyline(P, free, short).length <= ref.length + 1e-9
+    # (within the solvers' relative tolerance: the larger region may not change the optimum)
+    assert shortest_polyline(P, free, short).length <= ref.length * (1.0 + 1e-10)
     with pytest.raises(ValueError):
         shortest_polyline(P, free, (stacked[0][:-1], stacked[1][:-1]))
