@@ -46,6 +46,8 @@ STATUS_NAMES = {SOLVED: "Solved", MAX_ITER_REACHED: "max iterations", FAILED_CON
 MAX_ITER = 60
 #: Most rounds of iterative refinement per Newton solve.
 REFINE = 8
+#: Relative gap below which the Newton solves are refined.
+REFINE_BELOW = 1e-3
 #: Fraction of the largest step to the cone boundary taken (CVXOPT's and Clarabel's 0.99).
 STEP = 0.99
 
@@ -64,7 +66,9 @@ def _build():
     except ImportError:  # numba is a dependency; without it crossing.py uses Clarabel
         _FAILED = True
         return None
-    jit = numba.njit(cache=True, nogil=True)
+    # error_model="numpy": a division by zero gives inf / NaN (caught by the finiteness test,
+    # a failure status) instead of raising out of compiled code, and keeps loops branch-free.
+    jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
     @jit
     def _gt(A, yl, yc, off, out_x, out_t):  # pragma: no cover - compiled
@@ -105,36 +109,39 @@ def _build():
                 out_c[k, 1 + c] = du - dv
 
     @jit
-    def _chol3(M, L):  # pragma: no cover - compiled
-        """Lower Cholesky factor of the symmetric 3 x 3 M into L; False if not positive."""
-        a = M[0, 0]
+    def _chol3(D, L, j):  # pragma: no cover - compiled
+        """Lower Cholesky factor of the symmetric 3 x 3 D[j] into L[j], its diagonal stored as
+        reciprocals (the solves then multiply); False if not positive definite. Indices, not
+        views: a view per block would cost two reference-count updates."""
+        a = D[j, 0, 0]
         if not a > 0.0:
             return False
-        l00 = np.sqrt(a)
-        l10 = M[1, 0] / l00
-        l20 = M[2, 0] / l00
-        a = M[1, 1] - l10 * l10
+        i00 = 1.0 / np.sqrt(a)
+        l10 = D[j, 1, 0] * i00
+        l20 = D[j, 2, 0] * i00
+        a = D[j, 1, 1] - l10 * l10
         if not a > 0.0:
             return False
-        l11 = np.sqrt(a)
-        l21 = (M[2, 1] - l20 * l10) / l11
-        a = M[2, 2] - l20 * l20 - l21 * l21
+        i11 = 1.0 / np.sqrt(a)
+        l21 = (D[j, 2, 1] - l20 * l10) * i11
+        a = D[j, 2, 2] - l20 * l20 - l21 * l21
         if not a > 0.0:
             return False
-        L[0, 0], L[1, 0], L[2, 0] = l00, l10, l20
-        L[0, 1], L[1, 1], L[2, 1] = 0.0, l11, l21
-        L[0, 2], L[1, 2], L[2, 2] = 0.0, 0.0, np.sqrt(a)
+        L[j, 0, 0], L[j, 1, 0], L[j, 2, 0] = i00, l10, l20
+        L[j, 1, 1], L[j, 2, 1] = i11, l21
+        L[j, 2, 2] = 1.0 / np.sqrt(a)
         return True
 
     @jit
-    def _cholsolve3(L, r, out):  # pragma: no cover - compiled
-        """out = (L L^T)^-1 r for 3-vectors (out may not alias r)."""
-        y0 = r[0] / L[0, 0]
-        y1 = (r[1] - L[1, 0] * y0) / L[1, 1]
-        y2 = (r[2] - L[2, 0] * y0 - L[2, 1] * y1) / L[2, 2]
-        out[2] = y2 / L[2, 2]
-        out[1] = (y1 - L[2, 1] * out[2]) / L[1, 1]
-        out[0] = (y0 - L[1, 0] * out[1] - L[2, 0] * out[2]) / L[0, 0]
+    def _cholsolve3(L, j, r0, r1, r2):  # pragma: no cover - compiled
+        """(L L^T)^-1 r for the factor L[j] of ``_chol3`` and a 3-vector r; a tuple."""
+        y0 = r0 * L[j, 0, 0]
+        y1 = (r1 - L[j, 1, 0] * y0) * L[j, 1, 1]
+        y2 = (r2 - L[j, 2, 0] * y0 - L[j, 2, 1] * y1) * L[j, 2, 2]
+        o2 = y2 * L[j, 2, 2]
+        o1 = (y1 - L[j, 2, 1] * o2) * L[j, 1, 1]
+        o0 = (y0 - L[j, 1, 0] * o1 - L[j, 2, 0] * o2) * L[j, 0, 0]
+        return o0, o1, o2
 
     @jit
     def _factor(A, Hl, wbar, eta, off, D, B, L, C, v6):  # pragma: no cover - compiled
@@ -172,8 +179,6 @@ def _build():
                         D[u + 1, p, q] += s
                     if u >= 0 and u + 1 < m:
                         B[u, p, q] = -s
-        col = v6[:3]
-        out = v6[3:]
         for j in range(m):
             if j > 0:  # D'_j = D_j - B_{j-1}^T D'_{j-1}^-1 B_{j-1}
                 for p in range(3):
@@ -182,26 +187,25 @@ def _build():
                         for r in range(3):
                             acc += B[j - 1, r, p] * C[j - 1, r, q]
                         D[j, p, q] -= acc
-            if not _chol3(D[j], L[j]):
+            if not _chol3(D, L, j):
                 return False
             if j + 1 < m:
                 for q in range(3):
-                    for p in range(3):
-                        col[p] = B[j, p, q]
-                    _cholsolve3(L[j], col, out)
-                    for p in range(3):
-                        C[j, p, q] = out[p]
+                    o0, o1, o2 = _cholsolve3(L, j, B[j, 0, q], B[j, 1, q], B[j, 2, q])
+                    C[j, 0, q] = o0
+                    C[j, 1, q] = o1
+                    C[j, 2, q] = o2
         return True
 
     @jit
-    def _winv(wlin, wbar, eta, vl, vc, outl, outc):  # pragma: no cover - compiled
-        """out = W^-1 v: v / wlin on the half-spaces, eta^-1 J Wbar J v per cone (W^-1 is
+    def _winv(iwl, wbar, eta, vl, vc, outl, outc):  # pragma: no cover - compiled
+        """out = W^-1 v: iwl v on the half-spaces (iwl = sqrt(z / s)), eta^-1 J Wbar J v per cone (W^-1 is
         never formed, and neither is W^T W, whose condition number ~ 1 / mu^2 would exhaust
         double precision long before the tolerance)."""
         m, h = vl.shape[0], vl.shape[1]
         for j in range(m):
             for i in range(h):
-                outl[j, i] = vl[j, i] / wlin[j, i]
+                outl[j, i] = iwl[j, i] * vl[j, i]
         for k in range(vc.shape[0]):
             w0 = wbar[k, 0]
             dot = wbar[k, 1] * vc[k, 1] + wbar[k, 2] * vc[k, 2] + wbar[k, 3] * vc[k, 3]
@@ -212,29 +216,14 @@ def _build():
                 outc[k, c] = ie * (vc[k, c] - f * wbar[k, c])
 
     @jit
-    def _wapp(wlin, wbar, eta, vl, vc, outl, outc):  # pragma: no cover - compiled
-        """out = W v (W symmetric): diag(wlin) on the half-spaces, eta Wbar per cone."""
-        m, h = vl.shape[0], vl.shape[1]
-        for j in range(m):
-            for i in range(h):
-                outl[j, i] = wlin[j, i] * vl[j, i]
-        for k in range(vc.shape[0]):
-            w0 = wbar[k, 0]
-            dot = wbar[k, 1] * vc[k, 1] + wbar[k, 2] * vc[k, 2] + wbar[k, 3] * vc[k, 3]
-            outc[k, 0] = eta[k] * (w0 * vc[k, 0] + dot)
-            f = vc[k, 0] + dot / (1.0 + w0)
-            for c in range(1, 4):
-                outc[k, c] = eta[k] * (vc[k, c] + f * wbar[k, c])
-
-    @jit
-    def _kkt(A, wlin, wbar, eta, L, C, off, bxx, bxt, bzl, bzc, dx, dt, dzl, dzc, wl, wc, rt,
+    def _kkt(A, iwl, wbar, eta, L, C, off, bxx, bxt, bzl, bzc, dx, dt, dzl, dzc, wl, wc, rt,
              v6):  # pragma: no cover - compiled
         """Solve the scaled Newton system [0 G~^T; G~ -I] [dz; dy~] = [bx; bz~], G~ = W^-1 G,
         with the factored reduced matrix: (G~^T G~) dz = bx + G~^T bz~ (the t's eliminated
         first), then dy~ = G~ dz - bz~. bz~ is given scaled; dy~ comes out scaled."""
         m = A.shape[0]
         nt = wbar.shape[0]
-        _winv(wlin, wbar, eta, bzl, bzc, wl, wc)
+        _winv(iwl, wbar, eta, bzl, bzc, wl, wc)
         _gt(A, wl, wc, off, dx, rt)  # dx holds the right-hand side r_x for now
         for j in range(m):
             for c in range(3):
@@ -250,8 +239,6 @@ def _build():
                     dx[u + 1, c] -= f * wbar[k, 1 + c]
                 if u >= 0:
                     dx[u, c] += f * wbar[k, 1 + c]
-        tmp = v6[:3]
-        out = v6[3:]
         for j in range(1, m):
             for p in range(3):
                 acc = 0.0
@@ -259,15 +246,15 @@ def _build():
                     acc += C[j - 1, r, p] * dx[j - 1, r]
                 dx[j, p] -= acc
         for j in range(m - 1, -1, -1):
-            for p in range(3):
-                tmp[p] = dx[j, p]
-            _cholsolve3(L[j], tmp, out)
+            o0, o1, o2 = _cholsolve3(L, j, dx[j, 0], dx[j, 1], dx[j, 2])
             if j + 1 < m:
-                for p in range(3):
-                    for r in range(3):
-                        out[p] -= C[j, p, r] * dx[j + 1, r]
-            for p in range(3):
-                dx[j, p] = out[p]
+                n0, n1, n2 = dx[j + 1, 0], dx[j + 1, 1], dx[j + 1, 2]
+                o0 -= C[j, 0, 0] * n0 + C[j, 0, 1] * n1 + C[j, 0, 2] * n2
+                o1 -= C[j, 1, 0] * n0 + C[j, 1, 1] * n1 + C[j, 1, 2] * n2
+                o2 -= C[j, 2, 0] * n0 + C[j, 2, 1] * n1 + C[j, 2, 2] * n2
+            dx[j, 0] = o0
+            dx[j, 1] = o1
+            dx[j, 2] = o2
         for k in range(nt):
             u = k + off
             w1n2 = wbar[k, 1] ** 2 + wbar[k, 2] ** 2 + wbar[k, 3] ** 2
@@ -280,7 +267,7 @@ def _build():
                 acc -= ie2 * (-2.0 * wbar[k, 0] * wbar[k, 1 + c]) * (dv - du)
             dt[k] = acc / alpha
         _g(A, dx, dt, off, wl, wc)
-        _winv(wlin, wbar, eta, wl, wc, dzl, dzc)
+        _winv(iwl, wbar, eta, wl, wc, dzl, dzc)
         m_, h = dzl.shape[0], dzl.shape[1]
         for j in range(m_):
             for i in range(h):
@@ -290,15 +277,17 @@ def _build():
                 dzc[k, p] -= bzc[k, p]
 
     @jit
-    def _kkt_ref(A, wlin, wbar, eta, L, C, off, bxx, bxt, bzl, bzc, dx, dt, dzl, dzc,
-                 wl, wc, rt, v6, ex, et, ezl, ezc, cx, ctt, czl, czc):  # pragma: no cover
+    def _kkt_ref(A, iwl, wbar, eta, L, C, off, bxx, bxt, bzl, bzc, dx, dt, dzl, dzc,
+                 wl, wc, rt, v6, ex, et, ezl, ezc, cx, ctt, czl, czc, rounds):  # pragma: no cover
         """``_kkt`` plus iterative refinement on the scaled system [0 G~^T; G~ -I] (the
         reduced matrix is ill-conditioned near the optimum, ~ 1 / mu, and a solve alone can
         leave 1e-3 of the right-hand side). At most REFINE rounds; stops at rounding level,
         and a round that does not shrink the residual is undone."""
         m, h = A.shape[0], A.shape[1]
         nt = wbar.shape[0]
-        _kkt(A, wlin, wbar, eta, L, C, off, bxx, bxt, bzl, bzc, dx, dt, dzl, dzc, wl, wc, rt, v6)
+        _kkt(A, iwl, wbar, eta, L, C, off, bxx, bxt, bzl, bzc, dx, dt, dzl, dzc, wl, wc, rt, v6)
+        if rounds == 0:
+            return
         bn = 0.0
         for j in range(m):
             for c in range(3):
@@ -310,9 +299,9 @@ def _build():
             for p in range(4):
                 bn = max(bn, abs(bzc[k, p]))
         prev = np.inf
-        for rnd in range(REFINE + 1):
+        for rnd in range(rounds + 1):
             # e = b - K d with K = [0 G~^T; G~ -I].
-            _winv(wlin, wbar, eta, dzl, dzc, wl, wc)
+            _winv(iwl, wbar, eta, dzl, dzc, wl, wc)
             _gt(A, wl, wc, off, ex, et)
             en = 0.0
             for j in range(m):
@@ -323,7 +312,7 @@ def _build():
                 et[k] = bxt[k] - et[k]
                 en = max(en, abs(et[k]))
             _g(A, dx, dt, off, wl, wc)
-            _winv(wlin, wbar, eta, wl, wc, ezl, ezc)
+            _winv(iwl, wbar, eta, wl, wc, ezl, ezc)
             for j in range(m):
                 for i in range(h):
                     ezl[j, i] = bzl[j, i] - (ezl[j, i] - dzl[j, i])
@@ -343,10 +332,10 @@ def _build():
                     for p in range(4):
                         dzc[k, p] -= czc[k, p]
                 break
-            if en <= 1e-11 * (1.0 + bn) or rnd == REFINE:
+            if en <= 1e-11 * (1.0 + bn) or rnd == rounds:
                 break
             prev = en
-            _kkt(A, wlin, wbar, eta, L, C, off, ex, et, ezl, ezc, cx, ctt, czl, czc, wl, wc, rt,
+            _kkt(A, iwl, wbar, eta, L, C, off, ex, et, ezl, ezc, cx, ctt, czl, czc, wl, wc, rt,
                  v6)
             for j in range(m):
                 for c in range(3):
@@ -376,12 +365,17 @@ def _build():
     @jit
     def _max_step(sl, sc, dsl, dsc):  # pragma: no cover - compiled
         """Largest step keeping (sl, sc) + a (dsl, dsc) in the cone."""
-        amax = np.inf
+        # min over ds < 0 of s / -ds, kept as a fraction (num, den): no division per row.
+        num = 1.0
+        den = 0.0
         m, h = sl.shape[0], sl.shape[1]
         for j in range(m):
             for i in range(h):
-                if dsl[j, i] < 0.0:
-                    amax = min(amax, -sl[j, i] / dsl[j, i])
+                d = -dsl[j, i]
+                if d > 0.0 and sl[j, i] * den < num * d:
+                    num = sl[j, i]
+                    den = d
+        amax = num / den if den > 0.0 else np.inf
         for k in range(sc.shape[0]):
             amax = min(amax, _soc_step(sc[k, 0], sc[k, 1], sc[k, 2], sc[k, 3],
                                        dsc[k, 0], dsc[k, 1], dsc[k, 2], dsc[k, 3]))
@@ -409,7 +403,7 @@ def _build():
                 sc[k, 0] += 1.0 + a
 
     @jit
-    def _nt_scaling(sl, sc, zl, zc, wlin, lam_l, wbar, eta, lam_c, ljl):
+    def _nt_scaling(sl, sc, zl, zc, iwl, lam_l, ilam_l, wbar, eta, lam_c, ljl):
         # pragma: no cover - compiled
         """Nesterov-Todd scaling of (s, z): W z = W^-1 s = lambda. False when a point is not
         in the interior."""
@@ -418,8 +412,10 @@ def _build():
             for i in range(h):
                 if not (sl[j, i] > 0.0 and zl[j, i] > 0.0):
                     return False
-                wlin[j, i] = np.sqrt(sl[j, i] / zl[j, i])
+                # lambda = sqrt(s z), W^-1 = sqrt(z / s) = z / lambda: one root, one division.
                 lam_l[j, i] = np.sqrt(sl[j, i] * zl[j, i])
+                ilam_l[j, i] = 1.0 / lam_l[j, i]
+                iwl[j, i] = zl[j, i] * ilam_l[j, i]
         for k in range(sc.shape[0]):
             s0, z0 = sc[k, 0], zc[k, 0]
             sn1 = np.sqrt(sc[k, 1] ** 2 + sc[k, 2] ** 2 + sc[k, 3] ** 2)
@@ -496,8 +492,9 @@ def _build():
         wc = np.empty((nt, 4))
         rt = np.empty(nt)
         Hl = np.ones((m, h))
-        wlin = np.ones((m, h))
+        iwl = np.ones((m, h))
         lam_l = np.empty((m, h))
+        ilam_l = np.empty((m, h))
         wbar = np.zeros((nt, 4))
         eta = np.ones(nt)
         for k in range(nt):
@@ -525,7 +522,7 @@ def _build():
         # least-norm dual point (G^T y = -c), each shifted into the cone's interior.
         if not _factor(A, Hl, wbar, eta, off, D, B, L, C, v6):
             return 3, 0
-        _kkt(A, wlin, wbar, eta, L, C, off, zx, zt, b, hc, x, t, sl, sc, wl, wc, rt, v6)
+        _kkt(A, iwl, wbar, eta, L, C, off, zx, zt, b, hc, x, t, sl, sc, wl, wc, rt, v6)
         for j in range(m):
             for i in range(h):
                 sl[j, i] = -sl[j, i]
@@ -534,7 +531,7 @@ def _build():
                 sc[k, p] = -sc[k, p]
         bzl[:, :] = 0.0
         bzc[:, :] = 0.0
-        _kkt(A, wlin, wbar, eta, L, C, off, zx, ct, bzl, bzc, dx, dt, zl, zc, wl, wc, rt, v6)
+        _kkt(A, iwl, wbar, eta, L, C, off, zx, ct, bzl, bzc, dx, dt, zl, zc, wl, wc, rt, v6)
         _shift_in(sl, sc)
         _shift_in(zl, zc)
 
@@ -598,20 +595,23 @@ def _build():
                 return 0, it
             if it == max_iter:
                 break
-            if not _nt_scaling(sl, sc, zl, zc, wlin, lam_l, wbar, eta, lam_c, ljl):
+            if not _nt_scaling(sl, sc, zl, zc, iwl, lam_l, ilam_l, wbar, eta, lam_c, ljl):
                 return 2, it
             for j in range(m):
                 for i in range(h):
-                    Hl[j, i] = 1.0 / (wlin[j, i] * wlin[j, i])
+                    Hl[j, i] = iwl[j, i] * iwl[j, i]
             if not _factor(A, Hl, wbar, eta, off, D, B, L, C, v6):
                 return 3, it
             mu = gap / deg
+            # Refinement only once the gap is small: before, the Newton system is well
+            # conditioned and a direction a little off costs nothing; after, it matters.
+            rounds = REFINE if gap <= REFINE_BELOW * max(1.0, abs(pobj)) else 0
             for j in range(m):
                 for c in range(3):
                     rxx[j, c] = -rxx[j, c]
             for k in range(nt):
                 rxt[k] = -rxt[k]
-            _winv(wlin, wbar, eta, rzl, rzc, qzl, qzc)  # W^-1 rz
+            _winv(iwl, wbar, eta, rzl, rzc, qzl, qzc)  # W^-1 rz
             # Predictor (affine): lambda o (ds~ + dz~) = -lambda o lambda, i.e. ds~ = -lambda
             # - dz~ and bz~ = W^-1 (-rz + s) = -W^-1 rz + lambda.
             for j in range(m):
@@ -620,8 +620,8 @@ def _build():
             for k in range(nt):
                 for p in range(4):
                     bzc[k, p] = -qzc[k, p] + lam_c[k, p]
-            _kkt_ref(A, wlin, wbar, eta, L, C, off, rxx, rxt, bzl, bzc, dx, dt, dzl, dzc,
-                     wl, wc, rt, v6, ex, et, ezl, ezc, cx, ctt, czl, czc)
+            _kkt_ref(A, iwl, wbar, eta, L, C, off, rxx, rxt, bzl, bzc, dx, dt, dzl, dzc,
+                     wl, wc, rt, v6, ex, et, ezl, ezc, cx, ctt, czl, czc, rounds)
             for j in range(m):
                 for i in range(h):
                     dsl[j, i] = -lam_l[j, i] - dzl[j, i]
@@ -643,7 +643,7 @@ def _build():
             for j in range(m):
                 for i in range(h):
                     r = (-lam_l[j, i] * lam_l[j, i] - dsl[j, i] * dzl[j, i] + sigma * mu)
-                    ul[j, i] = r / lam_l[j, i]
+                    ul[j, i] = r * ilam_l[j, i]
             for k in range(nt):
                 l0 = lam_c[k, 0]
                 ddot = 0.0
@@ -667,8 +667,8 @@ def _build():
             for k in range(nt):
                 for p in range(4):
                     bzc[k, p] = -qzc[k, p] - uc[k, p]
-            _kkt_ref(A, wlin, wbar, eta, L, C, off, rxx, rxt, bzl, bzc, dx, dt, dzl, dzc,
-                     wl, wc, rt, v6, ex, et, ezl, ezc, cx, ctt, czl, czc)
+            _kkt_ref(A, iwl, wbar, eta, L, C, off, rxx, rxt, bzl, bzc, dx, dt, dzl, dzc,
+                     wl, wc, rt, v6, ex, et, ezl, ezc, cx, ctt, czl, czc, rounds)
             for j in range(m):
                 for i in range(h):
                     dsl[j, i] = ul[j, i] - dzl[j, i]
@@ -685,7 +685,7 @@ def _build():
             for k in range(nt):
                 for p in range(4):
                     dsc[k, p] = -rzc[k, p] - dsc[k, p]
-            _winv(wlin, wbar, eta, dzl, dzc, wl, wc)
+            _winv(iwl, wbar, eta, dzl, dzc, wl, wc)
             a = min(1.0, STEP * min(_max_step(sl, sc, dsl, dsc), _max_step(zl, zc, wl, wc)))
             for j in range(m):
                 for c in range(3):

@@ -207,7 +207,7 @@ def test_block_tridiagonal_newton_solve_matches_dense(ends):
     K = np.block([[np.zeros((3 * m + nt,) * 2), Gs.T], [Gs, -np.eye(m * h + 4 * nt)]])
     want = np.linalg.solve(K, np.r_[bx, bz])
     dx, dt, dzl, dzc = np.empty((m, 3)), np.empty(nt), np.empty((m, h)), np.empty((nt, 4))
-    F["kkt"](A, wlin, wbar, eta, L, C, off, bx[:3 * m].reshape(m, 3).copy(), bx[3 * m:].copy(),
+    F["kkt"](A, 1.0 / wlin, wbar, eta, L, C, off, bx[:3 * m].reshape(m, 3).copy(), bx[3 * m:].copy(),
              bz[:m * h].reshape(m, h).copy(), bz[m * h:].reshape(nt, 4).copy(), dx, dt, dzl, dzc,
              np.empty((m, h)), np.empty((nt, 4)), np.empty(nt), np.empty(6))
     got = np.r_[dx.ravel(), dt, dzl.ravel(), dzc.ravel()]
