@@ -15,7 +15,7 @@ import sys
 import time
 from pathlib import Path
 
-FIGURES = ("legality", "routes", "verify", "checker", "scaling", "batch")
+FIGURES = ("legality", "routes", "crossing", "verify", "checker", "scaling", "batch")
 HERE = Path(__file__).resolve().parent
 
 

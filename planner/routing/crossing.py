@@ -135,7 +135,10 @@ def _stacked(halfspaces, fk: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _length(p: np.ndarray) -> float:
-    return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) if len(p) > 1 else 0.0
+    if len(p) < 2:
+        return 0.0
+    d = p[1:] - p[:-1]
+    return float(np.sqrt(np.einsum("ij,ij->i", d, d)).sum())  # (einsum: a third of norm's cost)
 
 
 def _clarabel_corners(P, free, fk, HA, bt, max_iter: int):
@@ -249,37 +252,41 @@ def shortest_polyline(points, free, halfspaces, *, max_iter: int = 100,
     fk = np.flatnonzero(free)
     HA, Hb = _stacked(halfspaces, fk)
     # Tightened by TIGHTEN_MM of distance (rows of A need not be unit normals).
-    bt = Hb - HA @ shift - TIGHTEN_MM * np.linalg.norm(HA, axis=2)
-    x, status = None, ""
+    bt = Hb - HA @ shift - TIGHTEN_MM * np.sqrt(np.einsum("fhc,fhc->fh", HA, HA))
+    x, status, compiled = None, "", False
     if solver != "clarabel":
         from planner.routing import chain_socp
 
         got = chain_socp.solve_chain(P, free, HA, bt, SOLVER_TOL)
-        why = "numba not available" if got is None else chain_socp.STATUS_NAMES[got[1]]
         if got is not None and got[1] == chain_socp.SOLVED:
-            viol = np.einsum("fhc,fc->fh", HA, got[0] + shift) - Hb
-            if viol.size and viol.max() > 0.0:  # (never seen: its residuals are ~1e-12 mm)
-                why = f"point {int(fk[int(np.argmax(viol.max(axis=1)))])} infeasible"
-            else:
-                x, status = got[0], "Solved"
-        if x is None and solver == "compiled":
-            return PolylineResult(P0.copy(), start_len, False, f"fallback: compiled solver {why}")
-        if x is None:  # the kernel gave up (or numba is missing): Clarabel answers, and says so
+            x, status, compiled = got[0], "Solved", True
+        else:
+            why = "numba not available" if got is None else chain_socp.STATUS_NAMES[got[1]]
+            if solver == "compiled":
+                return PolylineResult(P0.copy(), start_len, False,
+                                      f"fallback: compiled solver {why}")
+            # The kernel gave up (or numba is missing): Clarabel answers, and says so.
             status = f" (compiled solver: {why}; Clarabel used)"
-    if x is None:
-        x, st = _clarabel_corners(P, free, fk, HA, bt, max_iter)
+    while True:
         if x is None:
-            return PolylineResult(P0.copy(), start_len, False, st + status)
-        status = st + status
-    out = P0.copy()  # the fixed corners exactly as given (not shifted and back)
-    out[free] = x + shift
-    # The solver saw every half-space tightened by TIGHTEN_MM, so its noise (~1e-10 mm)
-    # cannot take a corner out of the true region. A solved corner is never moved back
-    # towards its starting point (that pull-back once undid the whole optimisation when the
-    # starting points lay on the faces); a corner still outside is a solver failure.
-    viol = np.einsum("fhc,fc->fh", HA, out[fk]) - Hb
-    if viol.size and viol.max() > 0.0:
+            x, st = _clarabel_corners(P, free, fk, HA, bt, max_iter)
+            if x is None:
+                return PolylineResult(P0.copy(), start_len, False, st + status)
+            status = st + status
+        out = P0.copy()  # the fixed corners exactly as given (not shifted and back)
+        out[free] = x + shift
+        # The solver saw every half-space tightened by TIGHTEN_MM, so its noise (~1e-10 mm)
+        # cannot take a corner out of the true region. A solved corner is never moved back
+        # towards its starting point (that pull-back once undid the whole optimisation when
+        # the starting points lay on the faces); a corner still outside is a solver failure
+        # (the compiled solver's, never seen, hands over to Clarabel in "auto").
+        viol = np.einsum("fhc,fc->fh", HA, out[fk]) - Hb
+        if not (viol.size and viol.max() > 0.0):
+            break
         k = int(fk[int(np.argmax(viol.max(axis=1)))])
+        if compiled and solver == "auto":
+            x, status, compiled = None, f" (compiled solver: point {k} infeasible; Clarabel used)", False
+            continue
         return PolylineResult(P0.copy(), start_len, False,
                               f"fallback: solver point {k} infeasible ({status})")
     length = _length(out)
