@@ -66,8 +66,8 @@ def run(quick: bool) -> dict:
         fk = np.flatnonzero(f)
         HA, Hb = crossing._stacked(hs, fk)
         shift = P.mean(axis=0)
-        bt = Hb - HA @ shift - crossing.TIGHTEN_MM * np.linalg.norm(HA, axis=2)
-        its.append(int(chain_socp.solve_chain(P - shift, f, HA, bt, crossing.SOLVER_TOL)[2][1]))
+        its.append(int(chain_socp.solve_chain(P - shift, f, HA, Hb, crossing.SOLVER_TOL, shift=shift,
+                                              tighten=crossing.TIGHTEN_MM)[2][1]))
     n = len(calls)
     return {
         "corner_solve_count": n,

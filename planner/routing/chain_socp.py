@@ -74,7 +74,7 @@ def _build():
     P = np.array([[-1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [1.0, 1.0, 0.0]])
     A1 = np.vstack([np.eye(3), -np.eye(3)])[None].copy()
     b1 = np.ones((1, 6))
-    kern._solve(P, np.array([False, True, False]), A1, b1, np.zeros((1, 3)),
+    kern._solve(P, np.array([False, True, False]), A1, b1, np.zeros(3), 0.0, np.zeros((1, 3)),
                 np.zeros(4, np.int64), MAX_ITER, 1e-10)
     _KERNEL = kern._solve
     return _KERNEL
@@ -95,12 +95,14 @@ def kernel_available() -> bool:
     return _build() is not None
 
 
-def solve_chain(P, free, HA, Hb, tol: float, max_iter: int = MAX_ITER):
+def solve_chain(P, free, HA, Hb, tol: float, max_iter: int = MAX_ITER, *, shift=None,
+                tighten: float = 0.0):
     """The optimal free corners, or None when numba is unavailable.
 
     P (n, 3) float64 mm: the corners (only the fixed ones are read); free (n,) bool; HA (nf,
-    h, 3), Hb (nf, h): the free corners' half-spaces ``HA[j] x <= Hb[j]``, in corner order,
-    as the solver must respect them (tightening is the caller's); tol: the stopping tolerance.
+    h, 3), Hb (nf, h): the free corners' half-spaces in corner order; the solver respects
+    ``HA[j] x <= Hb[j] - HA[j] . shift - tighten |HA[j] rows|`` (shift (3,) mm: P and X are
+    the corners minus it, default 0; tighten mm, default 0); tol: the stopping tolerance.
     Returns (X (nf, 3), status, info) with status one of SOLVED, MAX_ITER_REACHED,
     FAILED_CONE, FAILED_CHOLESKY (the worst over the runs) and info int64 (4,): that status,
     the most iterations of one run, the total iterations, the number of runs.
@@ -115,5 +117,6 @@ def solve_chain(P, free, HA, Hb, tol: float, max_iter: int = MAX_ITER):
     Hb = c(Hb, dtype=np.float64)
     X = np.zeros((HA.shape[0], 3))
     info = np.zeros(4, dtype=np.int64)
-    status = int(kern(P, free, HA, Hb, X, info, int(max_iter), float(tol)))
+    sh = np.zeros(3) if shift is None else c(shift, dtype=np.float64)
+    status = int(kern(P, free, HA, Hb, sh, float(tighten), X, info, int(max_iter), float(tol)))
     return X, status, info

@@ -646,10 +646,17 @@ def _run(A, b, pl, pr, has_l, has_r, X, max_iter, tol):  # pragma: no cover - co
     return 1, max_iter
 
 @jit
-def _solve(P, free, HA, Hb, X, info, max_iter, tol):  # pragma: no cover - compiled
-    """Every run of free corners; info = (worst status, most iterations of a run, total
-    iterations, runs)."""
+def _solve(P, free, HA, Hb, shift, tighten, X, info, max_iter, tol):  # pragma: no cover
+    """Every run of free corners, with the half-spaces HA x <= Hb - HA . shift - tighten |HA|
+    (P centred by shift); info = (worst status, most iterations of a run, total iterations,
+    runs)."""
     n = P.shape[0]
+    bt = np.empty((HA.shape[0], HA.shape[1]))
+    for j in range(HA.shape[0]):
+        for i in range(HA.shape[1]):
+            a0, a1, a2 = HA[j, i, 0], HA[j, i, 1], HA[j, i, 2]
+            bt[j, i] = (Hb[j, i] - (a0 * shift[0] + a1 * shift[1] + a2 * shift[2])
+                        - tighten * np.sqrt(a0 * a0 + a1 * a1 + a2 * a2))
     info[0] = 0
     info[1] = 0
     info[2] = 0
@@ -669,7 +676,7 @@ def _solve(P, free, HA, Hb, X, info, max_iter, tol):  # pragma: no cover - compi
         has_r = k1 < n - 1
         pl = P[k - 1] if has_l else empty
         pr = P[k1 + 1] if has_r else empty
-        st, its = _run(HA[j0:j0 + m], Hb[j0:j0 + m], pl, pr, has_l, has_r,
+        st, its = _run(HA[j0:j0 + m], bt[j0:j0 + m], pl, pr, has_l, has_r,
                        X[j0:j0 + m], max_iter, tol)
         info[0] = max(info[0], st)
         info[1] = max(info[1], its)

@@ -251,13 +251,13 @@ def shortest_polyline(points, free, halfspaces, *, max_iter: int = 100,
     P = P0 - shift
     fk = np.flatnonzero(free)
     HA, Hb = _stacked(halfspaces, fk)
-    # Tightened by TIGHTEN_MM of distance (rows of A need not be unit normals).
-    bt = Hb - HA @ shift - TIGHTEN_MM * np.sqrt(np.einsum("fhc,fhc->fh", HA, HA))
+    # The half-spaces, centred, are tightened by TIGHTEN_MM of distance (rows of A need not be
+    # unit normals): Hb - HA . shift - TIGHTEN_MM |A row| (the compiled solver forms it itself).
     x, status, compiled = None, "", False
     if solver != "clarabel":
         from planner.routing import chain_socp
 
-        got = chain_socp.solve_chain(P, free, HA, bt, SOLVER_TOL)
+        got = chain_socp.solve_chain(P, free, HA, Hb, SOLVER_TOL, shift=shift, tighten=TIGHTEN_MM)
         if got is not None and got[1] == chain_socp.SOLVED:
             x, status, compiled = got[0], "Solved", True
         else:
@@ -269,6 +269,7 @@ def shortest_polyline(points, free, halfspaces, *, max_iter: int = 100,
             status = f" (compiled solver: {why}; Clarabel used)"
     while True:
         if x is None:
+            bt = Hb - HA @ shift - TIGHTEN_MM * np.sqrt(np.einsum("fhc,fhc->fh", HA, HA))
             x, st = _clarabel_corners(P, free, fk, HA, bt, max_iter)
             if x is None:
                 return PolylineResult(P0.copy(), start_len, False, st + status)

@@ -240,7 +240,7 @@ def test_kernel_failure_falls_back_to_clarabel(monkeypatch):
     P, free, hs = _random_chain(rng, 8, all_free_ok=False)
     ref = shortest_polyline(P, free, hs, solver="clarabel")
 
-    def gives_up(P, free, HA, Hb, tol, max_iter=chain_socp.MAX_ITER):
+    def gives_up(P, free, HA, Hb, tol, max_iter=chain_socp.MAX_ITER, **kw):
         return np.zeros((HA.shape[0], 3)), chain_socp.MAX_ITER_REACHED, np.zeros(4, np.int64)
 
     monkeypatch.setattr(chain_socp, "solve_chain", gives_up)
