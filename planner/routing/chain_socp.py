@@ -1,7 +1,8 @@
 """A compiled interior-point solver for the corner SOCP of ``crossing.shortest_polyline``.
 
 The problem family: corners x_0 .. x_{n-1} (mm), some fixed, the free ones each confined to
-``A_j x <= b_j`` (h half-spaces, already tightened by the caller), minimise the polyline length
+``A_j x <= b_j`` (h half-spaces; ``solve_chain`` centres and tightens them as asked), minimise
+the polyline length
 
     minimise  sum_s t_s   subject to  ||x_{k+1} - x_k|| <= t_s,   A_j x_j <= b_j.
 
@@ -13,23 +14,29 @@ test). Per run, the standard conic form of CVXOPT's ``coneqp`` / ECOS,
 
 by a primal-dual interior-point method: Nesterov-Todd scaling, Mehrotra predictor-corrector,
 CVXOPT's infeasible start (least-squares primal and dual points shifted into the cone), so the
-caller's starting corners are not used and may lie outside their regions. Newton system: the
-slacks are eliminated, then each t_s (it couples only the two corners of its segment) by a
-scalar Schur complement, which leaves a symmetric positive definite BLOCK-TRIDIAGONAL system in
-the corners with 3 x 3 blocks; block Cholesky (block Thomas) factors it once per iteration in
-O(m) and solves it twice (predictor, corrector). No dense matrix of the whole problem exists.
+caller's starting corners are not used and may lie outside their regions. Newton system, in
+CVXOPT's scaled form [0 G~^T; G~ -I] with G~ = W^-1 G (W^T W itself is never formed: its
+condition number ~ 1 / mu^2 exhausts double precision at mu ~ 1e-8, long before the
+tolerance): the slacks are eliminated, then each t_s (it couples only the two corners of its
+segment) by a scalar Schur complement written in closed form, which leaves a symmetric
+positive definite BLOCK-TRIDIAGONAL system in the corners with 3 x 3 blocks; block Cholesky
+(block Thomas) factors it once per iteration in O(m) and solves it twice (predictor,
+corrector), with iterative refinement on the scaled system once the gap is small. No dense
+matrix of the whole problem exists. 10-17 iterations per run on the router's solves.
 
-Stopping test (the tolerances ``crossing.SOLVER_TOL`` asks Clarabel for, or stricter norms):
-primal residual ``||G z + s - h||_inf <= tol * max(1, ||h||_inf)``, dual residual
-``||G^T y + c||_inf <= tol``, and complementarity ``s . y <= tol`` absolute or relative to the
-objective. More than ``max_iter`` iterations, a cone point that leaves the interior or a
-pivot that is not positive → a failure status (the caller then uses Clarabel).
+Stopping test, the tolerance ``crossing.SOLVER_TOL`` asks Clarabel for: Clarabel's residuals
+``||G z + s - h||_inf <= tol max(1, ||h|| + ||z|| + ||s||)`` and ``||G^T y + c||_inf <= tol
+max(1, 1 + ||z|| + ||y||)`` (inf-norms), and CVXOPT's gap ``s . y <= tol``, absolute or relative
+to the objective. More than ``max_iter`` iterations, a cone point that leaves the interior, a
+non-finite number or a pivot that is not positive → a failure status (the caller then uses
+Clarabel).
 
 Compiled by numba (``cache=True``, ``nogil=True``, no ``fastmath``: it would reassociate sums
-and assume no NaN), imported lazily like ``planner.rules.legality_kernel``: the first call in
-a process loads the cached machine code (~0.3-0.5 s; a compile of a few seconds once after an
-install). The answers do not depend on whether a process was warmed: the same machine code
-runs either way. Units: mm throughout (no scaling inside).
+and assume no NaN) in ``chain_socp_kernel``, imported lazily like
+``planner.rules.legality_kernel``: the first call in a process loads the cached machine code
+(~0.7 s at load; a compile of ~20 s once after an install or a change). The answers do not
+depend on whether a process was warmed: the same machine code runs either way. Units: mm
+throughout (no scaling inside).
 """
 from __future__ import annotations
 
@@ -42,7 +49,7 @@ __all__ = ["FAILED_CHOLESKY", "FAILED_CONE", "MAX_ITER", "MAX_ITER_REACHED", "SO
 SOLVED, MAX_ITER_REACHED, FAILED_CONE, FAILED_CHOLESKY = 0, 1, 2, 3
 STATUS_NAMES = {SOLVED: "Solved", MAX_ITER_REACHED: "max iterations", FAILED_CONE: "cone exit",
                 FAILED_CHOLESKY: "Newton system not positive definite"}
-#: Iteration cap per run; measured on the router's solves: 9-20 iterations (see the tests).
+#: Iteration cap per run; measured on the router's solves: 10-17 iterations.
 MAX_ITER = 60
 #: Most rounds of iterative refinement per Newton solve.
 REFINE = 8
