@@ -22,7 +22,7 @@ segment) by a scalar Schur complement written in closed form, which leaves a sym
 positive definite BLOCK-TRIDIAGONAL system in the corners with 3 x 3 blocks; block Cholesky
 (block Thomas) factors it once per iteration in O(m) and solves it twice (predictor,
 corrector), with iterative refinement on the scaled system once the gap is small. No dense
-matrix of the whole problem exists. 10-17 iterations per run on the router's solves.
+matrix of the whole problem exists. 10-18 iterations per run on the router's solves.
 
 Stopping test, the tolerance ``crossing.SOLVER_TOL`` asks Clarabel for: Clarabel's residuals
 ``||G z + s - h||_inf <= tol max(1, ||h|| + ||z|| + ||s||)`` and ``||G^T y + c||_inf <= tol
@@ -49,7 +49,7 @@ __all__ = ["FAILED_CHOLESKY", "FAILED_CONE", "MAX_ITER", "MAX_ITER_REACHED", "SO
 SOLVED, MAX_ITER_REACHED, FAILED_CONE, FAILED_CHOLESKY = 0, 1, 2, 3
 STATUS_NAMES = {SOLVED: "Solved", MAX_ITER_REACHED: "max iterations", FAILED_CONE: "cone exit",
                 FAILED_CHOLESKY: "Newton system not positive definite"}
-#: Iteration cap per run; measured on the router's solves: 10-17 iterations.
+#: Iteration cap per run; measured on the router's solves: 10-18 iterations.
 MAX_ITER = 60
 #: Most rounds of iterative refinement per Newton solve.
 REFINE = 8
