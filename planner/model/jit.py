@@ -50,10 +50,11 @@ def numba_or_none():
 
 
 def compile_globals(g: dict, names: Iterable[str], *, inline: Iterable[str] = (),
-                    prepare: Callable[[object], dict] | None = None) -> bool:
+                    prepare: Callable[[object], dict] | None = None, **options) -> bool:
     """Replace ``g[name]`` for each of ``names`` (in order: callees first) by its compiled
     version; once per module. ``inline`` names are compiled with ``inline="always"``;
-    ``prepare(numba)`` returns extra globals to set first (an intrinsic the loops call, say).
+    ``prepare(numba)`` returns extra globals to set first (an intrinsic the loops call, say);
+    ``options`` go to every ``numba.njit`` (``error_model="numpy"``, say).
     Returns False (and changes nothing) when numba cannot be imported."""
     numba = numba_or_none()
     if numba is None:
@@ -65,7 +66,7 @@ def compile_globals(g: dict, names: Iterable[str], *, inline: Iterable[str] = ()
             g.update(prepare(numba))
         always = set(inline)
         for name in names:
-            opts = {"inline": "always"} if name in always else {}
+            opts = dict(options, inline="always") if name in always else options
             g[name] = numba.njit(cache=True, nogil=True, **opts)(g[name])
         _DONE.add(id(g))
     return True

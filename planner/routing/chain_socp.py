@@ -42,6 +42,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from planner.model import jit
+
 __all__ = ["FAILED_CHOLESKY", "FAILED_CONE", "MAX_ITER", "MAX_ITER_REACHED", "SOLVED",
            "kernel_available", "loaded", "solve_chain", "warm"]
 
@@ -59,22 +61,21 @@ REFINE_BELOW = 1e-3
 STEP = 0.99
 
 _KERNEL = None
-_FAILED = False
 _PARTS: dict = {}  # the compiled pieces, for the tests of the Newton solve
 
 
 def _build():
-    """Load (from numba's cache) or compile the kernel; None when numba cannot be imported."""
-    global _KERNEL, _FAILED
-    if _KERNEL is not None or _FAILED:
+    """Load (from numba's cache) or compile the kernel (``planner.model.jit``); None when numba
+    cannot be imported (crossing.py then uses Clarabel)."""
+    global _KERNEL
+    if _KERNEL is not None:
         return _KERNEL
-    try:
-        import numba  # noqa: F401
-    except ImportError:  # numba is a dependency; without it crossing.py uses Clarabel
-        _FAILED = True
-        return None
     from planner.routing import chain_socp_kernel as kern
 
+    # error_model="numpy": a division by zero gives inf / NaN (caught by the finiteness test, a
+    # failure status) instead of raising out of compiled code, and keeps loops branch-free.
+    if not jit.compile_globals(vars(kern), kern.COMPILED, error_model="numpy"):
+        return None
     _PARTS.update(g=kern._g, gt=kern._gt, factor=kern._factor, kkt=kern._kkt, run=kern._run)
     # One tiny call loads the cached machine code (or compiles it, once after an install), so
     # the cost lands here and not in the first real query.

@@ -1,21 +1,20 @@
-"""The compiled pieces of ``chain_socp`` (see its module doc for the method). A module of its
-own, imported only when the solver is first used, so that importing the routing layer does not
-import numba; module-level functions, so that numba's cache (``cache=True``) can reuse the
-machine code across processes (closures made inside a function are compiled afresh each time).
+"""The compiled pieces of ``chain_socp`` (see its module doc for the method). Plain Python
+functions at module level, compiled in place by the shared loader (``planner.model.jit``,
+``COMPILED`` callees first) when the solver is first used, so that importing the routing layer
+does not import numba and numba's cache (``cache=True``) can reuse the machine code across
+processes (closures made inside a function would be compiled afresh each time).
 """
 from __future__ import annotations
 
-import numba
 import numpy as np
 
 from planner.routing.chain_socp import REFINE, REFINE_BELOW, STEP
 
-# error_model="numpy": a division by zero gives inf / NaN (caught by the finiteness test, a
-# failure status) instead of raising out of compiled code, and keeps loops branch-free.
-jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+#: what ``chain_socp._build`` compiles, callees first (numba resolves each callee among this
+#: module's globals when it compiles the caller)
+COMPILED = ("_gt", "_g", "_chol3", "_cholsolve3", "_factor", "_winv", "_kkt", "_kkt_ref", "_soc_step", "_max_step", "_shift_in", "_nt_scaling", "_run", "_solve")
 
 
-@jit
 def _gt(A, yl, yc, off, out_x, out_t):  # pragma: no cover - compiled
     """G^T y: out_x (m, 3) for the corners, out_t (nt,) for the t's. Cone rows of G are
     -(t_s, x_v - x_u) (v = u + 1; a fixed end contributes to h instead)."""
@@ -37,7 +36,6 @@ def _gt(A, yl, yc, off, out_x, out_t):  # pragma: no cover - compiled
             for c in range(3):
                 out_x[u, c] += yc[k, 1 + c]
 
-@jit
 def _g(A, x, t, off, out_l, out_c):  # pragma: no cover - compiled
     """G z: out_l (m, h) = A_j x_j, out_c (nt, 4) = -(t_s, x_v - x_u) (free ends only)."""
     m, h = A.shape[0], A.shape[1]
@@ -53,7 +51,6 @@ def _g(A, x, t, off, out_l, out_c):  # pragma: no cover - compiled
             du = x[u, c] if u >= 0 else 0.0
             out_c[k, 1 + c] = du - dv
 
-@jit
 def _chol3(D, L, j):  # pragma: no cover - compiled
     """Lower Cholesky factor of the symmetric 3 x 3 D[j] into L[j], its diagonal stored as
     reciprocals (the solves then multiply); False if not positive definite. Indices, not
@@ -77,7 +74,6 @@ def _chol3(D, L, j):  # pragma: no cover - compiled
     L[j, 2, 2] = 1.0 / np.sqrt(a)
     return True
 
-@jit
 def _cholsolve3(L, j, r0, r1, r2):  # pragma: no cover - compiled
     """(L L^T)^-1 r for the factor L[j] of ``_chol3`` and a 3-vector r; a tuple."""
     y0 = r0 * L[j, 0, 0]
@@ -88,7 +84,6 @@ def _cholsolve3(L, j, r0, r1, r2):  # pragma: no cover - compiled
     o0 = (y0 - L[j, 1, 0] * o1 - L[j, 2, 0] * o2) * L[j, 0, 0]
     return o0, o1, o2
 
-@jit
 def _factor(A, Hl, wbar, eta, off, D, B, L, C, v6):  # pragma: no cover - compiled
     """The reduced Newton matrix G^T H G with the t's eliminated, block-tridiagonal: D (m,
     3, 3) diagonal blocks, B (m, 3, 3) the block between corners j and j + 1; factored
@@ -142,7 +137,6 @@ def _factor(A, Hl, wbar, eta, off, D, B, L, C, v6):  # pragma: no cover - compil
                 C[j, 2, q] = o2
     return True
 
-@jit
 def _winv(iwl, wbar, eta, vl, vc, outl, outc):  # pragma: no cover - compiled
     """out = W^-1 v: iwl v on the half-spaces (iwl = sqrt(z / s)), eta^-1 J Wbar J v per cone (W^-1 is
     never formed, and neither is W^T W, whose condition number ~ 1 / mu^2 would exhaust
@@ -160,7 +154,6 @@ def _winv(iwl, wbar, eta, vl, vc, outl, outc):  # pragma: no cover - compiled
         for c in range(1, 4):
             outc[k, c] = ie * (vc[k, c] - f * wbar[k, c])
 
-@jit
 def _kkt(A, iwl, wbar, eta, L, C, off, bxx, bxt, bzl, bzc, dx, dt, dzl, dzc, wl, wc, rt,
          v6):  # pragma: no cover - compiled
     """Solve the scaled Newton system [0 G~^T; G~ -I] [dz; dy~] = [bx; bz~], G~ = W^-1 G,
@@ -221,7 +214,6 @@ def _kkt(A, iwl, wbar, eta, L, C, off, bxx, bxt, bzl, bzc, dx, dt, dzl, dzc, wl,
         for p in range(4):
             dzc[k, p] -= bzc[k, p]
 
-@jit
 def _kkt_ref(A, iwl, wbar, eta, L, C, off, bxx, bxt, bzl, bzc, dx, dt, dzl, dzc,
              wl, wc, rt, v6, ex, et, ezl, ezc, cx, ctt, czl, czc, rounds):  # pragma: no cover
     """``_kkt`` plus iterative refinement on the scaled system [0 G~^T; G~ -I] (the
@@ -292,7 +284,6 @@ def _kkt_ref(A, iwl, wbar, eta, L, C, off, bxx, bxt, bzl, bzc, dx, dt, dzl, dzc,
             for p in range(4):
                 dzc[k, p] += czc[k, p]
 
-@jit
 def _soc_step(u0, u1, u2, u3, d0, d1, d2, d3):  # pragma: no cover - compiled
     """Largest a >= 0 with u + a d in SOC(4) (u interior); inf when unbounded."""
     nu = np.sqrt(u1 * u1 + u2 * u2 + u3 * u3)
@@ -307,7 +298,6 @@ def _soc_step(u0, u1, u2, u3, d0, d1, d2, d3):  # pragma: no cover - compiled
         return c / den
     return np.inf
 
-@jit
 def _max_step(sl, sc, dsl, dsc):  # pragma: no cover - compiled
     """Largest step keeping (sl, sc) + a (dsl, dsc) in the cone."""
     # min over ds < 0 of s / -ds, kept as a fraction (num, den): no division per row.
@@ -326,7 +316,6 @@ def _max_step(sl, sc, dsl, dsc):  # pragma: no cover - compiled
                                    dsc[k, 0], dsc[k, 1], dsc[k, 2], dsc[k, 3]))
     return amax
 
-@jit
 def _shift_in(sl, sc):  # pragma: no cover - compiled
     """CVXOPT's start: s += (1 + a) e when a = -min eigenvalue is not clearly negative."""
     m, h = sl.shape[0], sl.shape[1]
@@ -347,7 +336,6 @@ def _shift_in(sl, sc):  # pragma: no cover - compiled
         for k in range(sc.shape[0]):
             sc[k, 0] += 1.0 + a
 
-@jit
 def _nt_scaling(sl, sc, zl, zc, iwl, lam_l, ilam_l, wbar, eta, lam_c, ljl):
     # pragma: no cover - compiled
     """Nesterov-Todd scaling of (s, z): W z = W^-1 s = lambda. False when a point is not
@@ -390,7 +378,6 @@ def _nt_scaling(sl, sc, zl, zc, iwl, lam_l, ilam_l, wbar, eta, lam_c, ljl):
                                  + (gam + s0 / sn) * zc[k, c] / zn) / den
     return True
 
-@jit
 def _run(A, b, pl, pr, has_l, has_r, X, max_iter, tol):  # pragma: no cover - compiled
     """One run of m free corners (A (m, h, 3), b (m, h)) between the fixed corners pl, pr
     (when has_l / has_r). Writes X (m, 3); returns (status, iterations)."""
@@ -645,7 +632,6 @@ def _run(A, b, pl, pr, has_l, has_r, X, max_iter, tol):  # pragma: no cover - co
                 zc[k, p] += a * wc[k, p]
     return 1, max_iter
 
-@jit
 def _solve(P, free, HA, Hb, shift, tighten, X, info, max_iter, tol):  # pragma: no cover
     """Every run of free corners, with the half-spaces HA x <= Hb - HA . shift - tighten |HA|
     (P centred by shift); info = (worst status, most iterations of a run, total iterations,
