@@ -26,6 +26,7 @@ __all__ = [
     "k_shortest_routes",
     "alternative_routes",
     "alternative_paths",
+    "detour_paths",
     "route_length",
     "hide_edges",
 ]
@@ -405,6 +406,53 @@ def alternative_paths(search: Callable, length: Callable[[list], float], k: int,
             lb = max(bound, alone.get(item, bound))
             if lb < math.inf:
                 heapq.heappush(heap, (lb, next(tie), None, e2, n2))
+    return out
+
+
+def detour_paths(search: Callable, path: list, groups: Iterable[Iterable], *,
+                 key: Callable[[list], Hashable], seen: Iterable[Hashable] = ()) -> list[list]:
+    """For each group of nodes, the shortest path with every node of that group hidden (one
+    group at a time): the routes that avoid a part of ``path`` altogether, not only one of its
+    pivots. ``alternative_paths`` hides a route's pivots one by one, so each alternative is the
+    shortest route without that pivot — usually the same corridor with one corner elsewhere;
+    hiding a whole group (a router's workspace: every node in it) forces another corridor.
+
+    Parameters
+    ----------
+    search : as in ``alternative_paths``: ``search(hidden_edges, hidden_nodes) -> path``,
+        raising ``nx.NetworkXNoPath`` when none is left (such a group gives no path)
+    path : the route the groups come from (not returned)
+    groups : iterable of iterables of nodes, searched in this order
+    key : ``key(path)``: a path whose key is in ``seen`` or was found before is dropped
+    seen : keys already taken (e.g. the alternatives' and ``path``'s own)
+
+    Returns
+    -------
+    paths : list of lists of nodes, in the order of their groups, distinct keys; may be empty.
+
+    Examples
+    --------
+    >>> G = nx.DiGraph()
+    >>> G.add_weighted_edges_from([("s", "a", 1), ("a", "g", 1), ("s", "b", 2), ("b", "g", 2),
+    ...                            ("s", "c", 3), ("c", "g", 3)])
+    >>> def search(e, n):
+    ...     return shortest_route(G, "s", "g", hide_edges("weight", e, nodes=n))
+    >>> detour_paths(search, ["s", "a", "g"], [["a"], ["a", "b"], ["b"]], key=tuple)
+    [['s', 'b', 'g'], ['s', 'c', 'g']]
+    """
+    taken = set(seen)
+    taken.add(key(path))
+    out = []
+    for group in groups:
+        try:
+            p = search(frozenset(), frozenset(group))
+        except nx.NetworkXNoPath:
+            continue
+        tag = key(p)
+        if tag in taken:
+            continue
+        taken.add(tag)
+        out.append(p)
     return out
 
 
