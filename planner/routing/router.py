@@ -1487,14 +1487,19 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
                               f"workspace(s) {list(goal_ws)}: no chain of exit->entry paths "
                               "and intersections joins them") from None
             raise NoRoute(f"every route found was vetoed; last: {last_reason}") from None
-        n_pivot = len(paths)
         if options.k > 1:
             # Corridor alternatives: one per workspace of the first route, that route with the
             # workspace avoided (``_corridor_groups``: why). Solved after the pivot
             # alternatives, so those are solved (or skipped) exactly as without them.
-            paths += gsearch.detour_paths(
+            corr = gsearch.detour_paths(
                 search, paths[0], _corridor_groups(q, paths[0]),
                 key=lambda p: _label(q, p)[1], seen=[_label(q, p)[1] for p in paths])
+            if len(corr) > options.k:
+                # Each costs a corner solve: the k with the smallest lower bounds (then graph
+                # lengths; a stable sort) are kept.
+                lbs = [(_lower_bound(rg, q, p), q.length(p)) for p in corr]
+                corr = [corr[i] for i in sorted(range(len(corr)), key=lambda i: lbs[i])[:options.k]]
+            paths += corr
         # Alternatives are compared after one corner solve each; only the shortest is repaired
         # (and alternated): a repair costs several solves, and repairing every alternative
         # found nothing shorter on the peer problems.
@@ -1503,51 +1508,33 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
             # Only the best is wanted: an alternative whose proven lower bound is above the
             # best solved so far (by more than what rounding and the repair's margin could
             # change) can be neither the best nor a near tie: it is not solved.
-            sols, at = [], []
-            for i, p in enumerate(paths):
+            sols = []
+            for p in paths:
                 if sols:
                     b = min(sols, key=lambda x: x.length)
                     if _lower_bound(rg, q, p) - _EMIT_SLACK_MM * (len(p) + 1) \
                             > b.length + _slack(b) + _LB_MARGIN_MM:
                         continue
                 sols.append(_solve(rg, q, p, options, vetoed, repair=False))
-                at.append(i)
         else:
             sols = [_solve(rg, q, p, options, vetoed, repair=len(paths) == 1) for p in paths]
-            at = list(range(len(paths)))
-        n_sol = sum(i < n_pivot for i in at)  # sols[:n_sol] are the pivot alternatives'
-        everything = not best_only or leg_check is not None
         found = _emit_ranked(rg, q, sols, start, goal, options, robot,
-                             everything=everything, replaced=replace)
-        tops = [found[0][3]]
-        if replace and tops[0] >= n_sol:
-            # A corridor alternative is the best after one solve: the best pivot alternative
-            # is repaired and alternated too (as it would be without the corridor ones), so a
-            # corridor alternative whose repair gains less never makes the route longer.
-            tops.append(found[0][3] if n_sol == 0 else _emit_ranked(
-                rg, q, sols[:n_sol], start, goal, options, robot, everything=everything,
-                replaced=replace)[0][3])
-        tops = list(dict.fromkeys(tops))
-        done = []
-        for i0 in tops:
-            f = found[[g[3] for g in found].index(i0)] if i0 in [g[3] for g in found] else None
-            if replace:  # the best as emitted; its repair starts from its own solve
-                f = _emit(rg, q, _repaired(rg, q, sols[i0], vetoed), start, goal, options,
-                          robot) + (i0,)
-            if options.refine:
-                f = _alternate(rg, q, f[:3], vetoed, start, goal, options, robot) + (i0,)
-            done.append(f)
-        found = done + [g for g in found if g[3] not in tops]
+                             everything=not best_only or leg_check is not None, replaced=replace)
+        if replace:
+            i0 = found[0][3]  # the best as emitted; its repair starts from its own solve
+            found[0] = _emit(rg, q, _repaired(rg, q, sols[i0], vetoed), start, goal, options,
+                             robot) + (i0,)
         if options.refine:
-            found.sort(key=lambda ro: ro[0].length_mm)
+            found[0] = _alternate(rg, q, found[0][:3], vetoed, start, goal, options, robot) \
+                + (found[0][3],)
             if best_only and leg_check is None:
                 # Only what could still be shorter than the best once emitted.
-                have = {f[3] for f in found}
+                done = {f[3] for f in found}
                 found += [_emit(rg, q, sols[i], start, goal, options, robot) + (i,)
-                          for i in range(len(sols)) if i not in have
+                          for i in range(len(sols)) if i not in done
                           and sols[i].length - _slack(sols[i]) <= found[0][0].length_mm]
             found.sort(key=lambda ro: ro[0].length_mm)
-        found = [f[:3] for f in found]
+        found = [f[:3] for f in found][:options.k]  # the corridor ones may add up to k
         if leg_check is None:
             return [_with_notes(r, notes, "") if notes else r for r, _, _ in found]
         ok = []

@@ -302,3 +302,37 @@ def test_lazy_alternatives_equal_the_eager_branching_with_fewer_searches(seed):
         assert len(calls) <= n_eager
         saved.append(n_eager - len(calls))
     assert sum(saved) > 0  # the bounds do skip searches
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_detour_paths_are_the_shortest_avoiding_each_group(seed):
+    """``detour_paths``: per group, the shortest path with the group's nodes hidden — against
+    networkx's Dijkstra on the graph with those nodes removed (an independent search), in the
+    group order, a key seen before dropped, a group that disconnects giving nothing."""
+    rng = np.random.default_rng(seed)
+    G = nx.convert_node_labels_to_integers(nx.grid_2d_graph(6, 6)).to_directed()
+    for u, v in G.edges:
+        G.edges[u, v]["weight"] = float(rng.uniform(1.0, 10.0))
+    s, t = 0, 35
+
+    def search(h_edges, h_nodes):
+        return gs.shortest_route(G, s, t, gs.hide_edges("weight", h_edges, nodes=h_nodes))
+
+    first = search(frozenset(), frozenset())
+    # Groups: 2x2 blocks of the grid around the route's inner nodes, and one cut (the start's
+    # neighbours) that leaves no path.
+    groups = [[v, v + 1, v + 6, v + 7] for v in first[1:-1] if v % 6 < 5 and v < 30]
+    groups.append(list(G.successors(s)))
+    got = gs.detour_paths(search, first, groups, key=tuple)
+    want, taken = [], {tuple(first)}
+    for g in groups:  # random real weights: every shortest path is unique
+        H = G.copy()
+        H.remove_nodes_from(set(g) - {s, t})
+        if not nx.has_path(H, s, t):
+            continue
+        ref = nx.dijkstra_path(H, s, t)
+        if tuple(ref) not in taken:
+            taken.add(tuple(ref))
+            want.append(ref)
+    assert got == want
+    assert len(got) >= 2 and len(want) < len(groups)  # some branch found, some dropped

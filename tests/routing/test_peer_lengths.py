@@ -45,13 +45,15 @@ def _our_solve_over(problem: pp.PeerProblem, rg, seq) -> float:
 
 
 # 1000/2 and 1000/3 fell short by 0.25 % and 0.68 % before the window moves (a box dropped
-# between two boxes that meet; a box inserted where the corner is not inside it). 256/3 still
-# does: fpp's corridor is 3 % longer through our representative points (952 vs 923 mm), so
-# no searched alternative reaches it — a search limit, README "Known limits".
-@pytest.mark.parametrize("n, seed", [(1000, 2), (1000, 3),
-                                     pytest.param(256, 3, marks=pytest.mark.xfail(
-                                         strict=True, reason="fpp's corridor is not searched"))])
-@pytest.mark.parametrize("k", [1, 3])
+# between two boxes that meet; a box inserted where the corner is not inside it). 256/3 fell
+# short by 2.35 % until the corridor alternatives (k > 1): fpp's corridor is 3 % longer through
+# our representative points (952 vs 923 mm), so no pivot branch reached it; the first route
+# with workspace 167 (or 11) avoided is that corridor. k = 1 is one search, so it still does —
+# a search limit, README "Known limits".
+@pytest.mark.parametrize("n, seed, k", [
+    (1000, 2, 1), (1000, 2, 3), (1000, 3, 1), (1000, 3, 3), (256, 3, 3),
+    pytest.param(256, 3, 1, marks=pytest.mark.xfail(
+        strict=True, reason="k = 1 searches one corridor only"))])
 def test_route_as_short_as_fpp(n, seed, k, _fpp_cache={}):
     p = pp.make_problem(n, seed)
     if (n, seed) not in _fpp_cache:
