@@ -23,7 +23,9 @@ workspace, or an exit -> linked entry transfer (rule 13.2).
    deduplicated by workspace sequence — Yen's k shortest simple paths drown in detour
    variants on large graphs (minutes at 1,000 workspaces). A branch is searched only when its
    lower bound reaches the top of the queue, and with every node's exact length to the goal
-   (one backward Dijkstra per query) as the A* heuristic.
+   (one backward Dijkstra per query) as the A* heuristic. Then the corridor alternatives: the
+   first route with one of its workspaces avoided, one search each (``_corridor_groups``,
+   ``graphs.search.detour_paths``); the k with the smallest lower bounds are solved too.
 3. **Refine**: the crossing points of each candidate are free corners; ``planner.routing.crossing``
    solves the little SOCP for the shortest polyline through them (Clarabel). The shortest
    refined candidate wins; a solver failure falls back to the representative points
