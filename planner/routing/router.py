@@ -23,7 +23,9 @@ workspace, or an exit -> linked entry transfer (rule 13.2).
    deduplicated by workspace sequence — Yen's k shortest simple paths drown in detour
    variants on large graphs (minutes at 1,000 workspaces). A branch is searched only when its
    lower bound reaches the top of the queue, and with every node's exact length to the goal
-   (one backward Dijkstra per query) as the A* heuristic.
+   (one backward Dijkstra per query) as the A* heuristic. Then the corridor alternatives: the
+   first route with one of its workspaces avoided, one search each (``_corridor_groups``,
+   ``graphs.search.detour_paths``); the k with the smallest lower bounds are solved too.
 3. **Refine**: the crossing points of each candidate are free corners; ``planner.routing.crossing``
    solves the little SOCP for the shortest polyline through them (Clarabel). The shortest
    refined candidate wins; a solver failure falls back to the representative points
@@ -586,6 +588,27 @@ def _pivots(G: nx.DiGraph, path: list) -> list:
             out.append((u, v))
         elif (G.kind(G.id(v)) if fast else G.nodes[v]["kind"]) == "crossing":
             out.append(v)
+    return out
+
+
+def _corridor_groups(q: QueryGraph, path: list) -> list:
+    """The k-alternatives' corridor branches (``graphs.search.detour_paths``): per workspace
+    of the route's sequence that holds neither the start nor the goal, every node in it (names),
+    so that the branch's route avoids that workspace altogether.
+
+    Why: the pivot branches (``_pivots``) hide one corner at a time, so their routes mostly
+    keep the corridor and move one corner; the representative points can rank another
+    corridor several per cent longer in the graph than ours when its solved length is shorter
+    (peer problem 256 boxes seed 3: 952 mm against 923 in the graph, 849.5 against 861.7+
+    solved), and then no pivot branch among the k reaches it."""
+    ends = set(q.start_ws) | set(q.goal_ws)
+    A = q.A
+    out, done = [], set()
+    for w in _label(q, path)[1]:
+        if w in ends or w in done:
+            continue
+        done.add(w)
+        out.append([q.name(int(i)) for i in A.members(w)])
     return out
 
 
@@ -1468,6 +1491,19 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
                               f"workspace(s) {list(goal_ws)}: no chain of exit->entry paths "
                               "and intersections joins them") from None
             raise NoRoute(f"every route found was vetoed; last: {last_reason}") from None
+        if options.k > 1:
+            # Corridor alternatives: one per workspace of the first route, that route with the
+            # workspace avoided (``_corridor_groups``: why). Solved after the pivot
+            # alternatives, so those are solved (or skipped) exactly as without them.
+            corr = gsearch.detour_paths(
+                search, paths[0], _corridor_groups(q, paths[0]),
+                key=lambda p: _label(q, p)[1], seen=[_label(q, p)[1] for p in paths])
+            if len(corr) > options.k:
+                # Each costs a corner solve: the k with the smallest lower bounds (then graph
+                # lengths; a stable sort) are kept.
+                lbs = [(_lower_bound(rg, q, p), q.length(p)) for p in corr]
+                corr = [corr[i] for i in sorted(range(len(corr)), key=lambda i: lbs[i])[:options.k]]
+            paths += corr
         # Alternatives are compared after one corner solve each; only the shortest is repaired
         # (and alternated): a repair costs several solves, and repairing every alternative
         # found nothing shorter on the peer problems.
@@ -1502,7 +1538,7 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
                           for i in range(len(sols)) if i not in done
                           and sols[i].length - _slack(sols[i]) <= found[0][0].length_mm]
             found.sort(key=lambda ro: ro[0].length_mm)
-        found = [f[:3] for f in found]
+        found = [f[:3] for f in found][:options.k]  # the corridor ones may add up to k
         if leg_check is None:
             return [_with_notes(r, notes, "") if notes else r for r, _, _ in found]
         ok = []
