@@ -14,6 +14,10 @@ $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q -c constraints.txt -e '.[test,ray]'
+	@# Compile every numba kernel once now (~30-60 s; numba's on-disk cache, next to the
+	@# sources): later processes load them in about a second, and the test workers do not
+	@# compile the same kernels side by side.
+	$(BIN)/python -c "import planner.routing, planner.robot; planner.routing.warm(); planner.robot.warm()"
 	touch $(STAMP)
 
 demo: $(STAMP)
