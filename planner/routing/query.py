@@ -389,15 +389,23 @@ class QueryGraph:
 
 def inside_shrunk(wset, point, workspaces, inset: float) -> tuple[int, ...]:
     """The workspaces among ``workspaces`` whose box shrunk by ``inset`` (mm) holds ``point``
-    (1e-9 mm slack for float noise, as the graph's memberships)."""
+    (1e-9 mm slack for float noise, as the graph's memberships). In plain floats: a corner is
+    in two or three boxes, where numpy's per-call cost was most of the time."""
     ws = [int(w) for w in workspaces]
     if not ws:
         return ()
-    idx = [wset.position_of(w) for w in ws]
-    # u[k] = R_k^T (p - o_k): the point in each box's frame, all boxes at once.
-    u = np.einsum("kj,kji->ki", np.asarray(point, dtype=float)[None, :3] - wset.origins[idx],
-                  wset.rotations[idx])
-    d = wset.dims[idx]
-    lo = np.minimum(inset, d / 2)
-    ok = np.all((u >= lo - 1e-9) & (u <= d - lo + 1e-9), axis=1)
-    return tuple(w for w, hit in zip(ws, ok.tolist()) if hit)
+    x = [float(c) for c in point[:3]]
+    out = []
+    for w in ws:
+        i = wset.position_of(w)
+        o, R, d = wset.origins[i].tolist(), wset.rotations[i].tolist(), wset.dims[i].tolist()
+        dx = (x[0] - o[0], x[1] - o[1], x[2] - o[2])
+        for c in range(3):
+            # u = R^T (p - o): the point in the box's frame (R's columns are the local axes)
+            u = dx[0] * R[0][c] + dx[1] * R[1][c] + dx[2] * R[2][c]
+            lo = min(inset, d[c] / 2)
+            if not (lo - 1e-9 <= u <= d[c] - lo + 1e-9):
+                break
+        else:
+            out.append(w)
+    return tuple(out)

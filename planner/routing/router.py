@@ -901,6 +901,18 @@ def _common_neighbours(rg: RouteGraph, a: int, b: int) -> tuple:
 _WINDOW_TOL = 1e-5
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross`` of (k, 3) arrays with the same products in the same order (the same
+    floats), without its axis handling (most of its cost on a few rows)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    out[..., 0] = a1 * b2 - a2 * b1
+    out[..., 1] = a2 * b0 - a0 * b2
+    out[..., 2] = a0 * b1 - a1 * b0
+    return out
+
+
 def _frames_along(d: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Orthonormal frames (k, 3, 3), rows e_1 along d (k, 3), e_2 along t's part
     perpendicular to d (any perpendicular when there is none), e_3 = e_1 x e_2."""
@@ -911,8 +923,8 @@ def _frames_along(d: np.ndarray, t: np.ndarray) -> np.ndarray:
     e1 = unit(d, np.array([1.0, 0.0, 0.0]))
     # A fallback perpendicular: e1 x (the world axis least aligned with e1).
     ax = np.eye(3)[np.argmin(np.abs(e1), axis=1)]
-    e2 = unit(t - (t * e1).sum(1, keepdims=True) * e1, unit(np.cross(e1, ax), ax))
-    return np.stack([e1, e2, np.cross(e1, e2)], axis=1)
+    e2 = unit(t - (t * e1).sum(1, keepdims=True) * e1, unit(_cross(e1, ax), ax))
+    return np.stack([e1, e2, _cross(e1, e2)], axis=1)
 
 
 def _window_bound(rg: RouteGraph, p: np.ndarray, r: np.ndarray, regions: np.ndarray,
@@ -1268,7 +1280,35 @@ def _lower_bound(rg: RouteGraph, G: QueryGraph, path: list) -> float:
     the stretch is at least |p - x| + |x - r| >= max(d(p, a), d(p, b)) + max(d(r, a), d(r, b))
     (d: distance to the whole box, a superset of the shrunk region), and at least |p - r|.
     The bound is the sum over stretches of the largest of these. In plain floats: a few
-    corners per path, where numpy's per-call cost was most of the time."""
+    corners per path, where numpy's per-call cost was most of the time. On a ``QueryGraph``
+    memoised per path (the corridor ranking and the best-only screen ask for the same paths)
+    and per (fixed corner, box): the fixed corners never move and the alternatives share
+    most of them (start, goal, the exits and entries)."""
+    memo = G.memo if isinstance(G, QueryGraph) else None
+    if memo is not None:
+        hit = memo.get(("lower_bound", tuple(path)))
+        if hit is not None:
+            return hit
+    out = _lower_bound_of(rg, G, path, memo)
+    if memo is not None:
+        memo[("lower_bound", tuple(path))] = out
+    return out
+
+
+def _box_columns(rg: RouteGraph):
+    """Per box (position): its local axes as float triples (R's columns) and each axis' dot
+    with the origin — ``to_box``'s constants, in the order it used to compute them (the same
+    floats), and the dims; plain lists, built once per graph."""
+    def make():
+        cols, ro = [], []
+        for r, o in zip(rg.wset.rotations.tolist(), rg.wset.origins.tolist()):
+            cols.append(tuple((r[0][c], r[1][c], r[2][c]) for c in range(3)))
+            ro.append(tuple(r[0][c] * o[0] + r[1][c] * o[1] + r[2][c] * o[2] for c in range(3)))
+        return cols, ro, rg.wset.dims.tolist()
+    return rg._once("box_columns", make)
+
+
+def _lower_bound_of(rg: RouteGraph, G, path: list, memo) -> float:
     segs, _ = _label(G, path)
     if isinstance(G, QueryGraph):  # without an attribute dict per node
         P = [G.pos(n) for n in path]
@@ -1282,31 +1322,36 @@ def _lower_bound(rg: RouteGraph, G: QueryGraph, path: list) -> float:
     total = float(sum(math.dist(P[a], P[b]) for a, b in zip(fixed, fixed[1:])))
     if len(fixed) == len(path):
         return total
-    O, R, D = rg._once("box_lists", lambda: (rg.wset.origins.tolist(),
-                                              rg.wset.rotations.tolist(), rg.wset.dims.tolist()))
+    cols, ro, D = _box_columns(rg)
     pos = rg.wset.position_of
+    dist = {} if memo is None else memo.setdefault("to_box", {})
 
-    def to_box(x, b):
-        # Distance from x to box b: x in the box frame (R's columns are the local axes),
-        # minus its clamp to [0, d].
-        o, r, d = O[b], R[b], D[b]
+    def to_box(i, b):
+        # Distance from fixed corner i to box b: x in the box frame (R's columns are the
+        # local axes), minus its clamp to [0, d].
+        key = (path[i], b)
+        hit = dist.get(key)
+        if hit is not None:
+            return hit
+        x, rc, oc, d = P[i], cols[b], ro[b], D[b]
         s = 0.0
         for c in range(3):
-            u = (r[0][c] * x[0] + r[1][c] * x[1] + r[2][c] * x[2]) \
-                - (r[0][c] * o[0] + r[1][c] * o[1] + r[2][c] * o[2])
+            r = rc[c]
+            u = (r[0] * x[0] + r[1] * x[1] + r[2] * x[2]) - oc[c]
             e = u if u < 0.0 else (u - d[c] if u > d[c] else 0.0)
             s += e * e
-        return math.sqrt(s)
+        hit = dist[key] = math.sqrt(s)
+        return hit
 
     gain = [0.0] * (len(fixed) - 1)
     for k, f in enumerate(free):
         if not f:
             continue
         j = bisect.bisect_left(fixed, k)  # stretch fixed[j - 1] .. fixed[j]
-        p, r = P[fixed[j - 1]], P[fixed[j]]
+        ip, ir = fixed[j - 1], fixed[j]
         a, b = pos(segs[k - 1][1][-1]), pos(segs[k][1][0])
-        via = max(to_box(p, a), to_box(p, b)) + max(to_box(r, a), to_box(r, b))
-        gain[j - 1] = max(gain[j - 1], via - math.dist(p, r))
+        via = max(to_box(ip, a), to_box(ip, b)) + max(to_box(ir, a), to_box(ir, b))
+        gain[j - 1] = max(gain[j - 1], via - math.dist(P[ip], P[ir]))
     return total + float(sum(gain))
 
 
