@@ -941,12 +941,14 @@ def _window_bound(rg: RouteGraph, p: np.ndarray, r: np.ndarray, regions: np.ndar
     w = rg.wset
     ob = w.origins[regions]                                        # (q, 2, 2, 3)
     Rb, db = w.rotations[regions], w.dims[regions]                 # (q, 2, 2, 3, 3), (q, 2, 2, 3)
-    c = np.einsum("qfij,qrbj->qfrbi", E, ob)                       # e_i · o
-    M = np.einsum("qfij,qrbjk->qfrbik", E, Rb) * db[:, None, :, :, None, :]
+    # (stacked matrix products rather than einsum: several times cheaper on these shapes)
+    Eb = E[:, :, None, None]                                       # (q, f, 1, 1, 3, 3)
+    c = (Eb @ ob[:, None, :, :, :, None])[..., 0]                  # e_i · o  (q, f, 2, 2, 3)
+    M = (Eb @ Rb[:, None]) * db[:, None, :, :, None, :]
     lo = (c + np.minimum(M, 0.0).sum(-1)).max(axis=3)              # (q, f, 2, 3): per region
     hi = (c + np.maximum(M, 0.0).sum(-1)).min(axis=3)
-    ep = np.einsum("qfij,qj->qfi", E, p)
-    er = np.einsum("qfij,qj->qfi", E, r)
+    ep = (E @ p[:, None, :, None])[..., 0]                         # (q, f, 3)
+    er = (E @ r[:, None, :, None])[..., 0]
     top = np.maximum(np.maximum(ep, er), lo.max(axis=2))
     bot = np.minimum(np.minimum(ep, er), hi.min(axis=2))
     tv = np.maximum(2.0 * (top - bot) - np.abs(er - ep), 0.0)      # (q, f, 3)
@@ -1042,14 +1044,11 @@ def _window_moves(rg: RouteGraph, G, chain, length: float, vetoed):
     ends = np.array([[index[c[2][0]], index[c[2][-1]]] for c in cands], dtype=np.int64)
     mid = rg.wset.rotations[[pos(c[3][len(c[3]) // 2]) for c in cands]]
     toward = (A_pos[ends[:, 0]] + A_pos[ends[:, 1]]) / 2
-    # Two stages: the boxes' own frames first, the frame along the window for what is left.
-    live = np.flatnonzero(_window_bound(rg, p, r, regions, np.swapaxes(mid, 1, 2)[:, None])
-                          < here - _WINDOW_TOL)
-    if len(live):
-        lb = _window_bound(rg, p[live], r[live], regions[live],
-                           _frames_along(r[live] - p[live], toward[live] - p[live])[:, None])
-        live = live[lb < here[live] - _WINDOW_TOL]
-    keep = live.tolist()
+    # Both frames in one bound (the best of the two counts): the same candidates pass as
+    # when the frame along the window was tried only on those the boxes' frames let through.
+    F = np.concatenate([np.swapaxes(mid, 1, 2)[:, None],
+                        _frames_along(r - p, toward - p)[:, None]], axis=1)   # (q, 2, 3, 3)
+    keep = np.flatnonzero(_window_bound(rg, p, r, regions, F) < here - _WINDOW_TOL).tolist()
     if not keep:
         return None
     pts, fr, reg, spans = [], [], [], []
