@@ -897,6 +897,24 @@ def _common_neighbours(rg: RouteGraph, a: int, b: int) -> tuple:
     return hit
 
 
+def _detours(rg: RouteGraph, a: int, b: int) -> tuple:
+    """[(c, name a∩c, name c∩b)] for the common neighbours c of a and b (``_common_neighbours``,
+    in that order) whose two crossing points exist and differ: ``_via`` without the query's
+    part (used names, vetoes). Memoised per graph (the graph's crossing points are every
+    query's: a query moves points, it adds none)."""
+    memo = rg._once("detours", dict)
+    hit = memo.get((a, b))
+    if hit is None:
+        nums, index, out = rg.wset.numbers, rg.A.index, []
+        for i in _common_neighbours(rg, a, b):
+            c = nums[i]
+            n_ac, n_cb = f"x:{min(a, c)}&{max(a, c)}", f"x:{min(c, b)}&{max(c, b)}"
+            if n_ac in index and n_cb in index and n_ac != n_cb:
+                out.append((c, n_ac, n_cb))
+        hit = memo[(a, b)] = tuple(out)
+    return hit
+
+
 #: mm: a window move must shorten its window by more than this (the re-solve then decides).
 _WINDOW_TOL = 1e-5
 
@@ -917,13 +935,22 @@ def _frames_along(d: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Orthonormal frames (k, 3, 3), rows e_1 along d (k, 3), e_2 along t's part
     perpendicular to d (any perpendicular when there is none), e_3 = e_1 x e_2."""
     def unit(v, alt):
+        # v's rows made unit; rows shorter than 1e-9 replaced by alt() (made only then)
         n = np.linalg.norm(v, axis=1, keepdims=True)
-        return np.where(n > 1e-9, v / np.maximum(n, 1e-300), alt)
+        out = v / np.maximum(n, 1e-300)
+        bad = n[:, 0] <= 1e-9
+        if bad.any():
+            out[bad] = np.broadcast_to(alt(), v.shape)[bad]
+        return out
 
-    e1 = unit(d, np.array([1.0, 0.0, 0.0]))
-    # A fallback perpendicular: e1 x (the world axis least aligned with e1).
-    ax = np.eye(3)[np.argmin(np.abs(e1), axis=1)]
-    e2 = unit(t - (t * e1).sum(1, keepdims=True) * e1, unit(_cross(e1, ax), ax))
+    e1 = unit(d, lambda: np.array([1.0, 0.0, 0.0]))
+
+    def perpendicular():
+        # A fallback perpendicular: e1 x (the world axis least aligned with e1).
+        ax = np.eye(3)[np.argmin(np.abs(e1), axis=1)]
+        return unit(_cross(e1, ax), lambda: ax)
+
+    e2 = unit(t - (t * e1).sum(1, keepdims=True) * e1, perpendicular)
     return np.stack([e1, e2, _cross(e1, e2)], axis=1)
 
 
@@ -965,7 +992,6 @@ def _window_candidates(rg: RouteGraph, G, chain, vetoed) -> list:
     solved and found nothing that an insertion and a drop did not, on the peer problems.)"""
     path, segs, _, P, free = chain
     lab = [s[1][0] if s[0] == "inside" else None for s in segs]
-    nums = rg.wset.numbers
     on_path = set(path)
     out = []
     # A window can only be shortened if it bends: a straight one is as short as can be. So
@@ -976,19 +1002,18 @@ def _window_candidates(rg: RouteGraph, G, chain, vetoed) -> list:
         d1 = np.linalg.norm(P[2:] - P[1:-1], axis=1)
         bends[1:-1] = d0 + d1 - np.linalg.norm(P[2:] - P[:-2], axis=1) > _KINK_MM
 
-    def others(x, y, skip):
-        return [nums[i] for i in _common_neighbours(rg, x, y) if nums[i] not in skip]
-
     for k in np.flatnonzero(free).tolist():
         a, b = lab[k - 1], lab[k]
         if a is None or b is None or a == b:
             continue
         u, v = segs[k - 1][2], segs[k][3]
         taken = on_path - {path[k]}
-        for c in (others(a, b, (a, b)) if bends[k] else ()):
-            names = _via(G, a, c, b, taken, (u, v), vetoed)
-            if names is not None:
-                out.append((k, k + 1, list(names), [a, c, b]))
+        for c, n_ac, n_cb in (_detours(rg, a, b) if bends[k] else ()):
+            # (``_via`` with the graph's part memoised)
+            if n_ac in taken or n_cb in taken or \
+                    (vetoed and {(u, n_ac), (n_ac, n_cb), (n_cb, v)} & vetoed):
+                continue
+            out.append((k, k + 1, [n_ac, n_cb], [a, c, b]))
         if k + 1 >= len(path) - 1 or not free[k + 1] or lab[k + 1] is None \
                 or not (bends[k] or bends[k + 1]):
             continue
@@ -1070,11 +1095,12 @@ def _window_moves(rg: RouteGraph, G, chain, length: float, vetoed):
     if not res.refined:
         return None
     gains = []
+    # (segment lengths once; a window's are its own rows, the gaps between windows unused)
+    L = np.linalg.norm(np.diff(res.points, axis=0), axis=1)
     for j, (s0, s1) in zip(keep, spans):
-        Q = res.points[s0:s1]
-        g = here[j] - float(np.linalg.norm(np.diff(Q, axis=0), axis=1).sum())
+        g = here[j] - float(L[s0:s1 - 1].sum())
         if g > _WINDOW_TOL:
-            gains.append((g, j, Q[1:-1]))
+            gains.append((g, j, res.points[s0 + 1:s1 - 1]))
     if not gains:
         return None
     chosen, names_used = [], set()
