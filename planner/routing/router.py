@@ -1239,9 +1239,14 @@ def _solve(rg: RouteGraph, G: QueryGraph, path: list, options: RouteOptions,
            vetoed=frozenset(), repair: bool = True) -> _Solved:
     """The corner solve of a graph path, then (``repair``) the local repair (``_repair``)."""
     segs, seq = _label(G, path)
-    P = np.array([G.nodes[n]["pos"] for n in path], dtype=float)
+    if isinstance(G, QueryGraph):  # without an attribute dict per node
+        ids = [G.id(n) for n in path]
+        P = np.array([G.pos(i) for i in ids], dtype=float)
+        free = np.array([G.kind(i) == "crossing" for i in ids])
+    else:
+        P = np.array([G.nodes[n]["pos"] for n in path], dtype=float)
+        free = np.array([G.nodes[n]["kind"] == "crossing" for n in path])
     graph_len = float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum()) if len(P) > 1 else 0.0
-    free = np.array([G.nodes[n]["kind"] == "crossing" for n in path])
     notes: list[str] = []
     orig = [[(u, v)] for _, _, u, v in segs]
     out = _Solved((list(path), segs, orig, P, free), graph_len, False, False, graph_len, seq, notes)
@@ -1451,14 +1456,16 @@ def _emit(rg: RouteGraph, G: QueryGraph, sol: _Solved, start: np.ndarray, goal: 
     while i + 1 < len(moves):
         a, b = moves[i], moves[i + 1]
         if a[0] == "crossing" and b[0] == "inside" and b[1] == (a[1][1],):
-            p0, p1, p2 = (np.array(x[:3]) for x in (a[2], a[3], b[3]))
-            dvec = p2 - p0
-            L = float(np.linalg.norm(dvec))
+            # (plain floats: the corners are 3-tuples, numpy cost more than the arithmetic)
+            p0, p1, p2 = a[2][:3], a[3][:3], b[3][:3]
+            dvec = [p2[c] - p0[c] for c in range(3)]
+            L = math.hypot(*dvec)
             if L > 0:
-                t = min(max(float(np.dot(p1 - p0, dvec) / L**2), 0.0), 1.0)
-                off = float(np.linalg.norm(p0 + t * dvec - p1))
+                t = sum((p1[c] - p0[c]) * dvec[c] for c in range(3)) / L**2
+                t = min(max(t, 0.0), 1.0)
+                off = math.hypot(*(p0[c] + t * dvec[c] - p1[c] for c in range(3)))
                 if off <= 1e-3 and bool(legality.straight_verdicts(
-                        wset, p0[None], p2[None], rg.active).legal[0]):
+                        wset, np.array(p0)[None], np.array(p2)[None], rg.active).legal[0]):
                     moves[i] = ["crossing", a[1], a[2], b[3]]
                     origin[i] = origin[i] + origin[i + 1]
                     del moves[i + 1], origin[i + 1]
