@@ -603,12 +603,13 @@ def _corridor_groups(q: QueryGraph, path: list) -> list:
     solved), and then no pivot branch among the k reaches it."""
     ends = set(q.start_ws) | set(q.goal_ws)
     A = q.A
+    names = A.names
     out, done = [], set()
     for w in _label(q, path)[1]:
         if w in ends or w in done:
             continue
         done.add(w)
-        out.append([q.name(int(i)) for i in A.members(w)])
+        out.append([names[i] for i in A.members(w).tolist()])  # (graph nodes: never start/goal)
     return out
 
 
@@ -1130,19 +1131,21 @@ def _restructure(G, chain, vetoed):
     are where they were; the caller re-solves."""
     path, segs, orig, P, free = chain
     lab = [s[1][0] if s[0] == "inside" else None for s in segs]
+    last = {w: j for j, w in enumerate(lab)}  # each box's last segment
     for i, w in enumerate(lab):
         if w is None:
             continue
-        j = max((j for j in range(i + 1, len(segs)) if lab[j] == w), default=None)
-        if j is None or (segs[i][2], segs[j][3]) in vetoed:
+        j = last[w]
+        if j <= i or (segs[i][2], segs[j][3]) in vetoed:
             continue
         return (path[:i + 1] + path[j + 1:],
                 segs[:i] + [("inside", (w,), segs[i][2], segs[j][3])] + segs[j + 1:],
                 orig[:i] + [[e for o in orig[i:j + 1] for e in o]] + orig[j + 1:],
                 np.vstack([P[:i + 1], P[j + 1:]]), np.r_[free[:i + 1], free[j + 1:]])
+    gap = np.linalg.norm(np.diff(P, axis=0), axis=1).tolist() if len(P) > 1 else []
     for k in range(1, len(path) - 2):
         if not (free[k] and free[k + 1] and lab[k - 1] is not None and lab[k + 1] is not None
-                and np.linalg.norm(P[k + 1] - P[k]) < _MERGE_MM):
+                and gap[k] < _MERGE_MM):
             continue
         a, c = lab[k - 1], lab[k + 1]
         mid = (P[k] + P[k + 1]) / 2
