@@ -387,10 +387,12 @@ class QueryGraph:
         return U
 
 
-def inside_shrunk(wset, point, workspaces, inset: float) -> tuple[int, ...]:
+def inside_shrunk(wset, point, workspaces, inset: float, tables=None) -> tuple[int, ...]:
     """The workspaces among ``workspaces`` whose box shrunk by ``inset`` (mm) holds ``point``
     (1e-9 mm slack for float noise, as the graph's memberships). In plain floats: a corner is
-    in two or three boxes, where numpy's per-call cost was most of the time."""
+    in two or three boxes, where numpy's per-call cost was most of the time. ``tables``:
+    optional (origins, rotations, dims) of the set as nested lists (``.tolist()``), for a
+    caller that asks many times."""
     ws = [int(w) for w in workspaces]
     if not ws:
         return ()
@@ -398,7 +400,10 @@ def inside_shrunk(wset, point, workspaces, inset: float) -> tuple[int, ...]:
     out = []
     for w in ws:
         i = wset.position_of(w)
-        o, R, d = wset.origins[i].tolist(), wset.rotations[i].tolist(), wset.dims[i].tolist()
+        if tables is not None:
+            o, R, d = tables[0][i], tables[1][i], tables[2][i]
+        else:
+            o, R, d = wset.origins[i].tolist(), wset.rotations[i].tolist(), wset.dims[i].tolist()
         dx = (x[0] - o[0], x[1] - o[1], x[2] - o[2])
         for c in range(3):
             # u = R^T (p - o): the point in the box's frame (R's columns are the local axes)

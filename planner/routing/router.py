@@ -803,8 +803,8 @@ def _split_gain(x, p_prev, p_next, A13, b13, A23, b23, atol: float = 1e-5) -> fl
     K[:3, len(N):] = W * M.T
     K[3:, len(N):] = M.T
     if K.shape[1] == 0:
-        return float(np.linalg.norm(np.r_[W * (l1 + l2), l2]))
-    _, rnorm = nnls(K, np.r_[-W * (l1 + l2), -l2])
+        return float(np.linalg.norm(np.concatenate((W * (l1 + l2), l2))))
+    _, rnorm = nnls(K, np.concatenate((-W * (l1 + l2), -l2)))  # (np.r_ costs 20 us a call)
     return float(rnorm)
 
 
@@ -1038,7 +1038,7 @@ def _splice(chain, i0: int, i1: int, names: list, labels: list, X: np.ndarray):
     new_segs = [("inside", (w,), nodes[t], nodes[t + 1]) for t, w in enumerate(labels)]
     return (path[:i0] + list(names) + path[i1:], segs[:i0 - 1] + new_segs + segs[i1:],
             orig[:i0 - 1] + [list(old) for _ in labels] + orig[i1:],
-            np.vstack([P[:i0], X, P[i1:]]), np.r_[free[:i0], np.ones(len(names), bool), free[i1:]])
+            np.vstack([P[:i0], X, P[i1:]]), np.concatenate((free[:i0], np.ones(len(names), bool), free[i1:])))
 
 
 def _window_moves(rg: RouteGraph, G, chain, length: float, vetoed):
@@ -1055,7 +1055,7 @@ def _window_moves(rg: RouteGraph, G, chain, length: float, vetoed):
     path, segs, orig, P, free = chain
     pos = rg.wset.position_of
     seg = np.linalg.norm(np.diff(P, axis=0), axis=1)
-    cum = np.r_[0.0, np.cumsum(seg)]
+    cum = np.concatenate(([0.0], np.cumsum(seg)))
     i0 = np.array([c[0] for c in cands])
     i1 = np.array([c[1] for c in cands])
     here = cum[i1] - cum[i0 - 1]
@@ -1141,7 +1141,7 @@ def _restructure(G, chain, vetoed):
         return (path[:i + 1] + path[j + 1:],
                 segs[:i] + [("inside", (w,), segs[i][2], segs[j][3])] + segs[j + 1:],
                 orig[:i] + [[e for o in orig[i:j + 1] for e in o]] + orig[j + 1:],
-                np.vstack([P[:i + 1], P[j + 1:]]), np.r_[free[:i + 1], free[j + 1:]])
+                np.vstack([P[:i + 1], P[j + 1:]]), np.concatenate((free[:i + 1], free[j + 1:])))
     gap = np.linalg.norm(np.diff(P, axis=0), axis=1).tolist() if len(P) > 1 else []
     for k in range(1, len(path) - 2):
         if not (free[k] and free[k + 1] and lab[k - 1] is not None and lab[k + 1] is not None
@@ -1156,14 +1156,14 @@ def _restructure(G, chain, vetoed):
             return (path[:k] + path[k + 2:],
                     segs[:k - 1] + [("inside", (a,), u, v)] + segs[k + 2:],
                     orig[:k - 1] + [orig[k - 1] + orig[k] + orig[k + 1]] + orig[k + 2:],
-                    np.vstack([P[:k], P[k + 2:]]), np.r_[free[:k], free[k + 2:]])
+                    np.vstack([P[:k], P[k + 2:]]), np.concatenate((free[:k], free[k + 2:])))
         name = _crossing_name(G, a, c)
         if name is None or name in path or {(u, name), (name, v)} & vetoed:
             continue
         return (path[:k] + [name] + path[k + 2:],
                 segs[:k - 1] + [("inside", (a,), u, name), ("inside", (c,), name, v)] + segs[k + 2:],
                 orig[:k - 1] + [orig[k - 1] + orig[k], orig[k] + orig[k + 1]] + orig[k + 2:],
-                np.vstack([P[:k], mid[None], P[k + 2:]]), np.r_[free[:k + 1], free[k + 2:]])
+                np.vstack([P[:k], mid[None], P[k + 2:]]), np.concatenate((free[:k + 1], free[k + 2:])))
     return None
 
 
@@ -1207,7 +1207,7 @@ def _repair(rg: RouteGraph, G, chain, length: float, vetoed):
                                    ("inside", (b,), n_cb, v)] + segs[k + 1:]
             orig = orig[:k - 1] + [orig[k - 1], orig[k - 1] + orig[k], orig[k]] + orig[k + 1:]
             P = np.vstack([P[:k], P[k][None], P[k:]])
-            free = np.r_[free[:k], True, free[k:]]
+            free = np.concatenate((free[:k], [True], free[k:]))
         if not free.any():
             res_len = float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum())
             if res_len > length + 1e-7:
@@ -1326,6 +1326,14 @@ def _lower_bound(rg: RouteGraph, G: QueryGraph, path: list) -> float:
     if memo is not None:
         memo[("lower_bound", tuple(path))] = out
     return out
+
+
+def _box_lists(rg: RouteGraph):
+    """(origins, rotations, dims) of the set as nested float lists (``inside_shrunk``'s
+    tables), built once per graph."""
+    w = rg.wset
+    return rg._once("box_lists", lambda: (w.origins.tolist(), w.rotations.tolist(),
+                                          w.dims.tolist()))
 
 
 def _box_columns(rg: RouteGraph):
@@ -1661,7 +1669,8 @@ def _alternate(rg: RouteGraph, q: QueryGraph, found, vetoed, start, goal,
         if not corners:
             break
         for node, x in corners.items():
-            q.move(node, x, inside_shrunk(rg.wset, x, q.A.node_ws[q.id(node)], rg.inset))
+            q.move(node, x, inside_shrunk(rg.wset, x, q.A.node_ws[q.id(node)], rg.inset,
+                                          _box_lists(rg)))
         try:
             new_path = q.search(vetoed)
         except nx.NetworkXNoPath:  # pragma: no cover - the old path is still in the graph
