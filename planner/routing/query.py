@@ -241,6 +241,25 @@ class QueryGraph:
                 ws = tuple(w for w in ws if w in keep)
         return "inside", ws
 
+    def path_kind_ws(self, path) -> list:
+        """``kind_ws`` of every edge of a path of names (each name looked up once)."""
+        ids = [self.id(a) for a in path]
+        moved, out = self.moved, []
+        for k in range(len(ids) - 1):
+            iu, iv = ids[k], ids[k + 1]
+            kw = self._kind_ws(iu, iv)
+            if kw is None:
+                raise KeyError(f"no edge {path[k]!r} -> {path[k + 1]!r}")
+            if moved and kw[0] == "inside" and (iu in moved or iv in moved):
+                ws = kw[1]
+                for i in (iu, iv):
+                    if i in moved:
+                        keep = moved[i][1]
+                        ws = tuple(w for w in ws if w in keep)
+                kw = ("inside", ws)
+            out.append(kw)
+        return out
+
     def is_transfer(self, u, v) -> bool:
         """Whether u -> v, an edge of this graph, is a transfer (``raw_edge(u, v)["kind"]``
         without building the edge's attributes)."""

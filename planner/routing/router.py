@@ -630,7 +630,7 @@ def _label(G: nx.DiGraph, path: list) -> tuple[list, tuple[int, ...]]:
 
 def _label_edges(G, path: list) -> tuple[list, tuple[int, ...]]:
     if isinstance(G, QueryGraph):  # (kind, workspaces) without building attribute dicts
-        edges = [(u, v, G.kind_ws(u, v)) for u, v in zip(path, path[1:])]
+        edges = list(zip(path, path[1:], G.path_kind_ws(path)))
     else:
         edges = [(u, v, (d["kind"], d["workspaces"]))
                  for u, v, d in ((u, v, G.edges[u, v]) for u, v in zip(path, path[1:]))]
