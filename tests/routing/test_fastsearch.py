@@ -228,3 +228,45 @@ def test_bounded_heuristic_is_consistent_and_keeps_the_paths(seed, n, compiled):
         want = alternatives(math.inf)
         for f in (0.0, 0.9, 1.1, 1.25):
             assert alternatives(L1 * f) == want
+
+
+def _inside_reference(wset, x, workspaces, inset):
+    """The shrunk-box test in each box's own frame (``WorkspaceSet.to_local``)."""
+    out = []
+    for w in workspaces:
+        u = wset.to_local(w, x)
+        d = wset.dims[wset.position_of(w)]
+        lo = np.minimum(inset, d / 2)
+        if np.all((u >= lo - 1e-9) & (u <= d - lo + 1e-9)):
+            out.append(int(w))
+    return tuple(out)
+
+
+def test_memberships_and_path_edges_after_moves():
+    """``inside_shrunk`` (with and without the graph's float tables) against the box test in
+    each box's own frame, and ``path_kind_ws`` against ``kind_ws`` edge by edge, on paths
+    whose crossing points moved (some out of a box)."""
+    rng = np.random.default_rng(3)
+    n_in = n_out = n_moved = 0
+    for seed, n in [(1, 16), (2, 40), (3, 120), (7, 60)]:
+        wset, rg, queries = _case(seed, n)
+        tables = routing._box_lists(rg)
+        crossings = [i for i, k in enumerate(rg.A.kinds) if k == "crossing"]
+        for s, g in queries:
+            sw = routing._containing(wset, s, rg.active)
+            gw = routing._containing(wset, g, rg.active)
+            q = routing._attach(rg, s, g, sw, gw)
+            path = q.search()
+            on_path = [q.id(a) for a in path if q.kind(q.id(a)) == "crossing"]
+            others = rng.choice(crossings, min(10, len(crossings)), replace=False).tolist()
+            for i in on_path + [i for i in others if i not in on_path]:
+                x = rg.A.pos[i] + rng.normal(0, 5.0, 3)
+                ref = _inside_reference(wset, x, rg.A.node_ws[i], rg.inset)
+                got = inside_shrunk(wset, x, rg.A.node_ws[i], rg.inset, tables)
+                assert got == ref == inside_shrunk(wset, x, rg.A.node_ws[i], rg.inset)
+                n_in += len(ref)
+                n_out += len(rg.A.node_ws[i]) - len(ref)
+                q.move(rg.A.names[i], x, got)
+            n_moved += len(on_path)
+            assert q.path_kind_ws(path) == [q.kind_ws(a, b) for a, b in zip(path, path[1:])]
+    assert n_in and n_out and n_moved  # both outcomes, and paths through moved points
