@@ -833,8 +833,10 @@ def _insertions(rg: RouteGraph, G, path, segs, P, free, vetoed) -> list:
     holds = (np.einsum("mij,mj->mi", HA[flat], x[owner]) - Hb[flat]).max(axis=1) <= 1e-9
     out = []
     used = set(path)
+    fl, hl, end = flat.tolist(), holds.tolist(), 0
     for j, k in enumerate(ks.tolist()):
-        inside = flat[holds & (owner == j)].tolist()
+        start, end = end, end + len(near[j])  # corner j's block of ``flat``
+        inside = [fl[t] for t in range(start, end) if hl[t]]
         if not inside:
             continue
         a, b = segs[k - 1][1][0], segs[k][1][0]
