@@ -309,8 +309,9 @@ class QueryGraph:
                     break
         A = self._arrays()
         blocked_n = np.zeros(n + 2, dtype=bool)
-        for name in hidden_nodes:
-            blocked_n[self.id(name)] = True
+        if hidden_nodes:  # (a corridor hides a whole workspace: one assignment, not one each)
+            ids, get = self._ids, self.id
+            blocked_n[[ids[a] if a in ids else get(a) for a in hidden_nodes]] = True
         s_drop, g_in, direct = set(), self.g_in.copy(), self.direct is not None
         keys = []
         for iu, iv in hidden:
