@@ -1354,8 +1354,9 @@ def _box_columns(rg: RouteGraph):
 def _lower_bound_of(rg: RouteGraph, G, path: list, memo) -> float:
     segs, _ = _label(G, path)
     if isinstance(G, QueryGraph):  # without an attribute dict per node
-        P = [G.pos(n) for n in path]
-        free = [G.kind(G.id(n)) == "crossing" for n in path]
+        ids = [G.id(n) for n in path]
+        P = [G.pos(i) for i in ids]
+        free = [G.kind(i) == "crossing" for i in ids]
     else:
         P = [tuple(float(c) for c in G.nodes[n]["pos"]) for n in path]
         free = [G.nodes[n]["kind"] == "crossing" for n in path]
