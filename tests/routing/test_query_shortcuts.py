@@ -188,3 +188,29 @@ def test_containing_with_the_bounding_balls_is_wset_contains(seed, monkeypatch):
         assert routing._containing(wset, p, active) == want
         seen += bool(want)
     assert seen > 50
+
+
+@pytest.mark.parametrize("seed", [0, 5])
+def test_memoised_detours_are_the_crossing_pairs_of_common_neighbours(seed):
+    """``router._detours`` (memoised per graph) against the graph's own nodes: for every pair
+    of intersecting workspaces a, b, the boxes c ≠ a, b with crossing points a∩c and c∩b that
+    are two different nodes, in the order of the set — the detours ``_via`` allows."""
+    wset = random_workspace_set(np.random.default_rng(seed), 40)
+    rg = routing.route_graph(wset, routing.RouteOptions(max_workspaces=None))
+    names = set(rg.A.names)
+
+    def node(x, y):
+        name = f"x:{min(x, y)}&{max(x, y)}"
+        return name if name in names else None
+
+    nums = wset.numbers
+    pairs = [(a, b) for a in nums for b in nums if a != b and node(a, b)]
+    assert pairs
+    found = 0
+    for a, b in pairs:
+        ref = [(c, node(a, c), node(c, b)) for c in nums
+               if c not in (a, b) and node(a, c) and node(c, b) and node(a, c) != node(c, b)]
+        assert list(routing._detours(rg, a, b)) == ref
+        assert routing._detours(rg, a, b) is routing._detours(rg, a, b)  # memoised
+        found += len(ref)
+    assert found  # some pairs have detours
