@@ -241,6 +241,25 @@ class QueryGraph:
                 ws = tuple(w for w in ws if w in keep)
         return "inside", ws
 
+    def path_kind_ws(self, path) -> list:
+        """``kind_ws`` of every edge of a path of names (each name looked up once)."""
+        ids = [self.id(a) for a in path]
+        moved, out = self.moved, []
+        for k in range(len(ids) - 1):
+            iu, iv = ids[k], ids[k + 1]
+            kw = self._kind_ws(iu, iv)
+            if kw is None:
+                raise KeyError(f"no edge {path[k]!r} -> {path[k + 1]!r}")
+            if moved and kw[0] == "inside" and (iu in moved or iv in moved):
+                ws = kw[1]
+                for i in (iu, iv):
+                    if i in moved:
+                        keep = moved[i][1]
+                        ws = tuple(w for w in ws if w in keep)
+                kw = ("inside", ws)
+            out.append(kw)
+        return out
+
     def is_transfer(self, u, v) -> bool:
         """Whether u -> v, an edge of this graph, is a transfer (``raw_edge(u, v)["kind"]``
         without building the edge's attributes)."""
@@ -290,8 +309,9 @@ class QueryGraph:
                     break
         A = self._arrays()
         blocked_n = np.zeros(n + 2, dtype=bool)
-        for name in hidden_nodes:
-            blocked_n[self.id(name)] = True
+        if hidden_nodes:  # (a corridor hides a whole workspace: one assignment, not one each)
+            ids, get = self._ids, self.id
+            blocked_n[[ids[a] if a in ids else get(a) for a in hidden_nodes]] = True
         s_drop, g_in, direct = set(), self.g_in.copy(), self.direct is not None
         keys = []
         for iu, iv in hidden:
@@ -387,17 +407,30 @@ class QueryGraph:
         return U
 
 
-def inside_shrunk(wset, point, workspaces, inset: float) -> tuple[int, ...]:
+def inside_shrunk(wset, point, workspaces, inset: float, tables=None) -> tuple[int, ...]:
     """The workspaces among ``workspaces`` whose box shrunk by ``inset`` (mm) holds ``point``
-    (1e-9 mm slack for float noise, as the graph's memberships)."""
+    (1e-9 mm slack for float noise, as the graph's memberships). In plain floats: a corner is
+    in two or three boxes, where numpy's per-call cost was most of the time. ``tables``:
+    optional (origins, rotations, dims) of the set as nested lists (``.tolist()``), for a
+    caller that asks many times."""
     ws = [int(w) for w in workspaces]
     if not ws:
         return ()
-    idx = [wset.position_of(w) for w in ws]
-    # u[k] = R_k^T (p - o_k): the point in each box's frame, all boxes at once.
-    u = np.einsum("kj,kji->ki", np.asarray(point, dtype=float)[None, :3] - wset.origins[idx],
-                  wset.rotations[idx])
-    d = wset.dims[idx]
-    lo = np.minimum(inset, d / 2)
-    ok = np.all((u >= lo - 1e-9) & (u <= d - lo + 1e-9), axis=1)
-    return tuple(w for w, hit in zip(ws, ok.tolist()) if hit)
+    x = [float(c) for c in point[:3]]
+    out = []
+    for w in ws:
+        i = wset.position_of(w)
+        if tables is not None:
+            o, R, d = tables[0][i], tables[1][i], tables[2][i]
+        else:
+            o, R, d = wset.origins[i].tolist(), wset.rotations[i].tolist(), wset.dims[i].tolist()
+        dx = (x[0] - o[0], x[1] - o[1], x[2] - o[2])
+        for c in range(3):
+            # u = R^T (p - o): the point in the box's frame (R's columns are the local axes)
+            u = dx[0] * R[0][c] + dx[1] * R[1][c] + dx[2] * R[2][c]
+            lo = min(inset, d[c] / 2)
+            if not (lo - 1e-9 <= u <= d[c] - lo + 1e-9):
+                break
+        else:
+            out.append(w)
+    return tuple(out)

@@ -603,12 +603,13 @@ def _corridor_groups(q: QueryGraph, path: list) -> list:
     solved), and then no pivot branch among the k reaches it."""
     ends = set(q.start_ws) | set(q.goal_ws)
     A = q.A
+    names = A.names
     out, done = [], set()
     for w in _label(q, path)[1]:
         if w in ends or w in done:
             continue
         done.add(w)
-        out.append([q.name(int(i)) for i in A.members(w)])
+        out.append([names[i] for i in A.members(w).tolist()])  # (graph nodes: never start/goal)
     return out
 
 
@@ -629,7 +630,7 @@ def _label(G: nx.DiGraph, path: list) -> tuple[list, tuple[int, ...]]:
 
 def _label_edges(G, path: list) -> tuple[list, tuple[int, ...]]:
     if isinstance(G, QueryGraph):  # (kind, workspaces) without building attribute dicts
-        edges = [(u, v, G.kind_ws(u, v)) for u, v in zip(path, path[1:])]
+        edges = list(zip(path, path[1:], G.path_kind_ws(path)))
     else:
         edges = [(u, v, (d["kind"], d["workspaces"]))
                  for u, v, d in ((u, v, G.edges[u, v]) for u, v in zip(path, path[1:]))]
@@ -802,8 +803,8 @@ def _split_gain(x, p_prev, p_next, A13, b13, A23, b23, atol: float = 1e-5) -> fl
     K[:3, len(N):] = W * M.T
     K[3:, len(N):] = M.T
     if K.shape[1] == 0:
-        return float(np.linalg.norm(np.r_[W * (l1 + l2), l2]))
-    _, rnorm = nnls(K, np.r_[-W * (l1 + l2), -l2])
+        return float(np.linalg.norm(np.concatenate((W * (l1 + l2), l2))))
+    _, rnorm = nnls(K, np.concatenate((-W * (l1 + l2), -l2)))  # (np.r_ costs 20 us a call)
     return float(rnorm)
 
 
@@ -832,8 +833,10 @@ def _insertions(rg: RouteGraph, G, path, segs, P, free, vetoed) -> list:
     holds = (np.einsum("mij,mj->mi", HA[flat], x[owner]) - Hb[flat]).max(axis=1) <= 1e-9
     out = []
     used = set(path)
+    fl, hl, end = flat.tolist(), holds.tolist(), 0
     for j, k in enumerate(ks.tolist()):
-        inside = flat[holds & (owner == j)].tolist()
+        start, end = end, end + len(near[j])  # corner j's block of ``flat``
+        inside = [fl[t] for t in range(start, end) if hl[t]]
         if not inside:
             continue
         a, b = segs[k - 1][1][0], segs[k][1][0]
@@ -897,22 +900,61 @@ def _common_neighbours(rg: RouteGraph, a: int, b: int) -> tuple:
     return hit
 
 
+def _detours(rg: RouteGraph, a: int, b: int) -> tuple:
+    """[(c, name a∩c, name c∩b)] for the common neighbours c of a and b (``_common_neighbours``,
+    in that order) whose two crossing points exist and differ: ``_via`` without the query's
+    part (used names, vetoes). Memoised per graph (the graph's crossing points are every
+    query's: a query moves points, it adds none)."""
+    memo = rg._once("detours", dict)
+    hit = memo.get((a, b))
+    if hit is None:
+        nums, index, out = rg.wset.numbers, rg.A.index, []
+        for i in _common_neighbours(rg, a, b):
+            c = nums[i]
+            n_ac, n_cb = f"x:{min(a, c)}&{max(a, c)}", f"x:{min(c, b)}&{max(c, b)}"
+            if n_ac in index and n_cb in index and n_ac != n_cb:
+                out.append((c, n_ac, n_cb))
+        hit = memo[(a, b)] = tuple(out)
+    return hit
+
+
 #: mm: a window move must shorten its window by more than this (the re-solve then decides).
 _WINDOW_TOL = 1e-5
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross`` of (k, 3) arrays with the same products in the same order (the same
+    floats), without its axis handling (most of its cost on a few rows)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    out[..., 0] = a1 * b2 - a2 * b1
+    out[..., 1] = a2 * b0 - a0 * b2
+    out[..., 2] = a0 * b1 - a1 * b0
+    return out
 
 
 def _frames_along(d: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Orthonormal frames (k, 3, 3), rows e_1 along d (k, 3), e_2 along t's part
     perpendicular to d (any perpendicular when there is none), e_3 = e_1 x e_2."""
     def unit(v, alt):
+        # v's rows made unit; rows shorter than 1e-9 replaced by alt() (made only then)
         n = np.linalg.norm(v, axis=1, keepdims=True)
-        return np.where(n > 1e-9, v / np.maximum(n, 1e-300), alt)
+        out = v / np.maximum(n, 1e-300)
+        bad = n[:, 0] <= 1e-9
+        if bad.any():
+            out[bad] = np.broadcast_to(alt(), v.shape)[bad]
+        return out
 
-    e1 = unit(d, np.array([1.0, 0.0, 0.0]))
-    # A fallback perpendicular: e1 x (the world axis least aligned with e1).
-    ax = np.eye(3)[np.argmin(np.abs(e1), axis=1)]
-    e2 = unit(t - (t * e1).sum(1, keepdims=True) * e1, unit(np.cross(e1, ax), ax))
-    return np.stack([e1, e2, np.cross(e1, e2)], axis=1)
+    e1 = unit(d, lambda: np.array([1.0, 0.0, 0.0]))
+
+    def perpendicular():
+        # A fallback perpendicular: e1 x (the world axis least aligned with e1).
+        ax = np.eye(3)[np.argmin(np.abs(e1), axis=1)]
+        return unit(_cross(e1, ax), lambda: ax)
+
+    e2 = unit(t - (t * e1).sum(1, keepdims=True) * e1, perpendicular)
+    return np.stack([e1, e2, _cross(e1, e2)], axis=1)
 
 
 def _window_bound(rg: RouteGraph, p: np.ndarray, r: np.ndarray, regions: np.ndarray,
@@ -929,12 +971,14 @@ def _window_bound(rg: RouteGraph, p: np.ndarray, r: np.ndarray, regions: np.ndar
     w = rg.wset
     ob = w.origins[regions]                                        # (q, 2, 2, 3)
     Rb, db = w.rotations[regions], w.dims[regions]                 # (q, 2, 2, 3, 3), (q, 2, 2, 3)
-    c = np.einsum("qfij,qrbj->qfrbi", E, ob)                       # e_i · o
-    M = np.einsum("qfij,qrbjk->qfrbik", E, Rb) * db[:, None, :, :, None, :]
+    # (stacked matrix products rather than einsum: several times cheaper on these shapes)
+    Eb = E[:, :, None, None]                                       # (q, f, 1, 1, 3, 3)
+    c = (Eb @ ob[:, None, :, :, :, None])[..., 0]                  # e_i · o  (q, f, 2, 2, 3)
+    M = (Eb @ Rb[:, None]) * db[:, None, :, :, None, :]
     lo = (c + np.minimum(M, 0.0).sum(-1)).max(axis=3)              # (q, f, 2, 3): per region
     hi = (c + np.maximum(M, 0.0).sum(-1)).min(axis=3)
-    ep = np.einsum("qfij,qj->qfi", E, p)
-    er = np.einsum("qfij,qj->qfi", E, r)
+    ep = (E @ p[:, None, :, None])[..., 0]                         # (q, f, 3)
+    er = (E @ r[:, None, :, None])[..., 0]
     top = np.maximum(np.maximum(ep, er), lo.max(axis=2))
     bot = np.minimum(np.minimum(ep, er), hi.min(axis=2))
     tv = np.maximum(2.0 * (top - bot) - np.abs(er - ep), 0.0)      # (q, f, 3)
@@ -951,7 +995,6 @@ def _window_candidates(rg: RouteGraph, G, chain, vetoed) -> list:
     solved and found nothing that an insertion and a drop did not, on the peer problems.)"""
     path, segs, _, P, free = chain
     lab = [s[1][0] if s[0] == "inside" else None for s in segs]
-    nums = rg.wset.numbers
     on_path = set(path)
     out = []
     # A window can only be shortened if it bends: a straight one is as short as can be. So
@@ -962,19 +1005,18 @@ def _window_candidates(rg: RouteGraph, G, chain, vetoed) -> list:
         d1 = np.linalg.norm(P[2:] - P[1:-1], axis=1)
         bends[1:-1] = d0 + d1 - np.linalg.norm(P[2:] - P[:-2], axis=1) > _KINK_MM
 
-    def others(x, y, skip):
-        return [nums[i] for i in _common_neighbours(rg, x, y) if nums[i] not in skip]
-
     for k in np.flatnonzero(free).tolist():
         a, b = lab[k - 1], lab[k]
         if a is None or b is None or a == b:
             continue
         u, v = segs[k - 1][2], segs[k][3]
         taken = on_path - {path[k]}
-        for c in (others(a, b, (a, b)) if bends[k] else ()):
-            names = _via(G, a, c, b, taken, (u, v), vetoed)
-            if names is not None:
-                out.append((k, k + 1, list(names), [a, c, b]))
+        for c, n_ac, n_cb in (_detours(rg, a, b) if bends[k] else ()):
+            # (``_via`` with the graph's part memoised)
+            if n_ac in taken or n_cb in taken or \
+                    (vetoed and {(u, n_ac), (n_ac, n_cb), (n_cb, v)} & vetoed):
+                continue
+            out.append((k, k + 1, [n_ac, n_cb], [a, c, b]))
         if k + 1 >= len(path) - 1 or not free[k + 1] or lab[k + 1] is None \
                 or not (bends[k] or bends[k + 1]):
             continue
@@ -998,7 +1040,7 @@ def _splice(chain, i0: int, i1: int, names: list, labels: list, X: np.ndarray):
     new_segs = [("inside", (w,), nodes[t], nodes[t + 1]) for t, w in enumerate(labels)]
     return (path[:i0] + list(names) + path[i1:], segs[:i0 - 1] + new_segs + segs[i1:],
             orig[:i0 - 1] + [list(old) for _ in labels] + orig[i1:],
-            np.vstack([P[:i0], X, P[i1:]]), np.r_[free[:i0], np.ones(len(names), bool), free[i1:]])
+            np.vstack([P[:i0], X, P[i1:]]), np.concatenate((free[:i0], np.ones(len(names), bool), free[i1:])))
 
 
 def _window_moves(rg: RouteGraph, G, chain, length: float, vetoed):
@@ -1015,7 +1057,7 @@ def _window_moves(rg: RouteGraph, G, chain, length: float, vetoed):
     path, segs, orig, P, free = chain
     pos = rg.wset.position_of
     seg = np.linalg.norm(np.diff(P, axis=0), axis=1)
-    cum = np.r_[0.0, np.cumsum(seg)]
+    cum = np.concatenate(([0.0], np.cumsum(seg)))
     i0 = np.array([c[0] for c in cands])
     i1 = np.array([c[1] for c in cands])
     here = cum[i1] - cum[i0 - 1]
@@ -1030,14 +1072,11 @@ def _window_moves(rg: RouteGraph, G, chain, length: float, vetoed):
     ends = np.array([[index[c[2][0]], index[c[2][-1]]] for c in cands], dtype=np.int64)
     mid = rg.wset.rotations[[pos(c[3][len(c[3]) // 2]) for c in cands]]
     toward = (A_pos[ends[:, 0]] + A_pos[ends[:, 1]]) / 2
-    # Two stages: the boxes' own frames first, the frame along the window for what is left.
-    live = np.flatnonzero(_window_bound(rg, p, r, regions, np.swapaxes(mid, 1, 2)[:, None])
-                          < here - _WINDOW_TOL)
-    if len(live):
-        lb = _window_bound(rg, p[live], r[live], regions[live],
-                           _frames_along(r[live] - p[live], toward[live] - p[live])[:, None])
-        live = live[lb < here[live] - _WINDOW_TOL]
-    keep = live.tolist()
+    # Both frames in one bound (the best of the two counts): the same candidates pass as
+    # when the frame along the window was tried only on those the boxes' frames let through.
+    F = np.concatenate([np.swapaxes(mid, 1, 2)[:, None],
+                        _frames_along(r - p, toward - p)[:, None]], axis=1)   # (q, 2, 3, 3)
+    keep = np.flatnonzero(_window_bound(rg, p, r, regions, F) < here - _WINDOW_TOL).tolist()
     if not keep:
         return None
     pts, fr, reg, spans = [], [], [], []
@@ -1059,11 +1098,12 @@ def _window_moves(rg: RouteGraph, G, chain, length: float, vetoed):
     if not res.refined:
         return None
     gains = []
+    # (segment lengths once; a window's are its own rows, the gaps between windows unused)
+    L = np.linalg.norm(np.diff(res.points, axis=0), axis=1)
     for j, (s0, s1) in zip(keep, spans):
-        Q = res.points[s0:s1]
-        g = here[j] - float(np.linalg.norm(np.diff(Q, axis=0), axis=1).sum())
+        g = here[j] - float(L[s0:s1 - 1].sum())
         if g > _WINDOW_TOL:
-            gains.append((g, j, Q[1:-1]))
+            gains.append((g, j, res.points[s0 + 1:s1 - 1]))
     if not gains:
         return None
     chosen, names_used = [], set()
@@ -1093,19 +1133,21 @@ def _restructure(G, chain, vetoed):
     are where they were; the caller re-solves."""
     path, segs, orig, P, free = chain
     lab = [s[1][0] if s[0] == "inside" else None for s in segs]
+    last = {w: j for j, w in enumerate(lab)}  # each box's last segment
     for i, w in enumerate(lab):
         if w is None:
             continue
-        j = max((j for j in range(i + 1, len(segs)) if lab[j] == w), default=None)
-        if j is None or (segs[i][2], segs[j][3]) in vetoed:
+        j = last[w]
+        if j <= i or (segs[i][2], segs[j][3]) in vetoed:
             continue
         return (path[:i + 1] + path[j + 1:],
                 segs[:i] + [("inside", (w,), segs[i][2], segs[j][3])] + segs[j + 1:],
                 orig[:i] + [[e for o in orig[i:j + 1] for e in o]] + orig[j + 1:],
-                np.vstack([P[:i + 1], P[j + 1:]]), np.r_[free[:i + 1], free[j + 1:]])
+                np.vstack([P[:i + 1], P[j + 1:]]), np.concatenate((free[:i + 1], free[j + 1:])))
+    gap = np.linalg.norm(np.diff(P, axis=0), axis=1).tolist() if len(P) > 1 else []
     for k in range(1, len(path) - 2):
         if not (free[k] and free[k + 1] and lab[k - 1] is not None and lab[k + 1] is not None
-                and np.linalg.norm(P[k + 1] - P[k]) < _MERGE_MM):
+                and gap[k] < _MERGE_MM):
             continue
         a, c = lab[k - 1], lab[k + 1]
         mid = (P[k] + P[k + 1]) / 2
@@ -1116,14 +1158,14 @@ def _restructure(G, chain, vetoed):
             return (path[:k] + path[k + 2:],
                     segs[:k - 1] + [("inside", (a,), u, v)] + segs[k + 2:],
                     orig[:k - 1] + [orig[k - 1] + orig[k] + orig[k + 1]] + orig[k + 2:],
-                    np.vstack([P[:k], P[k + 2:]]), np.r_[free[:k], free[k + 2:]])
+                    np.vstack([P[:k], P[k + 2:]]), np.concatenate((free[:k], free[k + 2:])))
         name = _crossing_name(G, a, c)
         if name is None or name in path or {(u, name), (name, v)} & vetoed:
             continue
         return (path[:k] + [name] + path[k + 2:],
                 segs[:k - 1] + [("inside", (a,), u, name), ("inside", (c,), name, v)] + segs[k + 2:],
                 orig[:k - 1] + [orig[k - 1] + orig[k], orig[k] + orig[k + 1]] + orig[k + 2:],
-                np.vstack([P[:k], mid[None], P[k + 2:]]), np.r_[free[:k + 1], free[k + 2:]])
+                np.vstack([P[:k], mid[None], P[k + 2:]]), np.concatenate((free[:k + 1], free[k + 2:])))
     return None
 
 
@@ -1167,7 +1209,7 @@ def _repair(rg: RouteGraph, G, chain, length: float, vetoed):
                                    ("inside", (b,), n_cb, v)] + segs[k + 1:]
             orig = orig[:k - 1] + [orig[k - 1], orig[k - 1] + orig[k], orig[k]] + orig[k + 1:]
             P = np.vstack([P[:k], P[k][None], P[k:]])
-            free = np.r_[free[:k], True, free[k:]]
+            free = np.concatenate((free[:k], [True], free[k:]))
         if not free.any():
             res_len = float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum())
             if res_len > length + 1e-7:
@@ -1202,9 +1244,14 @@ def _solve(rg: RouteGraph, G: QueryGraph, path: list, options: RouteOptions,
            vetoed=frozenset(), repair: bool = True) -> _Solved:
     """The corner solve of a graph path, then (``repair``) the local repair (``_repair``)."""
     segs, seq = _label(G, path)
-    P = np.array([G.nodes[n]["pos"] for n in path], dtype=float)
+    if isinstance(G, QueryGraph):  # without an attribute dict per node
+        ids = [G.id(n) for n in path]
+        P = np.array([G.pos(i) for i in ids], dtype=float)
+        free = np.array([G.kind(i) == "crossing" for i in ids])
+    else:
+        P = np.array([G.nodes[n]["pos"] for n in path], dtype=float)
+        free = np.array([G.nodes[n]["kind"] == "crossing" for n in path])
     graph_len = float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum()) if len(P) > 1 else 0.0
-    free = np.array([G.nodes[n]["kind"] == "crossing" for n in path])
     notes: list[str] = []
     orig = [[(u, v)] for _, _, u, v in segs]
     out = _Solved((list(path), segs, orig, P, free), graph_len, False, False, graph_len, seq, notes)
@@ -1268,11 +1315,48 @@ def _lower_bound(rg: RouteGraph, G: QueryGraph, path: list) -> float:
     the stretch is at least |p - x| + |x - r| >= max(d(p, a), d(p, b)) + max(d(r, a), d(r, b))
     (d: distance to the whole box, a superset of the shrunk region), and at least |p - r|.
     The bound is the sum over stretches of the largest of these. In plain floats: a few
-    corners per path, where numpy's per-call cost was most of the time."""
+    corners per path, where numpy's per-call cost was most of the time. On a ``QueryGraph``
+    memoised per path (the corridor ranking and the best-only screen ask for the same paths)
+    and per (fixed corner, box): the fixed corners never move and the alternatives share
+    most of them (start, goal, the exits and entries)."""
+    memo = G.memo if isinstance(G, QueryGraph) else None
+    if memo is not None:
+        hit = memo.get(("lower_bound", tuple(path)))
+        if hit is not None:
+            return hit
+    out = _lower_bound_of(rg, G, path, memo)
+    if memo is not None:
+        memo[("lower_bound", tuple(path))] = out
+    return out
+
+
+def _box_lists(rg: RouteGraph):
+    """(origins, rotations, dims) of the set as nested float lists (``inside_shrunk``'s
+    tables), built once per graph."""
+    w = rg.wset
+    return rg._once("box_lists", lambda: (w.origins.tolist(), w.rotations.tolist(),
+                                          w.dims.tolist()))
+
+
+def _box_columns(rg: RouteGraph):
+    """Per box (position): its local axes as float triples (R's columns) and each axis' dot
+    with the origin — ``to_box``'s constants, in the order it used to compute them (the same
+    floats), and the dims; plain lists, built once per graph."""
+    def make():
+        cols, ro = [], []
+        for r, o in zip(rg.wset.rotations.tolist(), rg.wset.origins.tolist()):
+            cols.append(tuple((r[0][c], r[1][c], r[2][c]) for c in range(3)))
+            ro.append(tuple(r[0][c] * o[0] + r[1][c] * o[1] + r[2][c] * o[2] for c in range(3)))
+        return cols, ro, rg.wset.dims.tolist()
+    return rg._once("box_columns", make)
+
+
+def _lower_bound_of(rg: RouteGraph, G, path: list, memo) -> float:
     segs, _ = _label(G, path)
     if isinstance(G, QueryGraph):  # without an attribute dict per node
-        P = [G.pos(n) for n in path]
-        free = [G.kind(G.id(n)) == "crossing" for n in path]
+        ids = [G.id(n) for n in path]
+        P = [G.pos(i) for i in ids]
+        free = [G.kind(i) == "crossing" for i in ids]
     else:
         P = [tuple(float(c) for c in G.nodes[n]["pos"]) for n in path]
         free = [G.nodes[n]["kind"] == "crossing" for n in path]
@@ -1282,31 +1366,36 @@ def _lower_bound(rg: RouteGraph, G: QueryGraph, path: list) -> float:
     total = float(sum(math.dist(P[a], P[b]) for a, b in zip(fixed, fixed[1:])))
     if len(fixed) == len(path):
         return total
-    O, R, D = rg._once("box_lists", lambda: (rg.wset.origins.tolist(),
-                                              rg.wset.rotations.tolist(), rg.wset.dims.tolist()))
+    cols, ro, D = _box_columns(rg)
     pos = rg.wset.position_of
+    dist = {} if memo is None else memo.setdefault("to_box", {})
 
-    def to_box(x, b):
-        # Distance from x to box b: x in the box frame (R's columns are the local axes),
-        # minus its clamp to [0, d].
-        o, r, d = O[b], R[b], D[b]
+    def to_box(i, b):
+        # Distance from fixed corner i to box b: x in the box frame (R's columns are the
+        # local axes), minus its clamp to [0, d].
+        key = (path[i], b)
+        hit = dist.get(key)
+        if hit is not None:
+            return hit
+        x, rc, oc, d = P[i], cols[b], ro[b], D[b]
         s = 0.0
         for c in range(3):
-            u = (r[0][c] * x[0] + r[1][c] * x[1] + r[2][c] * x[2]) \
-                - (r[0][c] * o[0] + r[1][c] * o[1] + r[2][c] * o[2])
+            r = rc[c]
+            u = (r[0] * x[0] + r[1] * x[1] + r[2] * x[2]) - oc[c]
             e = u if u < 0.0 else (u - d[c] if u > d[c] else 0.0)
             s += e * e
-        return math.sqrt(s)
+        hit = dist[key] = math.sqrt(s)
+        return hit
 
     gain = [0.0] * (len(fixed) - 1)
     for k, f in enumerate(free):
         if not f:
             continue
         j = bisect.bisect_left(fixed, k)  # stretch fixed[j - 1] .. fixed[j]
-        p, r = P[fixed[j - 1]], P[fixed[j]]
+        ip, ir = fixed[j - 1], fixed[j]
         a, b = pos(segs[k - 1][1][-1]), pos(segs[k][1][0])
-        via = max(to_box(p, a), to_box(p, b)) + max(to_box(r, a), to_box(r, b))
-        gain[j - 1] = max(gain[j - 1], via - math.dist(p, r))
+        via = max(to_box(ip, a), to_box(ip, b)) + max(to_box(ir, a), to_box(ir, b))
+        gain[j - 1] = max(gain[j - 1], via - math.dist(P[ip], P[ir]))
     return total + float(sum(gain))
 
 
@@ -1381,14 +1470,16 @@ def _emit(rg: RouteGraph, G: QueryGraph, sol: _Solved, start: np.ndarray, goal: 
     while i + 1 < len(moves):
         a, b = moves[i], moves[i + 1]
         if a[0] == "crossing" and b[0] == "inside" and b[1] == (a[1][1],):
-            p0, p1, p2 = (np.array(x[:3]) for x in (a[2], a[3], b[3]))
-            dvec = p2 - p0
-            L = float(np.linalg.norm(dvec))
+            # (plain floats: the corners are 3-tuples, numpy cost more than the arithmetic)
+            p0, p1, p2 = a[2][:3], a[3][:3], b[3][:3]
+            dvec = [p2[c] - p0[c] for c in range(3)]
+            L = math.hypot(*dvec)
             if L > 0:
-                t = min(max(float(np.dot(p1 - p0, dvec) / L**2), 0.0), 1.0)
-                off = float(np.linalg.norm(p0 + t * dvec - p1))
+                t = sum((p1[c] - p0[c]) * dvec[c] for c in range(3)) / L**2
+                t = min(max(t, 0.0), 1.0)
+                off = math.hypot(*(p0[c] + t * dvec[c] - p1[c] for c in range(3)))
                 if off <= 1e-3 and bool(legality.straight_verdicts(
-                        wset, p0[None], p2[None], rg.active).legal[0]):
+                        wset, np.array(p0)[None], np.array(p2)[None], rg.active).legal[0]):
                     moves[i] = ["crossing", a[1], a[2], b[3]]
                     origin[i] = origin[i] + origin[i + 1]
                     del moves[i + 1], origin[i + 1]
@@ -1581,7 +1672,8 @@ def _alternate(rg: RouteGraph, q: QueryGraph, found, vetoed, start, goal,
         if not corners:
             break
         for node, x in corners.items():
-            q.move(node, x, inside_shrunk(rg.wset, x, q.A.node_ws[q.id(node)], rg.inset))
+            q.move(node, x, inside_shrunk(rg.wset, x, q.A.node_ws[q.id(node)], rg.inset,
+                                          _box_lists(rg)))
         try:
             new_path = q.search(vetoed)
         except nx.NetworkXNoPath:  # pragma: no cover - the old path is still in the graph
