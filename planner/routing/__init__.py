@@ -12,7 +12,10 @@ def warm() -> bool:
     long-running processes (benchmarks, batch workers) that answer many queries: the search
     and legality kernels are otherwise loaded only by a call large enough to pay numba's
     start-up, so small queries would run the interpreted or numpy versions (same answers,
-    slower). True if all three loaded."""
+    slower). Also imports what the local repair needs (scipy.optimize). True if all
+    three kernels loaded."""
+    import scipy.optimize  # noqa: F401 - the repair's dual test (nnls): ~0.2 s to import once
+
     from planner.routing import chain_socp, fastsearch
     from planner.rules import legality_kernel
 

@@ -17,7 +17,7 @@ import numpy as np
 
 from graphs.astar import astar_members_h, dist_to_goal
 
-__all__ = ["MIN_EDGES_TO_LOAD", "as_lists", "search", "to_goal", "warm"]
+__all__ = ["MIN_EDGES_TO_LOAD", "as_lists", "compiled_for", "search", "to_goal", "warm"]
 
 #: Graph size (memberships) from which a search loads the compiled kernel even in a fresh
 #: process (~10,000 random boxes).
@@ -63,6 +63,12 @@ def _runtime(A, compiled):
     if compiled and _build() is None:
         raise RuntimeError("numba is not available")
     return compiled
+
+
+def compiled_for(A) -> bool:
+    """Will ``search`` / ``to_goal`` on ``A`` run compiled (by default)? Loads the kernel when
+    the graph is large enough to pay for it (``MIN_EDGES_TO_LOAD``)."""
+    return _runtime(A, None)
 
 
 def _reverse_transfers(A):

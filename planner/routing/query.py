@@ -32,13 +32,29 @@ from planner.routing import fastsearch
 __all__ = ["QueryGraph", "inside_shrunk"]
 
 
-def _pos_tuples(A) -> list:
-    """``A.pos`` as a list of (x, y, z) float tuples, mm: cached on ``A`` (read-only, shared
-    by every query; the accessors and lengths read single points, which numpy makes slow)."""
+class _PosTuples:
+    """``A.pos[i]`` as an (x, y, z) float tuple, mm, converted on first use and kept on ``A``
+    (read-only, shared by every query): the accessors and lengths read single points, which
+    numpy makes slow, and converting the whole graph up front cost the first query on a
+    10,000-box graph ~0.1 s for the few dozen nodes a query reads."""
+
+    __slots__ = ("_pos", "_memo")
+
+    def __init__(self, pos: np.ndarray):
+        self._pos = pos
+        self._memo: dict = {}
+
+    def __getitem__(self, i: int) -> tuple:
+        hit = self._memo.get(i)
+        if hit is None:
+            hit = self._memo[i] = tuple(self._pos[i].tolist())
+        return hit
+
+
+def _pos_tuples(A) -> _PosTuples:
     hit = A._cache.get("pos_tuples")
     if hit is None:
-        hit = list(map(tuple, A.pos.tolist()))
-        A._cache["pos_tuples"] = hit
+        hit = A._cache["pos_tuples"] = _PosTuples(A.pos)
     return hit
 
 
@@ -326,10 +342,15 @@ class QueryGraph:
             np.array([v for v in self.s_nbr.tolist() if v not in s_drop], dtype=np.int64)
         hg = self._exact_h(A, P, h_radius) if exact_h and not self.moved else None
         path = fastsearch.search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct, hidden_keys,
-                                 lists=self.rg.lists(A), hg=hg)
+                                 lists=self._lists(A), hg=hg)
         if not path:
             raise nx.NetworkXNoPath("no route from 'start' to 'goal'")
         return [self.name(i) for i in path]
+
+    def _lists(self, A):
+        """``A``'s arrays as Python lists for the interpreted search, or None when the compiled
+        one runs (the lists of a 10,000-box graph cost ~0.2 s to make, once per graph)."""
+        return None if fastsearch.compiled_for(A) else self.rg.lists(A)
 
     def _columns(self) -> tuple:
         """(px, py, pz): (n + 2,) float mm each, the nodes at their current positions (the
@@ -355,7 +376,7 @@ class QueryGraph:
         hit = self._h_cache.get(A.pruned)
         if hit is None or hit[0] < radius:
             hit = (radius, fastsearch.to_goal(A, P, self.g_in, radius=radius,
-                                              lists=self.rg.lists(A)))
+                                              lists=self._lists(A)))
             self._h_cache[A.pruned] = hit
         return hit[1]
 

@@ -1282,14 +1282,19 @@ def _lower_bound(rg: RouteGraph, G: QueryGraph, path: list) -> float:
     total = float(sum(math.dist(P[a], P[b]) for a, b in zip(fixed, fixed[1:])))
     if len(fixed) == len(path):
         return total
-    O, R, D = rg._once("box_lists", lambda: (rg.wset.origins.tolist(),
-                                              rg.wset.rotations.tolist(), rg.wset.dims.tolist()))
-    pos = rg.wset.position_of
+    # Per box, its (origin, rotation, dims) as Python lists, converted when first read (a
+    # query reads a few dozen boxes; the whole 10,000-box set cost the first query ~0.1 s).
+    boxes = rg._once("box_lists", dict)
+    w = rg.wset
+    pos = w.position_of
 
     def to_box(x, b):
         # Distance from x to box b: x in the box frame (R's columns are the local axes),
         # minus its clamp to [0, d].
-        o, r, d = O[b], R[b], D[b]
+        hit = boxes.get(b)
+        if hit is None:
+            hit = boxes[b] = (w.origins[b].tolist(), w.rotations[b].tolist(), w.dims[b].tolist())
+        o, r, d = hit
         s = 0.0
         for c in range(3):
             u = (r[0][c] * x[0] + r[1][c] * x[1] + r[2][c] * x[2]) \
