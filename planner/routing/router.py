@@ -1330,25 +1330,49 @@ def _lower_bound(rg: RouteGraph, G: QueryGraph, path: list) -> float:
     return out
 
 
+class _LazyRows:
+    """Row i of a per-box table, made by ``make(i)`` when first read and kept: a query reads a
+    few dozen boxes, and converting a whole 10,000-box set up front cost its first query
+    ~0.1 s per table."""
+
+    __slots__ = ("_make", "_memo")
+
+    def __init__(self, make):
+        self._make = make
+        self._memo: dict = {}
+
+    def __getitem__(self, i):
+        hit = self._memo.get(i)
+        if hit is None:
+            hit = self._memo[i] = self._make(i)
+        return hit
+
+
 def _box_lists(rg: RouteGraph):
-    """(origins, rotations, dims) of the set as nested float lists (``inside_shrunk``'s
-    tables), built once per graph."""
+    """(origins, rotations, dims) of the set as nested float lists per box (``inside_shrunk``'s
+    tables), each box converted when first read; one set of tables per graph."""
     w = rg.wset
-    return rg._once("box_lists", lambda: (w.origins.tolist(), w.rotations.tolist(),
-                                          w.dims.tolist()))
+    return rg._once("box_lists", lambda: (_LazyRows(lambda i: w.origins[i].tolist()),
+                                          _LazyRows(lambda i: w.rotations[i].tolist()),
+                                          _LazyRows(lambda i: w.dims[i].tolist())))
 
 
 def _box_columns(rg: RouteGraph):
     """Per box (position): its local axes as float triples (R's columns) and each axis' dot
     with the origin — ``to_box``'s constants, in the order it used to compute them (the same
-    floats), and the dims; plain lists, built once per graph."""
-    def make():
-        cols, ro = [], []
-        for r, o in zip(rg.wset.rotations.tolist(), rg.wset.origins.tolist()):
-            cols.append(tuple((r[0][c], r[1][c], r[2][c]) for c in range(3)))
-            ro.append(tuple(r[0][c] * o[0] + r[1][c] * o[1] + r[2][c] * o[2] for c in range(3)))
-        return cols, ro, rg.wset.dims.tolist()
-    return rg._once("box_columns", make)
+    floats), and the dims; plain lists, each box converted when first read, per graph."""
+    w = rg.wset
+
+    def cols(b):
+        r = w.rotations[b].tolist()
+        return tuple((r[0][c], r[1][c], r[2][c]) for c in range(3))
+
+    def ro(b):
+        r, o = w.rotations[b].tolist(), w.origins[b].tolist()
+        return tuple(r[0][c] * o[0] + r[1][c] * o[1] + r[2][c] * o[2] for c in range(3))
+
+    return rg._once("box_columns", lambda: (_LazyRows(cols), _LazyRows(ro),
+                                            _LazyRows(lambda b: w.dims[b].tolist())))
 
 
 def _lower_bound_of(rg: RouteGraph, G, path: list, memo) -> float:
