@@ -45,7 +45,7 @@ import numpy as np
 from planner.model import jit
 
 __all__ = ["FAILED_CHOLESKY", "FAILED_CONE", "MAX_ITER", "MAX_ITER_REACHED", "SOLVED",
-           "kernel_available", "loaded", "solve_chain", "warm"]
+           "kernel_available", "loaded", "solve_chain", "solve_polyline", "warm"]
 
 #: Status codes of ``solve_chain`` (the worst over the runs).
 SOLVED, MAX_ITER_REACHED, FAILED_CONE, FAILED_CHOLESKY = 0, 1, 2, 3
@@ -61,13 +61,14 @@ REFINE_BELOW = 1e-3
 STEP = 0.99
 
 _KERNEL = None
+_POLYLINE = None  # the compiled ``_polyline`` (crossing.shortest_polyline's one call)
 _PARTS: dict = {}  # the compiled pieces, for the tests of the Newton solve
 
 
 def _build():
     """Load (from numba's cache) or compile the kernel (``planner.model.jit``); None when numba
     cannot be imported (crossing.py then uses Clarabel)."""
-    global _KERNEL
+    global _KERNEL, _POLYLINE
     if _KERNEL is not None:
         return _KERNEL
     from planner.routing import chain_socp_kernel as kern
@@ -84,6 +85,9 @@ def _build():
     b1 = np.ones((1, 6))
     kern._solve(P, np.array([False, True, False]), A1, b1, np.zeros(3), 0.0, np.zeros((1, 3)),
                 np.zeros(4, np.int64), MAX_ITER, 1e-10)
+    kern._polyline(P, np.array([False, True, False]), A1, b1, 0.0, np.empty((3, 3)), np.empty(4),
+                   MAX_ITER, 1e-10)
+    _POLYLINE = kern._polyline
     _KERNEL = kern._solve
     return _KERNEL
 
@@ -128,3 +132,24 @@ def solve_chain(P, free, HA, Hb, tol: float, max_iter: int = MAX_ITER, *, shift=
     sh = np.zeros(3) if shift is None else c(shift, dtype=np.float64)
     status = int(kern(P, free, HA, Hb, sh, float(tighten), X, info, int(max_iter), float(tol)))
     return X, status, info
+
+
+def solve_polyline(P0, free, HA, Hb, tol: float, tighten: float, max_iter: int = MAX_ITER):
+    """``solve_chain`` with the caller's arithmetic around it, in one compiled call, or None
+    when numba is unavailable: P0 (n, 3) float64 mm the corners (NOT centred: the kernel
+    centres them on their mean), free (n,) bool, HA (nf, h, 3), Hb (nf, h) the free corners'
+    half-spaces (tightened by ``tighten`` mm for the solve only). Returns (out (n, 3) mm: P0
+    with the free corners moved to the optimum, status, start length mm, length of out mm,
+    the largest violation ``HA . out - Hb`` of the untightened half-spaces (mm times |row|;
+    -inf when there are none), the corner index where it first occurs). Only ``status ==
+    SOLVED`` makes out meaningful."""
+    kern = _POLYLINE if _POLYLINE is not None else (_build() and _POLYLINE)
+    if kern is None:
+        return None
+    c = np.ascontiguousarray  # no copy when the array is already right (the router's are)
+    P0 = c(P0, dtype=np.float64)
+    out = np.empty((len(P0), 3))
+    fl = np.empty(4)
+    status = int(kern(P0, c(free, dtype=np.bool_), c(HA, dtype=np.float64), c(Hb, dtype=np.float64),
+                      float(tighten), out, fl, int(max_iter), float(tol)))
+    return out, status, float(fl[0]), float(fl[1]), float(fl[2]), int(fl[3])

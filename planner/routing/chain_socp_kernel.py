@@ -12,7 +12,7 @@ from planner.routing.chain_socp import REFINE, REFINE_BELOW, STEP
 
 #: what ``chain_socp._build`` compiles, callees first (numba resolves each callee among this
 #: module's globals when it compiles the caller)
-COMPILED = ("_gt", "_g", "_chol3", "_cholsolve3", "_factor", "_winv", "_kkt", "_kkt_ref", "_soc_step", "_max_step", "_shift_in", "_nt_scaling", "_run", "_solve")
+COMPILED = ("_gt", "_g", "_chol3", "_cholsolve3", "_factor", "_winv", "_kkt", "_kkt_ref", "_soc_step", "_max_step", "_shift_in", "_nt_scaling", "_run", "_solve", "_npsum", "_polyline")
 
 
 def _gt(A, yl, yc, off, out_x, out_t):  # pragma: no cover - compiled
@@ -671,3 +671,91 @@ def _solve(P, free, HA, Hb, shift, tighten, X, info, max_iter, tol):  # pragma: 
         j0 += m
         k = k1 + 1
     return info[0]
+
+def _npsum(a):  # pragma: no cover - compiled
+    """sum(a) in numpy's order (its pairwise sum: sequential below 8 terms, 8 interleaved
+    partial sums up to 128), so lengths match ``crossing._length`` to the last bit; above 128
+    terms (a chain no router makes) the 8 partial sums run over all of a (ulp-level apart)."""
+    n = a.shape[0]
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += a[i]
+        return res
+    r0, r1, r2, r3 = a[0], a[1], a[2], a[3]
+    r4, r5, r6, r7 = a[4], a[5], a[6], a[7]
+    i = 8
+    while i < n - (n % 8):
+        r0 += a[i]
+        r1 += a[i + 1]
+        r2 += a[i + 2]
+        r3 += a[i + 3]
+        r4 += a[i + 4]
+        r5 += a[i + 5]
+        r6 += a[i + 6]
+        r7 += a[i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[i]
+        i += 1
+    return res
+
+def _polyline(P0, free, HA, Hb, tighten, out, fl, max_iter, tol):  # pragma: no cover
+    """``crossing.shortest_polyline``'s arithmetic around ``_solve`` in one call (each numpy
+    call it replaces cost about as much as a solver iteration): the centring shift (P0's
+    mean, summed in corner order like numpy's ``mean(axis=0)``), the solve, out (n, 3) = P0
+    with the free corners replaced by the optimum (the fixed ones copied, not shifted and
+    back), and fl (4,) = (length of P0, length of out, the largest violation
+    ``HA[j] . out_j - Hb[j]`` of the UNtightened half-spaces, -inf when there are none, the
+    corner index of its first occurrence). Returns the status of ``_solve``."""
+    n = P0.shape[0]
+    nf = HA.shape[0]
+    shift = np.zeros(3)
+    for k in range(n):
+        for c in range(3):
+            shift[c] += P0[k, c]
+    for c in range(3):
+        shift[c] /= n
+    P = np.empty((n, 3))
+    for k in range(n):
+        for c in range(3):
+            P[k, c] = P0[k, c] - shift[c]
+    X = np.zeros((nf, 3))
+    info = np.zeros(4, dtype=np.int64)
+    st = _solve(P, free, HA, Hb, shift, tighten, X, info, max_iter, tol)
+    j = 0
+    worst = -np.inf
+    kw = -1
+    for k in range(n):
+        if free[k]:
+            for c in range(3):
+                out[k, c] = X[j, c] + shift[c]
+            for i in range(HA.shape[1]):
+                v = (HA[j, i, 0] * out[k, 0] + HA[j, i, 1] * out[k, 1]
+                     + HA[j, i, 2] * out[k, 2]) - Hb[j, i]
+                if v > worst:
+                    worst = v
+                    kw = k
+            j += 1
+        else:
+            for c in range(3):
+                out[k, c] = P0[k, c]
+    s0 = np.empty(max(n - 1, 0))
+    s1 = np.empty(max(n - 1, 0))
+    for k in range(n - 1):
+        a0 = P0[k + 1, 0] - P0[k, 0]
+        a1 = P0[k + 1, 1] - P0[k, 1]
+        a2 = P0[k + 1, 2] - P0[k, 2]
+        s0[k] = np.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+        a0 = out[k + 1, 0] - out[k, 0]
+        a1 = out[k + 1, 1] - out[k, 1]
+        a2 = out[k + 1, 2] - out[k, 2]
+        s1[k] = np.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    l0 = _npsum(s0)
+    l1 = _npsum(s1)
+    fl[0] = l0
+    fl[1] = l1
+    fl[2] = worst
+    fl[3] = kw
+    return st

@@ -242,57 +242,66 @@ def shortest_polyline(points, free, halfspaces, *, max_iter: int = 100,
     n = len(P0)
     if free.shape != (n,):
         raise ValueError(f"free must have shape ({n},), got {free.shape}")
-    start_len = _length(P0)
     if not free.any() or n < 2:
-        return PolylineResult(P0.copy(), start_len, False, "no free corner")
+        return PolylineResult(P0.copy(), _length(P0), False, "no free corner")
     if solver not in ("auto", "compiled", "clarabel"):
         raise ValueError(f"solver must be 'auto', 'compiled' or 'clarabel', got {solver!r}")
-    shift = P0.mean(axis=0)  # centre the data: better conditioned for the solver
-    P = P0 - shift
     fk = np.flatnonzero(free)
     HA, Hb = _stacked(halfspaces, fk)
-    # The half-spaces, centred, are tightened by TIGHTEN_MM of distance (rows of A need not be
-    # unit normals): Hb - HA . shift - TIGHTEN_MM |A row| (the compiled solver forms it itself).
-    x, status, compiled = None, "", False
+    status = ""
     if solver != "clarabel":
         from planner.routing import chain_socp
 
-        got = chain_socp.solve_chain(P, free, HA, Hb, SOLVER_TOL, shift=shift, tighten=TIGHTEN_MM)
+        # One compiled call: the centring, the solve (half-spaces tightened by TIGHTEN_MM), the
+        # corners put back, the lengths and the feasibility check against the UNtightened
+        # half-spaces; the same decisions as the Clarabel branch below.
+        got = chain_socp.solve_polyline(P0, free, HA, Hb, SOLVER_TOL, TIGHTEN_MM)
         if got is not None and got[1] == chain_socp.SOLVED:
-            x, status, compiled = got[0], "Solved", True
+            out, _, start_len, length, worst, k = got
+            if not worst > 0.0:
+                return _judged(P0, out, length, start_len, len(fk), start_feasible, "Solved")
+            if solver == "compiled":
+                return PolylineResult(P0.copy(), start_len, False,
+                                      f"fallback: solver point {k} infeasible (Solved)")
+            # A corner outside its region (never seen): Clarabel answers, and says so.
+            status = f" (compiled solver: point {k} infeasible; Clarabel used)"
         else:
             why = "numba not available" if got is None else chain_socp.STATUS_NAMES[got[1]]
             if solver == "compiled":
-                return PolylineResult(P0.copy(), start_len, False,
+                return PolylineResult(P0.copy(), _length(P0), False,
                                       f"fallback: compiled solver {why}")
             # The kernel gave up (or numba is missing): Clarabel answers, and says so.
             status = f" (compiled solver: {why}; Clarabel used)"
-    while True:
-        if x is None:
-            bt = Hb - HA @ shift - TIGHTEN_MM * np.sqrt(np.einsum("fhc,fhc->fh", HA, HA))
-            x, st = _clarabel_corners(P, free, fk, HA, bt, max_iter)
-            if x is None:
-                return PolylineResult(P0.copy(), start_len, False, st + status)
-            status = st + status
-        out = P0.copy()  # the fixed corners exactly as given (not shifted and back)
-        out[free] = x + shift
-        # The solver saw every half-space tightened by TIGHTEN_MM, so its noise (~1e-10 mm)
-        # cannot take a corner out of the true region. A solved corner is never moved back
-        # towards its starting point (that pull-back once undid the whole optimisation when
-        # the starting points lay on the faces); a corner still outside is a solver failure
-        # (the compiled solver's, never seen, hands over to Clarabel in "auto").
-        viol = np.einsum("fhc,fc->fh", HA, out[fk]) - Hb
-        if not (viol.size and viol.max() > 0.0):
-            break
+    start_len = _length(P0)
+    shift = P0.mean(axis=0)  # centre the data: better conditioned for the solver
+    P = P0 - shift
+    # The half-spaces, centred, are tightened by TIGHTEN_MM of distance (rows of A need not be
+    # unit normals): Hb - HA . shift - TIGHTEN_MM |A row|.
+    bt = Hb - HA @ shift - TIGHTEN_MM * np.sqrt(np.einsum("fhc,fhc->fh", HA, HA))
+    x, st = _clarabel_corners(P, free, fk, HA, bt, max_iter)
+    if x is None:
+        return PolylineResult(P0.copy(), start_len, False, st + status)
+    status = st + status
+    out = P0.copy()  # the fixed corners exactly as given (not shifted and back)
+    out[free] = x + shift
+    # The solver saw every half-space tightened by TIGHTEN_MM, so its noise (~1e-10 mm)
+    # cannot take a corner out of the true region. A solved corner is never moved back
+    # towards its starting point (that pull-back once undid the whole optimisation when
+    # the starting points lay on the faces); a corner still outside is a solver failure.
+    viol = np.einsum("fhc,fc->fh", HA, out[fk]) - Hb
+    if viol.size and viol.max() > 0.0:
         k = int(fk[int(np.argmax(viol.max(axis=1)))])
-        if compiled and solver == "auto":
-            x, status, compiled = None, f" (compiled solver: point {k} infeasible; Clarabel used)", False
-            continue
         return PolylineResult(P0.copy(), start_len, False,
                               f"fallback: solver point {k} infeasible ({status})")
-    length = _length(out)
+    return _judged(P0, out, _length(out), start_len, len(fk), start_feasible, status)
+
+
+def _judged(P0, out, length: float, start_len: float, nf: int, start_feasible: bool,
+            status: str) -> PolylineResult:
+    """The result for a feasible optimum ``out`` (n, 3) mm of length mm: with
+    ``start_feasible``, one longer than the starting corners P0 (start_len mm) is refused."""
     if start_feasible and length > start_len:
-        if length <= start_len * (1.0 + 1e-7) + 4.0 * TIGHTEN_MM * int(free.sum()):
+        if length <= start_len * (1.0 + 1e-7) + 4.0 * TIGHTEN_MM * nf:
             # A hair above (interior point, the tightened faces): the start was already optimal.
             return PolylineResult(P0.copy(), start_len, True, f"{status} (starting corners optimal)")
         return PolylineResult(P0.copy(), start_len, False,

@@ -240,10 +240,10 @@ def test_kernel_failure_falls_back_to_clarabel(monkeypatch):
     P, free, hs = _random_chain(rng, 8, all_free_ok=False)
     ref = shortest_polyline(P, free, hs, solver="clarabel")
 
-    def gives_up(P, free, HA, Hb, tol, max_iter=chain_socp.MAX_ITER, **kw):
-        return np.zeros((HA.shape[0], 3)), chain_socp.MAX_ITER_REACHED, np.zeros(4, np.int64)
+    def gives_up(P0, free, HA, Hb, tol, tighten, max_iter=chain_socp.MAX_ITER):
+        return np.zeros((len(P0), 3)), chain_socp.MAX_ITER_REACHED, 0.0, 0.0, -np.inf, -1
 
-    monkeypatch.setattr(chain_socp, "solve_chain", gives_up)
+    monkeypatch.setattr(chain_socp, "solve_polyline", gives_up)
     res = shortest_polyline(P, free, hs)
     assert res.refined and "Clarabel used" in res.status and "max iterations" in res.status
     assert res.length == ref.length
@@ -255,3 +255,27 @@ def test_kernel_failure_falls_back_to_clarabel(monkeypatch):
 
 def test_warm_and_loaded():
     assert chain_socp.warm() and chain_socp.loaded()
+
+
+def test_solve_polyline_matches_numpy_around_solve_chain():
+    """The one-call path (centring, solve, corners put back, lengths, violation of the
+    untightened half-spaces) against the same steps done in numpy around ``solve_chain``."""
+    rng = np.random.default_rng(11)
+    for trial in range(4):
+        P, free, hs = _random_chain(rng, 9, all_free_ok=trial % 2 == 0)
+        fk = np.flatnonzero(free)
+        HA = np.stack([hs[k][0] for k in fk])
+        Hb = np.stack([hs[k][1] for k in fk])
+        out, status, l0, l1, worst, kw = chain_socp.solve_polyline(P, free, HA, Hb, 1e-10, 1e-6)
+        shift = P.mean(axis=0)
+        X, st2, _ = chain_socp.solve_chain(P - shift, free, HA, Hb, 1e-10, shift=shift, tighten=1e-6)
+        assert status == st2 == chain_socp.SOLVED
+        want = P.copy()
+        want[free] = X + shift
+        assert np.abs(out - want).max() <= 1e-12 * (1 + np.abs(P).max())
+        assert np.array_equal(out[~free], P[~free])
+        seg = lambda Q: np.linalg.norm(np.diff(Q, axis=0), axis=1).sum()  # noqa: E731
+        assert abs(l0 - seg(P)) <= 1e-12 * seg(P) and abs(l1 - seg(want)) <= 1e-12 * seg(want)
+        viol = np.einsum("fhc,fc->fh", HA, want[fk]) - Hb
+        assert abs(worst - viol.max()) <= 1e-9 and kw == fk[np.argmax(viol.max(axis=1))]
+        assert worst < 0.0  # the tightened solve keeps every corner strictly inside
