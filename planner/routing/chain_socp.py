@@ -75,7 +75,7 @@ def _build():
 
     # error_model="numpy": a division by zero gives inf / NaN (caught by the finiteness test, a
     # failure status) instead of raising out of compiled code, and keeps loops branch-free.
-    if not jit.compile_globals(vars(kern), kern.COMPILED, inline=kern.INLINED, error_model="numpy"):
+    if not jit.compile_globals(vars(kern), kern.COMPILED, error_model="numpy"):
         return None
     _PARTS.update(g=kern._g, gt=kern._gt, factor=kern._factor, kkt=kern._kkt, run=kern._run)
     # One tiny call loads the cached machine code (or compiles it, once after an install), so

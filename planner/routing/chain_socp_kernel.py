@@ -12,12 +12,7 @@ from planner.routing.chain_socp import REFINE, REFINE_BELOW, STEP
 
 #: what ``chain_socp._build`` compiles, callees first (numba resolves each callee among this
 #: module's globals when it compiles the caller)
-COMPILED = ("_gt", "_g", "_chol3", "_cholsolve3", "_cone_scales", "_factor", "_winv", "_kkt", "_kkt_ref", "_soc_step", "_max_step", "_shift_in", "_nt_scaling", "_run", "_solve", "_npsum", "_polyline")
-#: the small leaf functions, inlined into their callers by numba (inline="always"): a call of a
-#: compiled function costs an atomic reference-count update per array argument, which was ~1/8
-#: of the solver's time; the large functions stay calls (inlining them all would multiply the
-#: compile time, ~3 min, for a few per cent more).
-INLINED = ("_gt", "_g", "_chol3", "_cholsolve3", "_cone_scales", "_winv", "_soc_step", "_max_step")
+COMPILED = ("_gt", "_g", "_chol3", "_cholsolve3", "_factor", "_winv", "_kkt", "_kkt_ref", "_soc_step", "_max_step", "_shift_in", "_nt_scaling", "_run", "_solve", "_npsum", "_polyline")
 
 
 def _gt(A, yl, yc, off, out_x, out_t):  # pragma: no cover - compiled
@@ -89,30 +84,20 @@ def _cholsolve3(L, j, r0, r1, r2):  # pragma: no cover - compiled
     o0 = (y0 - L[j, 1, 0] * o1 - L[j, 2, 0] * o2) * L[j, 0, 0]
     return o0, o1, o2
 
-def _factor(A, Hl, wbar, es, off, D, B, L, C, v6):  # pragma: no cover - compiled
+def _factor(A, Hl, wbar, eta, off, D, B, L, C, v6):  # pragma: no cover - compiled
     """The reduced Newton matrix G^T H G with the t's eliminated, block-tridiagonal: D (m,
     3, 3) diagonal blocks, B (m, 3, 3) the block between corners j and j + 1; factored
     by block Cholesky into L (m, 3, 3) (factors of the Schur complements D'_j) and C
     (m, 3, 3) = D'_j^-1 B_j. False when a pivot block is not positive definite."""
     m, h = A.shape[0], A.shape[1]
     nt = wbar.shape[0]
-    # Only the lower triangle of D is formed (``_chol3`` reads nothing else); each entry is
-    # summed over the rows in the same order as a full 3 x 3 loop would.
     for j in range(m):
-        d00 = d10 = d11 = d20 = d21 = d22 = 0.0
-        for i in range(h):
-            a0, a1, a2 = A[j, i, 0], A[j, i, 1], A[j, i, 2]
-            hl = Hl[j, i]
-            d00 += hl * a0 * a0
-            d10 += hl * a1 * a0
-            d11 += hl * a1 * a1
-            d20 += hl * a2 * a0
-            d21 += hl * a2 * a1
-            d22 += hl * a2 * a2
-        D[j, 0, 0], D[j, 1, 0], D[j, 1, 1] = d00, d10, d11
-        D[j, 2, 0], D[j, 2, 1], D[j, 2, 2] = d20, d21, d22
         for p in range(3):
             for q in range(3):
+                acc = 0.0
+                for i in range(h):
+                    acc += Hl[j, i] * A[j, i, p] * A[j, i, q]
+                D[j, p, q] = acc
                 B[j, p, q] = 0.0
     for k in range(nt):
         # The t-eliminated cone block Gamma - beta beta^T / alpha of H = eta^-2 (2 v v^T - J)
@@ -121,28 +106,23 @@ def _factor(A, Hl, wbar, es, off, D, B, L, C, v6):  # pragma: no cover - compile
         # (w0 ~ 1e4 there), and the matrix would stop being positive definite.
         u = k + off
         w1n = np.sqrt(wbar[k, 1] ** 2 + wbar[k, 2] ** 2 + wbar[k, 3] ** 2)
-        ie2 = es[k, 1]
+        ie2 = 1.0 / (eta[k] * eta[k])
         small = 1.0 / (wbar[k, 0] ** 2 + w1n * w1n)
-        # w = w1 / |w1|: three divisions per cone, not one per entry of the 3 x 3 block.
-        w0_ = w1_ = w2_ = 0.0
-        if w1n > 0.0:
-            w0_, w1_, w2_ = wbar[k, 1] / w1n, wbar[k, 2] / w1n, wbar[k, 3] / w1n
         for p in range(3):
-            wp = w0_ if p == 0 else (w1_ if p == 1 else w2_)
+            wp = wbar[k, 1 + p] / w1n if w1n > 0.0 else 0.0
             for q in range(3):
-                wq = w0_ if q == 0 else (w1_ if q == 1 else w2_)
+                wq = wbar[k, 1 + q] / w1n if w1n > 0.0 else 0.0
                 s = ie2 * ((1.0 if p == q else 0.0) - wp * wq + small * wp * wq)
-                if q <= p:
-                    if u >= 0:
-                        D[u, p, q] += s
-                    if u + 1 < m:
-                        D[u + 1, p, q] += s
+                if u >= 0:
+                    D[u, p, q] += s
+                if u + 1 < m:
+                    D[u + 1, p, q] += s
                 if u >= 0 and u + 1 < m:
                     B[u, p, q] = -s
     for j in range(m):
-        if j > 0:  # D'_j = D_j - B_{j-1}^T D'_{j-1}^-1 B_{j-1} (lower triangle)
+        if j > 0:  # D'_j = D_j - B_{j-1}^T D'_{j-1}^-1 B_{j-1}
             for p in range(3):
-                for q in range(p + 1):
+                for q in range(3):
                     acc = 0.0
                     for r in range(3):
                         acc += B[j - 1, r, p] * C[j - 1, r, q]
@@ -157,16 +137,7 @@ def _factor(A, Hl, wbar, es, off, D, B, L, C, v6):  # pragma: no cover - compile
                 C[j, 2, q] = o2
     return True
 
-def _cone_scales(wbar, eta, es, k):  # pragma: no cover - compiled
-    """es[k] = (1 / eta, 1 / eta^2, w0^2 + |w1|^2, alpha = (w0^2 + |w1|^2) / eta^2) of cone k's
-    scaling (eta a scalar): computed once per iteration, read by every W^-1 product and
-    Newton solve of that iteration (each recomputed them, a division each, before)."""
-    es[k, 0] = 1.0 / eta
-    es[k, 1] = 1.0 / (eta * eta)
-    es[k, 2] = wbar[k, 0] ** 2 + (wbar[k, 1] ** 2 + wbar[k, 2] ** 2 + wbar[k, 3] ** 2)
-    es[k, 3] = es[k, 1] * es[k, 2]
-
-def _winv(iwl, wbar, es, vl, vc, outl, outc):  # pragma: no cover - compiled
+def _winv(iwl, wbar, eta, vl, vc, outl, outc):  # pragma: no cover - compiled
     """out = W^-1 v: iwl v on the half-spaces (iwl = sqrt(z / s)), eta^-1 J Wbar J v per cone (W^-1 is
     never formed, and neither is W^T W, whose condition number ~ 1 / mu^2 would exhaust
     double precision long before the tolerance)."""
@@ -177,20 +148,20 @@ def _winv(iwl, wbar, es, vl, vc, outl, outc):  # pragma: no cover - compiled
     for k in range(vc.shape[0]):
         w0 = wbar[k, 0]
         dot = wbar[k, 1] * vc[k, 1] + wbar[k, 2] * vc[k, 2] + wbar[k, 3] * vc[k, 3]
-        ie = es[k, 0]
+        ie = 1.0 / eta[k]
         outc[k, 0] = ie * (w0 * vc[k, 0] - dot)
         f = vc[k, 0] - dot / (1.0 + w0)
         for c in range(1, 4):
             outc[k, c] = ie * (vc[k, c] - f * wbar[k, c])
 
-def _kkt(A, iwl, wbar, es, L, C, off, bxx, bxt, bzl, bzc, dx, dt, dzl, dzc, wl, wc, rt,
+def _kkt(A, iwl, wbar, eta, L, C, off, bxx, bxt, bzl, bzc, dx, dt, dzl, dzc, wl, wc, rt,
          v6):  # pragma: no cover - compiled
     """Solve the scaled Newton system [0 G~^T; G~ -I] [dz; dy~] = [bx; bz~], G~ = W^-1 G,
     with the factored reduced matrix: (G~^T G~) dz = bx + G~^T bz~ (the t's eliminated
     first), then dy~ = G~ dz - bz~. bz~ is given scaled; dy~ comes out scaled."""
     m = A.shape[0]
     nt = wbar.shape[0]
-    _winv(iwl, wbar, es, bzl, bzc, wl, wc)
+    _winv(iwl, wbar, eta, bzl, bzc, wl, wc)
     _gt(A, wl, wc, off, dx, rt)  # dx holds the right-hand side r_x for now
     for j in range(m):
         for c in range(3):
@@ -199,7 +170,8 @@ def _kkt(A, iwl, wbar, es, L, C, off, bxx, bxt, bzl, bzc, dx, dt, dzl, dzc, wl, 
         rt[k] += bxt[k]
         u = k + off
         # t-row of G~^T G~: alpha = |W^-1 e0|^2, beta = (W^-1 e0)^T W^-1 [0; I].
-        f = rt[k] * (-2.0 * wbar[k, 0]) / es[k, 2]  # beta_c = f' w_c
+        w1n2 = wbar[k, 1] ** 2 + wbar[k, 2] ** 2 + wbar[k, 3] ** 2
+        f = rt[k] * (-2.0 * wbar[k, 0]) / (wbar[k, 0] ** 2 + w1n2)  # beta_c = f' w_c
         for c in range(3):
             if u + 1 < m:
                 dx[u + 1, c] -= f * wbar[k, 1 + c]
@@ -223,8 +195,9 @@ def _kkt(A, iwl, wbar, es, L, C, off, bxx, bxt, bzl, bzc, dx, dt, dzl, dzc, wl, 
         dx[j, 2] = o2
     for k in range(nt):
         u = k + off
-        ie2 = es[k, 1]
-        alpha = es[k, 3]
+        w1n2 = wbar[k, 1] ** 2 + wbar[k, 2] ** 2 + wbar[k, 3] ** 2
+        ie2 = 1.0 / (eta[k] * eta[k])
+        alpha = ie2 * (wbar[k, 0] ** 2 + w1n2)
         acc = rt[k]
         for c in range(3):
             dv = dx[u + 1, c] if u + 1 < m else 0.0
@@ -232,7 +205,7 @@ def _kkt(A, iwl, wbar, es, L, C, off, bxx, bxt, bzl, bzc, dx, dt, dzl, dzc, wl, 
             acc -= ie2 * (-2.0 * wbar[k, 0] * wbar[k, 1 + c]) * (dv - du)
         dt[k] = acc / alpha
     _g(A, dx, dt, off, wl, wc)
-    _winv(iwl, wbar, es, wl, wc, dzl, dzc)
+    _winv(iwl, wbar, eta, wl, wc, dzl, dzc)
     m_, h = dzl.shape[0], dzl.shape[1]
     for j in range(m_):
         for i in range(h):
@@ -241,7 +214,7 @@ def _kkt(A, iwl, wbar, es, L, C, off, bxx, bxt, bzl, bzc, dx, dt, dzl, dzc, wl, 
         for p in range(4):
             dzc[k, p] -= bzc[k, p]
 
-def _kkt_ref(A, iwl, wbar, es, L, C, off, bxx, bxt, bzl, bzc, dx, dt, dzl, dzc,
+def _kkt_ref(A, iwl, wbar, eta, L, C, off, bxx, bxt, bzl, bzc, dx, dt, dzl, dzc,
              wl, wc, rt, v6, ex, et, ezl, ezc, cx, ctt, czl, czc, rounds):  # pragma: no cover
     """``_kkt`` plus iterative refinement on the scaled system [0 G~^T; G~ -I] (the
     reduced matrix is ill-conditioned near the optimum, ~ 1 / mu, and a solve alone can
@@ -249,7 +222,7 @@ def _kkt_ref(A, iwl, wbar, es, L, C, off, bxx, bxt, bzl, bzc, dx, dt, dzl, dzc,
     and a round that does not shrink the residual is undone."""
     m, h = A.shape[0], A.shape[1]
     nt = wbar.shape[0]
-    _kkt(A, iwl, wbar, es, L, C, off, bxx, bxt, bzl, bzc, dx, dt, dzl, dzc, wl, wc, rt, v6)
+    _kkt(A, iwl, wbar, eta, L, C, off, bxx, bxt, bzl, bzc, dx, dt, dzl, dzc, wl, wc, rt, v6)
     if rounds == 0:
         return
     bn = 0.0
@@ -265,7 +238,7 @@ def _kkt_ref(A, iwl, wbar, es, L, C, off, bxx, bxt, bzl, bzc, dx, dt, dzl, dzc,
     prev = np.inf
     for rnd in range(rounds + 1):
         # e = b - K d with K = [0 G~^T; G~ -I].
-        _winv(iwl, wbar, es, dzl, dzc, wl, wc)
+        _winv(iwl, wbar, eta, dzl, dzc, wl, wc)
         _gt(A, wl, wc, off, ex, et)
         en = 0.0
         for j in range(m):
@@ -276,7 +249,7 @@ def _kkt_ref(A, iwl, wbar, es, L, C, off, bxx, bxt, bzl, bzc, dx, dt, dzl, dzc,
             et[k] = bxt[k] - et[k]
             en = max(en, abs(et[k]))
         _g(A, dx, dt, off, wl, wc)
-        _winv(iwl, wbar, es, wl, wc, ezl, ezc)
+        _winv(iwl, wbar, eta, wl, wc, ezl, ezc)
         for j in range(m):
             for i in range(h):
                 ezl[j, i] = bzl[j, i] - (ezl[j, i] - dzl[j, i])
@@ -299,7 +272,7 @@ def _kkt_ref(A, iwl, wbar, es, L, C, off, bxx, bxt, bzl, bzc, dx, dt, dzl, dzc,
         if en <= 1e-11 * (1.0 + bn) or rnd == rounds:
             break
         prev = en
-        _kkt(A, iwl, wbar, es, L, C, off, ex, et, ezl, ezc, cx, ctt, czl, czc, wl, wc, rt,
+        _kkt(A, iwl, wbar, eta, L, C, off, ex, et, ezl, ezc, cx, ctt, czl, czc, wl, wc, rt,
              v6)
         for j in range(m):
             for c in range(3):
@@ -363,7 +336,7 @@ def _shift_in(sl, sc):  # pragma: no cover - compiled
         for k in range(sc.shape[0]):
             sc[k, 0] += 1.0 + a
 
-def _nt_scaling(sl, sc, zl, zc, iwl, lam_l, ilam_l, wbar, es, lam_c, ljl):
+def _nt_scaling(sl, sc, zl, zc, iwl, lam_l, ilam_l, wbar, eta, lam_c, ljl):
     # pragma: no cover - compiled
     """Nesterov-Todd scaling of (s, z): W z = W^-1 s = lambda. False when a point is not
     in the interior."""
@@ -393,7 +366,7 @@ def _nt_scaling(sl, sc, zl, zc, iwl, lam_l, ilam_l, wbar, es, lam_c, ljl):
             wbar[k, c] = (sc[k, c] / sn - zc[k, c] / zn) / (2.0 * gam)
         # w0 from |w1| (w0^2 - |w1|^2 = 1 exactly: W is then exactly a cone automorphism).
         wbar[k, 0] = np.sqrt(1.0 + wbar[k, 1] ** 2 + wbar[k, 2] ** 2 + wbar[k, 3] ** 2)
-        _cone_scales(wbar, np.sqrt(sn / zn), es, k)
+        eta[k] = np.sqrt(sn / zn)
         # lambda = sqrt(sn zn) (gamma, ((gamma + z0') s1' + (gamma + s0') z1') /
         # (s0' + z0' + 2 gamma)) in the normalised s' = s / sn, z' = z / zn.
         rt_ = np.sqrt(sn * zn)
@@ -455,10 +428,9 @@ def _run(A, b, pl, pr, has_l, has_r, X, max_iter, tol):  # pragma: no cover - co
     lam_l = np.empty((m, h))
     ilam_l = np.empty((m, h))
     wbar = np.zeros((nt, 4))
-    es = np.empty((nt, 4))
+    eta = np.ones(nt)
     for k in range(nt):
         wbar[k, 0] = 1.0
-        _cone_scales(wbar, 1.0, es, k)
     lam_c = np.empty((nt, 4))
     ljl = np.empty(nt)  # lambda^T J lambda = sqrt(s^T J s z^T J z) per cone
     D = np.empty((m, 3, 3))
@@ -480,9 +452,9 @@ def _run(A, b, pl, pr, has_l, has_r, X, max_iter, tol):  # pragma: no cover - co
 
     # Start (CVXOPT): with W = I, the least-squares primal point (x, s = h - G x) and the
     # least-norm dual point (G^T y = -c), each shifted into the cone's interior.
-    if not _factor(A, Hl, wbar, es, off, D, B, L, C, v6):
+    if not _factor(A, Hl, wbar, eta, off, D, B, L, C, v6):
         return 3, 0
-    _kkt(A, iwl, wbar, es, L, C, off, zx, zt, b, hc, x, t, sl, sc, wl, wc, rt, v6)
+    _kkt(A, iwl, wbar, eta, L, C, off, zx, zt, b, hc, x, t, sl, sc, wl, wc, rt, v6)
     for j in range(m):
         for i in range(h):
             sl[j, i] = -sl[j, i]
@@ -491,7 +463,7 @@ def _run(A, b, pl, pr, has_l, has_r, X, max_iter, tol):  # pragma: no cover - co
             sc[k, p] = -sc[k, p]
     bzl[:, :] = 0.0
     bzc[:, :] = 0.0
-    _kkt(A, iwl, wbar, es, L, C, off, zx, ct, bzl, bzc, dx, dt, zl, zc, wl, wc, rt, v6)
+    _kkt(A, iwl, wbar, eta, L, C, off, zx, ct, bzl, bzc, dx, dt, zl, zc, wl, wc, rt, v6)
     _shift_in(sl, sc)
     _shift_in(zl, zc)
 
@@ -555,12 +527,12 @@ def _run(A, b, pl, pr, has_l, has_r, X, max_iter, tol):  # pragma: no cover - co
             return 0, it
         if it == max_iter:
             break
-        if not _nt_scaling(sl, sc, zl, zc, iwl, lam_l, ilam_l, wbar, es, lam_c, ljl):
+        if not _nt_scaling(sl, sc, zl, zc, iwl, lam_l, ilam_l, wbar, eta, lam_c, ljl):
             return 2, it
         for j in range(m):
             for i in range(h):
                 Hl[j, i] = iwl[j, i] * iwl[j, i]
-        if not _factor(A, Hl, wbar, es, off, D, B, L, C, v6):
+        if not _factor(A, Hl, wbar, eta, off, D, B, L, C, v6):
             return 3, it
         mu = gap / deg
         # Refinement only once the gap is small: before, the Newton system is well
@@ -571,7 +543,7 @@ def _run(A, b, pl, pr, has_l, has_r, X, max_iter, tol):  # pragma: no cover - co
                 rxx[j, c] = -rxx[j, c]
         for k in range(nt):
             rxt[k] = -rxt[k]
-        _winv(iwl, wbar, es, rzl, rzc, qzl, qzc)  # W^-1 rz
+        _winv(iwl, wbar, eta, rzl, rzc, qzl, qzc)  # W^-1 rz
         # Predictor (affine): lambda o (ds~ + dz~) = -lambda o lambda, i.e. ds~ = -lambda
         # - dz~ and bz~ = W^-1 (-rz + s) = -W^-1 rz + lambda.
         for j in range(m):
@@ -580,7 +552,7 @@ def _run(A, b, pl, pr, has_l, has_r, X, max_iter, tol):  # pragma: no cover - co
         for k in range(nt):
             for p in range(4):
                 bzc[k, p] = -qzc[k, p] + lam_c[k, p]
-        _kkt_ref(A, iwl, wbar, es, L, C, off, rxx, rxt, bzl, bzc, dx, dt, dzl, dzc,
+        _kkt_ref(A, iwl, wbar, eta, L, C, off, rxx, rxt, bzl, bzc, dx, dt, dzl, dzc,
                  wl, wc, rt, v6, ex, et, ezl, ezc, cx, ctt, czl, czc, rounds)
         for j in range(m):
             for i in range(h):
@@ -627,7 +599,7 @@ def _run(A, b, pl, pr, has_l, has_r, X, max_iter, tol):  # pragma: no cover - co
         for k in range(nt):
             for p in range(4):
                 bzc[k, p] = -qzc[k, p] - uc[k, p]
-        _kkt_ref(A, iwl, wbar, es, L, C, off, rxx, rxt, bzl, bzc, dx, dt, dzl, dzc,
+        _kkt_ref(A, iwl, wbar, eta, L, C, off, rxx, rxt, bzl, bzc, dx, dt, dzl, dzc,
                  wl, wc, rt, v6, ex, et, ezl, ezc, cx, ctt, czl, czc, rounds)
         for j in range(m):
             for i in range(h):
@@ -645,7 +617,7 @@ def _run(A, b, pl, pr, has_l, has_r, X, max_iter, tol):  # pragma: no cover - co
         for k in range(nt):
             for p in range(4):
                 dsc[k, p] = -rzc[k, p] - dsc[k, p]
-        _winv(iwl, wbar, es, dzl, dzc, wl, wc)
+        _winv(iwl, wbar, eta, dzl, dzc, wl, wc)
         a = min(1.0, STEP * min(_max_step(sl, sc, dsl, dsc), _max_step(zl, zc, wl, wc)))
         for j in range(m):
             for c in range(3):

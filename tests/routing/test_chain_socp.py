@@ -202,15 +202,12 @@ def test_block_tridiagonal_newton_solve_matches_dense(ends):
         Winv[m * h + 4 * k:m * h + 4 * k + 4, m * h + 4 * k:m * h + 4 * k + 4] = J @ Wb @ J / eta[k]
     Gs = Winv @ G
     D, B, L, C = (np.empty((m, 3, 3)) for _ in range(4))
-    # The per-cone scales the kernel keeps (1 / eta, 1 / eta^2, w0^2 + |w1|^2, their product).
-    w2 = wbar[:, 0] ** 2 + (wbar[:, 1:] ** 2).sum(1)
-    es = np.c_[1.0 / eta, 1.0 / eta ** 2, w2, w2 / eta ** 2]
-    assert F["factor"](A, 1.0 / wlin ** 2, wbar, es, off, D, B, L, C, np.empty(6))
+    assert F["factor"](A, 1.0 / wlin ** 2, wbar, eta, off, D, B, L, C, np.empty(6))
     bx, bz = rng.normal(size=3 * m + nt), rng.normal(size=m * h + 4 * nt)
     K = np.block([[np.zeros((3 * m + nt,) * 2), Gs.T], [Gs, -np.eye(m * h + 4 * nt)]])
     want = np.linalg.solve(K, np.r_[bx, bz])
     dx, dt, dzl, dzc = np.empty((m, 3)), np.empty(nt), np.empty((m, h)), np.empty((nt, 4))
-    F["kkt"](A, 1.0 / wlin, wbar, es, L, C, off, bx[:3 * m].reshape(m, 3).copy(), bx[3 * m:].copy(),
+    F["kkt"](A, 1.0 / wlin, wbar, eta, L, C, off, bx[:3 * m].reshape(m, 3).copy(), bx[3 * m:].copy(),
              bz[:m * h].reshape(m, h).copy(), bz[m * h:].reshape(nt, 4).copy(), dx, dt, dzl, dzc,
              np.empty((m, h)), np.empty((nt, 4)), np.empty(nt), np.empty(6))
     got = np.r_[dx.ravel(), dt, dzl.ravel(), dzc.ravel()]
