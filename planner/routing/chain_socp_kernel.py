@@ -674,8 +674,9 @@ def _solve(P, free, HA, Hb, shift, tighten, X, info, max_iter, tol):  # pragma: 
 
 def _npsum(a):  # pragma: no cover - compiled
     """sum(a) in numpy's order (its pairwise sum: sequential below 8 terms, 8 interleaved
-    partial sums up to 128), so lengths match ``crossing._length`` to the last bit; above 128
-    terms (a chain no router makes) the 8 partial sums run over all of a (ulp-level apart)."""
+    partial sums up to 128; above, a chain no router makes, the 8 partial sums run over all
+    of a), so a length differs from ``crossing._length``'s by at most what einsum's squared
+    norms do: an ulp or two (3e-16 relative on the router's solves)."""
     n = a.shape[0]
     if n < 8:
         res = 0.0
