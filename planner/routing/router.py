@@ -27,7 +27,8 @@ workspace, or an exit -> linked entry transfer (rule 13.2).
    first route with one of its workspaces avoided, one search each (``_corridor_groups``,
    ``graphs.search.detour_paths``); the k with the smallest lower bounds are solved too.
 3. **Refine**: the crossing points of each candidate are free corners; ``planner.routing.crossing``
-   solves the little SOCP for the shortest polyline through them (Clarabel). The shortest
+   solves the little SOCP for the shortest polyline through them (a compiled interior point,
+   ``chain_socp``; Clarabel as its fallback). The shortest
    refined candidate wins; a solver failure falls back to the representative points
    (``Route.refined`` False, and ``notes`` says why).
 4. **Emit, verify**: corners are rounded to 3 decimals (what the program writes); collinear
