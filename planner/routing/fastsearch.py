@@ -17,7 +17,8 @@ import numpy as np
 
 from graphs.astar import astar_members_h, dist_to_goal
 
-__all__ = ["MIN_EDGES_TO_LOAD", "as_lists", "compiled_for", "search", "to_goal", "warm"]
+__all__ = ["MIN_EDGES_TO_LOAD", "as_lists", "compiled_for", "search", "to_goal", "warm",
+           "work_arrays"]
 
 #: Graph size (memberships) from which a search loads the compiled kernel even in a fresh
 #: process (~10,000 random boxes).
@@ -94,6 +95,13 @@ def _columns(P) -> tuple:
     return P[:, 0].copy(), P[:, 1].copy(), P[:, 2].copy()
 
 
+#: Stand-ins for "no heuristic array" / "no hidden keys": the kernel only reads them, so one
+#: each serves every search (left writable: numba would compile a read-only array as another
+#: signature).
+_NO_HG = np.zeros(1)
+_NO_KEYS = np.zeros(0, dtype=np.int64)
+
+
 def _ones(A) -> np.ndarray:
     """(M,) True: every membership counts; cached on ``A`` (the searches only read it; not
     flagged read-only, which numba would compile as another signature)."""
@@ -135,7 +143,7 @@ def to_goal(A, P, g_in, *, radius: float = math.inf, lists=None,
 
 
 def search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct: bool, hidden_keys=None, *,
-           lists=None, compiled: bool | None = None, hg=None) -> list[int]:
+           lists=None, compiled: bool | None = None, hg=None, work=None) -> list[int]:
     """Node ids of the shortest start -> goal path (start = n, goal = n + 1), [] if none.
 
     A : ``graphs.arrays.PointArrays`` (its pruning masks decide the inside edges)
@@ -146,20 +154,30 @@ def search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct: bool, hidden_keys
         interpreted runtime. compiled : force a runtime (tests); default chooses (module doc).
     hg : optional (n + 2,) heuristic from ``to_goal`` on ``A`` (or a graph containing this
         search's), instead of the straight distance to the goal: same lengths, fewer nodes.
+    work : optional (dist, parent, closed) float64 / int64 / bool (n + 2,) arrays to reuse
+        (``work_arrays``); reset here at C speed, so a caller making many searches on one
+        graph does not allocate three arrays per search. Their contents after the call are
+        this search's and are overwritten by the next.
     """
     n = A.n_nodes
     M = A.n_memberships
     compiled = _runtime(A, compiled)
     use_hg = hg is not None
-    hg = np.zeros(1) if hg is None else np.ascontiguousarray(hg, dtype=np.float64)
+    hg = _NO_HG if hg is None else np.ascontiguousarray(hg, dtype=np.float64)
     if nw_ok is None:
         nw_ok = _ones(A) if M else np.ones(0, dtype=np.bool_)
     if wn_ok is None:
         wn_ok = _ones(A) if M else np.ones(0, dtype=np.bool_)
-    hidden_keys = np.zeros(0, dtype=np.int64) if hidden_keys is None else hidden_keys
-    dist = np.full(n + 2, np.inf)
-    parent = np.full(n + 2, -1, dtype=np.int64)
-    closed = np.zeros(n + 2, dtype=np.bool_)
+    hidden_keys = _NO_KEYS if hidden_keys is None else hidden_keys
+    if work is None:
+        dist = np.full(n + 2, np.inf)
+        parent = np.full(n + 2, -1, dtype=np.int64)
+        closed = np.zeros(n + 2, dtype=np.bool_)
+    else:
+        dist, parent, closed = work
+        dist.fill(np.inf)
+        parent.fill(-1)
+        closed.fill(False)
     px, py, pz = _columns(P)
     c = np.ascontiguousarray
     if compiled:
@@ -181,11 +199,22 @@ def search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct: bool, hidden_keys
                               closed.tolist(), hg.tolist(), use_hg)
     if not count:
         return []
-    path = [n + 1]
-    while par[path[-1]] != -1:
-        path.append(int(par[path[-1]]))
-    path.reverse()
+    # Backwards from the goal; ``count`` nodes. ``.item`` gives Python ints without numpy
+    # scalar indexing (the compiled runtime's parent is an array, the interpreted one's a list).
+    get = par.item if compiled else par.__getitem__
+    path = [0] * count
+    v = n + 1
+    for i in range(count - 1, -1, -1):
+        path[i] = v
+        v = get(v)
     return path
+
+
+def work_arrays(A) -> tuple:
+    """(dist, parent, closed): (n + 2,) float64, int64, bool work arrays for ``search(work=)``
+    on ``A`` (or any arrays with as many nodes)."""
+    m = A.n_nodes + 2
+    return np.empty(m), np.empty(m, dtype=np.int64), np.empty(m, dtype=np.bool_)
 
 
 def as_lists(A) -> dict:

@@ -141,6 +141,10 @@ class QueryGraph:
         self.memo: dict = {}
         #: the search's (x, y, z) columns (n + 2,) mm at the current positions, made on first use
         self._xyz = None
+        #: the searches' work arrays (``fastsearch.work_arrays``), made on first use
+        self._work = None
+        #: (n + 2,) False: no node hidden (read only by the searches)
+        self._no_block = np.zeros(n + 2, dtype=bool)
         self.nodes = _Nodes(self)
         self.edges = _Edges(self)
 
@@ -324,11 +328,16 @@ class QueryGraph:
                     self.memo.clear()
                     break
         A = self._arrays()
-        blocked_n = np.zeros(n + 2, dtype=bool)
         if hidden_nodes:  # (a corridor hides a whole workspace: one assignment, not one each)
+            blocked_n = np.zeros(n + 2, dtype=bool)
             ids, get = self._ids, self.id
             blocked_n[[ids[a] if a in ids else get(a) for a in hidden_nodes]] = True
-        s_drop, g_in, direct = set(), self.g_in.copy(), self.direct is not None
+        else:  # the kernel only reads it: one all-False array serves every such search
+            blocked_n = self._no_block
+        # g_in is copied only when this search changes it (a hidden edge into the goal, a
+        # moved point); the kernel only reads it.
+        s_drop, g_in, direct = set(), self.g_in, self.direct is not None
+        g_own = False
         keys = []
         for iu, iv in hidden:
             if iu == n and iv == n + 1:
@@ -336,6 +345,8 @@ class QueryGraph:
             elif iu == n:
                 s_drop.add(iv)
             elif iv == n + 1:
+                if not g_own:
+                    g_in, g_own = g_in.copy(), True
                 g_in[iu] = False
             elif iu < n and iv < n:
                 keys.append(iu * (n + 2) + iv)
@@ -357,15 +368,21 @@ class QueryGraph:
                 if m in self._s_set and m not in self.s_tr and keep.isdisjoint(self.start_ws):
                     s_drop.add(m)
                 if g_in[m] and m not in self.g_tr and keep.isdisjoint(self.goal_ws):
+                    if not g_own:
+                        g_in, g_own = g_in.copy(), True
                     g_in[m] = False
         s_nbr = self.s_nbr if not s_drop else \
             np.array([v for v in self.s_nbr.tolist() if v not in s_drop], dtype=np.int64)
         hg = self._exact_h(A, P, h_radius) if exact_h and not self.moved else None
+        if self._work is None:
+            self._work = fastsearch.work_arrays(A)  # the pruned and unpruned arrays: same n
         path = fastsearch.search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct, hidden_keys,
-                                 lists=self._lists(A), hg=hg)
+                                 lists=self._lists(A), hg=hg, work=self._work)
         if not path:
             raise nx.NetworkXNoPath("no route from 'start' to 'goal'")
-        return [self.name(i) for i in path]
+        # path[0] is the start (n), path[-1] the goal (n + 1), the rest graph nodes (< n).
+        names = self.A.names
+        return ["start", *[names[i] for i in path[1:-1]], "goal"]
 
     def _lists(self, A):
         """``A``'s arrays as Python lists for the interpreted search, or None when the compiled
