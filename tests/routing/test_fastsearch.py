@@ -270,3 +270,67 @@ def test_memberships_and_path_edges_after_moves():
             n_moved += len(on_path)
             assert q.path_kind_ws(path) == [q.kind_ws(a, b) for a, b in zip(path, path[1:])]
     assert n_in and n_out and n_moved  # both outcomes, and paths through moved points
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_reused_work_arrays_give_the_fresh_search(compiled):
+    """``search(work=)`` reuses one set of work arrays for many searches: each must give the
+    path of a search with fresh arrays, whatever the previous one left in them (here: a
+    search hiding much, then one hiding little, then one finding nothing, in turn)."""
+    if compiled and not fastsearch.warm():  # pragma: no cover - numba is a dependency
+        pytest.skip("numba not importable")
+    wset, rg, queries = _case(4, 200)
+    A = rg.A
+    n = A.n_nodes
+    rng = np.random.default_rng(3)
+    work = fastsearch.work_arrays(A)
+    U, V = A.edges()
+    found = 0
+    for s, g in queries:
+        sw = routing._containing(wset, s, rg.active)
+        gw = routing._containing(wset, g, rg.active)
+        q = routing._attach(rg, s, g, sw, gw)
+        P = np.vstack([A.pos, [s[:3], g[:3]]])
+        for frac in (0.5, 0.0, 0.2, 1.0, 0.05):
+            pick = rng.random(len(U)) < frac
+            keys = np.unique(U[pick] * (n + 2) + V[pick])
+            blocked = rng.random(n + 2) < frac / 4
+            blocked[n] = blocked[n + 1] = False
+            args = (A, P, None, None, blocked, q.s_nbr, q.g_in, frac < 1.0 and q.direct is not None,
+                    keys)
+            if frac == 1.0:  # nothing left but perhaps the direct edge, which is off: no path
+                args = args[:4] + (np.ones(n + 2, dtype=bool),) + args[5:]
+                args[4][n] = False
+            fresh = fastsearch.search(*args, compiled=compiled)
+            assert fastsearch.search(*args, compiled=compiled, work=work) == fresh
+            found += bool(fresh)
+    assert found  # the comparison covered searches that find a path
+
+
+def test_query_search_hiding_nodes_and_goal_edges_is_dijkstra():
+    """``QueryGraph.search`` builds its hidden-node mask and edges into the goal per search
+    (shared all-False / unhidden arrays when nothing is hidden): hiding a path's inner nodes or
+    its last edge, then nothing, equals networkx on the same graph each time."""
+    wset, rg, queries = _case(2, 40)
+    for s, g in queries:
+        sw = routing._containing(wset, s, rg.active)
+        gw = routing._containing(wset, g, rg.active)
+        q = routing._attach(rg, s, g, sw, gw)
+        U = _reference_graph(wset, rg, q)
+        first = q.search()
+        for hide_e, hide_n in ((((first[-2], "goal"),), ()), ((), tuple(first[1:-1])), ((), ())):
+            H = U.copy()
+            H.remove_edges_from(hide_e)
+            H.remove_nodes_from(hide_n)
+            try:
+                ref = nx.dijkstra_path_length(H, "start", "goal")
+            except nx.NetworkXNoPath:
+                ref = None
+            try:
+                got = q.length(q.search(hide_e, hide_n))
+            except nx.NetworkXNoPath:
+                got = None
+            assert (got is None) == (ref is None)
+            if ref is not None:
+                assert got == pytest.approx(ref, rel=1e-9)
+        assert q.length(q.search()) == pytest.approx(q.length(first), rel=1e-12)
