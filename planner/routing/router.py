@@ -519,6 +519,18 @@ def _containing(wset: WorkspaceSet, p, active: np.ndarray, rg: RouteGraph | None
     return tuple(int(numbers[i]) for i in idx.tolist())
 
 
+def _containing_all(wset: WorkspaceSet, pts, active: np.ndarray, rg: RouteGraph
+                    ) -> list[tuple[int, ...]]:
+    """``_containing`` of each pose of ``pts`` (a few (6,) or (3,) arrays): below
+    ``_BALLS_FROM`` boxes one ``wset.contains`` call for all of them (the per-point rows are
+    the same numbers as one call each), else one ball-filtered test per point."""
+    if len(wset) >= _BALLS_FROM:
+        return [_containing(wset, p, active, rg) for p in pts]
+    hits = wset.contains(np.array([p[:3] for p in pts], dtype=float)) & active
+    numbers = wset.numbers
+    return [tuple(int(numbers[i]) for i in np.flatnonzero(h).tolist()) for h in hits]
+
+
 _BALLS_FROM = 256
 
 
@@ -542,9 +554,9 @@ def _attach(rg: RouteGraph, start: np.ndarray, goal: np.ndarray, start_ws, goal_
     if len(rg.link_src):
         # Rule 11: closer than R and inside the point's own workspace (the half-sphere).
         at_exit = (np.linalg.norm(rg.link_exit - start[:3], axis=1) < rg.link_r_src) & \
-            np.isin(rg.link_src, np.asarray(start_ws, dtype=int))
+            _is_one_of(rg.link_src, start_ws)
         at_entry = (np.linalg.norm(rg.link_entry - goal[:3], axis=1) < rg.link_r_dst) & \
-            np.isin(rg.link_dst, np.asarray(goal_ws, dtype=int))
+            _is_one_of(rg.link_dst, goal_ws)
         for i in np.flatnonzero(at_exit | at_entry).tolist():
             src, dst, a, b = int(rg.link_src[i]), int(rg.link_dst[i]), at_exit[i], at_entry[i]
             if a:
@@ -556,6 +568,15 @@ def _attach(rg: RouteGraph, start: np.ndarray, goal: np.ndarray, start_ws, goal_
     common = sorted(set(start_ws) & set(goal_ws))
     edge = ("inside", tuple(common)) if common else ("transfer", direct[0]) if direct else None
     return QueryGraph(rg, start[:3], goal[:3], start_ws, goal_ws, s_tr, g_tr, edge)
+
+
+def _is_one_of(a: np.ndarray, values) -> np.ndarray:
+    """``np.isin(a, values)`` for the few workspace numbers of a point (one comparison per
+    value: ``np.isin`` sorts, ten times slower on these sizes)."""
+    out = np.zeros(a.shape, dtype=bool)
+    for v in values:
+        out |= a == v
+    return out
 
 
 @contextmanager
@@ -1429,7 +1450,8 @@ def _slack(sol: _Solved) -> float:
 
 
 def _emit_ranked(rg: RouteGraph, G: QueryGraph, sols: list, start, goal, options: RouteOptions,
-                 robot: str, everything: bool = True, replaced: bool = False) -> list:
+                 robot: str, everything: bool = True, replaced: bool = False,
+                 origins: bool = True) -> list:
     """[(route, origin, corners, index in sols)] sorted by emitted length (ties: by index).
     ``everything`` False: only the solved paths that might be the shortest once emitted (solved
     length within ``_slack`` of the shortest emitted one); the first item is the same.
@@ -1447,13 +1469,14 @@ def _emit_ranked(rg: RouteGraph, G: QueryGraph, sols: list, start, goal, options
         if not everything and out and \
                 sols[i].length - _slack(sols[i]) > min(f[0].length_mm for f in out):
             break  # sorted by solved length: every later one is longer still
-        out.append(_emit(rg, G, sols[i], start, goal, options, robot) + (i,))
+        out.append(_emit(rg, G, sols[i], start, goal, options, robot, origins) + (i,))
     out.sort(key=lambda f: (f[0].length_mm, f[3]))
     return out
 
 
 def _realise(rg: RouteGraph, G: QueryGraph, path: list, start: np.ndarray, goal: np.ndarray,
-             options: RouteOptions, robot: str, vetoed=frozenset(), repair: bool = True):
+             options: RouteOptions, robot: str, vetoed=frozenset(), repair: bool = True,
+             origins: bool = True):
     """Graph path -> (verified Route, per move the graph edges it came from, the solved
     crossing corners {node: (3,) mm} — empty when the solver was not used or failed).
 
@@ -1461,25 +1484,36 @@ def _realise(rg: RouteGraph, G: QueryGraph, path: list, start: np.ndarray, goal:
     corners and ``path_nodes`` may name crossing points that the searched path did not;
     ``vetoed`` edges are never re-introduced by the repair."""
     return _emit(rg, G, _solve(rg, G, path, options, vetoed, repair), start, goal, options,
-                 robot)
+                 robot, origins)
 
 
 def _emit(rg: RouteGraph, G: QueryGraph, sol: _Solved, start: np.ndarray, goal: np.ndarray,
-          options: RouteOptions, robot: str):
-    """A solved path -> (verified Route, origins, corners) as ``_realise`` returns them."""
+          options: RouteOptions, robot: str, origins: bool = True):
+    """A solved path -> (verified Route, origins, corners) as ``_realise`` returns them.
+    ``origins`` False: origins is None (only a ``leg_check`` veto reads them; the graph
+    look-ups per move cost more than the rest of the move list)."""
     wset = rg.wset
     path, segs, orig, P, free = sol.chain
     refined, notes, seq, graph_len = sol.solved, list(sol.notes), sol.seq, sol.graph_len
     corners = {path[k]: P[k].copy() for k in np.flatnonzero(free)} if refined else {}
     # Poses, rounded as the program writes them (the start stays exact: the robot is there).
-    ypr = _orientations(options, wset.convention, start, goal, P)
-    poses = np.hstack([P, ypr])
-    poses[-1, :3] = goal[:3]
-    poses[-1, 3:] = goal[3:] if options.orientation == "interpolate" else start[3:]
-    poses[0] = start
-    # (as _fmt_pose, for every pose in one call)
-    emitted = [tuple(float(x) for x in start)] + \
-        list(map(tuple, (np.round(poses[1:], DECIMALS) + 0.0).tolist()))
+    if options.orientation == "keep" and len(P) > 1:
+        # Every pose keeps the start's orientation: round it once, and the positions (rows
+        # P[1:], the last one the goal's) in one call — the same numbers as rounding the
+        # stacked poses (np.round is elementwise), without building them.
+        xyz = np.round(P[1:], DECIMALS)
+        xyz[-1] = np.round(goal[:3], DECIMALS)
+        ypr0 = tuple((np.round(start[3:], DECIMALS) + 0.0).tolist())
+        emitted = [tuple(start.tolist())] + [tuple(r) + ypr0 for r in (xyz + 0.0).tolist()]
+    else:
+        ypr = _orientations(options, wset.convention, start, goal, P)
+        poses = np.hstack([P, ypr])
+        poses[-1, :3] = goal[:3]
+        poses[-1, 3:] = goal[3:] if options.orientation == "interpolate" else start[3:]
+        poses[0] = start
+        # (as _fmt_pose, for every pose in one call)
+        emitted = [tuple(float(x) for x in start)] + \
+            list(map(tuple, (np.round(poses[1:], DECIMALS) + 0.0).tolist()))
     # Moves, with kinds; drop moves that do not move at all.
     moves, origin = [], []
     for k, (kind, ws, u, v) in enumerate(segs):
@@ -1489,7 +1523,8 @@ def _emit(rg: RouteGraph, G: QueryGraph, sol: _Solved, start: np.ndarray, goal: 
         moves.append([kind, ws, emitted[k], emitted[k + 1]])
         # A veto hides the move's own graph edge when the graph has it, else the edges of the
         # searched path that the repair replaced by this move.
-        origin.append([(u, v)] if G.has_edge(u, v) else list(orig[k]))
+        if origins:
+            origin.append([(u, v)] if G.has_edge(u, v) else list(orig[k]))
     # Merge a crossing move with the following inside move when the corner is collinear.
     i = 0
     while i + 1 < len(moves):
@@ -1506,17 +1541,19 @@ def _emit(rg: RouteGraph, G: QueryGraph, sol: _Solved, start: np.ndarray, goal: 
                 if off <= 1e-3 and bool(legality.straight_verdicts(
                         wset, np.array(p0)[None], np.array(p2)[None], rg.active).legal[0]):
                     moves[i] = ["crossing", a[1], a[2], b[3]]
-                    origin[i] = origin[i] + origin[i + 1]
-                    del moves[i + 1], origin[i + 1]
+                    del moves[i + 1]
+                    if origins:
+                        origin[i] = origin[i] + origin[i + 1]
+                        del origin[i + 1]
                     continue
         i += 1
     keep = [j for j, m in enumerate(moves) if m[2] != m[3]]
     moves = [moves[j] for j in keep]
-    origin = [origin[j] for j in keep]
-    out = tuple(Move(kind, tuple(int(w) for w in ws), tuple(s), tuple(e)) for kind, ws, s, e in moves)
+    origin = [origin[j] for j in keep] if origins else None
+    out = tuple(Move(kind, tuple(map(int, ws)), s, e) for kind, ws, s, e in moves)
     if out:
-        p0 = np.array([m.start[:3] for m in out])
-        p1 = np.array([m.end[:3] for m in out])
+        p0 = np.array([m[2][:3] for m in moves])
+        p1 = np.array([m[3][:3] for m in moves])
         # Only the route's own workspaces active: legal then means legal with more active
         # (inside a subset of the union, a link among fewer links) — a sufficient check that
         # keeps the link scan small on large sets.
@@ -1528,8 +1565,8 @@ def _emit(rg: RouteGraph, G: QueryGraph, sol: _Solved, start: np.ndarray, goal: 
                                      f"{out[j].workspaces}: {out[j].start} -> {out[j].end}); "
                                      "this is a bug, the route was not emitted")
     length = float(sum(m.length for m in out))
-    end = emitted[-1] if len(emitted) > 1 else _fmt_pose(poses[-1])
-    route = Route(out, seq, length, robot, tuple(float(x) for x in start),
+    end = emitted[-1] if len(emitted) > 1 else _fmt_pose(start)  # (one corner: the start)
+    route = Route(out, seq, length, robot, emitted[0],
                   end, refined, graph_len, tuple(notes), tuple(path))
     return route, origin, corners
 
@@ -1550,17 +1587,18 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
     rg = route_graph(wset, options)
     if not rg.active.any():
         raise NoRoute("no workspace is active")
-    start_ws = _containing(wset, start, rg.active, rg)
+    rounded = np.round(goal, DECIMALS) + 0.0  # what the program will write
+    same = rounded[:3].tolist() == goal[:3].tolist()
+    # Start, goal and rounded goal in one containment test (one numpy pass instead of three).
+    start_ws, exact_goal_ws, *rest = _containing_all(
+        wset, (start, goal) if same else (start, goal, rounded), rg.active, rg)
     if not start_ws:
         raise WspcError(Code.START_OUTSIDE, f"the start {_fmt_pose(start)[:3]} is not inside any active "
                              f"workspace (nor at an exit point)")
-    exact_goal_ws = _containing(wset, goal, rg.active, rg)
     if not exact_goal_ws:
         raise WspcError(Code.GOAL_OUTSIDE, f"the goal {_fmt_pose(goal)[:3]} is not inside any active workspace")
     notes: list[str] = []
-    rounded = np.round(goal, DECIMALS) + 0.0  # what the program will write
-    goal_ws = exact_goal_ws if np.array_equal(rounded[:3], goal[:3]) else \
-        _containing(wset, rounded, rg.active, rg)
+    goal_ws = exact_goal_ws if same else rest[0]
     if not goal_ws:
         # A goal on a face (an entry point, say) can round to just outside: nudge it inward
         # by the inset, as the router does with its own corners, and say so.
@@ -1581,6 +1619,7 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
     vetoed: set = set()
     last_reason = None
     q = _attach(rg, start, goal, start_ws, goal_ws)
+    want_origins = leg_check is not None  # (only a veto reads a route's origins)
 
     for attempt in range(options.max_reroutes + 1):
         first_len = []
@@ -1639,18 +1678,20 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
         else:
             sols = [_solve(rg, q, p, options, vetoed, repair=len(paths) == 1) for p in paths]
         found = _emit_ranked(rg, q, sols, start, goal, options, robot,
-                             everything=not best_only or leg_check is not None, replaced=replace)
+                             everything=not best_only or leg_check is not None, replaced=replace,
+                             origins=want_origins)
         if replace:
             i0 = found[0][3]  # the best as emitted; its repair starts from its own solve
             found[0] = _emit(rg, q, _repaired(rg, q, sols[i0], vetoed), start, goal, options,
-                             robot) + (i0,)
+                             robot, want_origins) + (i0,)
         if options.refine:
-            found[0] = _alternate(rg, q, found[0][:3], vetoed, start, goal, options, robot) \
+            found[0] = _alternate(rg, q, found[0][:3], vetoed, start, goal, options, robot,
+                                  want_origins) \
                 + (found[0][3],)
             if best_only and leg_check is None:
                 # Only what could still be shorter than the best once emitted.
                 done = {f[3] for f in found}
-                found += [_emit(rg, q, sols[i], start, goal, options, robot) + (i,)
+                found += [_emit(rg, q, sols[i], start, goal, options, robot, want_origins) + (i,)
                           for i in range(len(sols)) if i not in done
                           and sols[i].length - _slack(sols[i]) <= found[0][0].length_mm]
             found.sort(key=lambda ro: ro[0].length_mm)
@@ -1681,7 +1722,7 @@ MAX_ALTERNATIONS = 8
 
 
 def _alternate(rg: RouteGraph, q: QueryGraph, found, vetoed, start, goal,
-               options: RouteOptions, robot: str):
+               options: RouteOptions, robot: str, origins: bool = True):
     """Alternate the search and the corner solve until the path stops changing.
 
     The crossing points of the best route move onto the solver's optimum (in the query's view
@@ -1705,7 +1746,7 @@ def _alternate(rg: RouteGraph, q: QueryGraph, found, vetoed, start, goal,
             break
         if new_path == path:
             break
-        cand = _realise(rg, q, new_path, start, goal, options, robot, vetoed)
+        cand = _realise(rg, q, new_path, start, goal, options, robot, vetoed, origins=origins)
         if cand[0].length_mm >= route.length_mm - 1e-9:
             break
         (route, origin, corners), path = cand, new_path
