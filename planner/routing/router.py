@@ -1516,8 +1516,9 @@ def _emit(rg: RouteGraph, G: QueryGraph, sol: _Solved, start: np.ndarray, goal: 
         # Every pose keeps the start's orientation: round it once, and the positions (rows
         # P[1:], the last one the goal's) in one call — the same numbers as rounding the
         # stacked poses (np.round is elementwise), without building them.
-        xyz = np.round(P[1:], DECIMALS)
-        xyz[-1] = np.round(goal[:3], DECIMALS)
+        xyz = P[1:].copy()
+        xyz[-1] = goal[:3]
+        xyz = np.round(xyz, DECIMALS)
         ypr0 = tuple((np.round(start[3:], DECIMALS) + 0.0).tolist())
         emitted = [tuple(start.tolist())] + [tuple(r) + ypr0 for r in (xyz + 0.0).tolist()]
     else:
