@@ -58,7 +58,9 @@ def test_velocity_and_robot_name():
 
 
 def _check(cell_or_set, text, start):
-    checker = pytest.importorskip("planner.rules.checker")
+    # Our own checker: imported plainly (an import error must fail the test, never skip it).
+    from planner.rules import checker
+
     return checker.check_program(cell_or_set, text, start_pose=start)
 
 
