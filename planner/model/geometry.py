@@ -87,13 +87,16 @@ def local_to_world(u, o, R) -> np.ndarray:
     return np.asarray(u, dtype=float) @ R.T + o
 
 
-def points_in_boxes(p, o, R, d, eps: float | np.ndarray = 0.0) -> np.ndarray:
+def points_in_boxes(p, o, R, d, eps: float | np.ndarray = 0.0, oR=None) -> np.ndarray:
     """Which points are inside which boxes (closed, grown by ``eps`` mm).
 
-    p (n, 3); o (m, 3); R (m, 3, 3); d (m, 3). Returns bool (n, m).
+    p (n, 3); o (m, 3); R (m, 3, 3); d (m, 3). Returns bool (n, m). ``oR`` (m, 3): the
+    origins in their box frames, ``o . R``, when the caller keeps them (a frozen set does).
     """
     p = np.atleast_2d(np.asarray(p, dtype=float))
-    u = np.einsum("nk,mkj->nmj", p, R) - np.einsum("mk,mkj->mj", o, R)[None]
+    if oR is None:
+        oR = np.einsum("mk,mkj->mj", o, R)
+    u = np.einsum("nk,mkj->nmj", p, R) - oR[None]
     eps = np.asarray(eps, dtype=float).reshape(-1, 1) if np.ndim(eps) else eps
     return np.all((u >= -eps) & (u <= d[None] + eps), axis=-1)
 

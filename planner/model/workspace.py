@@ -165,11 +165,17 @@ class WorkspaceSet:
         i = self._index[number]
         return geo.world_to_local(world, self.origins[i], self.rotations[i])
 
+    @cached_property
+    def _origins_local(self) -> np.ndarray:
+        """(m, 3) mm: each origin in its own box frame (``o . R``), the per-box term of every
+        containment test, computed once per (frozen) set."""
+        return np.einsum("mk,mkj->mj", self.origins, self.rotations)
+
     def contains(self, points, eps: float | None = None) -> np.ndarray:
         """Which points are in which workspace. points (n, 3) mm -> bool (n, m).
         ``eps`` defaults to each box's ``surface_eps``."""
         return geo.points_in_boxes(points, self.origins, self.rotations, self.dims,
-                                   self.surface_eps if eps is None else eps)
+                                   self.surface_eps if eps is None else eps, self._origins_local)
 
     def containing(self, point) -> tuple[int, ...]:
         """Numbers of the workspaces that contain one point (x, y, z)."""

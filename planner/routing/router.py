@@ -522,28 +522,16 @@ def _containing(wset: WorkspaceSet, p, active: np.ndarray, rg: RouteGraph | None
 def _containing_all(wset: WorkspaceSet, pts, active: np.ndarray, rg: RouteGraph
                     ) -> list[tuple[int, ...]]:
     """``_containing`` of each pose of ``pts`` (a few (6,) or (3,) arrays): below
-    ``_BALLS_FROM`` boxes one ``wset.contains`` call for all of them (the per-point rows are
-    the same numbers as one call each), else one ball-filtered test per point."""
+    ``_BALLS_FROM`` boxes one ``wset.contains`` call for all of them (its rows are the same
+    numbers as one call per point), else one ball-filtered test per point."""
     if len(wset) >= _BALLS_FROM:
         return [_containing(wset, p, active, rg) for p in pts]
-    R, oR, lo, hi = rg._once("contain_tables", lambda: _contain_tables(wset))
-    # ``geo.points_in_boxes`` with its per-box terms cached: the same operations, so the
-    # same numbers (tests/routing/test_query_fixed_costs.py checks against the model).
-    u = np.einsum("nk,mkj->nmj", np.array([p[:3] for p in pts], dtype=float), R) - oR
-    rows, cols = np.nonzero(((u >= lo) & (u <= hi)).all(axis=-1) & active)
+    rows, cols = np.nonzero(wset.contains(np.array([p[:3] for p in pts], dtype=float)) & active)
     numbers = wset.numbers
     out: list[list[int]] = [[] for _ in pts]
     for i, j in zip(rows.tolist(), cols.tolist()):
         out[i].append(int(numbers[j]))
     return [tuple(o) for o in out]
-
-
-def _contain_tables(wset: WorkspaceSet):
-    """The per-box terms of ``geo.points_in_boxes`` for ``wset.contains``: rotations (m, 3,
-    3), origins in the box frames (1, m, 3) mm, bounds -eps (m, 1) and dims + eps (1, m, 3)."""
-    R, d = wset.rotations, wset.dims
-    eps = np.asarray(wset.surface_eps, dtype=float).reshape(-1, 1)
-    return R, np.einsum("mk,mkj->mj", wset.origins, R)[None], -eps, d[None] + eps
 
 
 _BALLS_FROM = 256
