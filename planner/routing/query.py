@@ -29,32 +29,34 @@ import numpy as np
 
 from planner.routing import fastsearch
 
-__all__ = ["QueryGraph", "inside_shrunk"]
+__all__ = ["LazyRows", "QueryGraph", "inside_shrunk"]
 
 
-class _PosTuples:
-    """``A.pos[i]`` as an (x, y, z) float tuple, mm, converted on first use and kept on ``A``
-    (read-only, shared by every query): the accessors and lengths read single points, which
-    numpy makes slow, and converting the whole graph up front cost the first query on a
-    10,000-box graph ~0.1 s for the few dozen nodes a query reads."""
+class LazyRows:
+    """Row i of a per-node or per-box table, made by ``make(i)`` when first read and kept:
+    the accessors read single points and boxes, which numpy makes slow, and converting a
+    whole 10,000-box graph up front cost its first query ~0.1 s per table for the few dozen
+    rows a query reads. Shared (read-only) by every query of a graph."""
 
-    __slots__ = ("_pos", "_memo")
+    __slots__ = ("_make", "_memo")
 
-    def __init__(self, pos: np.ndarray):
-        self._pos = pos
+    def __init__(self, make):
+        self._make = make
         self._memo: dict = {}
 
-    def __getitem__(self, i: int) -> tuple:
+    def __getitem__(self, i):
         hit = self._memo.get(i)
         if hit is None:
-            hit = self._memo[i] = tuple(self._pos[i].tolist())
+            hit = self._memo[i] = self._make(i)
         return hit
 
 
-def _pos_tuples(A) -> _PosTuples:
+def _pos_tuples(A) -> LazyRows:
+    """``A.pos[i]`` as an (x, y, z) float tuple, mm, cached on ``A``."""
     hit = A._cache.get("pos_tuples")
     if hit is None:
-        hit = A._cache["pos_tuples"] = _PosTuples(A.pos)
+        pos = A.pos
+        hit = A._cache["pos_tuples"] = LazyRows(lambda i: tuple(pos[i].tolist()))
     return hit
 
 

@@ -81,7 +81,7 @@ from planner.rules import legality
 from planner.routing import fastsearch
 from planner.routing.crossing import shortest_polyline
 from planner.model.errors import Code, WspcError
-from planner.routing.query import QueryGraph, inside_shrunk
+from planner.routing.query import LazyRows, QueryGraph, inside_shrunk
 from planner.routing.route import Move, NoRoute, Route
 from planner.model.workspace import WorkspaceSet
 
@@ -1355,31 +1355,13 @@ def _lower_bound(rg: RouteGraph, G: QueryGraph, path: list) -> float:
     return out
 
 
-class _LazyRows:
-    """Row i of a per-box table, made by ``make(i)`` when first read and kept: a query reads a
-    few dozen boxes, and converting a whole 10,000-box set up front cost its first query
-    ~0.1 s per table."""
-
-    __slots__ = ("_make", "_memo")
-
-    def __init__(self, make):
-        self._make = make
-        self._memo: dict = {}
-
-    def __getitem__(self, i):
-        hit = self._memo.get(i)
-        if hit is None:
-            hit = self._memo[i] = self._make(i)
-        return hit
-
-
 def _box_lists(rg: RouteGraph):
     """(origins, rotations, dims) of the set as nested float lists per box (``inside_shrunk``'s
     tables), each box converted when first read; one set of tables per graph."""
     w = rg.wset
-    return rg._once("box_lists", lambda: (_LazyRows(lambda i: w.origins[i].tolist()),
-                                          _LazyRows(lambda i: w.rotations[i].tolist()),
-                                          _LazyRows(lambda i: w.dims[i].tolist())))
+    return rg._once("box_lists", lambda: (LazyRows(lambda i: w.origins[i].tolist()),
+                                          LazyRows(lambda i: w.rotations[i].tolist()),
+                                          LazyRows(lambda i: w.dims[i].tolist())))
 
 
 def _box_columns(rg: RouteGraph):
@@ -1396,8 +1378,8 @@ def _box_columns(rg: RouteGraph):
         r, o = w.rotations[b].tolist(), w.origins[b].tolist()
         return tuple(r[0][c] * o[0] + r[1][c] * o[1] + r[2][c] * o[2] for c in range(3))
 
-    return rg._once("box_columns", lambda: (_LazyRows(cols), _LazyRows(ro),
-                                            _LazyRows(lambda b: w.dims[b].tolist())))
+    return rg._once("box_columns", lambda: (LazyRows(cols), LazyRows(ro),
+                                            LazyRows(lambda b: w.dims[b].tolist())))
 
 
 def _lower_bound_of(rg: RouteGraph, G, path: list, memo) -> float:
