@@ -401,19 +401,6 @@ def _build_route_graph(wset: WorkspaceSet, active: np.ndarray, inset: float) -> 
                       reach=W, transfers=transfers)
 
 
-def _reachable(rg: RouteGraph, start_ws, goal_ws) -> bool:
-    """Can any goal workspace be reached from any start workspace (workspace graph)?"""
-    from scipy.sparse.csgraph import breadth_first_order
-
-    goals = {rg.wset.position_of(w) for w in goal_ws}
-    for w in start_ws:
-        seen = breadth_first_order(rg.reach, rg.wset.position_of(w), directed=True,
-                                   return_predecessors=False)
-        if goals.intersection(seen.tolist()):
-            return True
-    return False
-
-
 _CACHE: dict = {}
 _CACHE_LOCK = threading.Lock()
 
@@ -589,7 +576,8 @@ def _query(rg: RouteGraph, start: np.ndarray, goal: np.ndarray, start_ws, goal_w
 
 
 def _reaches(rg: RouteGraph, start_ws, goal_ws) -> bool:
-    """``_reachable`` with each start workspace's reachable set cached on the graph (a
+    """Can any goal workspace be reached from any start workspace (the workspace graph
+    ``rg.reach``)? Each start workspace's reachable set is cached on the graph (a
     breadth-first search of the workspace graph costs more than the rest of a small query)."""
     from scipy.sparse.csgraph import breadth_first_order
 
