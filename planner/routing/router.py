@@ -79,6 +79,7 @@ from graphs import search as gsearch
 from planner.model import geometry as geo
 from planner.rules import legality
 from planner.routing import fastsearch
+from planner.routing import repair_kernel
 from planner.routing.crossing import shortest_polyline
 from planner.model.errors import Code, WspcError
 from planner.routing.query import LazyRows, QueryGraph, inside_shrunk
@@ -824,46 +825,66 @@ def _split_gain(x, p_prev, p_next, A13, b13, A23, b23, atol: float = 1e-5) -> fl
 def _insertions(rg: RouteGraph, G, path, segs, P, free, vetoed) -> list:
     """[(corner k, box c, name a∩c, name c∩b)]: at each bend k between boxes a and b, the
     box c holding the corner whose insertion the first-order test says shortens the most
-    (boxes that do not hold it: ``_window_moves``). The bend and containment tests run on
-    every corner and candidate at once; the dual test only on the few boxes that hold one."""
+    (boxes that do not hold it: ``_window_moves``). The bend, containment and dual tests run
+    on every corner and candidate at once, in one compiled call (``repair_kernel``); without
+    numba, numpy and scipy's ``nnls`` (the dual test then only on the few boxes that hold the
+    corner and whose crossing points ``_via`` allows)."""
     ks = np.array([k for k in np.flatnonzero(free).tolist()
                    if segs[k - 1][0] == "inside" and segs[k][0] == "inside"], dtype=np.int64)
     if not len(ks):
         return []
-    x, p0, p1 = P[ks], P[ks - 1], P[ks + 1]
-    d0, d1 = np.linalg.norm(x - p0, axis=1), np.linalg.norm(p1 - x, axis=1)
-    bend = (np.minimum(d0, d1) >= _MERGE_MM) & \
-        (d0 + d1 - np.linalg.norm(p1 - p0, axis=1) > _KINK_MM)
-    ks, x = ks[bend], x[bend]
+    bend = repair_kernel.bend_mask(P, ks, kink=_KINK_MM, merge=_MERGE_MM)
+    if bend is None:
+        x, p0, p1 = P[ks], P[ks - 1], P[ks + 1]
+        d0, d1 = np.linalg.norm(x - p0, axis=1), np.linalg.norm(p1 - x, axis=1)
+        bend = (np.minimum(d0, d1) >= _MERGE_MM) & \
+            (d0 + d1 - np.linalg.norm(p1 - p0, axis=1) > _KINK_MM)
+    ks = ks[bend]
     if not len(ks):
         return []
     HA, Hb = _box_tables(rg)
     nums, pos = rg.wset.numbers, rg.wset.position_of
+    kl = ks.tolist()
+    ab = [(segs[k - 1][1][0], segs[k][1][0]) for k in kl]
     # A box holding x (in a ∩ b) meets a and b: only their common neighbours are tested.
-    near = [_common_neighbours(rg, segs[k - 1][1][0], segs[k][1][0]) for k in ks.tolist()]
+    near = [_common_neighbours(rg, a, b) for a, b in ab]
     flat = np.fromiter((i for n in near for i in n), dtype=np.int64)
-    owner = np.repeat(np.arange(len(ks)), [len(n) for n in near])
-    holds = (np.einsum("mij,mj->mi", HA[flat], x[owner]) - Hb[flat]).max(axis=1) <= 1e-9
+    ptr = np.zeros(len(kl) + 1, dtype=np.int64)
+    np.cumsum([len(n) for n in near], out=ptr[1:])
+    ia = np.array([pos(a) for a, _ in ab], dtype=np.int64)
+    ib = np.array([pos(b) for _, b in ab], dtype=np.int64)
+    gains = repair_kernel.insertion_gains(P, ks, ia, ib, ptr, flat, HA, Hb)
+    if gains is None:
+        x = P[ks]
+        owner = np.repeat(np.arange(len(ks)), np.diff(ptr))
+        holds = (np.einsum("mij,mj->mi", HA[flat], x[owner]) - Hb[flat]).max(axis=1) <= 1e-9
+        hl = holds.tolist()
+    else:
+        gl = gains.tolist()
+        hl = [g >= 0.0 or g != g for g in gl]  # -1: the box does not hold the corner
     out = []
     used = set(path)
-    fl, hl, end = flat.tolist(), holds.tolist(), 0
-    for j, k in enumerate(ks.tolist()):
-        start, end = end, end + len(near[j])  # corner j's block of ``flat``
-        inside = [fl[t] for t in range(start, end) if hl[t]]
-        if not inside:
-            continue
-        a, b = segs[k - 1][1][0], segs[k][1][0]
+    fl, pl = flat.tolist(), ptr.tolist()
+    for j, k in enumerate(kl):
+        a, b = ab[j]
         taken = used - {path[k]}  # the corner itself is replaced: its name may be reused
-        ia, ib = pos(a), pos(b)
         best = None
-        for i in inside:
+        for t in range(pl[j], pl[j + 1]):
+            if not hl[t]:
+                continue
+            if gains is not None and gl[t] <= 1.0 + _GAIN_TOL:
+                continue  # (NaN: not converged, scipy's test below)
+            i = fl[t]
             c = nums[i]
             names = _via(G, a, c, b, taken, (segs[k - 1][2], segs[k][3]), vetoed)
             if names is None:
                 continue
-            A13, b13 = HA[[ia, i]].reshape(-1, 3), Hb[[ia, i]].reshape(-1)
-            A23, b23 = HA[[i, ib]].reshape(-1, 3), Hb[[i, ib]].reshape(-1)
-            gain = _split_gain(x[j], P[k - 1], P[k + 1], A13, b13, A23, b23)
+            if gains is None or gl[t] != gl[t]:
+                A13, b13 = HA[[ia[j], i]].reshape(-1, 3), Hb[[ia[j], i]].reshape(-1)
+                A23, b23 = HA[[i, ib[j]]].reshape(-1, 3), Hb[[i, ib[j]]].reshape(-1)
+                gain = _split_gain(P[k], P[k - 1], P[k + 1], A13, b13, A23, b23)
+            else:
+                gain = gl[t]
             if gain > 1.0 + _GAIN_TOL and (best is None or gain > best[0]):
                 best = (gain, c) + names
         if best is not None:
@@ -1083,13 +1104,16 @@ def _window_moves(rg: RouteGraph, G, chain, length: float, vetoed):
     # moved need not be looked up.)
     A_pos, index = rg.A.pos, rg.A.index
     ends = np.array([[index[c[2][0]], index[c[2][-1]]] for c in cands], dtype=np.int64)
-    mid = rg.wset.rotations[[pos(c[3][len(c[3]) // 2]) for c in cands]]
+    mid = np.array([pos(c[3][len(c[3]) // 2]) for c in cands], dtype=np.int64)
     toward = (A_pos[ends[:, 0]] + A_pos[ends[:, 1]]) / 2
     # Both frames in one bound (the best of the two counts): the same candidates pass as
     # when the frame along the window was tried only on those the boxes' frames let through.
-    F = np.concatenate([np.swapaxes(mid, 1, 2)[:, None],
-                        _frames_along(r - p, toward - p)[:, None]], axis=1)   # (q, 2, 3, 3)
-    keep = np.flatnonzero(_window_bound(rg, p, r, regions, F) < here - _WINDOW_TOL).tolist()
+    bound = repair_kernel.window_bounds(p, r, regions, mid, toward, rg.wset)
+    if bound is None:
+        F = np.concatenate([np.swapaxes(rg.wset.rotations[mid], 1, 2)[:, None],
+                            _frames_along(r - p, toward - p)[:, None]], axis=1)  # (q, 2, 3, 3)
+        bound = _window_bound(rg, p, r, regions, F)
+    keep = np.flatnonzero(bound < here - _WINDOW_TOL).tolist()
     if not keep:
         return None
     pts, fr, reg, spans = [], [], [], []

@@ -1,0 +1,441 @@
+"""Compiled candidate tests of the router's local repair (``router._repair``, issue 17).
+
+The repair tries many tiny candidates per round: box insertions at bends (a containment test
+and fastpathplanning's dual test, a 6-row non-negative least squares, per candidate) and
+window moves (a lower bound per window, in two frames). In numpy each candidate costs a few
+array calls of microseconds; here all candidates of one round are one compiled call on plain
+arrays: the corners, the boxes' half-space tables (``router._box_tables``) and the set's
+origins, rotations and dims. The Python structure of the repair (names, segments, vetoes)
+stays in ``router``; the numpy versions there (``_split_gain`` with scipy's ``nnls``,
+``_frames_along``, ``_window_bound``) are the reference these kernels are tested against
+(tests/routing/test_repair_kernel.py) and the path used when numba cannot be imported.
+
+Plain module-level functions compiled in place by ``planner.model.jit.compile_globals``
+(``COMPILED``, callees first; ``cache=True``, no fastmath) on the first repair of a process,
+which follows a corner solve that has loaded numba already. Units: mm.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from planner.model import jit
+
+__all__ = ["COMPILED", "bend_mask", "insertion_gains", "loaded", "nnls_rnorm", "warm", "window_bounds"]
+
+#: what ``_build`` compiles, callees first
+COMPILED = ("_lsq", "_nnls", "_split_gain", "_bends", "_gains", "_frame_along", "_bounds")
+
+#: Relative size below which a column of the least-squares subproblem counts as dependent on
+#: the columns before it (the dual test's columns of one normal differ by ~1e-3 relative).
+_RANK_TOL = 1e-10
+#: The dual test's weight of the stationarity rows (``router._split_gain``'s W).
+_W = 1e3
+
+_LOADED = False
+_FAILED = False
+
+
+def _lsq(A, b, cols, k, z, Q):  # pragma: no cover - compiled
+    """Least squares min |A[:, cols[:k]] z - b| by Householder QR (Q (m, k + 1) scratch):
+    writes z[:k]; False (z unset) when a column is (numerically) dependent on those before
+    it or k > m."""
+    m = A.shape[0]
+    if k > m:
+        return False
+    for c in range(k):
+        for i in range(m):
+            Q[i, c] = A[i, cols[c]]
+    for i in range(m):
+        Q[i, k] = b[i]
+    for c in range(k):
+        full = 0.0
+        for i in range(m):
+            full += Q[i, c] * Q[i, c]
+        nrm = 0.0
+        for i in range(c, m):
+            nrm += Q[i, c] * Q[i, c]
+        nrm = math.sqrt(nrm)
+        if nrm <= _RANK_TOL * math.sqrt(full) or nrm == 0.0:
+            return False
+        alpha = -nrm if Q[c, c] >= 0.0 else nrm
+        # v = Q[c:, c] - alpha e_0, applied as I - 2 v v^T / |v|^2 to the later columns
+        v0 = Q[c, c] - alpha
+        vv = v0 * v0
+        for i in range(c + 1, m):
+            vv += Q[i, c] * Q[i, c]
+        for cc in range(c + 1, k + 1):
+            s = v0 * Q[c, cc]
+            for i in range(c + 1, m):
+                s += Q[i, c] * Q[i, cc]
+            f = 2.0 * s / vv
+            Q[c, cc] -= f * v0
+            for i in range(c + 1, m):
+                Q[i, cc] -= f * Q[i, c]
+        Q[c, c] = alpha
+    for c in range(k - 1, -1, -1):
+        s = Q[c, k]
+        for cc in range(c + 1, k):
+            s -= Q[c, cc] * z[cc]
+        z[c] = s / Q[c, c]
+    return True
+
+
+def _nnls(A, b, maxiter):  # pragma: no cover - compiled
+    """Lawson–Hanson non-negative least squares min |A x - b|, x >= 0 (A (m, n), b (m,)):
+    the residual norm |A x - b| (from the QR factors, like scipy's), or NaN after more than ``maxiter`` inner steps (scipy's
+    ``nnls`` raises there). A column that cannot enter (dependent on the passive ones, or
+    entering at a non-positive value: rounding, since it enters positive in exact
+    arithmetic) is skipped until the solution moves."""
+    m, n = A.shape
+    x = np.zeros(n)
+    passive = np.zeros(n, dtype=np.bool_)
+    skip = np.zeros(n, dtype=np.bool_)
+    order = np.zeros(n, dtype=np.int64)
+    z = np.zeros(n)
+    Q = np.empty((m, n + 1))
+    r = np.empty(m)
+    norm1 = 0.0
+    for j in range(n):
+        s = 0.0
+        for i in range(m):
+            s += abs(A[i, j])
+        norm1 = max(norm1, s)
+    bn = 0.0
+    for i in range(m):
+        bn += b[i] * b[i]
+    tol = 10.0 * max(m, n) * 2.220446049250313e-16 * norm1 * max(1.0, math.sqrt(bn))
+    rnorm = math.sqrt(bn)
+    k = 0
+    it = 0
+    while True:
+        for i in range(m):
+            s = b[i]
+            for j in range(n):
+                s -= A[i, j] * x[j]
+            r[i] = s
+        best, jb = tol, -1
+        for j in range(n):
+            if passive[j] or skip[j]:
+                continue
+            w = 0.0
+            for i in range(m):
+                w += A[i, j] * r[i]
+            if w > best:
+                best, jb = w, j
+        if jb < 0:
+            break
+        order[k] = jb
+        if not _lsq(A, b, order, k + 1, z, Q) or z[k] <= 0.0:
+            skip[jb] = True
+            continue
+        passive[jb] = True
+        k += 1
+        skip[:] = False
+        while True:
+            neg = False
+            for c in range(k):
+                if z[c] <= 0.0:
+                    neg = True
+            if not neg:
+                for c in range(k):
+                    x[order[c]] = z[c]
+                # the residual as Lawson–Hanson (and scipy) report it: the part of Q^T b
+                # beyond the passive columns (0 when they span the rows)
+                s = 0.0
+                for i in range(k, m):
+                    s += Q[i, k] * Q[i, k]
+                rnorm = math.sqrt(s)
+                break
+            it += 1
+            if it > maxiter:
+                return np.nan
+            alpha, cmin = np.inf, -1
+            for c in range(k):
+                if z[c] <= 0.0:
+                    xc = x[order[c]]
+                    a = xc / (xc - z[c])
+                    if a < alpha:
+                        alpha, cmin = a, c
+            for c in range(k):
+                j = order[c]
+                x[j] += alpha * (z[c] - x[j])
+            x[order[cmin]] = 0.0
+            kk = 0
+            for c in range(k):
+                j = order[c]
+                if x[j] <= 0.0:
+                    x[j] = 0.0
+                    passive[j] = False
+                else:
+                    order[kk] = j
+                    kk += 1
+            k = kk
+            if not _lsq(A, b, order, k, z, Q):  # pragma: no cover - a subset stays independent
+                return np.nan
+    return rnorm
+
+
+def _split_gain(x, p_prev, p_next, HA, Hb, ia, ic, ib, atol):  # pragma: no cover - compiled
+    """``router._split_gain`` for the insertion of box ic between boxes ia and ib (positions
+    in the half-space tables HA (m, 6, 3), Hb (m, 6)): the dual test's residual (> 1: the
+    split shortens), NaN when the least squares did not converge."""
+    l1 = np.empty(3)
+    l2 = np.empty(3)
+    n1 = 0.0
+    n2 = 0.0
+    for c in range(3):
+        l1[c] = x[c] - p_prev[c]
+        l2[c] = x[c] - p_next[c]
+        n1 += l1[c] * l1[c]
+        n2 += l2[c] * l2[c]
+    n1, n2 = math.sqrt(n1), math.sqrt(n2)
+    for c in range(3):
+        l1[c] /= n1
+        l2[c] /= n2
+    # Active faces: of a ∩ c (N, the rows of a then c) and of c ∩ b (M, c then b).
+    rows = np.empty((24, 3))
+    nN = 0
+    for half in range(2):
+        box = ia if half == 0 else ic
+        for f in range(6):
+            s = 0.0
+            for c in range(3):
+                s += HA[box, f, c] * x[c]
+            if s - Hb[box, f] > -atol:
+                rows[nN] = HA[box, f]
+                nN += 1
+    nM = 0
+    for half in range(2):
+        box = ic if half == 0 else ib
+        for f in range(6):
+            s = 0.0
+            for c in range(3):
+                s += HA[box, f, c] * x[c]
+            if s - Hb[box, f] > -atol:
+                rows[nN + nM] = HA[box, f]
+                nM += 1
+    rhs = np.empty(6)
+    for c in range(3):
+        rhs[c] = -_W * (l1[c] + l2[c])
+        rhs[3 + c] = -l2[c]
+    if nN + nM == 0:
+        s = 0.0
+        for i in range(6):
+            s += rhs[i] * rhs[i]
+        return math.sqrt(s)
+    K = np.zeros((6, nN + nM))
+    for t in range(nN + nM):
+        for c in range(3):
+            K[c, t] = _W * rows[t, c]
+            if t >= nN:
+                K[3 + c, t] = rows[t, c]
+    return _nnls(K, rhs, 3 * (nN + nM))
+
+
+def _bends(P, ks, kink, merge, out):  # pragma: no cover - compiled
+    """out[j] = corner ks[j] is a bend: at least ``merge`` mm from both neighbours and longer
+    to go through than the straight line between them by more than ``kink`` mm."""
+    for j in range(ks.shape[0]):
+        k = ks[j]
+        d0 = 0.0
+        d1 = 0.0
+        d2 = 0.0
+        for c in range(3):
+            u = P[k, c] - P[k - 1, c]
+            v = P[k + 1, c] - P[k, c]
+            w = P[k + 1, c] - P[k - 1, c]
+            d0 += u * u
+            d1 += v * v
+            d2 += w * w
+        d0, d1 = math.sqrt(d0), math.sqrt(d1)
+        out[j] = min(d0, d1) >= merge and d0 + d1 - math.sqrt(d2) > kink
+
+
+def _gains(P, ks, ia, ib, ptr, cand, HA, Hb, hold_tol, atol, out):  # pragma: no cover - compiled
+    """For bend j (corner ks[j] between boxes ia[j], ib[j]) and each candidate box cand[t],
+    t in ptr[j] .. ptr[j + 1]: out[t] = the dual test's residual when the box holds the corner
+    (its shrunk half-spaces within ``hold_tol``), -1 when it does not."""
+    for j in range(ks.shape[0]):
+        k = ks[j]
+        x = P[k]
+        for t in range(ptr[j], ptr[j + 1]):
+            i = cand[t]
+            worst = -np.inf
+            for f in range(6):
+                s = 0.0
+                for c in range(3):
+                    s += HA[i, f, c] * x[c]
+                worst = max(worst, s - Hb[i, f])
+            if worst <= hold_tol:
+                out[t] = _split_gain(x, P[k - 1], P[k + 1], HA, Hb, ia[j], i, ib[j], atol)
+            else:
+                out[t] = -1.0
+
+
+def _frame_along(d, t, E):  # pragma: no cover - compiled
+    """``router._frames_along`` of one row: E (3, 3) rows e_1 along d, e_2 along t's part
+    perpendicular to d (a fallback perpendicular when there is none), e_3 = e_1 x e_2."""
+    n = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+    if n <= 1e-9:
+        e1 = np.array([1.0, 0.0, 0.0])
+    else:
+        m = max(n, 1e-300)
+        e1 = np.array([d[0] / m, d[1] / m, d[2] / m])
+    s = t[0] * e1[0] + t[1] * e1[1] + t[2] * e1[2]
+    v = np.array([t[0] - s * e1[0], t[1] - s * e1[1], t[2] - s * e1[2]])
+    n = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    if n <= 1e-9:
+        # e1 x (the world axis least aligned with e1), or that axis
+        a = 0
+        for c in range(1, 3):
+            if abs(e1[c]) < abs(e1[a]):
+                a = c
+        ax = np.zeros(3)
+        ax[a] = 1.0
+        v = np.array([e1[1] * ax[2] - e1[2] * ax[1], e1[2] * ax[0] - e1[0] * ax[2],
+                      e1[0] * ax[1] - e1[1] * ax[0]])
+        n = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+        if n <= 1e-9:
+            v = ax
+            n = 1.0
+    m = max(n, 1e-300)
+    e2 = np.array([v[0] / m, v[1] / m, v[2] / m])
+    for c in range(3):
+        E[0, c] = e1[c]
+        E[1, c] = e2[c]
+    E[2, 0] = e1[1] * e2[2] - e1[2] * e2[1]
+    E[2, 1] = e1[2] * e2[0] - e1[0] * e2[2]
+    E[2, 2] = e1[0] * e2[1] - e1[1] * e2[0]
+
+
+def _bounds(p, r, regions, mid, toward, origins, rotations, dims, out):  # pragma: no cover
+    """``router._window_bound`` in the two frames of ``router._window_moves`` (the axes of box
+    mid[j]; the frame along r - p towards ``toward``), per window j: out[j] mm."""
+    E = np.empty((3, 3))
+    for j in range(p.shape[0]):
+        dd = np.empty(3)
+        tt = np.empty(3)
+        for c in range(3):
+            dd[c] = r[j, c] - p[j, c]
+            tt[c] = toward[j, c] - p[j, c]
+        best = math.sqrt(dd[0] * dd[0] + dd[1] * dd[1] + dd[2] * dd[2])
+        for f in range(2):
+            if f == 0:
+                for i in range(3):
+                    for c in range(3):
+                        E[i, c] = rotations[mid[j], c, i]
+            else:
+                _frame_along(dd, tt, E)
+            tv2 = 0.0
+            for i in range(3):
+                ep = 0.0
+                er = 0.0
+                for c in range(3):
+                    ep += E[i, c] * p[j, c]
+                    er += E[i, c] * r[j, c]
+                top = max(ep, er)
+                bot = min(ep, er)
+                for g in range(2):
+                    lo = -np.inf
+                    hi = np.inf
+                    for h in range(2):
+                        b = regions[j, g, h]
+                        cc = 0.0
+                        neg = 0.0
+                        pos = 0.0
+                        for c in range(3):
+                            cc += E[i, c] * origins[b, c]
+                        for c in range(3):
+                            e = 0.0
+                            for s in range(3):
+                                e += E[i, s] * rotations[b, s, c]
+                            e *= dims[b, c]
+                            neg += min(e, 0.0)
+                            pos += max(e, 0.0)
+                        lo = max(lo, cc + neg)
+                        hi = min(hi, cc + pos)
+                    top = max(top, lo)
+                    bot = min(bot, hi)
+                tv = max(2.0 * (top - bot) - abs(er - ep), 0.0)
+                tv2 += tv * tv
+            best = max(best, math.sqrt(tv2))
+        out[j] = best
+
+
+def _build() -> bool:
+    """Compile (or load from numba's cache) the kernels once; False without numba."""
+    global _LOADED, _FAILED
+    if _LOADED or _FAILED:
+        return _LOADED
+    if not jit.compile_globals(globals(), COMPILED, error_model="numpy"):
+        _FAILED = True
+        return False
+    # Tiny calls load the cached machine code (or compile it, once after an install).
+    HA = np.ascontiguousarray(np.concatenate([np.eye(3), -np.eye(3)])[None].repeat(3, 0))
+    Hb = np.ones((3, 6))
+    P = np.array([[-2.0, 0.0, 0.0], [0.5, 0.5, 0.0], [2.0, 0.0, 0.0]])
+    ks = np.array([1], dtype=np.int64)
+    z = np.zeros(1, dtype=np.int64)
+    _bends(P, ks, 1e-6, 1e-4, np.empty(1, dtype=np.bool_))
+    _gains(P, ks, z, z, np.array([0, 1], dtype=np.int64), np.array([1], dtype=np.int64),
+           HA, Hb, 1e-9, 1e-5, np.empty(1))
+    _bounds(P[:1], P[2:], np.zeros((1, 2, 2), dtype=np.int64), z, P[1:2], np.zeros((3, 3)),
+            np.eye(3)[None].repeat(3, 0), np.ones((3, 3)), np.empty(1))
+    _LOADED = True
+    return True
+
+
+def loaded() -> bool:
+    """Are the kernels loaded in this process already (no import, no compile)?"""
+    return _LOADED
+
+
+def warm() -> bool:
+    """Load (or compile, once after an install) the kernels now; True if available."""
+    return _build()
+
+
+def nnls_rnorm(A, b) -> float | None:
+    """The compiled Lawson–Hanson NNLS's residual norm |A x - b| (x >= 0; A (m, n), b (m,));
+    NaN if it did not converge in 3 n steps; None without numba. For the tests."""
+    if not _build():
+        return None
+    A = np.ascontiguousarray(A, dtype=np.float64)
+    return float(_nnls(A, np.ascontiguousarray(b, dtype=np.float64), 3 * A.shape[1]))
+
+
+def insertion_gains(P, ks, ia, ib, ptr, cand, HA, Hb, *, hold_tol: float = 1e-9,
+                    atol: float = 1e-5):
+    """The insertion tests of ``router._insertions`` for all bends at once, or None without
+    numba. P (n, 3) mm corners; ks (q,) int64 the bends (``bend_mask``), ia, ib (q,) int64
+    their boxes' positions, cand[ptr[j]:ptr[j + 1]] the candidate boxes' positions of
+    bend j; HA, Hb the half-space tables. Returns (len(cand),) float: the dual test's residual
+    where the box holds the corner (> 1: inserting it shortens), -1 where it does not, NaN
+    where the least squares did not converge (the caller uses scipy's there)."""
+    if not _build():
+        return None
+    out = np.empty(len(cand))
+    _gains(P, ks, ia, ib, ptr, cand, HA, Hb, float(hold_tol), float(atol), out)
+    return out
+
+
+def bend_mask(P, ks, *, kink: float, merge: float):
+    """(q,) bool: corner ks[j] of P (n, 3) mm is a bend (``_bends``), or None without numba."""
+    if not _build():
+        return None
+    out = np.empty(len(ks), dtype=np.bool_)
+    _bends(P, ks, float(kink), float(merge), out)
+    return out
+
+
+def window_bounds(p, r, regions, mid, toward, wset):
+    """``router._window_bound`` of the windows p -> r (q, 3) mm through the regions (q, 2, 2)
+    (positions), in the frames of box mid (q,) and along r - p towards ``toward`` (q, 3) mm:
+    (q,) mm, or None without numba. ``wset``: the WorkspaceSet (origins, rotations, dims)."""
+    if not _build():
+        return None
+    out = np.empty(len(p))
+    _bounds(p, r, regions, mid, toward, wset.origins, wset.rotations, wset.dims, out)
+    return out

@@ -1,0 +1,192 @@
+"""The compiled candidate tests of the local repair (``planner.routing.repair_kernel``) against
+their numpy references in ``router`` (and scipy's ``nnls``): the same values within 1e-12
+relative on random cases and on every call the repair makes on recorded problems (the peer
+benchmark's axis-aligned sets and random oriented sets), and the same routes with the kernels
+switched off."""
+import numpy as np
+import pytest
+from scipy.optimize import nnls
+
+from benchmarks import peer_problems as pp
+from benchmarks.routes import _queries
+from planner.model.random_sets import random_workspace_set
+from planner.routing import repair_kernel as rk
+from planner.routing import router as routing
+from planner.routing.route import NoRoute
+
+if not rk.warm():  # numba is a dependency: its absence is a broken install, not a skip
+    raise RuntimeError("numba is not importable: the repair kernels cannot be tested")
+
+
+def _close(a, b, rel=1e-12):
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    assert a.shape == b.shape
+    assert np.all(np.abs(a - b) <= rel * np.maximum(1.0, np.abs(b))), np.max(np.abs(a - b))
+
+
+def _dual_matrix(rng, nN, nM):
+    """A matrix and right-hand side shaped like the dual test's (``router._split_gain``): unit
+    normals, some repeated (two boxes sharing a face direction), weighted stationarity rows."""
+    normals = rng.normal(size=(nN + nM, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    if nN and nM and rng.random() < 0.5:
+        normals[nN] = normals[0]  # one normal in both N and M
+    if nN > 1 and rng.random() < 0.5:
+        normals[1] = normals[0]  # a repeated column
+    K = np.zeros((6, nN + nM))
+    K[:3, :nN] = 1e3 * normals[:nN].T
+    K[:3, nN:] = 1e3 * normals[nN:].T
+    K[3:, nN:] = normals[nN:].T
+    l1, l2 = rng.normal(size=3), rng.normal(size=3)
+    l1, l2 = l1 / np.linalg.norm(l1), l2 / np.linalg.norm(l2)
+    return K, np.concatenate((-1e3 * (l1 + l2), -l2))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_nnls_residual_is_scipys(seed):
+    rng = np.random.default_rng(seed)
+    for _ in range(400):
+        n = int(rng.integers(1, 12))
+        A = rng.normal(size=(6, n)) * rng.choice([1e-3, 1.0, 1e3])
+        if n > 1 and rng.random() < 0.3:
+            A[:, -1] = A[:, 0]
+        b = rng.normal(size=6)
+        _close(rk.nnls_rnorm(A, b), nnls(A, b)[1])
+        K, rhs = _dual_matrix(rng, int(rng.integers(0, 7)), int(rng.integers(1, 7)))
+        _close(rk.nnls_rnorm(K, rhs), nnls(K, rhs)[1])
+
+
+def test_nnls_solves_the_textbook_cases():
+    """scipy's documented examples, and a case whose unconstrained optimum is feasible."""
+    A = np.array([[1.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+    assert rk.nnls_rnorm(A, np.array([2.0, 1.0, 1.0])) == pytest.approx(0.7071067811865475, rel=1e-14)
+    assert rk.nnls_rnorm(A, np.array([-1.0, -1.0, -1.0])) == pytest.approx(3 ** 0.5, rel=1e-14)
+    assert rk.nnls_rnorm(np.eye(3), np.array([1.0, 2.0, 3.0])) == pytest.approx(0.0, abs=1e-15)
+
+
+def _reference_gains(P, ks, ia, ib, ptr, cand, HA, Hb):
+    out = np.empty(len(cand))
+    for j, k in enumerate(ks):
+        for t in range(ptr[j], ptr[j + 1]):
+            i = cand[t]
+            if (HA[i] @ P[k] - Hb[i]).max() > 1e-9:
+                out[t] = -1.0
+                continue
+            A13, b13 = HA[[ia[j], i]].reshape(-1, 3), Hb[[ia[j], i]].reshape(-1)
+            A23, b23 = HA[[i, ib[j]]].reshape(-1, 3), Hb[[i, ib[j]]].reshape(-1)
+            out[t] = routing._split_gain(P[k], P[k - 1], P[k + 1], A13, b13, A23, b23)
+    return out
+
+
+def _reference_bends(P, ks):
+    x, p0, p1 = P[ks], P[ks - 1], P[ks + 1]
+    d0, d1 = np.linalg.norm(x - p0, axis=1), np.linalg.norm(p1 - x, axis=1)
+    return (np.minimum(d0, d1) >= routing._MERGE_MM) & \
+        (d0 + d1 - np.linalg.norm(p1 - p0, axis=1) > routing._KINK_MM)
+
+
+def _reference_bounds(p, r, regions, mid, toward, rg):
+    F = np.concatenate([np.swapaxes(rg.wset.rotations[mid], 1, 2)[:, None],
+                        routing._frames_along(r - p, toward - p)[:, None]], axis=1)
+    return routing._window_bound(rg, p, r, regions, F)
+
+
+def _recorded_problems():
+    """(wset, start, goal, options) of the peer problems at 16, 64 and 256 boxes (k = 3 and
+    1) and of random oriented sets (k = 3)."""
+    out = []
+    for n in (16, 64, 256):
+        for s in range(5):
+            p = pp.make_problem(n, s)
+            for k in (3, 1):
+                out.append((p.wset, p.pose(p.start), p.pose(p.goal),
+                            routing.RouteOptions(k=k, max_workspaces=None, orientation="keep")))
+    for seed in range(6):
+        rng = np.random.default_rng(seed)
+        wset = random_workspace_set(rng, 30)
+        queries, _ = _queries(wset, rng, 6)
+        for s, g in queries:
+            out.append((wset, s, g, routing.RouteOptions(k=3, max_workspaces=None)))
+    return out
+
+
+def _routes(problems):
+    res = []
+    for wset, s, g, opts in problems:
+        try:
+            r = routing.plan_route(wset, s, g, opts)
+        except NoRoute:
+            res.append(None)
+            continue
+        res.append((r.moves, r.length_mm, r.path_nodes))
+    return res
+
+
+def test_every_recorded_call_matches_the_reference(monkeypatch):
+    """Every kernel call the repair makes on the recorded problems, re-done in numpy: the same
+    bends, the same holding boxes and dual-test residuals, the same window bounds."""
+    calls = {"gains": 0, "bends": 0, "bounds": 0, "dual": 0}
+    gains, bends, bounds = rk.insertion_gains, rk.bend_mask, rk.window_bounds
+    graphs = {}
+
+    def check_gains(P, ks, ia, ib, ptr, cand, HA, Hb, **kw):
+        out = gains(P, ks, ia, ib, ptr, cand, HA, Hb, **kw)
+        ref = _reference_gains(P, ks, ia, ib, ptr, cand, HA, Hb)
+        assert np.array_equal(out < 0, ref < 0)
+        _close(out, ref)
+        calls["gains"] += 1
+        calls["dual"] += int((ref >= 0).sum())
+        return out
+
+    def check_bends(P, ks, **kw):
+        out = bends(P, ks, **kw)
+        assert np.array_equal(out, _reference_bends(P, ks))
+        calls["bends"] += 1
+        return out
+
+    def check_bounds(p, r, regions, mid, toward, wset):
+        out = bounds(p, r, regions, mid, toward, wset)
+        _close(out, _reference_bounds(p, r, regions, mid, toward, graphs[id(wset)]))
+        calls["bounds"] += 1
+        return out
+
+    monkeypatch.setattr(rk, "insertion_gains", check_gains)
+    monkeypatch.setattr(rk, "bend_mask", check_bends)
+    monkeypatch.setattr(rk, "window_bounds", check_bounds)
+    problems = _recorded_problems()
+    for wset, *_, opts in problems:
+        graphs[id(wset)] = routing.route_graph(wset, opts)
+    _routes(problems)
+    assert calls["gains"] > 40 and calls["bends"] > 40 and calls["bounds"] > 20
+    assert calls["dual"] > 40
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_window_bounds_random_frames(seed):
+    """Random windows on a random oriented set, with the frame along the window degenerate
+    (p = r, toward on the line p -> r) in a third of the cases each."""
+    rng = np.random.default_rng(seed)
+    wset = random_workspace_set(rng, 20)
+    rg = routing.route_graph(wset, routing.RouteOptions(max_workspaces=None))
+    q = 300
+    p = rng.uniform(-500, 500, size=(q, 3))
+    r = p + rng.normal(size=(q, 3)) * 200
+    toward = p + rng.normal(size=(q, 3)) * 100
+    r[::3] = p[::3]
+    toward[1::3] = p[1::3] + 0.5 * (r[1::3] - p[1::3])
+    m = len(wset.numbers)
+    regions = rng.integers(0, m, size=(q, 2, 2))
+    mid = rng.integers(0, m, size=q)
+    _close(rk.window_bounds(p, r, regions, mid, toward, wset),
+           _reference_bounds(p, r, regions, mid, toward, rg))
+
+
+def test_routes_are_the_same_without_the_kernels(monkeypatch):
+    """The whole query with the kernels and with the numpy / scipy reference: the same moves."""
+    problems = _recorded_problems()
+    with_kernels = _routes(problems)
+    monkeypatch.setattr(rk, "_LOADED", False)
+    monkeypatch.setattr(rk, "_FAILED", True)
+    assert rk.insertion_gains(np.zeros((3, 3)), *([np.zeros(0, np.int64)] * 5), None, None) is None
+    assert _routes(problems) == with_kernels
+    assert sum(r is not None for r in with_kernels) > 20
