@@ -22,10 +22,12 @@ import numpy as np
 
 from planner.model import jit
 
-__all__ = ["COMPILED", "bend_mask", "insertion_gains", "loaded", "nnls_rnorm", "warm", "window_bounds"]
+__all__ = ["COMPILED", "bend_mask", "insertion_gains", "loaded", "nnls_rnorm", "warm", "window_bounds",
+           "windows"]
 
 #: what ``_build`` compiles, callees first
-COMPILED = ("_lsq", "_nnls", "_split_gain", "_bends", "_gains", "_frame_along", "_bounds")
+COMPILED = ("_lsq", "_nnls", "_split_gain", "_bends", "_gains", "_frame_along", "_bound_one",
+            "_bounds", "_windows")
 
 #: Relative size below which a column of the least-squares subproblem counts as dependent on
 #: the columns before it (the dual test's columns of one normal differ by ~1e-3 relative).
@@ -310,58 +312,150 @@ def _frame_along(d, t, E):  # pragma: no cover - compiled
     E[2, 2] = e1[0] * e2[1] - e1[1] * e2[0]
 
 
+def _bound_one(p, r, regions, mid, toward, origins, rotations, dims, E):  # pragma: no cover
+    """``router._window_bound`` of one window p -> r (3,) mm through the regions (2, 2)
+    (positions), in the two frames of ``router._window_moves``: the axes of box ``mid``, and
+    along r - p towards ``toward`` (3,) mm. E (3, 3) scratch. Returns mm."""
+    dd = np.empty(3)
+    tt = np.empty(3)
+    for c in range(3):
+        dd[c] = r[c] - p[c]
+        tt[c] = toward[c] - p[c]
+    best = math.sqrt(dd[0] * dd[0] + dd[1] * dd[1] + dd[2] * dd[2])
+    for f in range(2):
+        if f == 0:
+            for i in range(3):
+                for c in range(3):
+                    E[i, c] = rotations[mid, c, i]
+        else:
+            _frame_along(dd, tt, E)
+        tv2 = 0.0
+        for i in range(3):
+            ep = 0.0
+            er = 0.0
+            for c in range(3):
+                ep += E[i, c] * p[c]
+                er += E[i, c] * r[c]
+            top = max(ep, er)
+            bot = min(ep, er)
+            for g in range(2):
+                lo = -np.inf
+                hi = np.inf
+                for h in range(2):
+                    b = regions[g, h]
+                    cc = 0.0
+                    neg = 0.0
+                    pos = 0.0
+                    for c in range(3):
+                        cc += E[i, c] * origins[b, c]
+                    for c in range(3):
+                        e = 0.0
+                        for s in range(3):
+                            e += E[i, s] * rotations[b, s, c]
+                        e *= dims[b, c]
+                        neg += min(e, 0.0)
+                        pos += max(e, 0.0)
+                    lo = max(lo, cc + neg)
+                    hi = min(hi, cc + pos)
+                top = max(top, lo)
+                bot = min(bot, hi)
+            tv = max(2.0 * (top - bot) - abs(er - ep), 0.0)
+            tv2 += tv * tv
+        best = max(best, math.sqrt(tv2))
+    return best
+
+
 def _bounds(p, r, regions, mid, toward, origins, rotations, dims, out):  # pragma: no cover
-    """``router._window_bound`` in the two frames of ``router._window_moves`` (the axes of box
-    mid[j]; the frame along r - p towards ``toward``), per window j: out[j] mm."""
+    """``_bound_one`` of each window j: out[j] mm."""
     E = np.empty((3, 3))
     for j in range(p.shape[0]):
-        dd = np.empty(3)
-        tt = np.empty(3)
+        out[j] = _bound_one(p[j], r[j], regions[j], mid[j], toward[j], origins, rotations,
+                            dims, E)
+
+
+def _windows(P, free, lab, pid, dptr, dc, dac, dcb, drop, node_pos, origins, rotations,
+             dims, kink, o_i0, o_i1, o_ids, o_lab, o_here, o_bound):  # pragma: no cover
+    """``router._window_candidates`` (without the vetoes) and their bounds, in its order.
+
+    P (n, 3) mm corners, free (n,) bool; lab (n - 1,) the inside segments' box positions (-1:
+    not inside); pid (n,) the corners' node ids (-1: not a graph node); per corner k the
+    detours of its two boxes dc[dptr[k]:dptr[k + 1]] (box positions) through the nodes dac,
+    dcb (``router._detour_arrays``); drop[k] the node of lab[k - 1] ∩ lab[k + 1] (-1: none);
+    node_pos (N, 3) mm the graph's node positions. Writes per candidate: corners o_i0 ..
+    o_i1 - 1 replaced by the nodes o_ids (2: a detour; 1: a drop, o_ids[., 1] = -1) and
+    the segments relabelled o_lab (3 box positions, or 2 and -1); o_here the current window's
+    length, o_bound its lower bound (``_bound_one``). Returns the number of candidates."""
+    n = P.shape[0]
+    bends = np.zeros(n, dtype=np.bool_)
+    for k in range(1, n - 1):
+        d0 = 0.0
+        d1 = 0.0
+        d2 = 0.0
         for c in range(3):
-            dd[c] = r[j, c] - p[j, c]
-            tt[c] = toward[j, c] - p[j, c]
-        best = math.sqrt(dd[0] * dd[0] + dd[1] * dd[1] + dd[2] * dd[2])
-        for f in range(2):
-            if f == 0:
-                for i in range(3):
-                    for c in range(3):
-                        E[i, c] = rotations[mid[j], c, i]
-            else:
-                _frame_along(dd, tt, E)
-            tv2 = 0.0
-            for i in range(3):
-                ep = 0.0
-                er = 0.0
-                for c in range(3):
-                    ep += E[i, c] * p[j, c]
-                    er += E[i, c] * r[j, c]
-                top = max(ep, er)
-                bot = min(ep, er)
-                for g in range(2):
-                    lo = -np.inf
-                    hi = np.inf
-                    for h in range(2):
-                        b = regions[j, g, h]
-                        cc = 0.0
-                        neg = 0.0
-                        pos = 0.0
-                        for c in range(3):
-                            cc += E[i, c] * origins[b, c]
-                        for c in range(3):
-                            e = 0.0
-                            for s in range(3):
-                                e += E[i, s] * rotations[b, s, c]
-                            e *= dims[b, c]
-                            neg += min(e, 0.0)
-                            pos += max(e, 0.0)
-                        lo = max(lo, cc + neg)
-                        hi = min(hi, cc + pos)
-                    top = max(top, lo)
-                    bot = min(bot, hi)
-                tv = max(2.0 * (top - bot) - abs(er - ep), 0.0)
-                tv2 += tv * tv
-            best = max(best, math.sqrt(tv2))
-        out[j] = best
+            u = P[k, c] - P[k - 1, c]
+            v = P[k + 1, c] - P[k, c]
+            w = P[k + 1, c] - P[k - 1, c]
+            d0 += u * u
+            d1 += v * v
+            d2 += w * w
+        bends[k] = math.sqrt(d0) + math.sqrt(d1) - math.sqrt(d2) > kink
+    q = 0
+    for k in range(n):
+        if not free[k]:
+            continue
+        a, b = lab[k - 1], lab[k]
+        if a < 0 or b < 0 or a == b:
+            continue
+        if bends[k]:
+            for t in range(dptr[k], dptr[k + 1]):
+                hit = False
+                for i in range(n):
+                    if pid[i] >= 0 and i != k and pid[i] != pid[k] and \
+                            (pid[i] == dac[t] or pid[i] == dcb[t]):
+                        hit = True
+                if hit:
+                    continue
+                o_i0[q], o_i1[q] = k, k + 1
+                o_ids[q, 0], o_ids[q, 1] = dac[t], dcb[t]
+                o_lab[q, 0], o_lab[q, 1], o_lab[q, 2] = a, dc[t], b
+                q += 1
+        if k + 1 >= n - 1 or not free[k + 1] or lab[k + 1] < 0 or not (bends[k] or bends[k + 1]):
+            continue
+        c = lab[k + 1]
+        if c == a or c == b or drop[k] < 0:
+            continue
+        hit = False
+        for i in range(n):
+            if pid[i] == drop[k] and pid[i] != pid[k] and pid[i] != pid[k + 1]:
+                hit = True
+        if hit:
+            continue
+        o_i0[q], o_i1[q] = k, k + 2
+        o_ids[q, 0], o_ids[q, 1] = drop[k], -1
+        o_lab[q, 0], o_lab[q, 1], o_lab[q, 2] = a, c, -1
+        q += 1
+    cum = np.zeros(n)
+    for k in range(1, n):
+        s = 0.0
+        for c in range(3):
+            u = P[k, c] - P[k - 1, c]
+            s += u * u
+        cum[k] = cum[k - 1] + math.sqrt(s)
+    E = np.empty((3, 3))
+    reg = np.empty((2, 2), dtype=np.int64)
+    toward = np.empty(3)
+    for j in range(q):
+        i0, i1 = o_i0[j], o_i1[j]
+        o_here[j] = cum[i1] - cum[i0 - 1]
+        nl = 3 if o_ids[j, 1] >= 0 else 2
+        reg[0, 0], reg[0, 1] = o_lab[j, 0], o_lab[j, 1]
+        reg[1, 0], reg[1, 1] = o_lab[j, nl - 2], o_lab[j, nl - 1]
+        last = o_ids[j, nl - 2]
+        for c in range(3):
+            toward[c] = (node_pos[o_ids[j, 0], c] + node_pos[last, c]) / 2
+        o_bound[j] = _bound_one(P[i0 - 1], P[i1], reg, o_lab[j, nl // 2], toward, origins,
+                                rotations, dims, E)
+    return q
 
 
 def _build() -> bool:
@@ -381,8 +475,15 @@ def _build() -> bool:
     _bends(P, ks, 1e-6, 1e-4, np.empty(1, dtype=np.bool_))
     _gains(P, ks, z, z, np.array([0, 1], dtype=np.int64), np.array([1], dtype=np.int64),
            HA, Hb, 1e-9, 1e-5, np.empty(1))
+    rot, dims = np.eye(3)[None].repeat(3, 0), np.ones((3, 3))
     _bounds(P[:1], P[2:], np.zeros((1, 2, 2), dtype=np.int64), z, P[1:2], np.zeros((3, 3)),
-            np.eye(3)[None].repeat(3, 0), np.ones((3, 3)), np.empty(1))
+            rot, dims, np.empty(1))
+    i = np.array([0, 1, 2], dtype=np.int64)
+    m = np.empty(4, dtype=np.int64)
+    _windows(P, np.array([False, True, False]), i[:2], i, np.zeros(4, dtype=np.int64),
+             z[:0], z[:0], z[:0], np.full(3, -1, dtype=np.int64), P, np.zeros((3, 3)), rot,
+             dims, 1e-6, m, m.copy(), np.empty((4, 2), dtype=np.int64),
+             np.empty((4, 3), dtype=np.int64), np.empty(4), np.empty(4))
     _LOADED = True
     return True
 
@@ -439,3 +540,15 @@ def window_bounds(p, r, regions, mid, toward, wset):
     out = np.empty(len(p))
     _bounds(p, r, regions, mid, toward, wset.origins, wset.rotations, wset.dims, out)
     return out
+
+
+def windows(P, free, lab, pid, dptr, dc, dac, dcb, drop, node_pos, wset, kink: float,
+            i0, i1, ids, labs, here, bound) -> int:
+    """The window candidates of ``router._window_candidates`` (without the vetoes) and their
+    bounds (``_windows``: the arguments and outputs are documented there; the outputs must
+    have room for len(dc) + len(P) candidates); ``wset``: the WorkspaceSet (origins,
+    rotations, dims). Returns the number of candidates; -1 without numba."""
+    if not _build():
+        return -1
+    return int(_windows(P, free, lab, pid, dptr, dc, dac, dcb, drop, node_pos, wset.origins,
+                        wset.rotations, wset.dims, float(kink), i0, i1, ids, labs, here, bound))

@@ -1077,6 +1077,76 @@ def _splice(chain, i0: int, i1: int, names: list, labels: list, X: np.ndarray):
             np.vstack([P[:i0], X, P[i1:]]), np.concatenate((free[:i0], np.ones(len(names), bool), free[i1:])))
 
 
+def _detour_arrays(rg: RouteGraph, a: int, b: int) -> tuple:
+    """``_detours(rg, a, b)`` as arrays for ``repair_kernel``: (box positions, node ids of the
+    crossing points a∩c, node ids of c∩b), int64, in that order. Memoised per graph."""
+    memo = rg._once("detour_arrays", dict)
+    hit = memo.get((a, b))
+    if hit is None:
+        d = _detours(rg, a, b)
+        pos, index = rg.wset.position_of, rg.A.index
+        hit = memo[(a, b)] = (np.array([pos(c) for c, _, _ in d], dtype=np.int64),
+                              np.array([index[n] for _, n, _ in d], dtype=np.int64),
+                              np.array([index[n] for _, _, n in d], dtype=np.int64))
+    return hit
+
+
+def _window_candidates_compiled(rg: RouteGraph, chain, vetoed):
+    """The candidates of ``_window_candidates`` whose window may be shortened (its bound, as
+    in ``_window_moves``, below its length by more than _WINDOW_TOL), in its order, by one
+    ``repair_kernel`` call: [(i0, i1, names, labels, window length mm)]; None without numba."""
+    if not repair_kernel.warm():
+        return None
+    path, segs, _, P, free = chain
+    w, A = rg.wset, rg.A
+    pos, nums, index, names = w.position_of, w.numbers, A.index, A.names
+    n = len(P)
+    lab = np.array([pos(s[1][0]) if s[0] == "inside" else -1 for s in segs], dtype=np.int64)
+    pid = np.array([index.get(nm, -1) for nm in path], dtype=np.int64)
+    dptr = np.zeros(n + 1, dtype=np.int64)
+    drop = np.full(n, -1, dtype=np.int64)
+    blocks = []
+    labl = lab.tolist()
+    for k in np.flatnonzero(free).tolist():
+        if k == 0 or k >= n - 1:
+            continue
+        ia, ib = labl[k - 1], labl[k]
+        if ia < 0 or ib < 0 or ia == ib:
+            continue
+        a, b = nums[ia], nums[ib]
+        blk = _detour_arrays(rg, a, b)
+        if len(blk[0]):
+            blocks.append(blk)
+            dptr[k + 1] = len(blk[0])
+        if k + 1 < n - 1 and labl[k + 1] >= 0:
+            c = nums[labl[k + 1]]
+            drop[k] = index.get(f"x:{min(a, c)}&{max(a, c)}", -1)
+    np.cumsum(dptr, out=dptr)
+    if blocks:
+        dc, dac, dcb = (np.concatenate([blk[t] for blk in blocks]) for t in range(3))
+    else:
+        dc = dac = dcb = np.zeros(0, dtype=np.int64)
+    m = len(dc) + n
+    i0, i1 = np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)
+    ids, labs = np.empty((m, 2), dtype=np.int64), np.empty((m, 3), dtype=np.int64)
+    here, bound = np.empty(m), np.empty(m)
+    q = repair_kernel.windows(P, free, lab, pid, dptr, dc, dac, dcb, drop, A.pos, w, _KINK_MM,
+                              i0, i1, ids, labs, here, bound)
+    out = []
+    for j in np.flatnonzero(bound[:q] < here[:q] - _WINDOW_TOL).tolist():
+        k0, k1 = int(i0[j]), int(i1[j])
+        nn = 2 if k1 == k0 + 1 else 1
+        cand_names = [names[t] for t in ids[j, :nn].tolist()]
+        cand_labels = [nums[t] for t in labs[j, :nn + 1].tolist()]
+        if vetoed:
+            u, v = segs[k0 - 1][2], segs[k1 - 1][3]
+            hops = [u] + cand_names + [v]
+            if any((hops[t], hops[t + 1]) in vetoed for t in range(len(hops) - 1)):
+                continue
+        out.append((k0, k1, cand_names, cand_labels, float(here[j])))
+    return out
+
+
 def _window_moves(rg: RouteGraph, G, chain, length: float, vetoed):
     """One round of window moves (``_window_candidates``), or None: every candidate's window
     — its free corners between the two current corners around it, held fixed — is solved
@@ -1084,10 +1154,69 @@ def _window_moves(rg: RouteGraph, G, chain, length: float, vetoed):
     the best non-overlapping ones that shorten their window are spliced in (the result is
     feasible and shorter by the sum of their gains) and the whole chain is re-solved.
     Candidates whose window cannot be shorter (``_window_bound``, in the frames of the boxes
-    and along the window) are not solved. Returns (chain, length) or None."""
+    and along the window) are not solved. The candidates and their bounds are one compiled
+    call (``_window_candidates_compiled``); without numba, numpy. Returns (chain, length) or
+    None."""
+    path, segs, orig, P, free = chain
+    pos = rg.wset.position_of
+    A_pos, index = rg.A.pos, rg.A.index
+    kept = _window_candidates_compiled(rg, chain, vetoed)
+    if kept is None:
+        kept = _window_candidates_numpy(rg, G, chain, vetoed)
+    if not kept:
+        return None
+    pts, fr, reg, spans = [], [], [], []
+    for k0, k1, names, labels, _ in kept:
+        n0 = len(pts)
+        pts.append(P[k0 - 1])
+        fr.append(False)
+        for t, nm in enumerate(names):
+            pts.append(A_pos[index[nm]])
+            fr.append(True)
+            reg.append([pos(labels[t]), pos(labels[t + 1])])
+        pts.append(P[k1])
+        fr.append(False)
+        spans.append((n0, len(pts)))
+    reg = np.array(reg, dtype=np.int64)
+    res = shortest_polyline(np.array(pts), np.array(fr), _pair_regions(rg, reg),
+                            start_feasible=False)
+    if not res.refined:
+        return None
+    gains = []
+    # (segment lengths once; a window's are its own rows, the gaps between windows unused)
+    L = np.linalg.norm(np.diff(res.points, axis=0), axis=1)
+    for j, (s0, s1) in enumerate(spans):
+        g = kept[j][4] - float(L[s0:s1 - 1].sum())
+        if g > _WINDOW_TOL:
+            gains.append((g, j, res.points[s0 + 1:s1 - 1]))
+    if not gains:
+        return None
+    chosen, names_used = [], set()
+    for g, j, X in sorted(gains, key=lambda t: (-t[0], t[1])):
+        a0, a1 = kept[j][0] - 1, kept[j][1]
+        names = kept[j][2]
+        if names_used.intersection(names) or any(not (a1 <= b0 or b1 <= a0)
+                                                 for b0, b1, *_ in chosen):
+            continue
+        chosen.append((a0, a1, j, X))
+        names_used.update(names)
+    new = chain
+    for _, _, j, X in sorted(chosen, key=lambda t: -t[0]):
+        k0, k1, names, labels, _ = kept[j]
+        new = _splice(new, k0, k1, names, labels, X)
+    path, segs, orig, P, free = new
+    res = shortest_polyline(P, free, _regions(rg, segs, free), start_feasible=False)
+    if not res.refined or res.length > length - _WINDOW_TOL:
+        return None
+    return (path, segs, orig, res.points, free), res.length
+
+
+def _window_candidates_numpy(rg: RouteGraph, G, chain, vetoed) -> list:
+    """``_window_candidates_compiled`` in numpy (the reference, and the path without numba):
+    ``_window_candidates`` filtered by ``_window_bound`` (with ``_frames_along``)."""
     cands = _window_candidates(rg, G, chain, vetoed)
     if not cands:
-        return None
+        return []
     path, segs, orig, P, free = chain
     pos = rg.wset.position_of
     seg = np.linalg.norm(np.diff(P, axis=0), axis=1)
@@ -1104,63 +1233,14 @@ def _window_moves(rg: RouteGraph, G, chain, length: float, vetoed):
     # moved need not be looked up.)
     A_pos, index = rg.A.pos, rg.A.index
     ends = np.array([[index[c[2][0]], index[c[2][-1]]] for c in cands], dtype=np.int64)
-    mid = np.array([pos(c[3][len(c[3]) // 2]) for c in cands], dtype=np.int64)
+    mid = rg.wset.rotations[[pos(c[3][len(c[3]) // 2]) for c in cands]]
     toward = (A_pos[ends[:, 0]] + A_pos[ends[:, 1]]) / 2
     # Both frames in one bound (the best of the two counts): the same candidates pass as
     # when the frame along the window was tried only on those the boxes' frames let through.
-    bound = repair_kernel.window_bounds(p, r, regions, mid, toward, rg.wset)
-    if bound is None:
-        F = np.concatenate([np.swapaxes(rg.wset.rotations[mid], 1, 2)[:, None],
-                            _frames_along(r - p, toward - p)[:, None]], axis=1)  # (q, 2, 3, 3)
-        bound = _window_bound(rg, p, r, regions, F)
-    keep = np.flatnonzero(bound < here - _WINDOW_TOL).tolist()
-    if not keep:
-        return None
-    pts, fr, reg, spans = [], [], [], []
-    for j in keep:
-        _, _, names, labels = cands[j]
-        n0 = len(pts)
-        pts.append(p[j])
-        fr.append(False)
-        for t, nm in enumerate(names):
-            pts.append(A_pos[index[nm]])
-            fr.append(True)
-            reg.append([pos(labels[t]), pos(labels[t + 1])])
-        pts.append(r[j])
-        fr.append(False)
-        spans.append((n0, len(pts)))
-    reg = np.array(reg, dtype=np.int64)
-    res = shortest_polyline(np.array(pts), np.array(fr), _pair_regions(rg, reg),
-                            start_feasible=False)
-    if not res.refined:
-        return None
-    gains = []
-    # (segment lengths once; a window's are its own rows, the gaps between windows unused)
-    L = np.linalg.norm(np.diff(res.points, axis=0), axis=1)
-    for j, (s0, s1) in zip(keep, spans):
-        g = here[j] - float(L[s0:s1 - 1].sum())
-        if g > _WINDOW_TOL:
-            gains.append((g, j, res.points[s0 + 1:s1 - 1]))
-    if not gains:
-        return None
-    chosen, names_used = [], set()
-    for g, j, X in sorted(gains, key=lambda t: (-t[0], t[1])):
-        a0, a1 = i0[j] - 1, i1[j]
-        names = cands[j][2]
-        if names_used.intersection(names) or any(not (a1 <= b0 or b1 <= a0)
-                                                 for b0, b1, *_ in chosen):
-            continue
-        chosen.append((a0, a1, j, X))
-        names_used.update(names)
-    new = chain
-    for _, _, j, X in sorted(chosen, key=lambda t: -t[0]):
-        k0, k1, names, labels = cands[j]
-        new = _splice(new, k0, k1, names, labels, X)
-    path, segs, orig, P, free = new
-    res = shortest_polyline(P, free, _regions(rg, segs, free), start_feasible=False)
-    if not res.refined or res.length > length - _WINDOW_TOL:
-        return None
-    return (path, segs, orig, res.points, free), res.length
+    F = np.concatenate([np.swapaxes(mid, 1, 2)[:, None],
+                        _frames_along(r - p, toward - p)[:, None]], axis=1)   # (q, 2, 3, 3)
+    keep = np.flatnonzero(_window_bound(rg, p, r, regions, F) < here - _WINDOW_TOL).tolist()
+    return [tuple(cands[j]) + (float(here[j]),) for j in keep]
 
 
 def _restructure(G, chain, vetoed):

@@ -122,12 +122,21 @@ def _routes(problems):
     return res
 
 
+class _Nodes:
+    """The graph's node names as ``_crossing_name`` reads them (``G.nodes``)."""
+
+    def __init__(self, rg):
+        self.nodes = frozenset(rg.A.names)
+
+
 def test_every_recorded_call_matches_the_reference(monkeypatch):
     """Every kernel call the repair makes on the recorded problems, re-done in numpy: the same
-    bends, the same holding boxes and dual-test residuals, the same window bounds."""
-    calls = {"gains": 0, "bends": 0, "bounds": 0, "dual": 0}
+    bends, the same holding boxes and dual-test residuals, the same window candidates (with
+    and without vetoes) passing the same bounds."""
+    calls = {"gains": 0, "bends": 0, "bounds": 0, "dual": 0, "windows": 0, "kept": 0}
     gains, bends, bounds = rk.insertion_gains, rk.bend_mask, rk.window_bounds
-    graphs = {}
+    windows = routing._window_candidates_compiled
+    graphs, chains = {}, []
 
     def check_gains(P, ks, ia, ib, ptr, cand, HA, Hb, **kw):
         out = gains(P, ks, ia, ib, ptr, cand, HA, Hb, **kw)
@@ -150,6 +159,17 @@ def test_every_recorded_call_matches_the_reference(monkeypatch):
         calls["bounds"] += 1
         return out
 
+    def check_windows(rg, chain, vetoed):
+        out = windows(rg, chain, vetoed)
+        ref = routing._window_candidates_numpy(rg, _Nodes(rg), chain, vetoed)
+        assert [c[:4] for c in out] == [c[:4] for c in ref]
+        _close([c[4] for c in out], [c[4] for c in ref])
+        calls["windows"] += 1
+        calls["kept"] += len(out)
+        chains.append((rg, chain))
+        return out
+
+    monkeypatch.setattr(routing, "_window_candidates_compiled", check_windows)
     monkeypatch.setattr(rk, "insertion_gains", check_gains)
     monkeypatch.setattr(rk, "bend_mask", check_bends)
     monkeypatch.setattr(rk, "window_bounds", check_bounds)
@@ -157,8 +177,19 @@ def test_every_recorded_call_matches_the_reference(monkeypatch):
     for wset, *_, opts in problems:
         graphs[id(wset)] = routing.route_graph(wset, opts)
     _routes(problems)
-    assert calls["gains"] > 40 and calls["bends"] > 40 and calls["bounds"] > 20
-    assert calls["dual"] > 40
+    assert calls["gains"] > 40 and calls["bends"] > 40 and calls["dual"] > 40
+    assert calls["windows"] > 20 and calls["kept"] > 20
+    # The same chains with vetoes (the queries above had none): every other candidate's
+    # first or second move vetoed.
+    vetoed_some = 0
+    for rg, chain in list(chains):
+        segs = chain[1]
+        every = routing._window_candidates(rg, _Nodes(rg), chain, frozenset())
+        hops = [[segs[c[0] - 1][2]] + c[2] + [segs[c[1] - 1][3]] for c in every]
+        vetoed = frozenset((h[t % 2], h[t % 2 + 1]) for t, h in enumerate(hops) if t % 3)
+        out = check_windows(rg, chain, vetoed)
+        vetoed_some += len(out) < len(windows(rg, chain, frozenset()))
+    assert vetoed_some > 5
 
 
 @pytest.mark.parametrize("seed", range(3))
