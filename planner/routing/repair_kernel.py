@@ -22,12 +22,12 @@ import numpy as np
 
 from planner.model import jit
 
-__all__ = ["COMPILED", "bend_mask", "insertion_gains", "loaded", "nnls_rnorm", "warm", "window_bounds",
-           "windows"]
+__all__ = ["COMPILED", "bend_mask", "insertion_gains", "loaded", "nnls_rnorm", "pair_regions",
+           "warm", "window_bounds", "windows"]
 
 #: what ``_build`` compiles, callees first
 COMPILED = ("_lsq", "_nnls", "_split_gain", "_bends", "_gains", "_frame_along", "_bound_one",
-            "_bounds", "_windows")
+            "_bounds", "_windows", "_pair_regions")
 
 #: Relative size below which a column of the least-squares subproblem counts as dependent on
 #: the columns before it (the dual test's columns of one normal differ by ~1e-3 relative).
@@ -458,6 +458,42 @@ def _windows(P, free, lab, pid, dptr, dc, dac, dcb, drop, node_pos, origins, rot
     return q
 
 
+def _pair_regions(HA, Hb, idx):  # pragma: no cover - compiled
+    """``router._pair_regions``: the half-spaces of each pair of shrunk boxes idx (nf, 2)
+    (positions in HA (m, 6, 3), Hb (m, 6)) stacked, (nf, 12, 3), (nf, 12); or, when every
+    pair's two boxes have the same face normals, the tighter of each two faces, (nf, 6, 3),
+    (nf, 6)."""
+    nf = idx.shape[0]
+    same = nf > 0
+    for j in range(nf):
+        if not same:
+            break
+        for f in range(6):
+            for c in range(3):
+                if HA[idx[j, 0], f, c] != HA[idx[j, 1], f, c]:
+                    same = False
+    if same:
+        A = np.empty((nf, 6, 3))
+        b = np.empty((nf, 6))
+        for j in range(nf):
+            i0, i1 = idx[j, 0], idx[j, 1]
+            for f in range(6):
+                for c in range(3):
+                    A[j, f, c] = HA[i0, f, c]
+                b[j, f] = min(Hb[i0, f], Hb[i1, f])
+        return A, b
+    A = np.empty((nf, 12, 3))
+    b = np.empty((nf, 12))
+    for j in range(nf):
+        for h in range(2):
+            i = idx[j, h]
+            for f in range(6):
+                for c in range(3):
+                    A[j, 6 * h + f, c] = HA[i, f, c]
+                b[j, 6 * h + f] = Hb[i, f]
+    return A, b
+
+
 def _build() -> bool:
     """Compile (or load from numba's cache) the kernels once; False without numba."""
     global _LOADED, _FAILED
@@ -478,6 +514,7 @@ def _build() -> bool:
     rot, dims = np.eye(3)[None].repeat(3, 0), np.ones((3, 3))
     _bounds(P[:1], P[2:], np.zeros((1, 2, 2), dtype=np.int64), z, P[1:2], np.zeros((3, 3)),
             rot, dims, np.empty(1))
+    _pair_regions(HA, Hb, np.zeros((1, 2), dtype=np.int64))
     i = np.array([0, 1, 2], dtype=np.int64)
     m = np.empty(4, dtype=np.int64)
     _windows(P, np.array([False, True, False]), i[:2], i, np.zeros(4, dtype=np.int64),
@@ -552,3 +589,10 @@ def windows(P, free, lab, pid, dptr, dc, dac, dcb, drop, node_pos, wset, kink: f
         return -1
     return int(_windows(P, free, lab, pid, dptr, dc, dac, dcb, drop, node_pos, wset.origins,
                         wset.rotations, wset.dims, float(kink), i0, i1, ids, labs, here, bound))
+
+
+def pair_regions(HA, Hb, idx):
+    """``_pair_regions`` (the regions of box pairs idx (nf, 2) int64), or None without numba."""
+    if not _build():
+        return None
+    return _pair_regions(HA, Hb, np.ascontiguousarray(idx, dtype=np.int64))

@@ -770,6 +770,9 @@ def _pair_regions(rg: RouteGraph, idx: np.ndarray) -> tuple[np.ndarray, np.ndarr
     intersection is then a box, the tighter of each two parallel faces — the same region with
     half the rows, so a smaller conic program (the solver's cost grows with its rows)."""
     HA, Hb = _box_tables(rg)
+    out = repair_kernel.pair_regions(HA, Hb, idx)  # the same arrays in one compiled call
+    if out is not None:
+        return out
     A2, b2 = HA[idx], Hb[idx]                                   # (nf, 2, 6, 3), (nf, 2, 6)
     if len(idx) and np.array_equal(A2[:, 0], A2[:, 1]):
         return A2[:, 0], b2.min(axis=1)

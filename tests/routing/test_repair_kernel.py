@@ -212,6 +212,27 @@ def test_window_bounds_random_frames(seed):
            _reference_bounds(p, r, regions, mid, toward, rg))
 
 
+@pytest.mark.parametrize("oriented", [False, True])
+def test_pair_regions_are_numpys(monkeypatch, oriented):
+    """``router._pair_regions`` compiled and in numpy: the same arrays, bit for bit (copies
+    and minima), with 6 rows when every pair shares its axes (the peer sets), else 12."""
+    rng = np.random.default_rng(3)
+    wset = random_workspace_set(rng, 20) if oriented else pp.make_problem(64, 1).wset
+    rg = routing.route_graph(wset, routing.RouteOptions(max_workspaces=None))
+    m = len(wset.numbers)
+    cases = [rng.integers(0, m, size=(q, 2)) for q in (0, 1, 5, 40)]
+    cases += [np.repeat(rng.integers(0, m, size=(7, 1)), 2, axis=1)]  # a box with itself
+    got = [routing._pair_regions(rg, idx) for idx in cases]
+    monkeypatch.setattr(rk, "_LOADED", False)
+    monkeypatch.setattr(rk, "_FAILED", True)
+    for idx, (A, b) in zip(cases, got):
+        rA, rb = routing._pair_regions(rg, idx)
+        assert A.shape == rA.shape and b.shape == rb.shape
+        assert np.array_equal(A, rA) and np.array_equal(b, rb)
+    assert got[-1][0].shape[1] == 6
+    assert got[3][0].shape[1] == (12 if oriented else 6)
+
+
 def test_routes_are_the_same_without_the_kernels(monkeypatch):
     """The whole query with the kernels and with the numpy / scipy reference: the same moves."""
     problems = _recorded_problems()
