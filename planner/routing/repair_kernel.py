@@ -22,11 +22,11 @@ import numpy as np
 
 from planner.model import jit
 
-__all__ = ["COMPILED", "bend_mask", "insertion_gains", "loaded", "nnls_rnorm", "pair_regions",
+__all__ = ["COMPILED", "insertion_gains", "loaded", "nnls_rnorm", "pair_regions",
            "warm", "window_bounds", "windows"]
 
 #: what ``_build`` compiles, callees first
-COMPILED = ("_lsq", "_nnls", "_split_gain", "_bends", "_gains", "_frame_along", "_bound_one",
+COMPILED = ("_lsq", "_nnls", "_split_gain", "_gains", "_frame_along", "_bound_one",
             "_bounds", "_windows", "_pair_regions")
 
 #: Relative size below which a column of the least-squares subproblem counts as dependent on
@@ -236,11 +236,15 @@ def _split_gain(x, p_prev, p_next, HA, Hb, ia, ic, ib, atol):  # pragma: no cove
     return _nnls(K, rhs, 3 * (nN + nM))
 
 
-def _bends(P, ks, kink, merge, out):  # pragma: no cover - compiled
-    """out[j] = corner ks[j] is a bend: at least ``merge`` mm from both neighbours and longer
-    to go through than the straight line between them by more than ``kink`` mm."""
+def _gains(P, ks, ia, ib, ptr, cand, HA, Hb, kink, merge, hold_tol, atol, out):  # pragma: no cover
+    """For corner ks[j] between boxes ia[j], ib[j] and each candidate box cand[t], t in
+    ptr[j] .. ptr[j + 1]: out[t] = the dual test's residual when the corner is a bend (at
+    least ``merge`` mm from both neighbours and longer to go through than the straight line
+    between them by more than ``kink`` mm) and the box holds it (its shrunk half-spaces
+    within ``hold_tol``); -1 otherwise."""
     for j in range(ks.shape[0]):
         k = ks[j]
+        x = P[k]
         d0 = 0.0
         d1 = 0.0
         d2 = 0.0
@@ -252,17 +256,11 @@ def _bends(P, ks, kink, merge, out):  # pragma: no cover - compiled
             d1 += v * v
             d2 += w * w
         d0, d1 = math.sqrt(d0), math.sqrt(d1)
-        out[j] = min(d0, d1) >= merge and d0 + d1 - math.sqrt(d2) > kink
-
-
-def _gains(P, ks, ia, ib, ptr, cand, HA, Hb, hold_tol, atol, out):  # pragma: no cover - compiled
-    """For bend j (corner ks[j] between boxes ia[j], ib[j]) and each candidate box cand[t],
-    t in ptr[j] .. ptr[j + 1]: out[t] = the dual test's residual when the box holds the corner
-    (its shrunk half-spaces within ``hold_tol``), -1 when it does not."""
-    for j in range(ks.shape[0]):
-        k = ks[j]
-        x = P[k]
+        bend = min(d0, d1) >= merge and d0 + d1 - math.sqrt(d2) > kink
         for t in range(ptr[j], ptr[j + 1]):
+            out[t] = -1.0
+            if not bend:
+                continue
             i = cand[t]
             worst = -np.inf
             for f in range(6):
@@ -272,8 +270,6 @@ def _gains(P, ks, ia, ib, ptr, cand, HA, Hb, hold_tol, atol, out):  # pragma: no
                 worst = max(worst, s - Hb[i, f])
             if worst <= hold_tol:
                 out[t] = _split_gain(x, P[k - 1], P[k + 1], HA, Hb, ia[j], i, ib[j], atol)
-            else:
-                out[t] = -1.0
 
 
 def _frame_along(d, t, E):  # pragma: no cover - compiled
@@ -508,9 +504,8 @@ def _build() -> bool:
     P = np.array([[-2.0, 0.0, 0.0], [0.5, 0.5, 0.0], [2.0, 0.0, 0.0]])
     ks = np.array([1], dtype=np.int64)
     z = np.zeros(1, dtype=np.int64)
-    _bends(P, ks, 1e-6, 1e-4, np.empty(1, dtype=np.bool_))
     _gains(P, ks, z, z, np.array([0, 1], dtype=np.int64), np.array([1], dtype=np.int64),
-           HA, Hb, 1e-9, 1e-5, np.empty(1))
+           HA, Hb, 1e-6, 1e-4, 1e-9, 1e-5, np.empty(1))
     rot, dims = np.eye(3)[None].repeat(3, 0), np.ones((3, 3))
     _bounds(P[:1], P[2:], np.zeros((1, 2, 2), dtype=np.int64), z, P[1:2], np.zeros((3, 3)),
             rot, dims, np.empty(1))
@@ -544,27 +539,20 @@ def nnls_rnorm(A, b) -> float | None:
     return float(_nnls(A, np.ascontiguousarray(b, dtype=np.float64), 3 * A.shape[1]))
 
 
-def insertion_gains(P, ks, ia, ib, ptr, cand, HA, Hb, *, hold_tol: float = 1e-9,
-                    atol: float = 1e-5):
-    """The insertion tests of ``router._insertions`` for all bends at once, or None without
-    numba. P (n, 3) mm corners; ks (q,) int64 the bends (``bend_mask``), ia, ib (q,) int64
-    their boxes' positions, cand[ptr[j]:ptr[j + 1]] the candidate boxes' positions of
-    bend j; HA, Hb the half-space tables. Returns (len(cand),) float: the dual test's residual
-    where the box holds the corner (> 1: inserting it shortens), -1 where it does not, NaN
-    where the least squares did not converge (the caller uses scipy's there)."""
+def insertion_gains(P, ks, ia, ib, ptr, cand, HA, Hb, *, kink: float, merge: float,
+                    hold_tol: float = 1e-9, atol: float = 1e-5):
+    """The insertion tests of ``router._insertions`` for all corners at once, or None without
+    numba. P (n, 3) mm corners; ks (q,) int64 the free corners between two inside segments,
+    ia, ib (q,) int64 their boxes' positions, cand[ptr[j]:ptr[j + 1]] the candidate boxes'
+    positions of corner j; HA, Hb the half-space tables; kink, merge mm (``_gains``).
+    Returns (len(cand),) float: the dual test's residual where the corner is a bend and the
+    box holds it (> 1: inserting it shortens), -1 elsewhere, NaN where the least squares did
+    not converge (the caller uses scipy's there)."""
     if not _build():
         return None
     out = np.empty(len(cand))
-    _gains(P, ks, ia, ib, ptr, cand, HA, Hb, float(hold_tol), float(atol), out)
-    return out
-
-
-def bend_mask(P, ks, *, kink: float, merge: float):
-    """(q,) bool: corner ks[j] of P (n, 3) mm is a bend (``_bends``), or None without numba."""
-    if not _build():
-        return None
-    out = np.empty(len(ks), dtype=np.bool_)
-    _bends(P, ks, float(kink), float(merge), out)
+    _gains(P, ks, ia, ib, ptr, cand, HA, Hb, float(kink), float(merge), float(hold_tol),
+           float(atol), out)
     return out
 
 

@@ -828,26 +828,16 @@ def _split_gain(x, p_prev, p_next, A13, b13, A23, b23, atol: float = 1e-5) -> fl
 def _insertions(rg: RouteGraph, G, path, segs, P, free, vetoed) -> list:
     """[(corner k, box c, name a∩c, name c∩b)]: at each bend k between boxes a and b, the
     box c holding the corner whose insertion the first-order test says shortens the most
-    (boxes that do not hold it: ``_window_moves``). The bend, containment and dual tests run
-    on every corner and candidate at once, in one compiled call (``repair_kernel``); without
-    numba, numpy and scipy's ``nnls`` (the dual test then only on the few boxes that hold the
-    corner and whose crossing points ``_via`` allows)."""
-    ks = np.array([k for k in np.flatnonzero(free).tolist()
-                   if segs[k - 1][0] == "inside" and segs[k][0] == "inside"], dtype=np.int64)
-    if not len(ks):
-        return []
-    bend = repair_kernel.bend_mask(P, ks, kink=_KINK_MM, merge=_MERGE_MM)
-    if bend is None:
-        x, p0, p1 = P[ks], P[ks - 1], P[ks + 1]
-        d0, d1 = np.linalg.norm(x - p0, axis=1), np.linalg.norm(p1 - x, axis=1)
-        bend = (np.minimum(d0, d1) >= _MERGE_MM) & \
-            (d0 + d1 - np.linalg.norm(p1 - p0, axis=1) > _KINK_MM)
-    ks = ks[bend]
-    if not len(ks):
-        return []
+    (boxes that do not hold it: ``_window_moves``). The bend, containment and dual tests of
+    every corner and candidate are one compiled call (``repair_kernel.insertion_gains``); the
+    names (``_via``) are looked up only for the candidates that pass. Without numba,
+    ``_insertions_numpy``."""
+    kl = [k for k in np.flatnonzero(free).tolist()
+          if segs[k - 1][0] == "inside" and segs[k][0] == "inside"]
+    if not kl or not repair_kernel.warm():
+        return _insertions_numpy(rg, G, path, segs, P, free, vetoed) if kl else []
     HA, Hb = _box_tables(rg)
     nums, pos = rg.wset.numbers, rg.wset.position_of
-    kl = ks.tolist()
     ab = [(segs[k - 1][1][0], segs[k][1][0]) for k in kl]
     # A box holding x (in a ∩ b) meets a and b: only their common neighbours are tested.
     near = [_common_neighbours(rg, a, b) for a, b in ab]
@@ -856,38 +846,85 @@ def _insertions(rg: RouteGraph, G, path, segs, P, free, vetoed) -> list:
     np.cumsum([len(n) for n in near], out=ptr[1:])
     ia = np.array([pos(a) for a, _ in ab], dtype=np.int64)
     ib = np.array([pos(b) for _, b in ab], dtype=np.int64)
-    gains = repair_kernel.insertion_gains(P, ks, ia, ib, ptr, flat, HA, Hb)
-    if gains is None:
-        x = P[ks]
-        owner = np.repeat(np.arange(len(ks)), np.diff(ptr))
-        holds = (np.einsum("mij,mj->mi", HA[flat], x[owner]) - Hb[flat]).max(axis=1) <= 1e-9
-        hl = holds.tolist()
-    else:
-        gl = gains.tolist()
-        hl = [g >= 0.0 or g != g for g in gl]  # -1: the box does not hold the corner
+    gains = repair_kernel.insertion_gains(P, np.array(kl, dtype=np.int64), ia, ib, ptr, flat,
+                                          HA, Hb, kink=_KINK_MM, merge=_MERGE_MM)
+    hits = np.flatnonzero((gains > 1.0 + _GAIN_TOL) | np.isnan(gains))  # NaN: scipy's below
+    if not len(hits):
+        return []
+    owner = (np.searchsorted(ptr, hits, side="right") - 1).tolist()
+    out, used, best, j_best = [], set(path), None, -1
+    gl, fl = gains.tolist(), flat.tolist()
+
+    def close(j, best):
+        if best is not None:
+            out.append((kl[j],) + best[1:])
+            used.update(best[2:4])
+
+    for t, j in zip(hits.tolist(), owner):
+        if j != j_best:  # candidates come by corner, in order: the last corner is done
+            close(j_best, best)
+            best, j_best = None, j
+        k = kl[j]
+        a, b = ab[j]
+        c = nums[fl[t]]
+        # (the corner itself is replaced: its name may be reused)
+        names = _via(G, a, c, b, used - {path[k]}, (segs[k - 1][2], segs[k][3]), vetoed)
+        if names is None:
+            continue
+        gain = gl[t]
+        if gain != gain:
+            i = fl[t]
+            A13, b13 = HA[[ia[j], i]].reshape(-1, 3), Hb[[ia[j], i]].reshape(-1)
+            A23, b23 = HA[[i, ib[j]]].reshape(-1, 3), Hb[[i, ib[j]]].reshape(-1)
+            gain = _split_gain(P[k], P[k - 1], P[k + 1], A13, b13, A23, b23)
+        if gain > 1.0 + _GAIN_TOL and (best is None or gain > best[0]):
+            best = (gain, c) + names
+    close(j_best, best)
+    return out
+
+
+def _insertions_numpy(rg: RouteGraph, G, path, segs, P, free, vetoed) -> list:
+    """``_insertions`` in numpy and scipy (the reference, and the path without numba): the
+    bend and containment tests on every corner and candidate at once, the dual test only on
+    the few boxes that hold one and whose crossing points ``_via`` allows."""
+    ks = np.array([k for k in np.flatnonzero(free).tolist()
+                   if segs[k - 1][0] == "inside" and segs[k][0] == "inside"], dtype=np.int64)
+    if not len(ks):
+        return []
+    x, p0, p1 = P[ks], P[ks - 1], P[ks + 1]
+    d0, d1 = np.linalg.norm(x - p0, axis=1), np.linalg.norm(p1 - x, axis=1)
+    bend = (np.minimum(d0, d1) >= _MERGE_MM) & \
+        (d0 + d1 - np.linalg.norm(p1 - p0, axis=1) > _KINK_MM)
+    ks, x = ks[bend], x[bend]
+    if not len(ks):
+        return []
+    HA, Hb = _box_tables(rg)
+    nums, pos = rg.wset.numbers, rg.wset.position_of
+    # A box holding x (in a ∩ b) meets a and b: only their common neighbours are tested.
+    near = [_common_neighbours(rg, segs[k - 1][1][0], segs[k][1][0]) for k in ks.tolist()]
+    flat = np.fromiter((i for n in near for i in n), dtype=np.int64)
+    owner = np.repeat(np.arange(len(ks)), [len(n) for n in near])
+    holds = (np.einsum("mij,mj->mi", HA[flat], x[owner]) - Hb[flat]).max(axis=1) <= 1e-9
     out = []
     used = set(path)
-    fl, pl = flat.tolist(), ptr.tolist()
-    for j, k in enumerate(kl):
-        a, b = ab[j]
+    fl, hl, end = flat.tolist(), holds.tolist(), 0
+    for j, k in enumerate(ks.tolist()):
+        start, end = end, end + len(near[j])  # corner j's block of ``flat``
+        inside = [fl[t] for t in range(start, end) if hl[t]]
+        if not inside:
+            continue
+        a, b = segs[k - 1][1][0], segs[k][1][0]
         taken = used - {path[k]}  # the corner itself is replaced: its name may be reused
+        ia, ib = pos(a), pos(b)
         best = None
-        for t in range(pl[j], pl[j + 1]):
-            if not hl[t]:
-                continue
-            if gains is not None and gl[t] <= 1.0 + _GAIN_TOL:
-                continue  # (NaN: not converged, scipy's test below)
-            i = fl[t]
+        for i in inside:
             c = nums[i]
             names = _via(G, a, c, b, taken, (segs[k - 1][2], segs[k][3]), vetoed)
             if names is None:
                 continue
-            if gains is None or gl[t] != gl[t]:
-                A13, b13 = HA[[ia[j], i]].reshape(-1, 3), Hb[[ia[j], i]].reshape(-1)
-                A23, b23 = HA[[i, ib[j]]].reshape(-1, 3), Hb[[i, ib[j]]].reshape(-1)
-                gain = _split_gain(P[k], P[k - 1], P[k + 1], A13, b13, A23, b23)
-            else:
-                gain = gl[t]
+            A13, b13 = HA[[ia, i]].reshape(-1, 3), Hb[[ia, i]].reshape(-1)
+            A23, b23 = HA[[i, ib]].reshape(-1, 3), Hb[[i, ib]].reshape(-1)
+            gain = _split_gain(x[j], P[k - 1], P[k + 1], A13, b13, A23, b23)
             if gain > 1.0 + _GAIN_TOL and (best is None or gain > best[0]):
                 best = (gain, c) + names
         if best is not None:

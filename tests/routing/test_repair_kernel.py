@@ -66,10 +66,11 @@ def test_nnls_solves_the_textbook_cases():
 
 def _reference_gains(P, ks, ia, ib, ptr, cand, HA, Hb):
     out = np.empty(len(cand))
+    bend = _reference_bends(P, ks)
     for j, k in enumerate(ks):
         for t in range(ptr[j], ptr[j + 1]):
             i = cand[t]
-            if (HA[i] @ P[k] - Hb[i]).max() > 1e-9:
+            if not bend[j] or (HA[i] @ P[k] - Hb[i]).max() > 1e-9:
                 out[t] = -1.0
                 continue
             A13, b13 = HA[[ia[j], i]].reshape(-1, 3), Hb[[ia[j], i]].reshape(-1)
@@ -131,12 +132,18 @@ class _Nodes:
 
 def test_every_recorded_call_matches_the_reference(monkeypatch):
     """Every kernel call the repair makes on the recorded problems, re-done in numpy: the same
-    bends, the same holding boxes and dual-test residuals, the same window candidates (with
-    and without vetoes) passing the same bounds."""
-    calls = {"gains": 0, "bends": 0, "bounds": 0, "dual": 0, "windows": 0, "kept": 0}
-    gains, bends, bounds = rk.insertion_gains, rk.bend_mask, rk.window_bounds
+    bends, holding boxes and dual-test residuals and the same insertions chosen, the same
+    window candidates (with and without vetoes) passing the same bounds."""
+    calls = {"gains": 0, "dual": 0, "inserted": 0, "windows": 0, "kept": 0}
+    gains = rk.insertion_gains
     windows = routing._window_candidates_compiled
-    graphs, chains = {}, []
+    insertions, chains = routing._insertions, []
+
+    def check_insertions(rg, G, path, segs, P, free, vetoed):
+        out = insertions(rg, G, path, segs, P, free, vetoed)
+        assert out == routing._insertions_numpy(rg, G, path, segs, P, free, vetoed)
+        calls["inserted"] += len(out)
+        return out
 
     def check_gains(P, ks, ia, ib, ptr, cand, HA, Hb, **kw):
         out = gains(P, ks, ia, ib, ptr, cand, HA, Hb, **kw)
@@ -145,18 +152,6 @@ def test_every_recorded_call_matches_the_reference(monkeypatch):
         _close(out, ref)
         calls["gains"] += 1
         calls["dual"] += int((ref >= 0).sum())
-        return out
-
-    def check_bends(P, ks, **kw):
-        out = bends(P, ks, **kw)
-        assert np.array_equal(out, _reference_bends(P, ks))
-        calls["bends"] += 1
-        return out
-
-    def check_bounds(p, r, regions, mid, toward, wset):
-        out = bounds(p, r, regions, mid, toward, wset)
-        _close(out, _reference_bounds(p, r, regions, mid, toward, graphs[id(wset)]))
-        calls["bounds"] += 1
         return out
 
     def check_windows(rg, chain, vetoed):
@@ -171,13 +166,9 @@ def test_every_recorded_call_matches_the_reference(monkeypatch):
 
     monkeypatch.setattr(routing, "_window_candidates_compiled", check_windows)
     monkeypatch.setattr(rk, "insertion_gains", check_gains)
-    monkeypatch.setattr(rk, "bend_mask", check_bends)
-    monkeypatch.setattr(rk, "window_bounds", check_bounds)
-    problems = _recorded_problems()
-    for wset, *_, opts in problems:
-        graphs[id(wset)] = routing.route_graph(wset, opts)
-    _routes(problems)
-    assert calls["gains"] > 40 and calls["bends"] > 40 and calls["dual"] > 40
+    monkeypatch.setattr(routing, "_insertions", check_insertions)
+    _routes(_recorded_problems())
+    assert calls["gains"] > 40 and calls["dual"] > 40 and calls["inserted"] > 10
     assert calls["windows"] > 20 and calls["kept"] > 20
     # The same chains with vetoes (the queries above had none): every other candidate's
     # first or second move vetoed.
@@ -239,6 +230,7 @@ def test_routes_are_the_same_without_the_kernels(monkeypatch):
     with_kernels = _routes(problems)
     monkeypatch.setattr(rk, "_LOADED", False)
     monkeypatch.setattr(rk, "_FAILED", True)
-    assert rk.insertion_gains(np.zeros((3, 3)), *([np.zeros(0, np.int64)] * 5), None, None) is None
+    assert rk.insertion_gains(np.zeros((3, 3)), *([np.zeros(0, np.int64)] * 5), None, None,
+                              kink=1e-6, merge=1e-4) is None
     assert _routes(problems) == with_kernels
     assert sum(r is not None for r in with_kernels) > 20
