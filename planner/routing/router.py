@@ -848,20 +848,21 @@ def _insertions(rg: RouteGraph, G, path, segs, P, free, vetoed) -> list:
     ib = np.array([pos(b) for _, b in ab], dtype=np.int64)
     gains = repair_kernel.insertion_gains(P, np.array(kl, dtype=np.int64), ia, ib, ptr, flat,
                                           HA, Hb, kink=_KINK_MM, merge=_MERGE_MM)
-    hits = np.flatnonzero((gains > 1.0 + _GAIN_TOL) | np.isnan(gains))  # NaN: scipy's below
-    if not len(hits):
+    hits = np.flatnonzero(~(gains <= 1.0 + _GAIN_TOL)).tolist()  # (NaN: scipy's below)
+    if not hits:
         return []
-    owner = (np.searchsorted(ptr, hits, side="right") - 1).tolist()
-    out, used, best, j_best = [], set(path), None, -1
-    gl, fl = gains.tolist(), flat.tolist()
+    out, used, best, j, j_best = [], set(path), None, 0, -1
+    gl, fl, pl = gains.tolist(), flat.tolist(), ptr.tolist()
 
     def close(j, best):
         if best is not None:
             out.append((kl[j],) + best[1:])
             used.update(best[2:4])
 
-    for t, j in zip(hits.tolist(), owner):
-        if j != j_best:  # candidates come by corner, in order: the last corner is done
+    for t in hits:
+        while pl[j + 1] <= t:  # t's corner (candidates come by corner, in order)
+            j += 1
+        if j != j_best:  # the last corner is done
             close(j_best, best)
             best, j_best = None, j
         k = kl[j]
