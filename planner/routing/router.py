@@ -840,10 +840,12 @@ def _insertions(rg: RouteGraph, G, path, segs, P, free, vetoed) -> list:
     nums, pos = rg.wset.numbers, rg.wset.position_of
     ab = [(segs[k - 1][1][0], segs[k][1][0]) for k in kl]
     # A box holding x (in a ∩ b) meets a and b: only their common neighbours are tested.
-    near = [_common_neighbours(rg, a, b) for a, b in ab]
+    memo = rg._once("common_neighbours", dict)  # (``_common_neighbours``' memo, read once)
+    near = [memo.get(p) or _common_neighbours(rg, *p) for p in ab]
     flat = np.fromiter((i for n in near for i in n), dtype=np.int64)
     ptr = np.zeros(len(kl) + 1, dtype=np.int64)
-    np.cumsum([len(n) for n in near], out=ptr[1:])
+    ptr[1:] = [len(n) for n in near]
+    ptr.cumsum(out=ptr)
     ia = np.array([pos(a) for a, _ in ab], dtype=np.int64)
     ib = np.array([pos(b) for _, b in ab], dtype=np.int64)
     gains = repair_kernel.insertion_gains(P, np.array(kl, dtype=np.int64), ia, ib, ptr, flat,
@@ -1142,12 +1144,10 @@ def _window_candidates_compiled(rg: RouteGraph, chain, vetoed):
     w, A = rg.wset, rg.A
     pos, nums, index, names = w.position_of, w.numbers, A.index, A.names
     n = len(P)
-    lab = np.array([pos(s[1][0]) if s[0] == "inside" else -1 for s in segs], dtype=np.int64)
+    labl = [pos(s[1][0]) if s[0] == "inside" else -1 for s in segs]
     pid = np.array([index.get(nm, -1) for nm in path], dtype=np.int64)
-    dptr = np.zeros(n + 1, dtype=np.int64)
-    drop = np.full(n, -1, dtype=np.int64)
-    blocks = []
-    labl = lab.tolist()
+    count, dropl, blocks = [0] * (n + 1), [-1] * n, []
+    memo = rg._once("detour_arrays", dict)  # (``_detour_arrays``' memo, read once)
     for k in np.flatnonzero(free).tolist():
         if k == 0 or k >= n - 1:
             continue
@@ -1155,14 +1155,16 @@ def _window_candidates_compiled(rg: RouteGraph, chain, vetoed):
         if ia < 0 or ib < 0 or ia == ib:
             continue
         a, b = nums[ia], nums[ib]
-        blk = _detour_arrays(rg, a, b)
+        blk = memo.get((a, b)) or _detour_arrays(rg, a, b)
         if len(blk[0]):
             blocks.append(blk)
-            dptr[k + 1] = len(blk[0])
+            count[k + 1] = len(blk[0])
         if k + 1 < n - 1 and labl[k + 1] >= 0:
             c = nums[labl[k + 1]]
-            drop[k] = index.get(f"x:{min(a, c)}&{max(a, c)}", -1)
-    np.cumsum(dptr, out=dptr)
+            dropl[k] = index.get(f"x:{min(a, c)}&{max(a, c)}", -1)
+    lab = np.array(labl, dtype=np.int64)
+    dptr = np.array(count, dtype=np.int64).cumsum()
+    drop = np.array(dropl, dtype=np.int64)
     if blocks:
         dc, dac, dcb = (np.concatenate([blk[t] for blk in blocks]) for t in range(3))
     else:
