@@ -559,7 +559,8 @@ def insertion_gains(P, ks, ia, ib, ptr, cand, HA, Hb, *, kink: float, merge: flo
 def window_bounds(p, r, regions, mid, toward, wset):
     """``router._window_bound`` of the windows p -> r (q, 3) mm through the regions (q, 2, 2)
     (positions), in the frames of box mid (q,) and along r - p towards ``toward`` (q, 3) mm:
-    (q,) mm, or None without numba. ``wset``: the WorkspaceSet (origins, rotations, dims)."""
+    (q,) mm, or None without numba. ``wset``: the WorkspaceSet (origins, rotations, dims).
+    (The tests' entry to ``_bound_one``; the router's calls go through ``windows``.)"""
     if not _build():
         return None
     out = np.empty(len(p))

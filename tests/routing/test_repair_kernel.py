@@ -183,6 +183,30 @@ def test_every_recorded_call_matches_the_reference(monkeypatch):
     assert vetoed_some > 5
 
 
+def test_unconverged_dual_tests_fall_back_to_scipy(monkeypatch):
+    """A NaN from the kernel (its least squares did not converge) is re-done by scipy's
+    ``nnls``: with every holding box's residual NaN, the same insertions as in numpy."""
+    gains, seen = rk.insertion_gains, []
+
+    def unconverged(*a, **kw):
+        out = gains(*a, **kw)
+        out[out >= 0] = np.nan
+        return out
+
+    insertions = routing._insertions
+
+    def check(rg, G, path, segs, P, free, vetoed):
+        out = insertions(rg, G, path, segs, P, free, vetoed)
+        assert out == routing._insertions_numpy(rg, G, path, segs, P, free, vetoed)
+        seen.append(len(out))
+        return out
+
+    monkeypatch.setattr(rk, "insertion_gains", unconverged)
+    monkeypatch.setattr(routing, "_insertions", check)
+    _routes(_recorded_problems()[:20])
+    assert sum(seen) > 3
+
+
 @pytest.mark.parametrize("seed", range(3))
 def test_window_bounds_random_frames(seed):
     """Random windows on a random oriented set, with the frame along the window degenerate
