@@ -551,7 +551,9 @@ def insertion_gains(P, ks, ia, ib, ptr, cand, HA, Hb, *, kink: float, merge: flo
     if not _build():
         return None
     out = np.empty(len(cand))
-    _gains(P, ks, ia, ib, ptr, cand, HA, Hb, float(kink), float(merge), float(hold_tol),
+    # (the router's arrays are already C-ordered float64: no copy; another layout or dtype
+    # would make numba compile a new specialisation in the middle of a query)
+    _gains(np.ascontiguousarray(P, dtype=np.float64), ks, ia, ib, ptr, cand, HA, Hb, float(kink), float(merge), float(hold_tol),
            float(atol), out)
     return out
 
@@ -576,8 +578,10 @@ def windows(P, free, lab, pid, dptr, dc, dac, dcb, drop, node_pos, wset, kink: f
     rotations, dims). Returns the number of candidates; -1 without numba."""
     if not _build():
         return -1
-    return int(_windows(P, free, lab, pid, dptr, dc, dac, dcb, drop, node_pos, wset.origins,
-                        wset.rotations, wset.dims, float(kink), i0, i1, ids, labs, here, bound))
+    c = np.ascontiguousarray
+    return int(_windows(c(P, dtype=np.float64), c(free, dtype=np.bool_), lab, pid, dptr, dc,
+                        dac, dcb, drop, node_pos, wset.origins, wset.rotations, wset.dims,
+                        float(kink), i0, i1, ids, labs, here, bound))
 
 
 def pair_regions(HA, Hb, idx):
