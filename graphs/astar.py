@@ -40,12 +40,12 @@ def astar_members(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arrive
     """``astar_members_h`` with the straight distance to the goal as heuristic (interpreted)."""
     return astar_members_h(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arrive, t_ptr,
                            t_dst, px, py, pz, hidden_keys, blocked_n, s_nbr, g_in, direct, n,
-                           dist, parent, closed, px, False)
+                           dist, parent, closed, px, False, t_ptr, t_dst, 0, closed, t_dst)
 
 
 def astar_members_h(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arrive, t_ptr, t_dst,
                     px, py, pz, hidden_keys, blocked_n, s_nbr, g_in, direct, n,
-                    dist, parent, closed, hg, use_hg):
+                    dist, parent, closed, hg, use_hg, r_ptr, r_src, cut_after, seen, stack):
     """Shortest path start -> goal; returns the number of nodes on it (0: none).
 
     Parameters
@@ -63,6 +63,12 @@ def astar_members_h(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arri
         on return ``parent`` holds the path backwards from the goal (``parent[n] == -1``).
     hg, use_hg : with ``use_hg``, ``hg`` (n + 2,) mm is the heuristic (``dist_to_goal`` of a
         graph containing this one; inf: cannot reach the goal); else the straight distance.
+    r_ptr, r_src : the transfers *into* each node (CSR, as ``dist_to_goal``), for the cut test
+    cut_after : after this many expansions (then 4, 16 ... times as many) test whether the
+        goal is cut off (``_cut_off``); 0: never. Only the time of a search that finds no
+        path changes: the test proves "no path" or gives up, it never changes a path.
+    seen, stack : (n + 2,) bool / int work arrays of the cut test (any contents; read only
+        when ``cut_after`` > 0)
     """
     start = n
     goal = n + 1
@@ -106,12 +112,80 @@ def astar_members_h(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arri
             parent[v] = u
             heapq.heappush(heap, (nd + h, v))
 
+    def cut_off(budget):
+        # Whether the goal is provably cut off from the start: a search backwards from the
+        # goal over (a superset of) this search's edges into each node — every membership
+        # counts, the hidden edges and nodes are skipped — that ends (``budget`` nodes at most)
+        # without meeting a node the forward search has reached (dist < inf; the start's
+        # neighbours were all reached when it was expanded). A path start -> goal would be
+        # walked backwards to such a node, so exhausting the goal's side proves there is none.
+        # Why: a hidden cut node or edge (a pivot, a corridor) leaves a search with no path
+        # that otherwise expands every node reachable from the start (~4 ms at 1,000 boxes),
+        # while the goal's side is then usually a handful of nodes.
+        if blocked_n[goal]:
+            return True
+        if direct:
+            return False
+        for v in range(m2):
+            seen[v] = False
+        top = 0
+        for u in range(n):
+            if g_in[u] and not blocked_n[u]:
+                if dist[u] < math.inf:
+                    return False
+                seen[u] = True
+                stack[top] = u
+                top += 1
+        visited = top
+        if visited > budget:
+            return False
+        while top > 0:
+            top -= 1
+            v = stack[top]
+            if arrive[v]:
+                for j in range(nw_ptr[v], nw_ptr[v + 1]):
+                    k = nw_slot[j]
+                    for i in range(ws_ptr[k], ws_ptr[k + 1]):
+                        u = ws_nodes[i]
+                        if u == v or seen[u] or not leave[u] or blocked_n[u]:
+                            continue
+                        if any_hidden and hidden(u, v):
+                            continue
+                        if dist[u] < math.inf:
+                            return False
+                        seen[u] = True
+                        stack[top] = u
+                        top += 1
+                        visited += 1
+            for e in range(r_ptr[v], r_ptr[v + 1]):
+                u = r_src[e]
+                if seen[u] or blocked_n[u] or (any_hidden and hidden(u, v)):
+                    continue
+                if dist[u] < math.inf:
+                    return False
+                seen[u] = True
+                stack[top] = u
+                top += 1
+                visited += 1
+            if visited > budget:
+                return False
+        return True
+
+    expanded = 0
+    next_cut = cut_after
     while len(heap) > 0:
         item = heapq.heappop(heap)
         u = item[1]
         if closed[u]:
             continue
         closed[u] = True
+        expanded += 1
+        if next_cut > 0 and expanded == next_cut:
+            # (a budget of a quarter of the expansions so far: a test that gives up costs at
+            # most a third of the search's own work in all)
+            if cut_off(expanded // 4):
+                return 0
+            next_cut = 4 * next_cut
         if u == goal:
             count = 1
             v = goal

@@ -17,12 +17,17 @@ import numpy as np
 
 from graphs.astar import astar_members_h, dist_to_goal
 
-__all__ = ["MIN_EDGES_TO_LOAD", "as_lists", "compiled_for", "search", "to_goal", "warm",
+__all__ = ["CUT_AFTER", "MIN_EDGES_TO_LOAD", "as_lists", "compiled_for", "search", "to_goal", "warm",
            "work_arrays"]
 
 #: Graph size (memberships) from which a search loads the compiled kernel even in a fresh
 #: process (~10,000 random boxes).
 MIN_EDGES_TO_LOAD = 100_000
+
+#: Expansions after which a search with the exact heuristic first tests whether the goal is
+#: cut off (``search(cut_after=)``): such searches end after a few dozen expansions when a
+#: path exists (the peer problems: median ~20), so a test this late is rarely paid for nothing.
+CUT_AFTER = 64
 
 _KERNEL = None
 _TO_GOAL = None
@@ -143,7 +148,8 @@ def to_goal(A, P, g_in, *, radius: float = math.inf, lists=None,
 
 
 def search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct: bool, hidden_keys=None, *,
-           lists=None, compiled: bool | None = None, hg=None, work=None) -> list[int]:
+           lists=None, compiled: bool | None = None, hg=None, work=None,
+           cut_after: int = 0) -> list[int]:
     """Node ids of the shortest start -> goal path (start = n, goal = n + 1), [] if none.
 
     A : ``graphs.arrays.PointArrays`` (its pruning masks decide the inside edges)
@@ -154,10 +160,14 @@ def search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct: bool, hidden_keys
         interpreted runtime. compiled : force a runtime (tests); default chooses (module doc).
     hg : optional (n + 2,) heuristic from ``to_goal`` on ``A`` (or a graph containing this
         search's), instead of the straight distance to the goal: same lengths, fewer nodes.
-    work : optional (dist, parent, closed) float64 / int64 / bool (n + 2,) arrays to reuse
-        (``work_arrays``); reset here at C speed, so a caller making many searches on one
-        graph does not allocate three arrays per search. Their contents after the call are
-        this search's and are overwritten by the next.
+    work : optional work arrays to reuse (``work_arrays``); reset here at C speed, so a
+        caller making many searches on one graph does not allocate them per search. Their
+        contents after the call are this search's and are overwritten by the next.
+    cut_after : test after this many expansions (and 4, 16 ... times as many) whether the
+        goal is cut off (``graphs.astar.astar_members_h``); 0: never. The same path or the
+        same "none", found sooner when hidden nodes or edges leave the goal a small side.
+        Worth it for searches expected to be short (``hg`` given): the first search of a
+        query would pay the test on its long expansions for nothing.
     """
     n = A.n_nodes
     M = A.n_memberships
@@ -170,14 +180,12 @@ def search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct: bool, hidden_keys
         wn_ok = _ones(A) if M else np.ones(0, dtype=np.bool_)
     hidden_keys = _NO_KEYS if hidden_keys is None else hidden_keys
     if work is None:
-        dist = np.full(n + 2, np.inf)
-        parent = np.full(n + 2, -1, dtype=np.int64)
-        closed = np.zeros(n + 2, dtype=np.bool_)
-    else:
-        dist, parent, closed = work
-        dist.fill(np.inf)
-        parent.fill(-1)
-        closed.fill(False)
+        work = work_arrays(A)
+    dist, parent, closed, seen, stack = work
+    dist.fill(np.inf)
+    parent.fill(-1)
+    closed.fill(False)
+    r_ptr, r_src = _reverse_transfers(A)
     px, py, pz = _columns(P)
     c = np.ascontiguousarray
     if compiled:
@@ -185,7 +193,8 @@ def search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct: bool, hidden_keys
                      c(wn_ok, dtype=np.bool_), A.leave, A.arrive, A.t_ptr, A.t_dst,
                      px, py, pz, c(hidden_keys, dtype=np.int64),
                      c(blocked_n, dtype=np.bool_), c(s_nbr, dtype=np.int64),
-                     c(g_in, dtype=np.bool_), bool(direct), n, dist, parent, closed, hg, use_hg)
+                     c(g_in, dtype=np.bool_), bool(direct), n, dist, parent, closed, hg, use_hg,
+                     r_ptr, r_src, int(cut_after), seen, stack)
         par = parent
     else:
         L = lists if lists is not None else as_lists(A)
@@ -196,7 +205,8 @@ def search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct: bool, hidden_keys
                               pz.tolist(), np.asarray(hidden_keys).tolist(),
                               np.asarray(blocked_n).tolist(), np.asarray(s_nbr).tolist(),
                               np.asarray(g_in).tolist(), bool(direct), n, dist.tolist(), par,
-                              closed.tolist(), hg.tolist(), use_hg)
+                              closed.tolist(), hg.tolist(), use_hg, r_ptr.tolist(),
+                              r_src.tolist(), int(cut_after), seen.tolist(), stack.tolist())
     if not count:
         return []
     # Backwards from the goal; ``count`` nodes. ``.item`` gives Python ints without numpy
@@ -211,10 +221,11 @@ def search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct: bool, hidden_keys
 
 
 def work_arrays(A) -> tuple:
-    """(dist, parent, closed): (n + 2,) float64, int64, bool work arrays for ``search(work=)``
-    on ``A`` (or any arrays with as many nodes)."""
+    """(dist, parent, closed, seen, stack): (n + 2,) float64, int64, bool, bool, int64 work
+    arrays for ``search(work=)`` on ``A`` (or any arrays with as many nodes)."""
     m = A.n_nodes + 2
-    return np.empty(m), np.empty(m, dtype=np.int64), np.empty(m, dtype=np.bool_)
+    return (np.empty(m), np.empty(m, dtype=np.int64), np.empty(m, dtype=np.bool_),
+            np.empty(m, dtype=np.bool_), np.empty(m, dtype=np.int64))
 
 
 def as_lists(A) -> dict:

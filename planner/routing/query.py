@@ -379,7 +379,8 @@ class QueryGraph:
         if self._work is None:
             self._work = fastsearch.work_arrays(A)  # the pruned and unpruned arrays: same n
         path = fastsearch.search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct, hidden_keys,
-                                 lists=self._lists(A), hg=hg, work=self._work)
+                                 lists=self._lists(A), hg=hg, work=self._work,
+                                 cut_after=fastsearch.CUT_AFTER if hg is not None else 0)
         if not path:
             raise nx.NetworkXNoPath("no route from 'start' to 'goal'")
         # path[0] is the start (n), path[-1] the goal (n + 1), the rest graph nodes (< n).

@@ -334,3 +334,51 @@ def test_query_search_hiding_nodes_and_goal_edges_is_dijkstra():
             if ref is not None:
                 assert got == pytest.approx(ref, rel=1e-9)
         assert q.length(q.search()) == pytest.approx(q.length(first), rel=1e-12)
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_cut_test_keeps_every_path_and_ends_cut_off_searches(compiled):
+    """``search(cut_after=)`` (the test whether hidden nodes or edges cut the goal off) must
+    return what the search without it returns — tested from the first expansion on
+    (``cut_after=1``), with and without the exact heuristic, on random hides — and a search
+    whose goal is cut off (every edge into the goal's workspaces from outside hidden) must end
+    once the goal's small side is exhausted, not after expanding the start's whole side."""
+    if compiled and not fastsearch.warm():  # pragma: no cover - numba is a dependency
+        pytest.skip("numba not importable")
+    wset, rg, queries = _case(4, 200)
+    A = rg.A
+    n = A.n_nodes
+    rng = np.random.default_rng(7)
+    U, V = A.edges()
+    found = none = 0
+    for s, g in queries:
+        sw = routing._containing(wset, s, rg.active)
+        gw = routing._containing(wset, g, rg.active)
+        q = routing._attach(rg, s, g, sw, gw)
+        P = np.vstack([A.pos, [s[:3], g[:3]]])
+        hg = fastsearch.to_goal(A, P, q.g_in, compiled=compiled)
+        for frac in (0.0, 0.05, 0.2, 0.5):
+            pick = rng.random(len(U)) < frac
+            keys = np.unique(U[pick] * (n + 2) + V[pick])
+            blocked = rng.random(n + 2) < frac / 4
+            blocked[n] = blocked[n + 1] = False
+            args = (A, P, None, None, blocked, q.s_nbr, q.g_in, q.direct is not None, keys)
+            for h in (None, hg):
+                ref = fastsearch.search(*args, compiled=compiled, hg=h)
+                assert fastsearch.search(*args, compiled=compiled, hg=h, cut_after=1) == ref
+                found += bool(ref)
+                none += not ref
+        # The goal's side cut off: its in-edges from outside its own nodes hidden.
+        g_nodes = set(np.flatnonzero(q.g_in).tolist())
+        cut = np.array([u not in g_nodes and v in g_nodes for u, v in zip(U.tolist(), V.tolist())])
+        keys = np.unique(U[cut] * (n + 2) + V[cut])
+        s_nbr = np.array([v for v in q.s_nbr.tolist() if v not in g_nodes], dtype=np.int64)
+        args = (A, P, None, None, np.zeros(n + 2, dtype=bool), s_nbr, q.g_in, False, keys)
+        work0, work1 = fastsearch.work_arrays(A), fastsearch.work_arrays(A)
+        assert fastsearch.search(*args, compiled=compiled, hg=hg, work=work0) == []
+        assert fastsearch.search(*args, compiled=compiled, hg=hg, work=work1, cut_after=1) == []
+        slow, fast = int(work0[2].sum()), int(work1[2].sum())
+        assert fast <= 16 * len(g_nodes) + 1  # exhausted once the budget covers the goal's side
+        if slow > 32 * len(g_nodes):
+            assert fast < slow
+    assert found and none
