@@ -335,7 +335,8 @@ def alternative_routes(G: nx.DiGraph, source, target, k: int, weight="weight", *
 def alternative_paths(search: Callable, length: Callable[[list], float], k: int, *,
                       pivots: Callable[[list], Iterable], key: Callable[[list], Hashable] | None = None,
                       max_searches: int | None = None,
-                      is_edge: Callable[[tuple], bool] = lambda item: True) -> list[list]:
+                      is_edge: Callable[[tuple], bool] = lambda item: True,
+                      record: list | None = None) -> list[list]:
     """``alternative_routes`` for any graph: the branching scheme over a search function.
 
     Parameters
@@ -346,6 +347,8 @@ def alternative_paths(search: Callable, length: Callable[[list], float], k: int,
     length : ``length(path) -> float``, the ranking
     k, pivots, key, max_searches : as in ``alternative_routes``
     is_edge : for a 2-tuple pivot, whether it names an edge (else it is hidden as a node)
+    record : optional list; each search that hides something appends ``(hidden_edges,
+        hidden_nodes, path or None)`` (None: no path) — ``detour_paths(known=)`` reuses them
 
     Examples
     --------
@@ -381,9 +384,13 @@ def alternative_paths(search: Callable, length: Callable[[list], float], k: int,
             try:
                 p = search(h_edges, h_nodes)
             except nx.NetworkXNoPath:
+                if record is not None:
+                    record.append((h_edges, h_nodes, None))
                 if len(h_edges) + len(h_nodes) == 1:
                     alone[next(iter(h_edges | h_nodes))] = math.inf
                 continue
+            if record is not None:
+                record.append((h_edges, h_nodes, p))
             L = length(p)
             if len(h_edges) + len(h_nodes) == 1:
                 alone[next(iter(h_edges | h_nodes))] = L
@@ -410,7 +417,8 @@ def alternative_paths(search: Callable, length: Callable[[list], float], k: int,
 
 
 def detour_paths(search: Callable, path: list, groups: Iterable[Iterable], *,
-                 key: Callable[[list], Hashable], seen: Iterable[Hashable] = ()) -> list[list]:
+                 key: Callable[[list], Hashable], seen: Iterable[Hashable] = (),
+                 known: Iterable[tuple] = ()) -> list[list]:
     """For each group of nodes, the shortest path with every node of that group hidden (one
     group at a time): the routes that avoid a part of ``path`` altogether, not only one of its
     pivots. ``alternative_paths`` hides a route's pivots one by one, so each alternative is the
@@ -425,6 +433,18 @@ def detour_paths(search: Callable, path: list, groups: Iterable[Iterable], *,
     groups : iterable of iterables of nodes, searched in this order
     key : ``key(path)``: a path whose key is in ``seen`` or was found before is dropped
     seen : keys already taken (e.g. the alternatives' and ``path``'s own)
+    known : ``(hidden_edges, hidden_nodes, path or None)`` of earlier calls of the same
+        ``search`` (``alternative_paths(record=)``); a group that one of them answers is not
+        searched (below), and each group's own search is added to them.
+
+    A known search answers a group when everything it hid is hidden by the group too — its
+    hidden nodes are in the group, and each of its hidden edges ends at a group node or
+    starts at one (other than the source, ``path[0]``: a node with every edge into it hidden
+    is never entered, so no path leaves it) — so the group's graph is a part of the known
+    search's graph, and its shortest path is at least as long; if the known path avoids the
+    group, it lies in the group's graph and is therefore the group's shortest path (if the
+    known search found no path, the group's graph has none either). It is the path the
+    group's own search returns unless two paths have the same length.
 
     Returns
     -------
@@ -442,11 +462,19 @@ def detour_paths(search: Callable, path: list, groups: Iterable[Iterable], *,
     """
     taken = set(seen)
     taken.add(key(path))
+    source = path[0]
+    known = list(known)
     out = []
     for group in groups:
-        try:
-            p = search(frozenset(), frozenset(group))
-        except nx.NetworkXNoPath:
+        hide = frozenset(group)
+        p = _known_answer(known, hide, source)
+        if p is False:
+            try:
+                p = search(frozenset(), hide)
+            except nx.NetworkXNoPath:
+                p = None
+            known.append((frozenset(), hide, p))
+        if p is None:
             continue
         tag = key(p)
         if tag in taken:
@@ -454,6 +482,19 @@ def detour_paths(search: Callable, path: list, groups: Iterable[Iterable], *,
         taken.add(tag)
         out.append(p)
     return out
+
+
+def _known_answer(known: list, hide: frozenset, source):
+    """The path (None: no path) of a known search that answers the search hiding the nodes
+    ``hide`` (``detour_paths``: the proof), or False when none does."""
+    for h_edges, h_nodes, p in known:
+        if not h_nodes <= hide:
+            continue
+        if not all(v in hide or (u in hide and u != source) for u, v in h_edges):
+            continue
+        if p is None or hide.isdisjoint(p):
+            return p
+    return False
 
 
 def hide_edges(weight, edges: Iterable[tuple], nodes: Iterable = ()) -> Callable:

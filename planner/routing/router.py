@@ -1610,10 +1610,12 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
             return q.search(vetoed | h_edges, h_nodes, exact_h=True,
                             h_radius=first_len[0] * _H_RADIUS)
 
+        record: list = []  # every alternative search: the corridors reuse what they can
         try:
             paths = gsearch.alternative_paths(
                 search, q.length, options.k, pivots=lambda p: _pivots(q, p),
-                key=lambda p: _label(q, p)[1], max_searches=options.max_candidates)
+                key=lambda p: _label(q, p)[1], max_searches=options.max_candidates,
+                record=record)
         except nx.NetworkXNoPath:
             if last_reason is None:
                 raise NoRoute(f"no legal route from workspace(s) {list(start_ws)} to "
@@ -1623,10 +1625,14 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
         if options.k > 1:
             # Corridor alternatives: one per workspace of the first route, that route with the
             # workspace avoided (``_corridor_groups``: why). Solved after the pivot
-            # alternatives, so those are solved (or skipped) exactly as without them.
+            # alternatives, so those are solved (or skipped) exactly as without them. A pivot
+            # search that hid only nodes of a workspace and found a path avoiding it (or none)
+            # answers that workspace's corridor without a search (``detour_paths(known=)``;
+            # ~40 % of the corridors at 256-1,000 boxes).
             corr = gsearch.detour_paths(
                 search, paths[0], _corridor_groups(q, paths[0]),
-                key=lambda p: _label(q, p)[1], seen=[_label(q, p)[1] for p in paths])
+                key=lambda p: _label(q, p)[1], seen=[_label(q, p)[1] for p in paths],
+                known=record)
             if len(corr) > options.k:
                 # Each costs a corner solve: the k with the smallest lower bounds (then graph
                 # lengths; a stable sort) are kept.
