@@ -236,7 +236,7 @@ def astar_members_h(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arri
 
 
 def dist_to_goal(nw_ptr, nw_slot, ws_ptr, ws_nodes, leave, arrive, r_ptr, r_src,
-                 px, py, pz, g_in, n, out, closed, radius):
+                 px, py, pz, g_in, n, out, closed, radius, s_in, direct, parent, factor):
     """Remaining length (mm) from the graph nodes to the goal (node ``n + 1``): a search
     backwards over the inside edges (u -> v needs ``leave[u]``, ``arrive[v]``, a common
     workspace), the transfers (``r_ptr``, ``r_src``: the transfers *into* each node, CSR) and
@@ -258,7 +258,17 @@ def dist_to_goal(nw_ptr, nw_slot, ws_ptr, ws_nodes, leave, arrive, r_ptr, r_src,
     node left). ``inf``: every node settles (inf where the goal cannot be reached).
 
     out, closed : (n + 2,) work arrays filled with inf and False by the caller; on return
-    ``out[v]`` as above, ``out[n + 1] == 0``; ``out[n]`` (the start) is left to the caller.
+    ``out[v]`` as above, ``out[n + 1] == 0``.
+
+    s_in, direct, parent, factor : the start's edges (s_in (n + 2,) bool: the nodes the start
+    has an edge to; direct: an edge start -> goal) and a work array (n + 2,) int. With any of
+    them the start is settled too, when its turn comes (f = its exact length L to the goal,
+    the smallest f of all): ``out[n] = L`` and ``parent`` holds a shortest path, start first
+    (``parent[n]``, ``parent[parent[n]]`` ... up to the goal, n + 1) — the first search of a
+    query and its heuristic in one search, as the nodes it settles before the start are
+    those a forward search would need anyway. ``factor`` > 0: the radius is then
+    ``factor * L`` (fixed when the start settles; before, every f is at most L). Without
+    them ``out[n]`` stays inf (the caller's), as before.
     Returns the number of nodes settled.
     """
     goal = n + 1
@@ -276,16 +286,23 @@ def dist_to_goal(nw_ptr, nw_slot, ws_ptr, ws_nodes, leave, arrive, r_ptr, r_src,
             d = math.sqrt((px[u] - gx) ** 2 + (py[u] - gy) ** 2 + (pz[u] - gz) ** 2)
             if d < out[u]:
                 out[u] = d
+                parent[u] = goal
                 heapq.heappush(heap, (d + math.sqrt((px[u] - sx) ** 2 + (py[u] - sy) ** 2
                                                     + (pz[u] - sz) ** 2), u))
 
-    def relax(u, dv, vx, vy, vz):
+    if direct:
+        out[n] = math.sqrt((sx - gx) ** 2 + (sy - gy) ** 2 + (sz - gz) ** 2)
+        parent[n] = goal
+        heapq.heappush(heap, (out[n], n))
+
+    def relax(u, v, dv, vx, vy, vz):
         ux = px[u]
         uy = py[u]
         uz = pz[u]
         nd = dv + math.sqrt((ux - vx) ** 2 + (uy - vy) ** 2 + (uz - vz) ** 2)
         if nd < out[u]:
             out[u] = nd
+            parent[u] = v
             heapq.heappush(heap, (nd + math.sqrt((ux - sx) ** 2 + (uy - sy) ** 2
                                                  + (uz - sz) ** 2), u))
 
@@ -294,6 +311,11 @@ def dist_to_goal(nw_ptr, nw_slot, ws_ptr, ws_nodes, leave, arrive, r_ptr, r_src,
         item = heapq.heappop(heap)
         v = item[1]
         if closed[v]:
+            continue
+        if v == n:  # the start: its exact length, and the radius when relative to it
+            closed[v] = True
+            if factor > 0.0:
+                radius = factor * out[n]
             continue
         if item[0] > radius:
             R = item[0]  # the smallest f left (docstring): the bound of every node left
@@ -312,15 +334,21 @@ def dist_to_goal(nw_ptr, nw_slot, ws_ptr, ws_nodes, leave, arrive, r_ptr, r_src,
         vx = px[v]
         vy = py[v]
         vz = pz[v]
+        if s_in[v] and not closed[n]:
+            nd = dv + math.sqrt((sx - vx) ** 2 + (sy - vy) ** 2 + (sz - vz) ** 2)
+            if nd < out[n]:
+                out[n] = nd
+                parent[n] = v
+                heapq.heappush(heap, (nd, n))
         if arrive[v]:
             for j in range(nw_ptr[v], nw_ptr[v + 1]):
                 k = nw_slot[j]
                 for i in range(ws_ptr[k], ws_ptr[k + 1]):
                     u = ws_nodes[i]
                     if u != v and leave[u] and not closed[u]:
-                        relax(u, dv, vx, vy, vz)
+                        relax(u, v, dv, vx, vy, vz)
         for e in range(r_ptr[v], r_ptr[v + 1]):
             u = r_src[e]
             if not closed[u]:
-                relax(u, dv, vx, vy, vz)
+                relax(u, v, dv, vx, vy, vz)
     return reached

@@ -17,8 +17,8 @@ import numpy as np
 
 from graphs.astar import astar_members_h, dist_to_goal
 
-__all__ = ["CUT_AFTER", "MIN_EDGES_TO_LOAD", "as_lists", "compiled_for", "search", "to_goal", "warm",
-           "work_arrays"]
+__all__ = ["CUT_AFTER", "MIN_EDGES_TO_LOAD", "as_lists", "compiled_for", "first_and_h", "search",
+           "to_goal", "warm", "work_arrays"]
 
 #: Graph size (memberships) from which a search loads the compiled kernel even in a fresh
 #: process (~10,000 random boxes).
@@ -126,25 +126,67 @@ def to_goal(A, P, g_in, *, radius: float = math.inf, lists=None,
     ``radius`` (mm): exact only up to it, the nodes farther get a lower bound
     (``dist_to_goal``): the same heuristic properties, a fraction of the work when the
     searches that use it end within the radius."""
+    return _backward(A, P, g_in, float(radius), None, False, 0.0, lists, compiled)[0]
+
+
+def first_and_h(A, P, g_in, s_nbr, direct: bool, factor: float, *, lists=None,
+                compiled: bool | None = None) -> tuple[list[int], np.ndarray, float]:
+    """The first search of a query and the heuristic of its later ones in one backward search
+    (``dist_to_goal`` with the start's edges): (node ids of a shortest start -> goal path with
+    nothing hidden, [] if none; ``to_goal``'s array for ``radius = factor`` times that path's
+    length; that radius, inf if there is no path). The nodes the backward search settles
+    before the start include the nodes of every route that short, which the forward search
+    (``search``) would expand again; ``s_nbr``, ``direct`` as in ``search``.
+    """
+    n = A.n_nodes
+    s_in = np.zeros(n + 2, dtype=np.bool_)
+    s_in[s_nbr] = True
+    h, parent, L = _backward(A, P, g_in, math.inf, s_in, bool(direct), float(factor), lists,
+                             compiled)
+    if L == math.inf:
+        return [], h, math.inf
+    get = parent.item if isinstance(parent, np.ndarray) else parent.__getitem__
+    path = [n]
+    v = get(n)
+    while v != n + 1:
+        path.append(v)
+        v = get(v)
+    path.append(n + 1)
+    return path, h, factor * L
+
+
+def _backward(A, P, g_in, radius, s_in, direct, factor, lists, compiled):
+    """``dist_to_goal`` on ``A``: (heuristic array with the start's entry 0, parent, the start's
+    length to the goal — inf without ``s_in``/``direct`` or without a path)."""
     n = A.n_nodes
     out = np.full(n + 2, np.inf)
     closed = np.zeros(n + 2, dtype=np.bool_)
+    parent = np.full(n + 2, -1, dtype=np.int64)
+    if s_in is None:
+        s_in = _no_start(n)
     px, py, pz = _columns(P)
     r_ptr, r_src = _reverse_transfers(A)
     if _runtime(A, compiled):
         _TO_GOAL(A.nw_ptr, A.nw_slot, A.ws_ptr, A.ws_nodes, A.leave, A.arrive, r_ptr, r_src,
                  px, py, pz, np.ascontiguousarray(g_in, dtype=np.bool_), n, out, closed,
-                 float(radius))
+                 radius, s_in, direct, parent, factor)
     else:
         L = lists if lists is not None else as_lists(A)
         res = out.tolist()
+        parent = parent.tolist()
         dist_to_goal(L["nw_ptr"], L["nw_slot"], L["ws_ptr"], L["ws_nodes"], L["leave"],
                      L["arrive"], r_ptr.tolist(), r_src.tolist(), px.tolist(), py.tolist(),
                      pz.tolist(), np.asarray(g_in).tolist(), n, res, closed.tolist(),
-                     float(radius))
+                     radius, s_in.tolist(), direct, parent, factor)
         out = np.asarray(res, dtype=np.float64)
+    length = float(out[n])
     out[n] = 0.0
-    return out
+    return out, parent, length
+
+
+def _no_start(n: int) -> np.ndarray:
+    """(n + 2,) False: no start edges (``to_goal``); only read by the kernel."""
+    return np.zeros(n + 2, dtype=np.bool_)
 
 
 def search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct: bool, hidden_keys=None, *,

@@ -387,6 +387,28 @@ class QueryGraph:
         names = self.A.names
         return ["start", *[names[i] for i in path[1:-1]], "goal"]
 
+    def first_search(self, h_factor: float) -> list:
+        """``search()`` — nothing hidden — and, from the same backward search, the exact
+        heuristic that ``search(exact_h=True, h_radius=h_factor * length)`` then uses
+        (``fastsearch.first_and_h``): for a query that searches alternatives, the forward
+        search's expansions are saved (the backward search settles those nodes anyway).
+        Names of the path; raises nx.NetworkXNoPath when there is none. Before any move."""
+        if self.moved:
+            raise ValueError("first_search: points have moved; use search()")
+        A = self._arrays()
+        P = self._columns()
+        path, h, radius = fastsearch.first_and_h(A, P, self.g_in, self.s_nbr,
+                                                 self.direct is not None, h_factor,
+                                                 lists=self._lists(A))
+        if not path:
+            raise nx.NetworkXNoPath("no route from 'start' to 'goal'")
+        names = self.A.names
+        out = ["start", *[names[i] for i in path[1:-1]], "goal"]
+        # Cached for the radius the router asks for (its factor times ``length``, which
+        # sums the same edges in the other order: the two may differ in the last bit).
+        self._h_cache[A.pruned] = (max(radius, h_factor * self.length(out)), h)
+        return out
+
     def _lists(self, A):
         """``A``'s arrays as Python lists for the interpreted search, or None when the compiled
         one runs (the lists of a 10,000-box graph cost ~0.2 s to make, once per graph)."""

@@ -1603,8 +1603,11 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
             # cost): each differs from the first path by a few hidden pivots, so each search
             # expands little more than its own detour. The first search (k = 1: the only one)
             # does not need it; its length sets how far the backward Dijkstra settles nodes.
+            # With alternatives to come (and no veto, which the heuristic ignores) the first
+            # path comes out of that backward search itself (``QueryGraph.first_search``).
             if not (h_edges or h_nodes):
-                path = q.search(vetoed)
+                path = q.first_search(_H_RADIUS) if options.k > 1 and not vetoed \
+                    else q.search(vetoed)
                 first_len[:] = [q.length(path)]
                 return path
             return q.search(vetoed | h_edges, h_nodes, exact_h=True,

@@ -382,3 +382,49 @@ def test_cut_test_keeps_every_path_and_ends_cut_off_searches(compiled):
         if slow > 32 * len(g_nodes):
             assert fast < slow
     assert found and none
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+@pytest.mark.parametrize("seed,n", [(1, 16), (2, 40), (3, 120), (4, 200)])
+def test_first_and_h_is_the_search_and_the_bounded_heuristic(seed, n, compiled):
+    """``first_and_h``: the backward search that also settles the start gives the forward
+    search's path (and networkx's length) and, for the radius factor * that length, the
+    heuristic ``to_goal(radius=...)`` gives; ``QueryGraph.first_search`` returns the path of
+    ``search()`` and leaves the heuristic that the alternatives' searches then use."""
+    if compiled and not fastsearch.warm():  # pragma: no cover - numba is a dependency
+        pytest.skip("numba not importable")
+    wset, rg, queries = _case(seed, n)
+    A = rg.A
+    for s, g in queries:
+        sw = routing._containing(wset, s, rg.active)
+        gw = routing._containing(wset, g, rg.active)
+        q = routing._attach(rg, s, g, sw, gw)
+        P = np.vstack([A.pos, [s[:3], g[:3]]])
+        fwd = fastsearch.search(A, P, None, None, np.zeros(A.n_nodes + 2, dtype=bool), q.s_nbr,
+                                q.g_in, q.direct is not None, compiled=compiled)
+        path, h, radius = fastsearch.first_and_h(A, P, q.g_in, q.s_nbr, q.direct is not None,
+                                                 1.03, compiled=compiled)
+        assert path == fwd
+        if not fwd:
+            assert radius == math.inf
+            continue
+        L = sum(math.dist(P[a], P[b]) for a, b in zip(path, path[1:]))
+        assert radius == pytest.approx(1.03 * L, rel=1e-12)
+        ref = fastsearch.to_goal(A, P, q.g_in, radius=radius, compiled=compiled)
+        assert np.array_equal(h, ref)
+        U = _reference_graph(wset, rg, q)
+        assert L == pytest.approx(nx.dijkstra_path_length(U, "start", "goal"), rel=1e-9)
+        q2 = routing._attach(rg, s, g, sw, gw)
+        assert q2.first_search(1.03) == q.search()
+        mid = path[len(path) // 2]
+        if mid < A.n_nodes:  # an alternative's search with the cached heuristic
+            name = q.name(mid)
+            try:
+                got = q2.search((), (name,), exact_h=True, h_radius=q2.length(q.search()) * 1.03)
+            except nx.NetworkXNoPath:
+                got = None
+            try:
+                want = q.search((), (name,))
+            except nx.NetworkXNoPath:
+                want = None
+            assert got == want
