@@ -1353,21 +1353,19 @@ def _box_lists(rg: RouteGraph):
 
 
 def _box_columns(rg: RouteGraph):
-    """Per box (position): its local axes as float triples (R's columns) and each axis' dot
-    with the origin — ``to_box``'s constants, in the order it used to compute them (the same
-    floats), and the dims; plain lists, each box converted when first read, per graph."""
+    """Per box (position): one flat float tuple — its local axes (R's columns, 3 floats each),
+    each axis' dot with the origin (computed in the order ``to_box`` always used: the same
+    floats), then the dims — ``to_box``'s constants in one lookup; each box converted when
+    first read, one table per graph."""
     w = rg.wset
 
-    def cols(b):
-        r = w.rotations[b].tolist()
-        return tuple((r[0][c], r[1][c], r[2][c]) for c in range(3))
+    def row(b):
+        r, o, d = w.rotations[b].tolist(), w.origins[b].tolist(), w.dims[b].tolist()
+        cols = [(r[0][c], r[1][c], r[2][c]) for c in range(3)]
+        ro = [r[0][c] * o[0] + r[1][c] * o[1] + r[2][c] * o[2] for c in range(3)]
+        return (*cols[0], *cols[1], *cols[2], *ro, *d)
 
-    def ro(b):
-        r, o = w.rotations[b].tolist(), w.origins[b].tolist()
-        return tuple(r[0][c] * o[0] + r[1][c] * o[1] + r[2][c] * o[2] for c in range(3))
-
-    return rg._once("box_columns", lambda: (LazyRows(cols), LazyRows(ro),
-                                            LazyRows(lambda b: w.dims[b].tolist())))
+    return rg._once("box_rows", lambda: LazyRows(row))
 
 
 def _lower_bound_of(rg: RouteGraph, G, path: list, memo) -> float:
@@ -1385,24 +1383,29 @@ def _lower_bound_of(rg: RouteGraph, G, path: list, memo) -> float:
     total = float(sum(math.dist(P[a], P[b]) for a, b in zip(fixed, fixed[1:])))
     if len(fixed) == len(path):
         return total
-    cols, ro, D = _box_columns(rg)
+    rows = _box_columns(rg)
     pos = rg.wset.position_of
     dist = {} if memo is None else memo.setdefault("to_box", {})
 
     def to_box(i, b):
         # Distance from fixed corner i to box b: x in the box frame (R's columns are the
-        # local axes), minus its clamp to [0, d].
+        # local axes), minus its clamp to [0, d]; per axis in the order of the sum below
+        # (the floats of the per-axis loop this replaced).
         key = (path[i], b)
         hit = dist.get(key)
         if hit is not None:
             return hit
-        x, rc, oc, d = P[i], cols[b], ro[b], D[b]
-        s = 0.0
-        for c in range(3):
-            r = rc[c]
-            u = (r[0] * x[0] + r[1] * x[1] + r[2] * x[2]) - oc[c]
-            e = u if u < 0.0 else (u - d[c] if u > d[c] else 0.0)
-            s += e * e
+        x0, x1, x2 = P[i]
+        r00, r01, r02, r10, r11, r12, r20, r21, r22, o0, o1, o2, d0, d1, d2 = rows[b]
+        u = (r00 * x0 + r01 * x1 + r02 * x2) - o0
+        e = u if u < 0.0 else (u - d0 if u > d0 else 0.0)
+        s = 0.0 + e * e
+        u = (r10 * x0 + r11 * x1 + r12 * x2) - o1
+        e = u if u < 0.0 else (u - d1 if u > d1 else 0.0)
+        s += e * e
+        u = (r20 * x0 + r21 * x1 + r22 * x2) - o2
+        e = u if u < 0.0 else (u - d2 if u > d2 else 0.0)
+        s += e * e
         hit = dist[key] = math.sqrt(s)
         return hit
 

@@ -1,0 +1,76 @@
+"""``router._lower_bound_of`` (the alternatives' ranking and screen) against a frozen copy of its
+per-axis form: the same floats, bit for bit, on the peer problems' alternatives — the corridor
+ranking sorts by these values, so any change of rounding could change which are solved. That
+the bound is below the solved length is tested in test_query_shortcuts.py."""
+import bisect
+import math
+
+import pytest
+
+from benchmarks import peer_problems as pp
+from graphs import search as gsearch
+from planner.routing import router as R
+
+OPTS = dict(max_workspaces=None, orientation="keep")
+
+
+def _reference(rg, G, path):
+    """The bound as computed before the flat per-box rows (session 6), unmemoised."""
+    segs, _ = R._label(G, path)
+    ids = [G.id(n) for n in path]
+    P = [G.pos(i) for i in ids]
+    free = [G.kind(i) == "crossing" for i in ids]
+    fixed = [i for i, f in enumerate(free) if not f]
+    if len(fixed) < 2:
+        return 0.0
+    total = float(sum(math.dist(P[a], P[b]) for a, b in zip(fixed, fixed[1:])))
+    if len(fixed) == len(path):
+        return total
+    w = rg.wset
+
+    def to_box(i, b):
+        r, o, d = w.rotations[b].tolist(), w.origins[b].tolist(), w.dims[b].tolist()
+        rc = tuple((r[0][c], r[1][c], r[2][c]) for c in range(3))
+        oc = tuple(r[0][c] * o[0] + r[1][c] * o[1] + r[2][c] * o[2] for c in range(3))
+        x, s = P[i], 0.0
+        for c in range(3):
+            rr = rc[c]
+            u = (rr[0] * x[0] + rr[1] * x[1] + rr[2] * x[2]) - oc[c]
+            e = u if u < 0.0 else (u - d[c] if u > d[c] else 0.0)
+            s += e * e
+        return math.sqrt(s)
+
+    pos = w.position_of
+    gain = [0.0] * (len(fixed) - 1)
+    for k, f in enumerate(free):
+        if not f:
+            continue
+        j = bisect.bisect_left(fixed, k)
+        ip, ir = fixed[j - 1], fixed[j]
+        a, b = pos(segs[k - 1][1][-1]), pos(segs[k][1][0])
+        via = max(to_box(ip, a), to_box(ip, b)) + max(to_box(ir, a), to_box(ir, b))
+        gain[j - 1] = max(gain[j - 1], via - math.dist(P[ip], P[ir]))
+    return total + float(sum(gain))
+
+
+@pytest.mark.parametrize("n", [16, 64, 256, 1000])
+def test_lower_bound_is_the_frozen_per_axis_bound(n):
+    checked = 0
+    for seed in range(5):
+        p = pp.make_problem(n, seed)
+        opts = R.RouteOptions(k=3, **OPTS)
+        rg = R.route_graph(p.wset, opts)
+        start, goal = p.pose(p.start), p.pose(p.goal)
+        sw, gw = R._containing_all(p.wset, (start, goal), rg.active, rg)
+        q = R._attach(rg, start, goal, sw, gw)
+        first = q.search()
+        paths = gsearch.alternative_paths(lambda e, m: q.search(e, m), q.length, 5,
+                                          pivots=lambda x: R._pivots(q, x),
+                                          key=lambda x: R._label(q, x)[1])
+        paths += gsearch.detour_paths(lambda e, m: q.search(e, m), first,
+                                      R._corridor_groups(q, first),
+                                      key=lambda x: R._label(q, x)[1])
+        for path in paths:
+            assert R._lower_bound(rg, q, path) == _reference(rg, q, path)
+            checked += 1
+    assert checked >= 5
