@@ -24,7 +24,11 @@ is shorter than the route it finds. A node that cannot reach the goal (``inf``) 
 Bounded by a radius (``dist_to_goal``'s docstring), it settles only the nodes on some route at
 most that long (A* towards the start) and bounds the rest below: still admissible and
 consistent, the same lengths; as tight as the exact one for every search whose route is no
-longer than the radius.
+longer than the radius. Given the start's edges, it settles the start as well and gives the
+first path (parent pointers), so a query with alternatives needs no forward search first.
+A search hiding a cut (a node or edge every route needs) tests after some expansions whether
+the goal's side is exhausted backwards (``astar_members_h``, ``cut_after``): "no path" without
+expanding everything the start still reaches.
 """
 from __future__ import annotations
 

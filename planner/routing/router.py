@@ -1396,6 +1396,7 @@ def _lower_bound_of(rg: RouteGraph, G, path: list, memo) -> float:
         if hit is not None:
             return hit
         x0, x1, x2 = P[i]
+        # r<c><i>: entry i of the box's axis c (R[i][c]); o<c>: that axis . origin
         r00, r01, r02, r10, r11, r12, r20, r21, r22, o0, o1, o2, d0, d1, d2 = rows[b]
         u = (r00 * x0 + r01 * x1 + r02 * x2) - o0
         e = u if u < 0.0 else (u - d0 if u > d0 else 0.0)
