@@ -24,7 +24,11 @@ is shorter than the route it finds. A node that cannot reach the goal (``inf``) 
 Bounded by a radius (``dist_to_goal``'s docstring), it settles only the nodes on some route at
 most that long (A* towards the start) and bounds the rest below: still admissible and
 consistent, the same lengths; as tight as the exact one for every search whose route is no
-longer than the radius.
+longer than the radius. Given the start's edges, it settles the start as well and gives the
+first path (parent pointers), so a query with alternatives needs no forward search first.
+A search hiding a cut (a node or edge every route needs) tests after some expansions whether
+the goal's side is exhausted backwards (``astar_members_h``, ``cut_after``): "no path" without
+expanding everything the start still reaches.
 """
 from __future__ import annotations
 
@@ -40,12 +44,12 @@ def astar_members(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arrive
     """``astar_members_h`` with the straight distance to the goal as heuristic (interpreted)."""
     return astar_members_h(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arrive, t_ptr,
                            t_dst, px, py, pz, hidden_keys, blocked_n, s_nbr, g_in, direct, n,
-                           dist, parent, closed, px, False)
+                           dist, parent, closed, px, False, t_ptr, t_dst, 0, closed, t_dst)
 
 
 def astar_members_h(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arrive, t_ptr, t_dst,
                     px, py, pz, hidden_keys, blocked_n, s_nbr, g_in, direct, n,
-                    dist, parent, closed, hg, use_hg):
+                    dist, parent, closed, hg, use_hg, r_ptr, r_src, cut_after, seen, stack):
     """Shortest path start -> goal; returns the number of nodes on it (0: none).
 
     Parameters
@@ -63,6 +67,12 @@ def astar_members_h(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arri
         on return ``parent`` holds the path backwards from the goal (``parent[n] == -1``).
     hg, use_hg : with ``use_hg``, ``hg`` (n + 2,) mm is the heuristic (``dist_to_goal`` of a
         graph containing this one; inf: cannot reach the goal); else the straight distance.
+    r_ptr, r_src : the transfers *into* each node (CSR, as ``dist_to_goal``), for the cut test
+    cut_after : after this many expansions (then 4, 16 ... times as many) test whether the
+        goal is cut off (``_cut_off``); 0: never. Only the time of a search that finds no
+        path changes: the test proves "no path" or gives up, it never changes a path.
+    seen, stack : (n + 2,) bool / int work arrays of the cut test (any contents; read only
+        when ``cut_after`` > 0)
     """
     start = n
     goal = n + 1
@@ -106,12 +116,80 @@ def astar_members_h(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arri
             parent[v] = u
             heapq.heappush(heap, (nd + h, v))
 
+    def cut_off(budget):
+        # Whether the goal is provably cut off from the start: a search backwards from the
+        # goal over (a superset of) this search's edges into each node — every membership
+        # counts, the hidden edges and nodes are skipped — that ends (``budget`` nodes at most)
+        # without meeting a node the forward search has reached (dist < inf; the start's
+        # neighbours were all reached when it was expanded). A path start -> goal would be
+        # walked backwards to such a node, so exhausting the goal's side proves there is none.
+        # Why: a hidden cut node or edge (a pivot, a corridor) leaves a search with no path
+        # that otherwise expands every node reachable from the start (~4 ms at 1,000 boxes),
+        # while the goal's side is then usually a handful of nodes.
+        if blocked_n[goal]:
+            return True
+        if direct:
+            return False
+        for v in range(m2):
+            seen[v] = False
+        top = 0
+        for u in range(n):
+            if g_in[u] and not blocked_n[u]:
+                if dist[u] < math.inf:
+                    return False
+                seen[u] = True
+                stack[top] = u
+                top += 1
+        visited = top
+        if visited > budget:
+            return False
+        while top > 0:
+            top -= 1
+            v = stack[top]
+            if arrive[v]:
+                for j in range(nw_ptr[v], nw_ptr[v + 1]):
+                    k = nw_slot[j]
+                    for i in range(ws_ptr[k], ws_ptr[k + 1]):
+                        u = ws_nodes[i]
+                        if u == v or seen[u] or not leave[u] or blocked_n[u]:
+                            continue
+                        if any_hidden and hidden(u, v):
+                            continue
+                        if dist[u] < math.inf:
+                            return False
+                        seen[u] = True
+                        stack[top] = u
+                        top += 1
+                        visited += 1
+            for e in range(r_ptr[v], r_ptr[v + 1]):
+                u = r_src[e]
+                if seen[u] or blocked_n[u] or (any_hidden and hidden(u, v)):
+                    continue
+                if dist[u] < math.inf:
+                    return False
+                seen[u] = True
+                stack[top] = u
+                top += 1
+                visited += 1
+            if visited > budget:
+                return False
+        return True
+
+    expanded = 0
+    next_cut = cut_after
     while len(heap) > 0:
         item = heapq.heappop(heap)
         u = item[1]
         if closed[u]:
             continue
         closed[u] = True
+        expanded += 1
+        if next_cut > 0 and expanded == next_cut:
+            # (a budget of a quarter of the expansions so far: a test that gives up costs at
+            # most a third of the search's own work in all)
+            if cut_off(expanded // 4):
+                return 0
+            next_cut = 4 * next_cut
         if u == goal:
             count = 1
             v = goal
@@ -162,7 +240,7 @@ def astar_members_h(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arri
 
 
 def dist_to_goal(nw_ptr, nw_slot, ws_ptr, ws_nodes, leave, arrive, r_ptr, r_src,
-                 px, py, pz, g_in, n, out, closed, radius):
+                 px, py, pz, g_in, n, out, closed, radius, s_in, direct, parent, factor):
     """Remaining length (mm) from the graph nodes to the goal (node ``n + 1``): a search
     backwards over the inside edges (u -> v needs ``leave[u]``, ``arrive[v]``, a common
     workspace), the transfers (``r_ptr``, ``r_src``: the transfers *into* each node, CSR) and
@@ -184,7 +262,17 @@ def dist_to_goal(nw_ptr, nw_slot, ws_ptr, ws_nodes, leave, arrive, r_ptr, r_src,
     node left). ``inf``: every node settles (inf where the goal cannot be reached).
 
     out, closed : (n + 2,) work arrays filled with inf and False by the caller; on return
-    ``out[v]`` as above, ``out[n + 1] == 0``; ``out[n]`` (the start) is left to the caller.
+    ``out[v]`` as above, ``out[n + 1] == 0``.
+
+    s_in, direct, parent, factor : the start's edges (s_in (n + 2,) bool: the nodes the start
+    has an edge to; direct: an edge start -> goal) and a work array (n + 2,) int. With any of
+    them the start is settled too, when its turn comes (f = its exact length L to the goal,
+    the smallest f of all): ``out[n] = L`` and ``parent`` holds a shortest path, start first
+    (``parent[n]``, ``parent[parent[n]]`` ... up to the goal, n + 1) — the first search of a
+    query and its heuristic in one search, as the nodes it settles before the start are
+    those a forward search would need anyway. ``factor`` > 0: the radius is then
+    ``factor * L`` (fixed when the start settles; before, every f is at most L). Without
+    them ``out[n]`` stays inf (the caller's), as before.
     Returns the number of nodes settled.
     """
     goal = n + 1
@@ -202,16 +290,23 @@ def dist_to_goal(nw_ptr, nw_slot, ws_ptr, ws_nodes, leave, arrive, r_ptr, r_src,
             d = math.sqrt((px[u] - gx) ** 2 + (py[u] - gy) ** 2 + (pz[u] - gz) ** 2)
             if d < out[u]:
                 out[u] = d
+                parent[u] = goal
                 heapq.heappush(heap, (d + math.sqrt((px[u] - sx) ** 2 + (py[u] - sy) ** 2
                                                     + (pz[u] - sz) ** 2), u))
 
-    def relax(u, dv, vx, vy, vz):
+    if direct:
+        out[n] = math.sqrt((sx - gx) ** 2 + (sy - gy) ** 2 + (sz - gz) ** 2)
+        parent[n] = goal
+        heapq.heappush(heap, (out[n], n))
+
+    def relax(u, v, dv, vx, vy, vz):
         ux = px[u]
         uy = py[u]
         uz = pz[u]
         nd = dv + math.sqrt((ux - vx) ** 2 + (uy - vy) ** 2 + (uz - vz) ** 2)
         if nd < out[u]:
             out[u] = nd
+            parent[u] = v
             heapq.heappush(heap, (nd + math.sqrt((ux - sx) ** 2 + (uy - sy) ** 2
                                                  + (uz - sz) ** 2), u))
 
@@ -220,6 +315,11 @@ def dist_to_goal(nw_ptr, nw_slot, ws_ptr, ws_nodes, leave, arrive, r_ptr, r_src,
         item = heapq.heappop(heap)
         v = item[1]
         if closed[v]:
+            continue
+        if v == n:  # the start: its exact length, and the radius when relative to it
+            closed[v] = True
+            if factor > 0.0:
+                radius = factor * out[n]
             continue
         if item[0] > radius:
             R = item[0]  # the smallest f left (docstring): the bound of every node left
@@ -238,15 +338,21 @@ def dist_to_goal(nw_ptr, nw_slot, ws_ptr, ws_nodes, leave, arrive, r_ptr, r_src,
         vx = px[v]
         vy = py[v]
         vz = pz[v]
+        if s_in[v] and not closed[n]:
+            nd = dv + math.sqrt((sx - vx) ** 2 + (sy - vy) ** 2 + (sz - vz) ** 2)
+            if nd < out[n]:
+                out[n] = nd
+                parent[n] = v
+                heapq.heappush(heap, (nd, n))
         if arrive[v]:
             for j in range(nw_ptr[v], nw_ptr[v + 1]):
                 k = nw_slot[j]
                 for i in range(ws_ptr[k], ws_ptr[k + 1]):
                     u = ws_nodes[i]
                     if u != v and leave[u] and not closed[u]:
-                        relax(u, dv, vx, vy, vz)
+                        relax(u, v, dv, vx, vy, vz)
         for e in range(r_ptr[v], r_ptr[v + 1]):
             u = r_src[e]
             if not closed[u]:
-                relax(u, dv, vx, vy, vz)
+                relax(u, v, dv, vx, vy, vz)
     return reached

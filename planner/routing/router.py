@@ -1500,21 +1500,19 @@ def _box_lists(rg: RouteGraph):
 
 
 def _box_columns(rg: RouteGraph):
-    """Per box (position): its local axes as float triples (R's columns) and each axis' dot
-    with the origin — ``to_box``'s constants, in the order it used to compute them (the same
-    floats), and the dims; plain lists, each box converted when first read, per graph."""
+    """Per box (position): one flat float tuple — its local axes (R's columns, 3 floats each),
+    each axis' dot with the origin (computed in the order ``to_box`` always used: the same
+    floats), then the dims — ``to_box``'s constants in one lookup; each box converted when
+    first read, one table per graph."""
     w = rg.wset
 
-    def cols(b):
-        r = w.rotations[b].tolist()
-        return tuple((r[0][c], r[1][c], r[2][c]) for c in range(3))
+    def row(b):
+        r, o, d = w.rotations[b].tolist(), w.origins[b].tolist(), w.dims[b].tolist()
+        cols = [(r[0][c], r[1][c], r[2][c]) for c in range(3)]
+        ro = [r[0][c] * o[0] + r[1][c] * o[1] + r[2][c] * o[2] for c in range(3)]
+        return (*cols[0], *cols[1], *cols[2], *ro, *d)
 
-    def ro(b):
-        r, o = w.rotations[b].tolist(), w.origins[b].tolist()
-        return tuple(r[0][c] * o[0] + r[1][c] * o[1] + r[2][c] * o[2] for c in range(3))
-
-    return rg._once("box_columns", lambda: (LazyRows(cols), LazyRows(ro),
-                                            LazyRows(lambda b: w.dims[b].tolist())))
+    return rg._once("box_rows", lambda: LazyRows(row))
 
 
 def _lower_bound_of(rg: RouteGraph, G, path: list, memo) -> float:
@@ -1532,24 +1530,30 @@ def _lower_bound_of(rg: RouteGraph, G, path: list, memo) -> float:
     total = float(sum(math.dist(P[a], P[b]) for a, b in zip(fixed, fixed[1:])))
     if len(fixed) == len(path):
         return total
-    cols, ro, D = _box_columns(rg)
+    rows = _box_columns(rg)
     pos = rg.wset.position_of
     dist = {} if memo is None else memo.setdefault("to_box", {})
 
     def to_box(i, b):
         # Distance from fixed corner i to box b: x in the box frame (R's columns are the
-        # local axes), minus its clamp to [0, d].
+        # local axes), minus its clamp to [0, d]; per axis in the order of the sum below
+        # (the floats of the per-axis loop this replaced).
         key = (path[i], b)
         hit = dist.get(key)
         if hit is not None:
             return hit
-        x, rc, oc, d = P[i], cols[b], ro[b], D[b]
-        s = 0.0
-        for c in range(3):
-            r = rc[c]
-            u = (r[0] * x[0] + r[1] * x[1] + r[2] * x[2]) - oc[c]
-            e = u if u < 0.0 else (u - d[c] if u > d[c] else 0.0)
-            s += e * e
+        x0, x1, x2 = P[i]
+        # r<c><i>: entry i of the box's axis c (R[i][c]); o<c>: that axis . origin
+        r00, r01, r02, r10, r11, r12, r20, r21, r22, o0, o1, o2, d0, d1, d2 = rows[b]
+        u = (r00 * x0 + r01 * x1 + r02 * x2) - o0
+        e = u if u < 0.0 else (u - d0 if u > d0 else 0.0)
+        s = 0.0 + e * e
+        u = (r10 * x0 + r11 * x1 + r12 * x2) - o1
+        e = u if u < 0.0 else (u - d1 if u > d1 else 0.0)
+        s += e * e
+        u = (r20 * x0 + r21 * x1 + r22 * x2) - o2
+        e = u if u < 0.0 else (u - d2 if u > d2 else 0.0)
+        s += e * e
         hit = dist[key] = math.sqrt(s)
         return hit
 
@@ -1750,17 +1754,22 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
             # cost): each differs from the first path by a few hidden pivots, so each search
             # expands little more than its own detour. The first search (k = 1: the only one)
             # does not need it; its length sets how far the backward Dijkstra settles nodes.
+            # With alternatives to come (and no veto, which the heuristic ignores) the first
+            # path comes out of that backward search itself (``QueryGraph.first_search``).
             if not (h_edges or h_nodes):
-                path = q.search(vetoed)
+                path = q.first_search(_H_RADIUS) if options.k > 1 and not vetoed \
+                    else q.search(vetoed)
                 first_len[:] = [q.length(path)]
                 return path
             return q.search(vetoed | h_edges, h_nodes, exact_h=True,
                             h_radius=first_len[0] * _H_RADIUS)
 
+        record: list = []  # every alternative search: the corridors reuse what they can
         try:
             paths = gsearch.alternative_paths(
                 search, q.length, options.k, pivots=lambda p: _pivots(q, p),
-                key=lambda p: _label(q, p)[1], max_searches=options.max_candidates)
+                key=lambda p: _label(q, p)[1], max_searches=options.max_candidates,
+                record=record)
         except nx.NetworkXNoPath:
             if last_reason is None:
                 raise NoRoute(f"no legal route from workspace(s) {list(start_ws)} to "
@@ -1770,10 +1779,14 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
         if options.k > 1:
             # Corridor alternatives: one per workspace of the first route, that route with the
             # workspace avoided (``_corridor_groups``: why). Solved after the pivot
-            # alternatives, so those are solved (or skipped) exactly as without them.
+            # alternatives, so those are solved (or skipped) exactly as without them. A pivot
+            # search that hid only nodes of a workspace and found a path avoiding it (or none)
+            # answers that workspace's corridor without a search (``detour_paths(known=)``;
+            # ~40 % of the corridors at 256-1,000 boxes).
             corr = gsearch.detour_paths(
                 search, paths[0], _corridor_groups(q, paths[0]),
-                key=lambda p: _label(q, p)[1], seen=[_label(q, p)[1] for p in paths])
+                key=lambda p: _label(q, p)[1], seen=[_label(q, p)[1] for p in paths],
+                known=record)
             if len(corr) > options.k:
                 # Each costs a corner solve: the k with the smallest lower bounds (then graph
                 # lengths; a stable sort) are kept.
