@@ -7,18 +7,20 @@ __all__ = ["warm"]
 
 def warm() -> bool:
     """Load (or compile, once after an install) every compiled kernel a route query uses: the
-    search (``fastsearch``), the legality re-check of emitted moves (``rules.legality_kernel``)
-    and the corner solver (``chain_socp``, which loads on the first solve anyway). For
-    long-running processes (benchmarks, batch workers) that answer many queries: the search
-    and legality kernels are otherwise loaded only by a call large enough to pay numba's
+    search (``fastsearch``), the emitted route's poses and moves (``emit_kernel``), the
+    legality re-check of emitted moves (``rules.legality_kernel``) and the corner solver
+    (``chain_socp``, which loads on the first solve anyway). For long-running processes
+    (benchmarks, batch workers) that answer many queries: the search, emit and legality
+    kernels are otherwise loaded only by a call large enough to pay numba's
     start-up, so small queries would run the interpreted or numpy versions (same answers,
     slower). Also imports what the local repair needs (scipy.optimize). True if all
-    three kernels loaded."""
+    four kernels loaded."""
     import scipy.optimize  # noqa: F401 - the repair's dual test (nnls): ~0.2 s to import once
 
-    from planner.routing import chain_socp, fastsearch
+    from planner.routing import chain_socp, emit_kernel, fastsearch
     from planner.rules import legality_kernel
 
     ok = fastsearch.warm()
+    ok = emit_kernel.warm() and ok
     ok = legality_kernel.warm() and ok
     return chain_socp.warm() and ok

@@ -78,7 +78,7 @@ from graphs import search as gsearch
 
 from planner.model import geometry as geo
 from planner.rules import legality
-from planner.routing import fastsearch
+from planner.routing import emit_kernel, fastsearch
 from planner.routing.crossing import shortest_polyline
 from planner.model.errors import Code, WspcError
 from planner.routing.query import LazyRows, QueryGraph, inside_shrunk
@@ -1464,85 +1464,73 @@ def _emit(rg: RouteGraph, G: QueryGraph, sol: _Solved, start: np.ndarray, goal: 
           options: RouteOptions, robot: str, origins: bool = True):
     """A solved path -> (verified Route, origins, corners) as ``_realise`` returns them.
     ``origins`` False: origins is None (only a ``leg_check`` veto reads them; the graph
-    look-ups per move cost more than the rest of the move list)."""
+    look-ups per move cost more than the rest of the move list).
+
+    The poses, the moves and the collinear merge are one compiled call
+    (``emit_kernel.emit_moves``); every emitted move is then re-checked by
+    ``legality.straight_verdicts``, the checker's own test, in one call."""
     wset = rg.wset
     path, segs, orig, P, free = sol.chain
-    refined, notes, seq, graph_len = sol.solved, list(sol.notes), sol.seq, sol.graph_len
-    corners = {path[k]: P[k].copy() for k in np.flatnonzero(free)} if refined else {}
-    # Poses, rounded as the program writes them (the start stays exact: the robot is there).
-    if options.orientation == "keep" and len(P) > 1:
-        # Every pose keeps the start's orientation: round it once, and the positions (rows
-        # P[1:], the last one the goal's) in one call — the same numbers as rounding the
-        # stacked poses (np.round is elementwise), without building them.
-        xyz = P[1:].copy()
-        xyz[-1] = goal[:3]
-        xyz = np.round(xyz, DECIMALS)
-        ypr0 = tuple((np.round(start[3:], DECIMALS) + 0.0).tolist())
-        emitted = [tuple(start.tolist())] + [tuple(r) + ypr0 for r in (xyz + 0.0).tolist()]
+    refined, seq, graph_len = sol.solved, sol.seq, sol.graph_len
+    # (plain lists: a corner's (x, y, z) is all ``_alternate`` reads of it)
+    corners = {path[k]: x for k, x, f in zip(range(len(path)), P.tolist(), free.tolist())
+               if f} if refined else {}
+    # Poses (the start stays exact: the robot is there; the kernel rounds the others).
+    poses = np.empty((len(P), 6))
+    poses[:, :3] = P
+    if options.orientation == "keep" or len(P) < 2:
+        poses[:, 3:] = start[3:]
     else:
-        ypr = _orientations(options, wset.convention, start, goal, P)
-        poses = np.hstack([P, ypr])
+        poses[:, 3:] = _orientations(options, wset.convention, start, goal, P)
+        poses[-1, 3:] = goal[3:]
+    poses[0] = start
+    if len(P) > 1:
         poses[-1, :3] = goal[:3]
-        poses[-1, 3:] = goal[3:] if options.orientation == "interpolate" else start[3:]
-        poses[0] = start
-        # (as _fmt_pose, for every pose in one call)
-        emitted = [tuple(float(x) for x in start)] + \
-            list(map(tuple, (np.round(poses[1:], DECIMALS) + 0.0).tolist()))
-    # Moves, with kinds; drop moves that do not move at all.
-    moves, origin = [], []
-    for k, (kind, ws, u, v) in enumerate(segs):
-        if kind == "inside" and k + 1 < len(segs) and segs[k + 1][0] == "inside" \
-                and segs[k + 1][1][0] != ws[0]:
-            kind, ws = "crossing", (ws[0], segs[k + 1][1][0])
-        moves.append([kind, ws, emitted[k], emitted[k + 1]])
+    seg = np.fromiter((x for kind, ws, _, _ in segs for x in (_SEG_KIND[kind], ws[0], ws[-1])),
+                      dtype=np.int64, count=3 * len(segs)).reshape(-1, 3)
+    active = rg.active
+
+    def legal(p0, p1):  # the merge's test: the straight move through the intersection
+        return bool(legality.straight_verdicts(wset, p0[None], p1[None], active).legal[0])
+
+    E, mv, p0, p1 = emit_kernel.emit_moves(poses, seg, legal)
+    emitted = list(map(tuple, E.tolist()))
+    rows = mv.tolist()
+    out = tuple(Move(_MOVE_KIND[c], (w0,) if w1 < 0 else (w0, w1), emitted[i0], emitted[i1])
+                for c, w0, w1, i0, i1 in rows)
+    origin = None
+    if origins:
         # A veto hides the move's own graph edge when the graph has it, else the edges of the
-        # searched path that the repair replaced by this move.
-        if origins:
-            origin.append([(u, v)] if G.has_edge(u, v) else list(orig[k]))
-    # Merge a crossing move with the following inside move when the corner is collinear.
-    i = 0
-    while i + 1 < len(moves):
-        a, b = moves[i], moves[i + 1]
-        if a[0] == "crossing" and b[0] == "inside" and b[1] == (a[1][1],):
-            # (plain floats: the corners are 3-tuples, numpy cost more than the arithmetic)
-            p0, p1, p2 = a[2][:3], a[3][:3], b[3][:3]
-            dvec = [p2[c] - p0[c] for c in range(3)]
-            L = math.hypot(*dvec)
-            if L > 0:
-                t = sum((p1[c] - p0[c]) * dvec[c] for c in range(3)) / L**2
-                t = min(max(t, 0.0), 1.0)
-                off = math.hypot(*(p0[c] + t * dvec[c] - p1[c] for c in range(3)))
-                if off <= 1e-3 and bool(legality.straight_verdicts(
-                        wset, np.array(p0)[None], np.array(p2)[None], rg.active).legal[0]):
-                    moves[i] = ["crossing", a[1], a[2], b[3]]
-                    del moves[i + 1]
-                    if origins:
-                        origin[i] = origin[i] + origin[i + 1]
-                        del origin[i + 1]
-                    continue
-        i += 1
-    keep = [j for j, m in enumerate(moves) if m[2] != m[3]]
-    moves = [moves[j] for j in keep]
-    origin = [origin[j] for j in keep] if origins else None
-    out = tuple(Move(kind, tuple(map(int, ws)), s, e) for kind, ws, s, e in moves)
+        # searched path that the repair replaced by this move (a merged move: both moves').
+        origin = [[e for k in range(i0, i1)
+                   for e in ([(segs[k][2], segs[k][3])] if G.has_edge(segs[k][2], segs[k][3])
+                             else orig[k])]
+                  for _, _, _, i0, i1 in rows]
     if out:
-        p0 = np.array([m[2][:3] for m in moves])
-        p1 = np.array([m[3][:3] for m in moves])
         # Only the route's own workspaces active: legal then means legal with more active
         # (inside a subset of the union, a link among fewer links) — a sufficient check that
         # keeps the link scan small on large sets.
-        used = {w for m in out for w in m.workspaces}
-        verdict = legality.straight_verdicts(wset, p0, p1, sorted(used))
-        if not verdict.legal.all():
-            j = int(np.flatnonzero(~verdict.legal)[0])
+        used = np.zeros(len(wset), dtype=bool)
+        pos = wset.position_of
+        used[[pos(w) for w in {w for m in out for w in m.workspaces}]] = True
+        ok = legality.straight_verdicts(wset, p0, p1, used).legal
+        if not ok.all():
+            j = int(np.flatnonzero(~ok)[0])
             raise RouteInternalError(f"the router built an illegal move {j + 1} ({out[j].kind} "
                                      f"{out[j].workspaces}: {out[j].start} -> {out[j].end}); "
                                      "this is a bug, the route was not emitted")
-    length = float(sum(m.length for m in out))
+    xyz = E[:, :3].tolist()
+    length = float(sum(math.dist(xyz[i0], xyz[i1]) for _, _, _, i0, i1 in rows))
     end = emitted[-1] if len(emitted) > 1 else _fmt_pose(start)  # (one corner: the start)
-    route = Route(out, seq, length, robot, emitted[0],
-                  end, refined, graph_len, tuple(notes), tuple(path))
+    route = Route(out, seq, length, robot, emitted[0], end, refined, graph_len,
+                   tuple(sol.notes), tuple(path))
     return route, origin, corners
+
+
+#: Segment kinds as ``emit_kernel`` codes, and its move kinds by code.
+_SEG_KIND = {"inside": emit_kernel.INSIDE, "transfer": emit_kernel.TRANSFER}
+_MOVE_KIND = {emit_kernel.INSIDE: "inside", emit_kernel.TRANSFER: "transfer",
+              emit_kernel.CROSSING: "crossing"}
 
 
 def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions(),

@@ -1,0 +1,209 @@
+"""The emitted form of a solved route in one compiled call: rounding, moves, collinear merge.
+
+``router._emit`` turns a solved corner chain into the moves the program writes. Per corner and
+per move that was a Python loop of small steps (a rounding call, a list per move, a merge test
+per crossing), most of a small query's fixed cost. Here it is one pass:
+
+1. every pose but the start (row 0: the robot is there, it stays exact) is rounded to
+   ``DECIMALS`` as numpy's ``np.round`` does (``rint(x * 10**d) / 10**d``, then ``+ 0.0``: no
+   negative zero), all six columns;
+2. segment k (corner k -> k + 1) becomes a move: a transfer stays one; an inside segment
+   followed by an inside segment in another workspace is a "crossing" move (w, next w);
+3. a crossing move followed by an inside move in its second workspace is merged with it when
+   the middle corner lies within 1e-3 mm of the straight line (one straight move through the
+   intersection) and that straight move is legal for the active workspaces — a verdict of
+   ``legality.straight_verdicts``, the checker's own test, which compiled code cannot call
+   without freezing a copy of it into this kernel's cache: the kernel stops and asks for it
+   (``emit_moves`` fills it in and calls again; a route asks at most a few times, mostly
+   never);
+4. moves that do not move (start pose == end pose) are dropped.
+
+The re-check of the emitted moves stays outside, in the router: one ``straight_verdicts`` call
+for the whole route, an independent test of what was built here.
+
+``emit_moves_reference`` is the same procedure in plain Python (the router's former code), the
+reference the tests compare the kernel with (random chains and the peer problems). numba is
+loaded lazily through ``planner.model.jit`` (``cache=True``); without it the reference
+answers. Units: mm and degrees.
+"""
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import numpy as np
+
+from planner.model import jit
+from planner.model.conventions import DECIMALS
+
+__all__ = ["CROSSING", "INSIDE", "TRANSFER", "emit_moves", "emit_moves_reference", "loaded",
+           "warm"]
+
+#: Move kinds in the kernel's output (segments use INSIDE and TRANSFER only).
+INSIDE, TRANSFER, CROSSING = 0, 1, 2
+#: mm: a middle corner this close to the straight line is collinear (merge test).
+COLLINEAR_MM = 1e-3
+
+_SCALE = 10.0 ** DECIMALS
+_KERNEL = None
+
+
+def _emit(poses, seg, known, scale, tol, E, moves, p0, p1):  # pragma: no cover - compiled
+    """E (n, 6): the rounded poses; moves (n - 1, 5) int64 rows (kind, w0, w1, i0, i1), the
+    move from E[i0] to E[i1] (w1 = -1: one workspace), p0, p1 (n - 1, 3) its end points.
+    Returns the number of moves, or
+    -(1 + a * n + b) when the merge needs the verdict of the straight move E[a] -> E[b]
+    (``known[a, b]``: -1 unknown, 0 illegal, 1 legal)."""
+    n = poses.shape[0]
+    for c in range(6):
+        E[0, c] = poses[0, c]
+    for i in range(1, n):
+        for c in range(6):
+            E[i, c] = np.rint(poses[i, c] * scale) / scale + 0.0
+    s = n - 1
+    for k in range(s):
+        kind, w0, w1 = seg[k, 0], seg[k, 1], seg[k, 2]
+        if kind == 0:
+            w1 = -1
+            if k + 1 < s and seg[k + 1, 0] == 0 and seg[k + 1, 1] != w0:
+                kind, w1 = 2, seg[k + 1, 1]
+        moves[k, 0] = kind
+        moves[k, 1] = w0
+        moves[k, 2] = w1
+        moves[k, 3] = k
+        moves[k, 4] = k + 1
+    cnt = s
+    i = 0
+    while i + 1 < cnt:
+        if moves[i, 0] == 2 and moves[i + 1, 0] == 0 and moves[i + 1, 1] == moves[i, 2]:
+            a, m1, b = moves[i, 3], moves[i, 4], moves[i + 1, 4]
+            dx, dy, dz = E[b, 0] - E[a, 0], E[b, 1] - E[a, 1], E[b, 2] - E[a, 2]
+            L = math.sqrt(dx * dx + dy * dy + dz * dz)
+            if L > 0:
+                t = ((E[m1, 0] - E[a, 0]) * dx + (E[m1, 1] - E[a, 1]) * dy
+                     + (E[m1, 2] - E[a, 2]) * dz) / (L * L)
+                t = min(max(t, 0.0), 1.0)
+                ox = E[a, 0] + t * dx - E[m1, 0]
+                oy = E[a, 1] + t * dy - E[m1, 1]
+                oz = E[a, 2] + t * dz - E[m1, 2]
+                if math.sqrt(ox * ox + oy * oy + oz * oz) <= tol:
+                    v = known[a, b]
+                    if v < 0:
+                        return -(1 + a * n + b)
+                    if v == 1:
+                        moves[i, 4] = b
+                        for j in range(i + 1, cnt - 1):
+                            for c in range(5):
+                                moves[j, c] = moves[j + 1, c]
+                        cnt -= 1
+                        continue
+        i += 1
+    out = 0
+    for j in range(cnt):
+        a, b = moves[j, 3], moves[j, 4]
+        same = True
+        for c in range(6):
+            if E[a, c] != E[b, c]:
+                same = False
+                break
+        if not same:
+            for c in range(5):
+                moves[out, c] = moves[j, c]
+            for c in range(3):
+                p0[out, c] = E[a, c]
+                p1[out, c] = E[b, c]
+            out += 1
+    return out
+
+
+def _build():
+    """Load (numba's cache) or compile the kernel; None when numba cannot be imported."""
+    global _KERNEL
+    if _KERNEL is None and jit.compile_globals(globals(), ("_emit",)):
+        # One tiny call loads the machine code now rather than in the first query.
+        poses = np.zeros((2, 6))
+        _emit(poses, np.zeros((1, 3), dtype=np.int64), np.full((2, 2), -1, dtype=np.int8),
+              _SCALE, COLLINEAR_MM, np.empty((2, 6)), np.empty((1, 5), dtype=np.int64),
+              np.empty((1, 3)), np.empty((1, 3)))
+        _KERNEL = _emit
+    return _KERNEL
+
+
+def loaded() -> bool:
+    """Is the kernel loaded in this process already?"""
+    return _KERNEL is not None
+
+
+def warm() -> bool:
+    """Load (or compile, once after an install) the kernel now; True if available."""
+    return _build() is not None
+
+
+def emit_moves(poses: np.ndarray, seg: np.ndarray, legal: Callable[[np.ndarray, np.ndarray], bool]):
+    """The emitted route of a solved chain (module docstring).
+
+    poses (n, 6) float mm/deg: the corners' poses, row 0 the start (kept exact), the last the
+    goal; seg (n - 1, 3) int64: per segment (INSIDE or TRANSFER, w0, w1) — the inside
+    segment's workspace twice, or a transfer's (src, dst); ``legal(p0, p1)`` ((3,) mm each):
+    is that straight move legal (the merge's test).
+    Returns (E (n, 6) the rounded poses, moves (q, 5) int64 rows (kind, w0, w1, i0, i1): a move
+    from E[i0] to E[i1], kind INSIDE / TRANSFER / CROSSING, w1 = -1 for an inside move; the
+    move covers segments i0 .. i1 - 1), p0, p1 (q, 3) mm: the moves' start and end points
+    (C-contiguous, for the re-check). The compiled kernel once loaded, else the reference."""
+    kern = _KERNEL
+    if kern is None:
+        return emit_moves_reference(poses, seg, legal)
+    n = len(poses)
+    poses = np.ascontiguousarray(poses, dtype=np.float64)
+    seg = np.ascontiguousarray(seg, dtype=np.int64).reshape(-1, 3)
+    E = np.empty((n, 6))
+    s = max(n - 1, 0)
+    moves = np.empty((s, 5), dtype=np.int64)
+    p0, p1 = np.empty((s, 3)), np.empty((s, 3))
+    known = np.empty((n, n), dtype=np.int8)
+    known.fill(-1)
+    while True:
+        r = kern(poses, seg, known, _SCALE, COLLINEAR_MM, E, moves, p0, p1)
+        if r >= 0:
+            return E, moves[:r], p0[:r], p1[:r]
+        a, b = divmod(-r - 1, n)
+        known[a, b] = 1 if legal(E[a, :3], E[b, :3]) else 0
+
+
+def emit_moves_reference(poses: np.ndarray, seg: np.ndarray,
+                         legal: Callable[[np.ndarray, np.ndarray], bool]):
+    """``emit_moves`` in plain Python and numpy (the tests' reference): the same arguments and
+    the same result."""
+    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 6)
+    E = poses.copy()
+    E[1:] = np.round(poses[1:], DECIMALS) + 0.0
+    segs = [tuple(int(x) for x in r) for r in np.asarray(seg, dtype=np.int64).reshape(-1, 3)]
+    moves = []
+    for k, (kind, w0, w1) in enumerate(segs):
+        if kind == INSIDE:
+            w1 = -1
+            if k + 1 < len(segs) and segs[k + 1][0] == INSIDE and segs[k + 1][1] != w0:
+                kind, w1 = CROSSING, segs[k + 1][1]
+        moves.append([kind, w0, w1, k, k + 1])
+    P = E[:, :3].tolist()
+    i = 0
+    while i + 1 < len(moves):
+        a, b = moves[i], moves[i + 1]
+        if a[0] == CROSSING and b[0] == INSIDE and b[1] == a[2]:
+            p0, p1, p2 = P[a[3]], P[a[4]], P[b[4]]
+            d = [p2[c] - p0[c] for c in range(3)]
+            L = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+            if L > 0:
+                t = ((p1[0] - p0[0]) * d[0] + (p1[1] - p0[1]) * d[1]
+                     + (p1[2] - p0[2]) * d[2]) / (L * L)
+                t = min(max(t, 0.0), 1.0)
+                o = [p0[c] + t * d[c] - p1[c] for c in range(3)]
+                if math.sqrt(o[0] * o[0] + o[1] * o[1] + o[2] * o[2]) <= COLLINEAR_MM \
+                        and legal(E[a[3], :3], E[b[4], :3]):
+                    a[4] = b[4]
+                    del moves[i + 1]
+                    continue
+        i += 1
+    rows = E.tolist()
+    mv = np.array([m for m in moves if rows[m[3]] != rows[m[4]]], dtype=np.int64).reshape(-1, 5)
+    return E, mv, E[mv[:, 3], :3], E[mv[:, 4], :3]

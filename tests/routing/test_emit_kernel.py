@@ -1,0 +1,106 @@
+"""The compiled emit (``planner.routing.emit_kernel``) against its plain-Python reference.
+
+Random chains (rounding ties and negative zeros, zero-length moves, collinear crossings whose
+merge is legal or refused) must give the same rounded poses, moves and end points; on the peer
+problems the router's routes must be the same with the kernel and with the reference."""
+import numpy as np
+import pytest
+
+from benchmarks import peer_problems as pp
+from planner.routing import emit_kernel as ek
+from planner.routing import router as routing
+
+ek.warm()  # (without numba emit_moves is the reference: the comparisons still hold)
+
+
+def _random_chain(rng, n):
+    """Poses (n, 6) and segments (n - 1, 3): corners on a 0.0005 mm grid (rounding ties),
+    some repeated (zero moves), some on the line of their neighbours (merge candidates)."""
+    P = np.round(rng.uniform(-50, 50, size=(n, 3)) / 5e-4) * 5e-4
+    for k in range(1, n - 1):
+        r = rng.random()
+        if r < 0.25:  # collinear, within the 1e-3 mm test or just outside it
+            t = rng.uniform(0.1, 0.9)
+            P[k] = P[k - 1] + t * (P[k + 1] - P[k - 1]) + rng.choice([0.0, 4e-4, 3e-3]) * rng.normal(size=3)
+        elif r < 0.35:
+            P[k] = P[k - 1]
+    ypr = np.where(rng.random((n, 3)) < 0.2, -0.0, rng.uniform(-180, 180, size=(n, 3)))
+    poses = np.hstack([P, ypr])
+    if rng.random() < 0.5:
+        poses[:, 3:] = poses[0, 3:]
+    seg = []
+    w = int(rng.integers(1, 5))
+    for _ in range(n - 1):
+        if rng.random() < 0.15:
+            dst = int(rng.integers(1, 5))
+            seg.append((ek.TRANSFER, w, dst))
+            w = dst
+        else:
+            if rng.random() < 0.5:
+                w = int(rng.integers(1, 5))
+            seg.append((ek.INSIDE, w, w))
+    return poses, np.array(seg, dtype=np.int64).reshape(-1, 3)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_kernel_matches_reference_on_random_chains(seed):
+    rng = np.random.default_rng(seed)
+    merged = asked = 0
+    for _ in range(150):
+        n = int(rng.integers(1, 9))
+        poses, seg = _random_chain(rng, n)
+        salt = int(rng.integers(0, 3))
+        calls = []
+
+        def legal(p0, p1):  # a deterministic verdict of the two end points
+            calls.append(1)
+            return (int(abs(p0.sum() + p1.sum()) * 1000) + salt) % 3 != 0
+
+        got = ek.emit_moves(poses, seg, legal)
+        asked += len(calls)
+        want = ek.emit_moves_reference(poses, seg, legal)
+        for g, w in zip(got, want):
+            assert g.shape == w.shape and np.array_equal(g, w)
+            assert np.array_equal(np.signbit(g), np.signbit(w))  # no stray negative zero
+        assert np.all(got[1][:, 3] < got[1][:, 4])
+        merged += int(np.sum(got[1][:, 4] - got[1][:, 3] > 1))
+    assert merged > 0 and asked > 0  # the merge path was exercised
+
+
+def test_rounding_is_numpy_round():
+    rng = np.random.default_rng(7)
+    x = np.concatenate([rng.uniform(-1e4, 1e4, 5000), (np.arange(-2000, 2000) + 0.5) / 1000,
+                        [-0.0, -1e-9, 1e-9, -0.0004, 0.0005, -0.0005]])
+    poses = np.zeros((len(x) // 6 + 2, 6))
+    poses.reshape(-1)[6:6 + len(x)] = x
+    E, *_ = ek.emit_moves(poses, np.zeros((len(poses) - 1, 3), dtype=np.int64),
+                          lambda a, b: True)
+    want = np.round(poses[1:], 3) + 0.0
+    assert np.array_equal(E[1:], want) and not np.signbit(E[1:][E[1:] == 0]).any()
+    assert np.array_equal(E[0], poses[0])
+
+
+def test_a_refused_merge_keeps_both_moves():
+    # start in 1, corner in 1 & 2 on the straight line, goal in 2: one crossing move when the
+    # straight move is legal, two moves when it is refused.
+    poses = np.zeros((3, 6))
+    poses[:, 0] = [0.0, 1.0, 2.0]
+    seg = np.array([[ek.INSIDE, 1, 1], [ek.INSIDE, 2, 2]], dtype=np.int64)
+    for emit in (ek.emit_moves, ek.emit_moves_reference):
+        _, mv, p0, p1 = emit(poses, seg, lambda a, b: True)
+        assert mv.tolist() == [[ek.CROSSING, 1, 2, 0, 2]]
+        assert p0.tolist() == [[0.0, 0.0, 0.0]] and p1.tolist() == [[2.0, 0.0, 0.0]]
+        _, mv, _, _ = emit(poses, seg, lambda a, b: False)
+        assert mv.tolist() == [[ek.CROSSING, 1, 2, 0, 1], [ek.INSIDE, 2, -1, 1, 2]]
+
+
+@pytest.mark.parametrize("orientation", ["keep", "interpolate"])
+@pytest.mark.parametrize("n", [16, 64])
+def test_peer_routes_are_the_same_with_the_reference(n, orientation, monkeypatch):
+    opts = routing.RouteOptions(k=3, max_workspaces=None, orientation=orientation)
+    probs = [pp.make_problem(n, s) for s in range(3)]
+    fast = [routing.plan_routes(p.wset, p.pose(p.start), p.pose(p.goal), opts) for p in probs]
+    monkeypatch.setattr(ek, "_KERNEL", None)
+    slow = [routing.plan_routes(p.wset, p.pose(p.start), p.pose(p.goal), opts) for p in probs]
+    for a, b in zip(fast, slow):
+        assert a == b and [r.path_nodes for r in a] == [r.path_nodes for r in b]
