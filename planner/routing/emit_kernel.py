@@ -18,6 +18,9 @@ per crossing), most of a small query's fixed cost. Here it is one pass:
    never);
 4. moves that do not move (start pose == end pose) are dropped.
 
+``containing`` is the query's other per-point loop, the containment test of its start, goal
+and rounded goal (``WorkspaceSet.contains``'s test on the set's packed boxes, in one call).
+
 The re-check of the emitted moves stays outside, in the router: one ``straight_verdicts`` call
 for the whole route, an independent test of what was built here.
 
@@ -36,7 +39,7 @@ import numpy as np
 from planner.model import jit
 from planner.model.conventions import DECIMALS
 
-__all__ = ["CROSSING", "INSIDE", "TRANSFER", "emit_moves", "emit_moves_reference", "loaded",
+__all__ = ["CROSSING", "INSIDE", "TRANSFER", "containing", "emit_moves", "emit_moves_reference", "loaded",
            "warm"]
 
 #: Move kinds in the kernel's output (segments use INSIDE and TRANSFER only).
@@ -46,6 +49,9 @@ COLLINEAR_MM = 1e-3
 
 _SCALE = 10.0 ** DECIMALS
 _KERNEL = None
+_CONTAINS = None
+#: Boxes per point that ``containing`` makes room for at first.
+_CONTAIN_CAP = 16
 
 
 def _emit(poses, seg, known, scale, tol, E, moves, p0, p1):  # pragma: no cover - compiled
@@ -116,15 +122,53 @@ def _emit(poses, seg, known, scale, tol, E, moves, p0, p1):  # pragma: no cover 
     return out
 
 
+def _contains(pts, box, active, idx):  # pragma: no cover - compiled
+    """idx[i, :c_i]: positions of the active boxes holding point i (packed boxes, grown by
+    their eps: ``legality_kernel.pack_boxes``), in position order; only the first
+    idx.shape[1] are written. Returns c (n,) int64, all of them counted."""
+    n = pts.shape[0]
+    m = box.shape[1]
+    cap = idx.shape[1]
+    cnt = np.zeros(n, dtype=np.int64)
+    for i in range(n):
+        x, y, z = pts[i, 0], pts[i, 1], pts[i, 2]
+        c = 0
+        for j in range(m):
+            if not active[j]:
+                continue
+            # The box's bounding sphere (with a rounding margin) first: a box whose sphere
+            # does not hold the point cannot hold it.
+            wx, wy, wz = x - box[16, j], y - box[17, j], z - box[18, j]
+            if wx * wx + wy * wy + wz * wz > box[19, j] * box[19, j]:
+                continue
+            ok = True
+            for ax in range(3):
+                # u = p . R[:, ax] - o . R[:, ax]: ``geo.points_in_boxes``'s expression
+                u = (x * box[3 * ax, j] + y * box[3 * ax + 1, j] + z * box[3 * ax + 2, j]) \
+                    - box[9 + ax, j]
+                if not (u >= box[15, j] and u <= box[12 + ax, j]):
+                    ok = False
+                    break
+            if ok:
+                if c < cap:
+                    idx[i, c] = j
+                c += 1
+        cnt[i] = c
+    return cnt
+
+
 def _build():
-    """Load (numba's cache) or compile the kernel; None when numba cannot be imported."""
-    global _KERNEL
-    if _KERNEL is None and jit.compile_globals(globals(), ("_emit",)):
+    """Load (numba's cache) or compile the kernels; None when numba cannot be imported."""
+    global _KERNEL, _CONTAINS
+    if _KERNEL is None and jit.compile_globals(globals(), ("_emit", "_contains")):
         # One tiny call loads the machine code now rather than in the first query.
         poses = np.zeros((2, 6))
         _emit(poses, np.zeros((1, 3), dtype=np.int64), np.full((2, 2), -1, dtype=np.int8),
               _SCALE, COLLINEAR_MM, np.empty((2, 6)), np.empty((1, 5), dtype=np.int64),
               np.empty((1, 3)), np.empty((1, 3)))
+        _contains(np.zeros((1, 3)), np.zeros((21, 1)), np.ones(1, dtype=np.bool_),
+                  np.empty((1, 1), dtype=np.int64))
+        _CONTAINS = _contains
         _KERNEL = _emit
     return _KERNEL
 
@@ -137,6 +181,27 @@ def loaded() -> bool:
 def warm() -> bool:
     """Load (or compile, once after an install) the kernel now; True if available."""
     return _build() is not None
+
+
+def containing(pts: np.ndarray, boxes: np.ndarray, active: np.ndarray):
+    """Positions of the active boxes holding each point, or None when the kernel is not
+    loaded: pts (n, 3+) float mm, boxes ``legality_kernel.pack_boxes`` of the set (closed
+    boxes grown by their eps, ``WorkspaceSet.contains``'s test), active bool (m,). Returns
+    (idx (n, >= max counts) int64, counts: a list of n ints): point i is in boxes
+    idx[i, :counts[i]], in position order."""
+    kern = _CONTAINS
+    if kern is None:
+        return None
+    pts = np.ascontiguousarray(pts, dtype=np.float64)
+    active = np.ascontiguousarray(active, dtype=np.bool_)
+    # Room for a few boxes per point (a point is in one to three, mostly), not m of them
+    # (a whole-set buffer per query); a point in more is counted, and the call repeated.
+    idx = np.empty((len(pts), min(_CONTAIN_CAP, boxes.shape[1])), dtype=np.int64)
+    cnt = kern(pts, boxes, active, idx).tolist()
+    if cnt and max(cnt) > idx.shape[1]:
+        idx = np.empty((len(pts), max(cnt)), dtype=np.int64)
+        cnt = kern(pts, boxes, active, idx).tolist()
+    return idx, cnt
 
 
 def emit_moves(poses: np.ndarray, seg: np.ndarray, legal: Callable[[np.ndarray, np.ndarray], bool]):

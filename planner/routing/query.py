@@ -60,6 +60,22 @@ def _pos_tuples(A) -> LazyRows:
     return hit
 
 
+def _members(A):
+    """``A.members`` by a dict of each workspace's slice of ``A.ws_nodes`` (made once per
+    arrays and cached on them): the same arrays, without a numpy search per call."""
+    hit = A._cache.get("member_slices")
+    if hit is None:
+        nodes, ptr = A.ws_nodes, A.ws_ptr.tolist()
+        spans = dict(zip(A.ws_keys.tolist(), zip(ptr[:-1], ptr[1:])))
+        none = (0, 0)
+
+        def members(w):
+            a, b = spans.get(w, none)
+            return nodes[a:b]
+        hit = A._cache["member_slices"] = members
+    return hit
+
+
 class _Nodes:
     def __init__(self, q: QueryGraph):
         self._q = q
@@ -113,23 +129,33 @@ class QueryGraph:
         self._ids = A.index
         self.start_ws = tuple(start_ws)
         self.goal_ws = tuple(goal_ws)
-        self._end_pos = np.array([start, goal], dtype=float).reshape(2, 3)
+        self._end_pos = np.empty((2, 3))
+        self._end_pos[0], self._end_pos[1] = start, goal
         self._end_t = tuple(map(tuple, self._end_pos.tolist()))
         self._pt = _pos_tuples(A)
         self.s_tr = dict(s_tr or {})
         self.g_tr = dict(g_tr or {})
         self.direct = direct
-        s_in = [A.members(w) for w in self.start_ws]
-        self.s_inside = np.unique(np.concatenate(s_in)) if s_in else np.zeros(0, np.int64)
+        # Each workspace's members are sorted and distinct (``graphs.arrays``): one start
+        # workspace's are the start's neighbours as they are.
+        members = _members(A)
+        s_in = [members(w) for w in self.start_ws]
+        if len(s_in) == 1:
+            self.s_inside = s_in[0]
+            s_set = set(self.s_inside.tolist())
+        else:  # (np.unique sorts too, at ten times the cost on these few nodes)
+            s_set = set().union(*(a.tolist() for a in s_in))
+            self.s_inside = np.array(sorted(s_set), dtype=np.int64)
         g_in = np.zeros(n, dtype=bool)
         for w in self.goal_ws:
-            g_in[A.members(w)] = True
-        self.g_inside = g_in.copy()
-        s_set = set(self.s_inside.tolist())
+            g_in[members(w)] = True
         self.s_tr = {v: ws for v, ws in self.s_tr.items() if v not in s_set}
         self.g_tr = {u: ws for u, ws in self.g_tr.items() if not g_in[u]}
         self._s_set = s_set | set(self.s_tr)
-        self.s_nbr = np.array(sorted(self._s_set), dtype=np.int64)
+        self.s_nbr = np.array(sorted(self._s_set), dtype=np.int64) if self.s_tr else \
+            self.s_inside
+        # (the searches only read g_in: without transfers into the goal it is g_inside too)
+        self.g_inside = g_in.copy() if self.g_tr else g_in
         for u in self.g_tr:
             g_in[u] = True
         self.g_in = g_in
@@ -264,14 +290,22 @@ class QueryGraph:
         return "inside", ws
 
     def path_kind_ws(self, path) -> list:
-        """``kind_ws`` of every edge of a path of names (each name looked up once)."""
+        """``kind_ws`` of every edge of a path of names (each name looked up once). The edges'
+        (kind, workspaces) as built are memoised in ``memo`` (the alternatives of a query share
+        most of their edges; a move or the switch to the unpruned arrays clears it)."""
         ids = [self.id(a) for a in path]
         moved, out = self.moved, []
+        built = self.memo.get("kind_ws")
+        if built is None:
+            built = self.memo["kind_ws"] = {}
         for k in range(len(ids) - 1):
             iu, iv = ids[k], ids[k + 1]
-            kw = self._kind_ws(iu, iv)
+            kw = built.get((iu, iv))
             if kw is None:
-                raise KeyError(f"no edge {path[k]!r} -> {path[k + 1]!r}")
+                kw = self._kind_ws(iu, iv)
+                if kw is None:
+                    raise KeyError(f"no edge {path[k]!r} -> {path[k + 1]!r}")
+                built[(iu, iv)] = kw
             if moved and kw[0] == "inside" and (iu in moved or iv in moved):
                 ws = kw[1]
                 for i in (iu, iv):

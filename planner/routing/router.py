@@ -77,7 +77,7 @@ from graphs import build as gbuild
 from graphs import search as gsearch
 
 from planner.model import geometry as geo
-from planner.rules import legality
+from planner.rules import legality, legality_kernel
 from planner.routing import emit_kernel, fastsearch
 from planner.routing.crossing import shortest_polyline
 from planner.model.errors import Code, WspcError
@@ -444,7 +444,7 @@ def _as_pose(p, what: str) -> np.ndarray:
         raise WspcError(Code.BAD_LOCATION, f"{what}: expected 6 numbers x, y, z, yaw, pitch, roll") from None
     if a.shape != (6,):
         raise WspcError(Code.BAD_LOCATION, f"{what}: expected 6 numbers x, y, z, yaw, pitch, roll, got {a.size}")
-    if not np.all(np.isfinite(a)):
+    if not np.isfinite(a).all():
         raise WspcError(Code.LOCATION_NOT_FINITE, f"{what}: the pose holds NaN or infinity")
     return a
 
@@ -468,9 +468,10 @@ def _check_options(wset: WorkspaceSet, o: RouteOptions) -> None:
         if unknown:
             raise WspcError(Code.UNKNOWN_WORKSPACE, f"active workspaces {unknown} do not exist "
                                  f"(the set has {list(wset.numbers)})")
-    mask = legality.active_mask(wset, o.active)
-    if mask.any():
-        rmin = float(wset.tolerances[mask].min())
+    tol = wset.tolerances if o.active is None else \
+        wset.tolerances[legality.active_mask(wset, o.active)]
+    if len(tol):
+        rmin = float(tol.min())
         if o.inset_mm * math.sqrt(3.0) + 2 * _ROUND_ERR >= rmin:
             raise WspcError(Code.BAD_ROUTE_OPTION, f"inset_mm {o.inset_mm} is too large for the smallest tolerance "
                                  f"radius {rmin} mm (needs inset*sqrt(3) + rounding < R)")
@@ -508,13 +509,21 @@ def _containing(wset: WorkspaceSet, p, active: np.ndarray, rg: RouteGraph | None
 
 def _containing_all(wset: WorkspaceSet, pts, active: np.ndarray, rg: RouteGraph
                     ) -> list[tuple[int, ...]]:
-    """``_containing`` of each pose of ``pts`` (a few (6,) or (3,) arrays): below
-    ``_BALLS_FROM`` boxes one ``wset.contains`` call for all of them (its rows are the same
-    numbers as one call per point), else one ball-filtered test per point."""
+    """``_containing`` of each pose of ``pts`` (a few (6,) or (3,) arrays), in one compiled
+    call (``emit_kernel.containing``, the same test as ``wset.contains`` on the set's packed
+    boxes, cached on ``rg``) once the kernel is loaded; else below ``_BALLS_FROM`` boxes one
+    ``wset.contains`` call for all of them (its rows are the same numbers as one call per
+    point), and one ball-filtered test per point above."""
+    numbers = wset.numbers
+    boxes = rg._once("packed_boxes", lambda: legality_kernel.pack_boxes(
+        wset.origins, wset.rotations, wset.dims, wset.surface_eps)) if emit_kernel.loaded() else None
+    if boxes is not None:
+        idx, cnt = emit_kernel.containing(np.array([p[:3] for p in pts], dtype=float), boxes,
+                                          active)
+        return [tuple(numbers[j] for j in row[:c]) for row, c in zip(idx.tolist(), cnt)]
     if len(wset) >= _BALLS_FROM:
         return [_containing(wset, p, active, rg) for p in pts]
     rows, cols = np.nonzero(wset.contains(np.array([p[:3] for p in pts], dtype=float)) & active)
-    numbers = wset.numbers
     out: list[list[int]] = [[] for _ in pts]
     for i, j in zip(rows.tolist(), cols.tolist()):
         out[i].append(int(numbers[j]))
@@ -1549,7 +1558,7 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
     rg = route_graph(wset, options)
     if not rg.active.any():
         raise NoRoute("no workspace is active")
-    rounded = np.round(goal, DECIMALS) + 0.0  # what the program will write
+    rounded = goal.round(DECIMALS) + 0.0  # what the program will write (as np.round)
     same = rounded[:3].tolist() == goal[:3].tolist()
     # Start, goal and rounded goal in one containment test (one numpy pass instead of three).
     start_ws, exact_goal_ws, *rest = _containing_all(

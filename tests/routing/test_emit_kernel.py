@@ -104,3 +104,43 @@ def test_peer_routes_are_the_same_with_the_reference(n, orientation, monkeypatch
     slow = [routing.plan_routes(p.wset, p.pose(p.start), p.pose(p.goal), opts) for p in probs]
     for a, b in zip(fast, slow):
         assert a == b and [r.path_nodes for r in a] == [r.path_nodes for r in b]
+
+
+@pytest.mark.parametrize("n", [30, 300])
+def test_containing_is_the_model_test(n):
+    """The compiled containment of a query's points names the same boxes as
+    ``WorkspaceSet.contains`` (closed boxes grown by eps): random points, box corners (on
+    three faces), face centres, centres; some boxes inactive."""
+    from planner.model.random_sets import random_workspace_set
+    from planner.rules import legality_kernel
+
+    rng = np.random.default_rng(n)
+    wset = random_workspace_set(rng, n)
+    boxes = legality_kernel.pack_boxes(wset.origins, wset.rotations, wset.dims, wset.surface_eps)
+    active = rng.random(n) < 0.8
+    lo, hi = wset.origins.min(axis=0), wset.origins.max(axis=0)
+    face = wset.origins + np.einsum("mij,mj->mi", wset.rotations, wset.dims * [0.5, 0.5, 1.0])
+    pts = np.vstack([rng.uniform(lo, hi, size=(200, 3)), wset.origins, face,
+                     [wset.centre(w.number) for w in wset]])
+    got = ek.containing(pts, boxes, active)
+    want = wset.contains(pts) & active
+    idx, cnt = got
+    assert [sorted(r[:c]) for r, c in zip(idx.tolist(), cnt)] == \
+        [np.flatnonzero(r).tolist() for r in want]
+    assert sum(cnt) >= n  # (the corners, face and centre points of the active boxes)
+
+
+def test_containing_a_point_in_many_boxes():
+    # 40 boxes holding the origin (more than the first buffer's room): all named, in order.
+    from planner.model import geometry as geo
+    from planner.rules import legality_kernel
+
+    rng = np.random.default_rng(3)
+    m = 40
+    R = np.array([geo.rotation_from_euler(rng.uniform(-180, 180, 3)) for _ in range(m)])
+    d = rng.uniform(10, 20, size=(m, 3))
+    o = -np.einsum("mij,mj->mi", R, d / 2)  # centred on the origin
+    boxes = legality_kernel.pack_boxes(o, R, d, np.zeros(m))
+    idx, cnt = ek.containing(np.zeros((2, 3)) + [[0, 0, 0], [100, 0, 0]], boxes,
+                             np.ones(m, dtype=bool))
+    assert cnt == [m, 0] and idx[0, :m].tolist() == list(range(m))
