@@ -47,6 +47,7 @@ INSIDE, TRANSFER, CROSSING = 0, 1, 2
 #: mm: a middle corner this close to the straight line is collinear (merge test).
 COLLINEAR_MM = 1e-3
 
+#: (numba compiles module-level numbers into the kernel as constants)
 _SCALE = 10.0 ** DECIMALS
 _KERNEL = None
 _CONTAINS = None
@@ -54,9 +55,11 @@ _CONTAINS = None
 _CONTAIN_CAP = 16
 
 
-def _emit(poses, seg, known, scale, tol, E, moves, p0, p1):  # pragma: no cover - compiled
+def _emit(poses, seg, known, E, moves, ends, pos_of, lo, used):  # pragma: no cover - compiled
     """E (n, 6): the rounded poses; moves (n - 1, 5) int64 rows (kind, w0, w1, i0, i1), the
-    move from E[i0] to E[i1] (w1 = -1: one workspace), p0, p1 (n - 1, 3) its end points.
+    move from E[i0] to E[i1] (w1 = -1 for an inside move), ends[0], ends[1] (n - 1, 3) its
+    end points;
+    used[pos_of[w - lo]] set for every workspace w of a move (``used`` all False on entry).
     Returns the number of moves, or
     -(1 + a * n + b) when the merge needs the verdict of the straight move E[a] -> E[b]
     (``known[a, b]``: -1 unknown, 0 illegal, 1 legal)."""
@@ -65,7 +68,7 @@ def _emit(poses, seg, known, scale, tol, E, moves, p0, p1):  # pragma: no cover 
         E[0, c] = poses[0, c]
     for i in range(1, n):
         for c in range(6):
-            E[i, c] = np.rint(poses[i, c] * scale) / scale + 0.0
+            E[i, c] = np.rint(poses[i, c] * _SCALE) / _SCALE + 0.0
     s = n - 1
     for k in range(s):
         kind, w0, w1 = seg[k, 0], seg[k, 1], seg[k, 2]
@@ -92,7 +95,7 @@ def _emit(poses, seg, known, scale, tol, E, moves, p0, p1):  # pragma: no cover 
                 ox = E[a, 0] + t * dx - E[m1, 0]
                 oy = E[a, 1] + t * dy - E[m1, 1]
                 oz = E[a, 2] + t * dz - E[m1, 2]
-                if math.sqrt(ox * ox + oy * oy + oz * oz) <= tol:
+                if math.sqrt(ox * ox + oy * oy + oz * oz) <= COLLINEAR_MM:
                     v = known[a, b]
                     if v < 0:
                         return -(1 + a * n + b)
@@ -116,8 +119,11 @@ def _emit(poses, seg, known, scale, tol, E, moves, p0, p1):  # pragma: no cover 
             for c in range(5):
                 moves[out, c] = moves[j, c]
             for c in range(3):
-                p0[out, c] = E[a, c]
-                p1[out, c] = E[b, c]
+                ends[0, out, c] = E[a, c]
+                ends[1, out, c] = E[b, c]
+            used[pos_of[moves[j, 1] - lo]] = True
+            if moves[j, 0] != 0:  # (a crossing or a transfer: two workspaces)
+                used[pos_of[moves[j, 2] - lo]] = True
             out += 1
     return out
 
@@ -164,8 +170,8 @@ def _build():
         # One tiny call loads the machine code now rather than in the first query.
         poses = np.zeros((2, 6))
         _emit(poses, np.zeros((1, 3), dtype=np.int64), np.full((2, 2), -1, dtype=np.int8),
-              _SCALE, COLLINEAR_MM, np.empty((2, 6)), np.empty((1, 5), dtype=np.int64),
-              np.empty((1, 3)), np.empty((1, 3)))
+              np.empty((2, 6)), np.empty((1, 5), dtype=np.int64), np.empty((2, 1, 3)),
+              np.zeros(1, dtype=np.int64), 0, np.zeros(1, dtype=np.bool_))
         _contains(np.zeros((1, 3)), np.zeros((21, 1)), np.ones(1, dtype=np.bool_),
                   np.empty((1, 1), dtype=np.int64))
         _CONTAINS = _contains
@@ -204,39 +210,44 @@ def containing(pts: np.ndarray, boxes: np.ndarray, active: np.ndarray):
     return idx, cnt
 
 
-def emit_moves(poses: np.ndarray, seg: np.ndarray, legal: Callable[[np.ndarray, np.ndarray], bool]):
+def emit_moves(poses: np.ndarray, seg: np.ndarray, legal: Callable[[np.ndarray, np.ndarray], bool],
+               pos_of: np.ndarray, lo: int, m: int):
     """The emitted route of a solved chain (module docstring).
 
     poses (n, 6) float mm/deg: the corners' poses, row 0 the start (kept exact), the last the
     goal; seg (n - 1, 3) int64: per segment (INSIDE or TRANSFER, w0, w1) — the inside
     segment's workspace twice, or a transfer's (src, dst); ``legal(p0, p1)`` ((3,) mm each):
-    is that straight move legal (the merge's test).
+    is that straight move legal (the merge's test); pos_of int64: the position in the set of
+    each workspace number w at ``pos_of[w - lo]``; m: the number of boxes in the set.
     Returns (E (n, 6) the rounded poses, moves (q, 5) int64 rows (kind, w0, w1, i0, i1): a move
     from E[i0] to E[i1], kind INSIDE / TRANSFER / CROSSING, w1 = -1 for an inside move; the
     move covers segments i0 .. i1 - 1), p0, p1 (q, 3) mm: the moves' start and end points
-    (C-contiguous, for the re-check). The compiled kernel once loaded, else the reference."""
+    (C-contiguous, for the re-check), used bool (m,): the positions of the moves' workspaces.
+    The compiled kernel once loaded, else the reference."""
     kern = _KERNEL
     if kern is None:
-        return emit_moves_reference(poses, seg, legal)
+        return emit_moves_reference(poses, seg, legal, pos_of, lo, m)
     n = len(poses)
     poses = np.ascontiguousarray(poses, dtype=np.float64)
     seg = np.ascontiguousarray(seg, dtype=np.int64).reshape(-1, 3)
     E = np.empty((n, 6))
     s = max(n - 1, 0)
     moves = np.empty((s, 5), dtype=np.int64)
-    p0, p1 = np.empty((s, 3)), np.empty((s, 3))
+    ends = np.empty((2, s, 3))
     known = np.empty((n, n), dtype=np.int8)
     known.fill(-1)
     while True:
-        r = kern(poses, seg, known, _SCALE, COLLINEAR_MM, E, moves, p0, p1)
+        used = np.zeros(m, dtype=np.bool_)
+        r = kern(poses, seg, known, E, moves, ends, pos_of, lo, used)
         if r >= 0:
-            return E, moves[:r], p0[:r], p1[:r]
+            return E, moves[:r], ends[0, :r], ends[1, :r], used
         a, b = divmod(-r - 1, n)
         known[a, b] = 1 if legal(E[a, :3], E[b, :3]) else 0
 
 
 def emit_moves_reference(poses: np.ndarray, seg: np.ndarray,
-                         legal: Callable[[np.ndarray, np.ndarray], bool]):
+                         legal: Callable[[np.ndarray, np.ndarray], bool], pos_of: np.ndarray,
+                         lo: int, m: int):
     """``emit_moves`` in plain Python and numpy (the tests' reference): the same arguments and
     the same result."""
     poses = np.asarray(poses, dtype=np.float64).reshape(-1, 6)
@@ -271,4 +282,7 @@ def emit_moves_reference(poses: np.ndarray, seg: np.ndarray,
         i += 1
     rows = E.tolist()
     mv = np.array([m for m in moves if rows[m[3]] != rows[m[4]]], dtype=np.int64).reshape(-1, 5)
-    return E, mv, E[mv[:, 3], :3], E[mv[:, 4], :3]
+    used = np.zeros(m, dtype=bool)
+    ws = [w for c, w0, w1, _, _ in mv.tolist() for w in ((w0,) if c == INSIDE else (w0, w1))]
+    used[np.asarray(pos_of)[np.array(ws, dtype=np.int64) - lo]] = True
+    return E, mv, E[mv[:, 3], :3], E[mv[:, 4], :3], used

@@ -1502,10 +1502,11 @@ def _emit(rg: RouteGraph, G: QueryGraph, sol: _Solved, start: np.ndarray, goal: 
     def legal(p0, p1):  # the merge's test: the straight move through the intersection
         return bool(legality.straight_verdicts(wset, p0[None], p1[None], active).legal[0])
 
-    E, mv, p0, p1 = emit_kernel.emit_moves(poses, seg, legal)
+    E, mv, p0, p1, used = emit_kernel.emit_moves(poses, seg, legal, *_positions(rg), len(wset))
     emitted = list(map(tuple, E.tolist()))
     rows = mv.tolist()
-    out = tuple(Move(_MOVE_KIND[c], (w0,) if w1 < 0 else (w0, w1), emitted[i0], emitted[i1])
+    out = tuple(Move(_MOVE_KIND[c], (w0,) if c == emit_kernel.INSIDE else (w0, w1), emitted[i0],
+                     emitted[i1])
                 for c, w0, w1, i0, i1 in rows)
     origin = None
     if origins:
@@ -1516,15 +1517,12 @@ def _emit(rg: RouteGraph, G: QueryGraph, sol: _Solved, start: np.ndarray, goal: 
                              else orig[k])]
                   for _, _, _, i0, i1 in rows]
     if out:
-        # Only the route's own workspaces active: legal then means legal with more active
-        # (inside a subset of the union, a link among fewer links) — a sufficient check that
-        # keeps the link scan small on large sets.
-        used = np.zeros(len(wset), dtype=bool)
-        pos = wset.position_of
-        used[[pos(w) for w in {w for m in out for w in m.workspaces}]] = True
-        ok = legality.straight_verdicts(wset, p0, p1, used).legal
-        if not ok.all():
-            j = int(np.flatnonzero(~ok)[0])
+        # Only the route's own workspaces (``used``) active: legal then means legal with more
+        # active (inside a subset of the union, a link among fewer links) — a sufficient
+        # check that keeps the link scan small on large sets.
+        kinds = legality.straight_verdicts(wset, p0, p1, used).kind.tolist()
+        if legality.KIND_REFUSED in kinds:
+            j = kinds.index(legality.KIND_REFUSED)
             raise RouteInternalError(f"the router built an illegal move {j + 1} ({out[j].kind} "
                                      f"{out[j].workspaces}: {out[j].start} -> {out[j].end}); "
                                      "this is a bug, the route was not emitted")
@@ -1534,6 +1532,18 @@ def _emit(rg: RouteGraph, G: QueryGraph, sol: _Solved, start: np.ndarray, goal: 
     route = Route(out, seq, length, robot, emitted[0], end, refined, graph_len,
                    tuple(sol.notes), tuple(path))
     return route, origin, corners
+
+
+def _positions(rg: RouteGraph) -> tuple[np.ndarray, int]:
+    """(table int64, lo): the position in the set of workspace number w is table[w - lo]
+    (-1: no such workspace), for ``emit_kernel``; once per graph."""
+    def make():
+        nums = np.array(rg.wset.numbers, dtype=np.int64)
+        lo = int(nums.min()) if len(nums) else 0
+        out = np.full(int(nums.max()) - lo + 1 if len(nums) else 1, -1, dtype=np.int64)
+        out[nums - lo] = np.arange(len(nums))
+        return out, lo
+    return rg._once("positions", make)
 
 
 #: Segment kinds as ``emit_kernel`` codes, and its move kinds by code.

@@ -12,6 +12,9 @@ from planner.routing import router as routing
 
 ek.warm()  # (without numba emit_moves is the reference: the comparisons still hold)
 
+#: Workspace numbers 0..5 -> positions (shuffled) in a set of 6 boxes.
+POS, LO = np.array([5, 3, 1, 0, 2, 4], dtype=np.int64), 0
+
 
 def _random_chain(rng, n):
     """Poses (n, 6) and segments (n - 1, 3): corners on a 0.0005 mm grid (rounding ties),
@@ -56,13 +59,15 @@ def test_kernel_matches_reference_on_random_chains(seed):
             calls.append(1)
             return (int(abs(p0.sum() + p1.sum()) * 1000) + salt) % 3 != 0
 
-        got = ek.emit_moves(poses, seg, legal)
+        got = ek.emit_moves(poses, seg, legal, POS, LO, 6)
         asked += len(calls)
-        want = ek.emit_moves_reference(poses, seg, legal)
+        want = ek.emit_moves_reference(poses, seg, legal, POS, LO, 6)
         for g, w in zip(got, want):
             assert g.shape == w.shape and np.array_equal(g, w)
             assert np.array_equal(np.signbit(g), np.signbit(w))  # no stray negative zero
         assert np.all(got[1][:, 3] < got[1][:, 4])
+        ws = {w for c, w0, w1, _, _ in got[1].tolist() for w in ((w0,) if c == ek.INSIDE else (w0, w1))}
+        assert np.flatnonzero(got[4]).tolist() == sorted(POS[w - LO] for w in ws)
         merged += int(np.sum(got[1][:, 4] - got[1][:, 3] > 1))
     assert merged > 0 and asked > 0  # the merge path was exercised
 
@@ -74,7 +79,7 @@ def test_rounding_is_numpy_round():
     poses = np.zeros((len(x) // 6 + 2, 6))
     poses.reshape(-1)[6:6 + len(x)] = x
     E, *_ = ek.emit_moves(poses, np.zeros((len(poses) - 1, 3), dtype=np.int64),
-                          lambda a, b: True)
+                          lambda a, b: True, POS, LO, 6)
     want = np.round(poses[1:], 3) + 0.0
     assert np.array_equal(E[1:], want) and not np.signbit(E[1:][E[1:] == 0]).any()
     assert np.array_equal(E[0], poses[0])
@@ -87,10 +92,11 @@ def test_a_refused_merge_keeps_both_moves():
     poses[:, 0] = [0.0, 1.0, 2.0]
     seg = np.array([[ek.INSIDE, 1, 1], [ek.INSIDE, 2, 2]], dtype=np.int64)
     for emit in (ek.emit_moves, ek.emit_moves_reference):
-        _, mv, p0, p1 = emit(poses, seg, lambda a, b: True)
+        _, mv, p0, p1, used = emit(poses, seg, lambda a, b: True, POS, LO, 6)
         assert mv.tolist() == [[ek.CROSSING, 1, 2, 0, 2]]
         assert p0.tolist() == [[0.0, 0.0, 0.0]] and p1.tolist() == [[2.0, 0.0, 0.0]]
-        _, mv, _, _ = emit(poses, seg, lambda a, b: False)
+        assert np.flatnonzero(used).tolist() == [1, 3]
+        _, mv, _, _, used = emit(poses, seg, lambda a, b: False, POS, LO, 6)
         assert mv.tolist() == [[ek.CROSSING, 1, 2, 0, 1], [ek.INSIDE, 2, -1, 1, 2]]
 
 
