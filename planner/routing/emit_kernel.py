@@ -18,8 +18,10 @@ per crossing), most of a small query's fixed cost. Here it is one pass:
    never);
 4. moves that do not move (start pose == end pose) are dropped.
 
-``containing`` is the query's other per-point loop, the containment test of its start, goal
-and rounded goal (``WorkspaceSet.contains``'s test on the set's packed boxes, in one call).
+The query's other per-point loops are here too: ``containing``, the containment test of its
+start, goal and rounded goal (``WorkspaceSet.contains``'s test on the set's packed boxes, in
+one call), and ``in_shrunk``, the shrunk boxes that still hold the solved corners the
+alternation moves (``query.inside_shrunk``'s test for all of them in one call).
 
 The re-check of the emitted moves stays outside, in the router: one ``straight_verdicts`` call
 for the whole route, an independent test of what was built here.
@@ -39,7 +41,7 @@ import numpy as np
 from planner.model import jit
 from planner.model.conventions import DECIMALS
 
-__all__ = ["CROSSING", "INSIDE", "TRANSFER", "containing", "emit_moves", "emit_moves_reference", "loaded",
+__all__ = ["CROSSING", "INSIDE", "TRANSFER", "containing", "emit_moves", "in_shrunk", "emit_moves_reference", "loaded",
            "warm"]
 
 #: Move kinds in the kernel's output (segments use INSIDE and TRANSFER only).
@@ -51,6 +53,7 @@ COLLINEAR_MM = 1e-3
 _SCALE = 10.0 ** DECIMALS
 _KERNEL = None
 _CONTAINS = None
+_IN_SHRUNK = None
 #: Boxes per point that ``containing`` makes room for at first.
 _CONTAIN_CAP = 16
 
@@ -163,10 +166,29 @@ def _contains(pts, box, active, idx):  # pragma: no cover - compiled
     return cnt
 
 
+def _in_shrunk(X, ptr, pos, o, R, d, inset, keep):  # pragma: no cover - compiled
+    """keep[t] for t in ptr[i] .. ptr[i + 1] - 1: is point X[i] in box pos[t] shrunk by inset
+    (at most half of each side), 1e-9 mm slack? ``query.inside_shrunk``'s arithmetic, term
+    by term."""
+    for i in range(X.shape[0]):
+        x0, x1, x2 = X[i, 0], X[i, 1], X[i, 2]
+        for t in range(ptr[i], ptr[i + 1]):
+            b = pos[t]
+            d0, d1, d2 = x0 - o[b, 0], x1 - o[b, 1], x2 - o[b, 2]
+            ok = True
+            for c in range(3):
+                u = d0 * R[b, 0, c] + d1 * R[b, 1, c] + d2 * R[b, 2, c]
+                lo = min(inset, d[b, c] / 2)
+                if not (lo - 1e-9 <= u <= d[b, c] - lo + 1e-9):
+                    ok = False
+                    break
+            keep[t] = ok
+
+
 def _build():
     """Load (numba's cache) or compile the kernels; None when numba cannot be imported."""
-    global _KERNEL, _CONTAINS
-    if _KERNEL is None and jit.compile_globals(globals(), ("_emit", "_contains")):
+    global _KERNEL, _CONTAINS, _IN_SHRUNK
+    if _KERNEL is None and jit.compile_globals(globals(), ("_emit", "_contains", "_in_shrunk")):
         # One tiny call loads the machine code now rather than in the first query.
         poses = np.zeros((2, 6))
         _emit(poses, np.zeros((1, 3), dtype=np.int64), np.full((2, 2), -1, dtype=np.int8),
@@ -175,6 +197,10 @@ def _build():
         _contains(np.zeros((1, 3)), np.zeros((21, 1)), np.ones(1, dtype=np.bool_),
                   np.empty((1, 1), dtype=np.int64))
         _CONTAINS = _contains
+        one = np.zeros((1, 3))
+        _in_shrunk(one, np.array([0, 1]), np.zeros(1, dtype=np.int64), one, np.eye(3)[None],
+                   np.ones((1, 3)), 0.01, np.zeros(1, dtype=np.bool_))
+        _IN_SHRUNK = _in_shrunk
         _KERNEL = _emit
     return _KERNEL
 
@@ -208,6 +234,19 @@ def containing(pts: np.ndarray, boxes: np.ndarray, active: np.ndarray):
         idx = np.empty((len(pts), max(cnt)), dtype=np.int64)
         cnt = kern(pts, boxes, active, idx).tolist()
     return idx, cnt
+
+
+def in_shrunk(X: np.ndarray, ptr: np.ndarray, pos: np.ndarray, o, R, d, inset: float):
+    """keep bool (ptr[-1],), or None when the kernel is not loaded: for each point X[i] (k, 3)
+    mm and each box position pos[t], t in ptr[i] .. ptr[i + 1] - 1, whether the box (o (m, 3),
+    R (m, 3, 3) columns = local axes, d (m, 3) mm) shrunk by ``inset`` mm holds the point —
+    ``query.inside_shrunk`` for many points in one call."""
+    kern = _IN_SHRUNK
+    if kern is None:
+        return None
+    keep = np.empty(len(pos), dtype=np.bool_)
+    kern(X, ptr, pos, o, R, d, float(inset), keep)
+    return keep
 
 
 def emit_moves(poses: np.ndarray, seg: np.ndarray, legal: Callable[[np.ndarray, np.ndarray], bool],

@@ -27,9 +27,9 @@ import math
 import networkx as nx
 import numpy as np
 
-from planner.routing import fastsearch
+from planner.routing import emit_kernel, fastsearch
 
-__all__ = ["LazyRows", "QueryGraph", "inside_shrunk"]
+__all__ = ["LazyRows", "QueryGraph", "inside_shrunk", "inside_shrunk_many"]
 
 
 class LazyRows:
@@ -508,3 +508,29 @@ def inside_shrunk(wset, point, workspaces, inset: float, tables=None) -> tuple[i
         else:
             out.append(w)
     return tuple(out)
+
+
+#: Box tests from which ``inside_shrunk_many`` makes one compiled call (below, the plain-float
+#: loop is as fast as the call's set-up).
+_MANY_FROM = 6
+
+
+def inside_shrunk_many(wset, points, workspaces, inset: float) -> list[tuple[int, ...]]:
+    """``inside_shrunk`` of each point of ``points`` ((3,) mm each) among its ``workspaces``
+    (a tuple of numbers per point): one compiled call (``emit_kernel.in_shrunk``, the same
+    arithmetic) once the kernel is loaded and there are more than a few boxes to test, else
+    one ``inside_shrunk`` per point (the same answers)."""
+    points, workspaces = list(points), list(workspaces)
+    flat = [int(w) for wl in workspaces for w in wl]
+    if not emit_kernel.loaded() or len(flat) < _MANY_FROM:
+        return [inside_shrunk(wset, p, wl, inset) for p, wl in zip(points, workspaces)]
+    pos = wset.position_of
+    ptr = [0]
+    for wl in workspaces:
+        ptr.append(ptr[-1] + len(wl))
+    X = np.array(points, dtype=float).reshape(len(points), -1)
+    keep = emit_kernel.in_shrunk(np.ascontiguousarray(X[:, :3]),
+                                 np.array(ptr, dtype=np.int64),
+                                 np.array([pos(w) for w in flat], dtype=np.int64),
+                                 wset.origins, wset.rotations, wset.dims, inset).tolist()
+    return [tuple([w for w, k in zip(flat[a:b], keep[a:b]) if k]) for a, b in zip(ptr, ptr[1:])]

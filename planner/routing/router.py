@@ -81,7 +81,7 @@ from planner.rules import legality, legality_kernel
 from planner.routing import emit_kernel, fastsearch
 from planner.routing.crossing import shortest_polyline
 from planner.model.errors import Code, WspcError
-from planner.routing.query import LazyRows, QueryGraph, inside_shrunk
+from planner.routing.query import LazyRows, QueryGraph, inside_shrunk_many
 from planner.routing.route import Move, NoRoute, Route
 from planner.model.workspace import WorkspaceSet
 
@@ -1718,9 +1718,12 @@ def _alternate(rg: RouteGraph, q: QueryGraph, found, vetoed, start, goal,
     for _ in range(MAX_ALTERNATIONS):
         if not corners:
             break
-        for node, x in corners.items():
-            q.move(node, x, inside_shrunk(rg.wset, x, q.A.node_ws[q.id(node)], rg.inset,
-                                          _box_lists(rg)))
+        # (each corner keeps the workspaces whose shrunk boxes still hold it: one call)
+        node_ws = q.A.node_ws
+        kept = inside_shrunk_many(rg.wset, corners.values(),
+                                  [node_ws[q.id(node)] for node in corners], rg.inset)
+        for node, x, ws in zip(corners, corners.values(), kept):
+            q.move(node, x, ws)
         try:
             new_path = q.search(vetoed)
         except nx.NetworkXNoPath:  # pragma: no cover - the old path is still in the graph

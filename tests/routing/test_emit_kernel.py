@@ -150,3 +150,36 @@ def test_containing_a_point_in_many_boxes():
     idx, cnt = ek.containing(np.zeros((2, 3)) + [[0, 0, 0], [100, 0, 0]], boxes,
                              np.ones(m, dtype=bool))
     assert cnt == [m, 0] and idx[0, :m].tolist() == list(range(m))
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_inside_shrunk_many_is_inside_shrunk(seed):
+    """The compiled shrunk-box test of many corners names the same workspaces as
+    ``query.inside_shrunk`` one corner at a time: crossing points of a graph, moved to just
+    inside and just outside their boxes' shrunk faces (the 1e-9 mm slack), and random points."""
+    from planner.model.random_sets import random_workspace_set
+    from planner.routing.query import inside_shrunk, inside_shrunk_many
+
+    rng = np.random.default_rng(seed)
+    wset = random_workspace_set(rng, 40)
+    rg = routing.route_graph(wset, routing.RouteOptions(max_workspaces=None))
+    A = rg.A
+    ids = [i for i in range(A.n_nodes) if A.kinds[i] == "crossing"][:60]
+    pts, wss = [], []
+    for i in ids:
+        ws = A.node_ws[i]
+        b = wset.position_of(ws[0])
+        o, R, d = wset.origins[b], wset.rotations[b], wset.dims[b]
+        lo = min(rg.inset, float(d.min()) / 2)
+        for off in (0.0, 5e-10, 2e-9, -5e-10, -2e-9):  # on the shrunk face, within the slack, out
+            u = np.clip(R.T @ (A.pos[i] - o), lo, d - lo)
+            u[int(rng.integers(0, 3))] = lo - off
+            pts.append((o + R @ u).tolist())
+            wss.append(ws)
+        pts.append(rng.uniform(wset.origins.min(0), wset.origins.max(0)).tolist())
+        wss.append(tuple(int(w) for w in rng.choice(wset.numbers, 3, replace=False)))
+    got = inside_shrunk_many(wset, pts, wss, rg.inset)
+    want = [inside_shrunk(wset, p, ws, rg.inset) for p, ws in zip(pts, wss)]
+    assert got == want
+    assert sum(map(len, got)) > len(ids)  # most corners stay in some box
+    assert any(len(g) < len(w) for g, w in zip(got, wss))  # and some leave one
