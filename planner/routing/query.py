@@ -293,7 +293,11 @@ class QueryGraph:
         """``kind_ws`` of every edge of a path of names (each name looked up once). The edges'
         (kind, workspaces) as built are memoised in ``memo`` (the alternatives of a query share
         most of their edges; a move or the switch to the unpruned arrays clears it)."""
-        ids = [self.id(a) for a in path]
+        n, index = self.n, self._ids
+        try:  # (``id`` inlined: a path of a large graph names dozens of nodes)
+            ids = [n if a == "start" else n + 1 if a == "goal" else index[a] for a in path]
+        except KeyError:
+            ids = [self.id(a) for a in path]  # raises, naming the node
         moved, out = self.moved, []
         built = self.memo.get("kind_ws")
         if built is None:

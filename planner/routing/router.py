@@ -652,27 +652,30 @@ def _label(G: nx.DiGraph, path: list) -> tuple[list, tuple[int, ...]]:
 
 def _label_edges(G, path: list) -> tuple[list, tuple[int, ...]]:
     if isinstance(G, QueryGraph):  # (kind, workspaces) without building attribute dicts
-        edges = list(zip(path, path[1:], G.path_kind_ws(path)))
+        kws = G.path_kind_ws(path)
     else:
-        edges = [(u, v, (d["kind"], d["workspaces"]))
-                 for u, v, d in ((u, v, G.edges[u, v]) for u, v in zip(path, path[1:]))]
-    segs, prev = [], None
-    for i, (u, v, (kind, cands)) in enumerate(edges):
+        kws = [(d["kind"], d["workspaces"])
+               for d in (G.edges[u, v] for u, v in zip(path, path[1:]))]
+    segs, prev, last = [], None, len(kws) - 1
+    for i, (kind, cands) in enumerate(kws):
         if kind == "transfer":
             src, dst = cands
-            segs.append(("transfer", (src, dst), u, v))
+            segs.append(("transfer", (src, dst), path[i], path[i + 1]))
             prev = dst
             continue
         if prev in cands:
             lab = prev
         else:
-            nxt = set()
-            if i + 1 < len(edges):
-                kn, wn = edges[i + 1][2]
-                nxt = {wn[0]} if kn == "transfer" else set(wn)
-            common = [w for w in cands if w in nxt]
-            lab = common[0] if common else cands[0]
-        segs.append(("inside", (lab,), u, v))
+            # The first candidate the next edge also allows (a transfer: its source), else
+            # the first candidate.
+            lab = cands[0]
+            if i < last:
+                kn, wn = kws[i + 1]
+                for w in cands:
+                    if (w == wn[0]) if kn == "transfer" else (w in wn):
+                        lab = w
+                        break
+        segs.append(("inside", (lab,), path[i], path[i + 1]))
         prev = lab
     return segs, _sequence(G, path, segs)
 
