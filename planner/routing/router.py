@@ -32,9 +32,10 @@ workspace, or an exit -> linked entry transfer (rule 13.2).
    refined candidate wins; a solver failure falls back to the representative points
    (``Route.refined`` False, and ``notes`` says why).
 4. **Emit, verify**: corners are rounded to 3 decimals (what the program writes); collinear
-   crossing corners are dropped (one straight "crossing" move through the intersection);
-   every move of the rounded route is re-checked with ``legality.straight_verdicts``, the
-   controller checker's own test — a refused move is an internal error, never emitted.
+   crossing corners are dropped (one straight "crossing" move through the intersection) —
+   both in one compiled call (``planner.routing.emit_kernel``); every move of the rounded
+   route is then re-checked with ``legality.straight_verdicts``, the controller checker's own
+   test, in one call — a refused move is an internal error, never emitted.
 5. **Veto** (``leg_check(move) -> reason | None``): a move the hook refuses hides its graph
    edge(s) and the search runs again, at most ``max_reroutes`` times; then ``NoRoute``.
 
