@@ -58,10 +58,9 @@ _IN_SHRUNK = None
 _CONTAIN_CAP = 16
 
 
-def _emit(poses, seg, known, E, moves, ends, pos_of, lo, used):  # pragma: no cover - compiled
+def _emit(poses, seg, known, E, moves, pos_of, lo, used):  # pragma: no cover - compiled
     """E (n, 6): the rounded poses; moves (n - 1, 5) int64 rows (kind, w0, w1, i0, i1), the
-    move from E[i0] to E[i1] (w1 = -1 for an inside move), ends[0], ends[1] (n - 1, 3) its
-    end points;
+    move from E[i0] to E[i1] (w1 = -1 for an inside move);
     used[pos_of[w - lo]] set for every workspace w of a move (``used`` all False on entry).
     Returns the number of moves, or
     -(1 + a * n + b) when the merge needs the verdict of the straight move E[a] -> E[b]
@@ -121,9 +120,6 @@ def _emit(poses, seg, known, E, moves, ends, pos_of, lo, used):  # pragma: no co
         if not same:
             for c in range(5):
                 moves[out, c] = moves[j, c]
-            for c in range(3):
-                ends[0, out, c] = E[a, c]
-                ends[1, out, c] = E[b, c]
             used[pos_of[moves[j, 1] - lo]] = True
             if moves[j, 0] != 0:  # (a crossing or a transfer: two workspaces)
                 used[pos_of[moves[j, 2] - lo]] = True
@@ -192,8 +188,8 @@ def _build():
         # One tiny call loads the machine code now rather than in the first query.
         poses = np.zeros((2, 6))
         _emit(poses, np.zeros((1, 3), dtype=np.int64), np.full((2, 2), -1, dtype=np.int8),
-              np.empty((2, 6)), np.empty((1, 5), dtype=np.int64), np.empty((2, 1, 3)),
-              np.zeros(1, dtype=np.int64), 0, np.zeros(1, dtype=np.bool_))
+              np.empty((2, 6)), np.empty((1, 5), dtype=np.int64), np.zeros(1, dtype=np.int64), 0,
+              np.zeros(1, dtype=np.bool_))
         _contains(np.zeros((1, 3)), np.zeros((21, 1)), np.ones(1, dtype=np.bool_),
                   np.empty((1, 1), dtype=np.int64))
         _CONTAINS = _contains
@@ -260,8 +256,8 @@ def emit_moves(poses: np.ndarray, seg: np.ndarray, legal: Callable[[np.ndarray, 
     each workspace number w at ``pos_of[w - lo]``; m: the number of boxes in the set.
     Returns (E (n, 6) the rounded poses, moves (q, 5) int64 rows (kind, w0, w1, i0, i1): a move
     from E[i0] to E[i1], kind INSIDE / TRANSFER / CROSSING, w1 = -1 for an inside move; the
-    move covers segments i0 .. i1 - 1), p0, p1 (q, 3) mm: the moves' start and end points
-    (C-contiguous, for the re-check), used bool (m,): the positions of the moves' workspaces.
+    move covers segments i0 .. i1 - 1), used bool (m,): the positions of the moves'
+    workspaces.
     The compiled kernel once loaded, else the reference."""
     kern = _KERNEL
     if kern is None:
@@ -272,14 +268,13 @@ def emit_moves(poses: np.ndarray, seg: np.ndarray, legal: Callable[[np.ndarray, 
     E = np.empty((n, 6))
     s = max(n - 1, 0)
     moves = np.empty((s, 5), dtype=np.int64)
-    ends = np.empty((2, s, 3))
     known = np.empty((n, n), dtype=np.int8)
     known.fill(-1)
     while True:
         used = np.zeros(m, dtype=np.bool_)
-        r = kern(poses, seg, known, E, moves, ends, pos_of, lo, used)
+        r = kern(poses, seg, known, E, moves, pos_of, lo, used)
         if r >= 0:
-            return E, moves[:r], ends[0, :r], ends[1, :r], used
+            return E, moves[:r], used
         a, b = divmod(-r - 1, n)
         known[a, b] = 1 if legal(E[a, :3], E[b, :3]) else 0
 
@@ -324,4 +319,4 @@ def emit_moves_reference(poses: np.ndarray, seg: np.ndarray,
     used = np.zeros(m, dtype=bool)
     ws = [w for c, w0, w1, _, _ in mv.tolist() for w in ((w0,) if c == INSIDE else (w0, w1))]
     used[np.asarray(pos_of)[np.array(ws, dtype=np.int64) - lo]] = True
-    return E, mv, E[mv[:, 3], :3], E[mv[:, 4], :3], used
+    return E, mv, used

@@ -1506,7 +1506,7 @@ def _emit(rg: RouteGraph, G: QueryGraph, sol: _Solved, start: np.ndarray, goal: 
     def legal(p0, p1):  # the merge's test: the straight move through the intersection
         return bool(legality.straight_verdicts(wset, p0[None], p1[None], active).legal[0])
 
-    E, mv, p0, p1, used = emit_kernel.emit_moves(poses, seg, legal, *_positions(rg), len(wset))
+    E, mv, used = emit_kernel.emit_moves(poses, seg, legal, *_positions(rg), len(wset))
     emitted = list(map(tuple, E.tolist()))
     rows = mv.tolist()
     out = tuple(Move(_MOVE_KIND[c], (w0,) if c == emit_kernel.INSIDE else (w0, w1), emitted[i0],
@@ -1521,10 +1521,12 @@ def _emit(rg: RouteGraph, G: QueryGraph, sol: _Solved, start: np.ndarray, goal: 
                              else orig[k])]
                   for _, _, _, i0, i1 in rows]
     if out:
-        # Only the route's own workspaces (``used``) active: legal then means legal with more
-        # active (inside a subset of the union, a link among fewer links) — a sufficient
-        # check that keeps the link scan small on large sets.
-        kinds = legality.straight_verdicts(wset, p0, p1, used).kind.tolist()
+        # Only the route's own workspaces (``used``, and active) active: legal then means legal
+        # with more active (inside a subset of the union, a link among fewer links) — a
+        # sufficient check that keeps the link scan small on large sets. The end points are
+        # those of the emitted moves (rows of E), so what is checked is what is written.
+        kinds = legality.straight_verdicts(wset, E[mv[:, 3], :3], E[mv[:, 4], :3],
+                                           used & rg.active).kind.tolist()
         if legality.KIND_REFUSED in kinds:
             j = kinds.index(legality.KIND_REFUSED)
             raise RouteInternalError(f"the router built an illegal move {j + 1} ({out[j].kind} "

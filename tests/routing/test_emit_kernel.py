@@ -67,7 +67,7 @@ def test_kernel_matches_reference_on_random_chains(seed):
             assert np.array_equal(np.signbit(g), np.signbit(w))  # no stray negative zero
         assert np.all(got[1][:, 3] < got[1][:, 4])
         ws = {w for c, w0, w1, _, _ in got[1].tolist() for w in ((w0,) if c == ek.INSIDE else (w0, w1))}
-        assert np.flatnonzero(got[4]).tolist() == sorted(POS[w - LO] for w in ws)
+        assert np.flatnonzero(got[2]).tolist() == sorted(POS[w - LO] for w in ws)
         merged += int(np.sum(got[1][:, 4] - got[1][:, 3] > 1))
     assert merged > 0 and asked > 0  # the merge path was exercised
 
@@ -92,11 +92,10 @@ def test_a_refused_merge_keeps_both_moves():
     poses[:, 0] = [0.0, 1.0, 2.0]
     seg = np.array([[ek.INSIDE, 1, 1], [ek.INSIDE, 2, 2]], dtype=np.int64)
     for emit in (ek.emit_moves, ek.emit_moves_reference):
-        _, mv, p0, p1, used = emit(poses, seg, lambda a, b: True, POS, LO, 6)
+        _, mv, used = emit(poses, seg, lambda a, b: True, POS, LO, 6)
         assert mv.tolist() == [[ek.CROSSING, 1, 2, 0, 2]]
-        assert p0.tolist() == [[0.0, 0.0, 0.0]] and p1.tolist() == [[2.0, 0.0, 0.0]]
         assert np.flatnonzero(used).tolist() == [1, 3]
-        _, mv, _, _, used = emit(poses, seg, lambda a, b: False, POS, LO, 6)
+        _, mv, used = emit(poses, seg, lambda a, b: False, POS, LO, 6)
         assert mv.tolist() == [[ek.CROSSING, 1, 2, 0, 1], [ek.INSIDE, 2, -1, 1, 2]]
 
 
@@ -183,3 +182,24 @@ def test_inside_shrunk_many_is_inside_shrunk(seed):
     assert got == want
     assert sum(map(len, got)) > len(ids)  # most corners stay in some box
     assert any(len(g) < len(w) for g, w in zip(got, wss))  # and some leave one
+
+
+def test_an_illegal_emitted_move_is_an_internal_error(monkeypatch):
+    """The re-check of the emitted moves is real: an emit that moves a corner 500 mm off
+    (outside every box) must raise RouteInternalError, never return a route."""
+    prob = pp.make_problem(16, 0)
+    opts = routing.RouteOptions(k=1, max_workspaces=None, orientation="keep")
+    s, g = prob.pose(prob.start), prob.pose(prob.goal)
+    good = routing.plan_route(prob.wset, s, g, opts)
+    assert len(good.moves) >= 2
+    real = ek.emit_moves
+
+    def broken(*a, **kw):
+        E, mv, used = real(*a, **kw)
+        E = E.copy()
+        E[mv[0, 4], :3] += 500.0  # the end of the first move (a corner, not the goal)
+        return E, mv, used
+
+    monkeypatch.setattr(ek, "emit_moves", broken)
+    with pytest.raises(routing.RouteInternalError, match="illegal move"):
+        routing.plan_route(prob.wset, s, g, opts)
