@@ -58,19 +58,23 @@ _IN_SHRUNK = None
 _CONTAIN_CAP = 16
 
 
-def _emit(poses, seg, known, E, moves, pos_of, lo, used):  # pragma: no cover - compiled
-    """E (n, 6): the rounded poses; moves (n - 1, 5) int64 rows (kind, w0, w1, i0, i1), the
+def _emit(P, start, goal, ypr, seg, known, E, moves, pos_of, lo, used):  # pragma: no cover
+    """E (n, 6): the rounded poses (``emit_moves``: which they are); moves (n - 1, 5) int64 rows (kind, w0, w1, i0, i1), the
     move from E[i0] to E[i1] (w1 = -1 for an inside move);
     used[pos_of[w - lo]] set for every workspace w of a move (``used`` all False on entry).
     Returns the number of moves, or
     -(1 + a * n + b) when the merge needs the verdict of the straight move E[a] -> E[b]
     (``known[a, b]``: -1 unknown, 0 illegal, 1 legal)."""
-    n = poses.shape[0]
+    n = P.shape[0]
+    one = ypr.shape[0] == 1
     for c in range(6):
-        E[0, c] = poses[0, c]
+        E[0, c] = start[c]
     for i in range(1, n):
-        for c in range(6):
-            E[i, c] = np.rint(poses[i, c] * _SCALE) / _SCALE + 0.0
+        for c in range(3):
+            x = goal[c] if i == n - 1 else P[i, c]
+            E[i, c] = np.rint(x * _SCALE) / _SCALE + 0.0
+            y = ypr[0, c] if one else ypr[i, c]
+            E[i, 3 + c] = np.rint(y * _SCALE) / _SCALE + 0.0
     s = n - 1
     for k in range(s):
         kind, w0, w1 = seg[k, 0], seg[k, 1], seg[k, 2]
@@ -186,8 +190,8 @@ def _build():
     global _KERNEL, _CONTAINS, _IN_SHRUNK
     if _KERNEL is None and jit.compile_globals(globals(), ("_emit", "_contains", "_in_shrunk")):
         # One tiny call loads the machine code now rather than in the first query.
-        poses = np.zeros((2, 6))
-        _emit(poses, np.zeros((1, 3), dtype=np.int64), np.full((2, 2), -1, dtype=np.int8),
+        _emit(np.zeros((2, 3)), np.zeros(6), np.zeros(6), np.zeros((1, 3)),
+              np.zeros((1, 3), dtype=np.int64), np.full((2, 2), -1, dtype=np.int8),
               np.empty((2, 6)), np.empty((1, 5), dtype=np.int64), np.zeros(1, dtype=np.int64), 0,
               np.zeros(1, dtype=np.bool_))
         _contains(np.zeros((1, 3)), np.zeros((21, 1)), np.ones(1, dtype=np.bool_),
@@ -245,46 +249,55 @@ def in_shrunk(X: np.ndarray, ptr: np.ndarray, pos: np.ndarray, o, R, d, inset: f
     return keep
 
 
-def emit_moves(poses: np.ndarray, seg: np.ndarray, legal: Callable[[np.ndarray, np.ndarray], bool],
+def emit_moves(P: np.ndarray, start: np.ndarray, goal: np.ndarray, ypr: np.ndarray,
+               seg: np.ndarray, legal: Callable[[np.ndarray, np.ndarray], bool],
                pos_of: np.ndarray, lo: int, m: int):
     """The emitted route of a solved chain (module docstring).
 
-    poses (n, 6) float mm/deg: the corners' poses, row 0 the start (kept exact), the last the
-    goal; seg (n - 1, 3) int64: per segment (INSIDE or TRANSFER, w0, w1) — the inside
-    segment's workspace twice, or a transfer's (src, dst); ``legal(p0, p1)`` ((3,) mm each):
-    is that straight move legal (the merge's test); pos_of int64: the position in the set of
-    each workspace number w at ``pos_of[w - lo]``; m: the number of boxes in the set.
+    The poses: row 0 the start (6,) (kept exact), row i >= 1 the corner P[i] (n, 3) mm — the
+    last one at the goal's position goal[:3] — with the orientation ypr[i] (deg; ypr (n, 3)),
+    or ypr[0] on every row when ypr is (1, 3); all rounded but the start.
+    seg (n - 1, 3) int64: per segment (INSIDE or TRANSFER, w0, w1) — the inside segment's
+    workspace twice, or a transfer's (src, dst); ``legal(p0, p1)`` ((3,) mm each): is that
+    straight move legal (the merge's test); pos_of int64: the position in the set of each
+    workspace number w at ``pos_of[w - lo]``; m: the number of boxes in the set.
     Returns (E (n, 6) the rounded poses, moves (q, 5) int64 rows (kind, w0, w1, i0, i1): a move
     from E[i0] to E[i1], kind INSIDE / TRANSFER / CROSSING, w1 = -1 for an inside move; the
     move covers segments i0 .. i1 - 1), used bool (m,): the positions of the moves'
-    workspaces.
-    The compiled kernel once loaded, else the reference."""
+    workspaces. The compiled kernel once loaded, else the reference."""
     kern = _KERNEL
     if kern is None:
-        return emit_moves_reference(poses, seg, legal, pos_of, lo, m)
-    n = len(poses)
-    poses = np.ascontiguousarray(poses, dtype=np.float64)
-    seg = np.ascontiguousarray(seg, dtype=np.int64).reshape(-1, 3)
+        return emit_moves_reference(P, start, goal, ypr, seg, legal, pos_of, lo, m)
+    c = np.ascontiguousarray
+    P, start, goal, ypr = c(P, dtype=np.float64), c(start, dtype=np.float64), \
+        c(goal, dtype=np.float64), c(ypr, dtype=np.float64)
+    seg = c(seg, dtype=np.int64).reshape(-1, 3)
+    n = len(P)
     E = np.empty((n, 6))
-    s = max(n - 1, 0)
-    moves = np.empty((s, 5), dtype=np.int64)
+    moves = np.empty((max(n - 1, 0), 5), dtype=np.int64)
     known = np.empty((n, n), dtype=np.int8)
     known.fill(-1)
     while True:
         used = np.zeros(m, dtype=np.bool_)
-        r = kern(poses, seg, known, E, moves, pos_of, lo, used)
+        r = kern(P, start, goal, ypr, seg, known, E, moves, pos_of, lo, used)
         if r >= 0:
             return E, moves[:r], used
         a, b = divmod(-r - 1, n)
         known[a, b] = 1 if legal(E[a, :3], E[b, :3]) else 0
 
 
-def emit_moves_reference(poses: np.ndarray, seg: np.ndarray,
-                         legal: Callable[[np.ndarray, np.ndarray], bool], pos_of: np.ndarray,
-                         lo: int, m: int):
+def emit_moves_reference(P: np.ndarray, start: np.ndarray, goal: np.ndarray, ypr: np.ndarray,
+                         seg: np.ndarray, legal: Callable[[np.ndarray, np.ndarray], bool],
+                         pos_of: np.ndarray, lo: int, m: int):
     """``emit_moves`` in plain Python and numpy (the tests' reference): the same arguments and
     the same result."""
-    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 6)
+    P = np.asarray(P, dtype=np.float64).reshape(-1, 3)
+    poses = np.empty((len(P), 6))
+    poses[:, :3] = P
+    poses[:, 3:] = ypr
+    poses[0] = start
+    if len(P) > 1:
+        poses[-1, :3] = np.asarray(goal)[:3]
     E = poses.copy()
     E[1:] = np.round(poses[1:], DECIMALS) + 0.0
     segs = [tuple(int(x) for x in r) for r in np.asarray(seg, dtype=np.int64).reshape(-1, 3)]

@@ -18,7 +18,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Literal
 
-__all__ = ["Move", "Route", "NoRoute", "MoveKind"]
+__all__ = ["Move", "Route", "NoRoute", "MoveKind", "make_move", "make_route"]
 
 MoveKind = Literal["inside", "transfer", "crossing"]
 Pose6 = tuple[float, float, float, float, float, float]
@@ -84,3 +84,26 @@ class Route:
         return {"robot": self.robot_name, "workspaces": list(self.workspaces),
                 "length_mm": round(self.length_mm, 3),
                 "moves": [m.to_json() for m in self.moves]}
+
+
+_new = object.__new__
+
+
+def make_move(kind: MoveKind, workspaces: tuple[int, ...], start: Pose6, end: Pose6) -> Move:
+    """``Move(kind, workspaces, start, end)`` without the frozen dataclass's ``__init__`` (one
+    ``object.__setattr__`` per field: most of a move's cost, and the router makes one per
+    emitted move): the same instance — equal, hashable, frozen against later assignment."""
+    m = _new(Move)
+    m.__dict__.update(kind=kind, workspaces=workspaces, start=start, end=end)
+    return m
+
+
+def make_route(moves, workspaces, length_mm, robot_name, start, goal, refined, graph_length_mm,
+               notes, path_nodes) -> Route:
+    """``Route(...)`` with every field given, without the frozen dataclass's ``__init__``
+    (``make_move``: why): the same instance."""
+    r = _new(Route)
+    r.__dict__.update(moves=moves, workspaces=workspaces, length_mm=length_mm,
+                      robot_name=robot_name, start=start, goal=goal, refined=refined,
+                      graph_length_mm=graph_length_mm, notes=notes, path_nodes=path_nodes)
+    return r

@@ -83,7 +83,7 @@ from planner.routing import emit_kernel, fastsearch
 from planner.routing.crossing import shortest_polyline
 from planner.model.errors import Code, WspcError
 from planner.routing.query import LazyRows, QueryGraph, inside_shrunk_many
-from planner.routing.route import Move, NoRoute, Route
+from planner.routing.route import Move, NoRoute, Route, make_move, make_route
 from planner.model.workspace import WorkspaceSet
 
 __all__ = ["RouteOptions", "RouteGraph", "plan_route", "plan_routes", "route_graph",
@@ -1488,29 +1488,26 @@ def _emit(rg: RouteGraph, G: QueryGraph, sol: _Solved, start: np.ndarray, goal: 
     # (plain lists: a corner's (x, y, z) is all ``_alternate`` reads of it)
     corners = {path[k]: x for k, x, f in zip(range(len(path)), P.tolist(), free.tolist())
                if f} if refined else {}
-    # Poses (the start stays exact: the robot is there; the kernel rounds the others).
-    poses = np.empty((len(P), 6))
-    poses[:, :3] = P
+    # Orientations: the start's on every corner ("keep"), else per corner (the kernel writes
+    # the poses and rounds all but the start's: the robot is there).
     if options.orientation == "keep" or len(P) < 2:
-        poses[:, 3:] = start[3:]
+        ypr = start[None, 3:]
     else:
-        poses[:, 3:] = _orientations(options, wset.convention, start, goal, P)
-        poses[-1, 3:] = goal[3:]
-    poses[0] = start
-    if len(P) > 1:
-        poses[-1, :3] = goal[:3]
-    seg = np.fromiter((x for kind, ws, _, _ in segs for x in (_SEG_KIND[kind], ws[0], ws[-1])),
-                      dtype=np.int64, count=3 * len(segs)).reshape(-1, 3)
+        ypr = _orientations(options, wset.convention, start, goal, P)
+        ypr[-1] = goal[3:]
+    seg = np.array([x for kind, ws, _, _ in segs for x in (_SEG_KIND[kind], ws[0], ws[-1])],
+                   dtype=np.int64).reshape(-1, 3)
     active = rg.active
 
     def legal(p0, p1):  # the merge's test: the straight move through the intersection
         return bool(legality.straight_verdicts(wset, p0[None], p1[None], active).legal[0])
 
-    E, mv, used = emit_kernel.emit_moves(poses, seg, legal, *_positions(rg), len(wset))
+    E, mv, used = emit_kernel.emit_moves(P, start, goal, ypr, seg, legal, *_positions(rg),
+                                         len(wset))
     emitted = list(map(tuple, E.tolist()))
     rows = mv.tolist()
-    out = tuple(Move(_MOVE_KIND[c], (w0,) if c == emit_kernel.INSIDE else (w0, w1), emitted[i0],
-                     emitted[i1])
+    out = tuple(make_move(_MOVE_KIND[c], (w0,) if c == emit_kernel.INSIDE else (w0, w1),
+                          emitted[i0], emitted[i1])
                 for c, w0, w1, i0, i1 in rows)
     origin = None
     if origins:
@@ -1535,8 +1532,8 @@ def _emit(rg: RouteGraph, G: QueryGraph, sol: _Solved, start: np.ndarray, goal: 
     xyz = E[:, :3].tolist()
     length = float(sum(math.dist(xyz[i0], xyz[i1]) for _, _, _, i0, i1 in rows))
     end = emitted[-1] if len(emitted) > 1 else _fmt_pose(start)  # (one corner: the start)
-    route = Route(out, seq, length, robot, emitted[0], end, refined, graph_len,
-                   tuple(sol.notes), tuple(path))
+    route = make_route(out, seq, length, robot, emitted[0], end, refined, graph_len,
+                       tuple(sol.notes), tuple(path))
     return route, origin, corners
 
 

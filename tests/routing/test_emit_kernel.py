@@ -59,9 +59,11 @@ def test_kernel_matches_reference_on_random_chains(seed):
             calls.append(1)
             return (int(abs(p0.sum() + p1.sum()) * 1000) + salt) % 3 != 0
 
-        got = ek.emit_moves(poses, seg, legal, POS, LO, 6)
+        args = (poses[:, :3], poses[0], poses[-1], poses[:, 3:] if rng.random() < 0.5
+                else poses[:1, 3:], seg, legal, POS, LO, 6)
+        got = ek.emit_moves(*args)
         asked += len(calls)
-        want = ek.emit_moves_reference(poses, seg, legal, POS, LO, 6)
+        want = ek.emit_moves_reference(*args)
         for g, w in zip(got, want):
             assert g.shape == w.shape and np.array_equal(g, w)
             assert np.array_equal(np.signbit(g), np.signbit(w))  # no stray negative zero
@@ -78,8 +80,9 @@ def test_rounding_is_numpy_round():
                         [-0.0, -1e-9, 1e-9, -0.0004, 0.0005, -0.0005]])
     poses = np.zeros((len(x) // 6 + 2, 6))
     poses.reshape(-1)[6:6 + len(x)] = x
-    E, *_ = ek.emit_moves(poses, np.zeros((len(poses) - 1, 3), dtype=np.int64),
-                          lambda a, b: True, POS, LO, 6)
+    E, *_ = ek.emit_moves(poses[:, :3], poses[0], poses[-1], poses[:, 3:],
+                          np.zeros((len(poses) - 1, 3), dtype=np.int64), lambda a, b: True,
+                          POS, LO, 6)
     want = np.round(poses[1:], 3) + 0.0
     assert np.array_equal(E[1:], want) and not np.signbit(E[1:][E[1:] == 0]).any()
     assert np.array_equal(E[0], poses[0])
@@ -92,10 +95,12 @@ def test_a_refused_merge_keeps_both_moves():
     poses[:, 0] = [0.0, 1.0, 2.0]
     seg = np.array([[ek.INSIDE, 1, 1], [ek.INSIDE, 2, 2]], dtype=np.int64)
     for emit in (ek.emit_moves, ek.emit_moves_reference):
-        _, mv, used = emit(poses, seg, lambda a, b: True, POS, LO, 6)
+        _, mv, used = emit(poses[:, :3], poses[0], poses[-1], poses[:1, 3:], seg,
+                           lambda a, b: True, POS, LO, 6)
         assert mv.tolist() == [[ek.CROSSING, 1, 2, 0, 2]]
         assert np.flatnonzero(used).tolist() == [1, 3]
-        _, mv, used = emit(poses, seg, lambda a, b: False, POS, LO, 6)
+        _, mv, used = emit(poses[:, :3], poses[0], poses[-1], poses[:1, 3:], seg,
+                           lambda a, b: False, POS, LO, 6)
         assert mv.tolist() == [[ek.CROSSING, 1, 2, 0, 1], [ek.INSIDE, 2, -1, 1, 2]]
 
 
