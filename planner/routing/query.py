@@ -167,6 +167,8 @@ class QueryGraph:
         self._h_cache: dict = {}
         #: the router's per-path results (labels) for this query, cleared when a point moves
         self.memo: dict = {}
+        #: (u id, v id) -> the edge's (kind, workspaces) as built (``path_kind_ws``)
+        self._built_kw: dict = {}
         #: the search's (x, y, z) columns (n + 2,) mm at the current positions, made on first use
         self._xyz = None
         #: the searches' work arrays (``fastsearch.work_arrays``), made on first use
@@ -291,28 +293,27 @@ class QueryGraph:
 
     def path_kind_ws(self, path) -> list:
         """``kind_ws`` of every edge of a path of names (each name looked up once). The edges'
-        (kind, workspaces) as built are memoised in ``memo`` (the alternatives of a query share
-        most of their edges; a move or the switch to the unpruned arrays clears it)."""
+        (kind, workspaces) as built are memoised for the query (the alternatives share most
+        of their edges; an edge's as-built kind and workspaces are the same in the pruned and
+        unpruned arrays, and a move changes only what ``moved`` filters below)."""
         n, index = self.n, self._ids
         try:  # (``id`` inlined: a path of a large graph names dozens of nodes)
             ids = [n if a == "start" else n + 1 if a == "goal" else index[a] for a in path]
         except KeyError:
             ids = [self.id(a) for a in path]  # raises, naming the node
         moved, out = self.moved, []
-        built = self.memo.get("kind_ws")
-        if built is None:
-            built = self.memo["kind_ws"] = {}
-        for k in range(len(ids) - 1):
-            iu, iv = ids[k], ids[k + 1]
-            kw = built.get((iu, iv))
+        built = self._built_kw
+        get = built.get
+        for k, uv in enumerate(zip(ids, ids[1:])):
+            kw = get(uv)
             if kw is None:
-                kw = self._kind_ws(iu, iv)
+                kw = self._kind_ws(*uv)
                 if kw is None:
                     raise KeyError(f"no edge {path[k]!r} -> {path[k + 1]!r}")
-                built[(iu, iv)] = kw
-            if moved and kw[0] == "inside" and (iu in moved or iv in moved):
+                built[uv] = kw
+            if moved and kw[0] == "inside" and (uv[0] in moved or uv[1] in moved):
                 ws = kw[1]
-                for i in (iu, iv):
+                for i in uv:
                     if i in moved:
                         keep = moved[i][1]
                         ws = tuple(w for w in ws if w in keep)
