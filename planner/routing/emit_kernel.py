@@ -26,8 +26,10 @@ alternation moves (``query.inside_shrunk``'s test for all of them in one call).
 The re-check of the emitted moves stays outside, in the router: one ``straight_verdicts`` call
 for the whole route, an independent test of what was built here.
 
-``emit_moves_reference`` is the same procedure in plain Python (the router's former code), the
-reference the tests compare the kernel with (random chains and the peer problems). numba is
+``emit_moves_reference`` is the same procedure in plain Python (the router's former code, its
+distances written as the kernel's: square roots of sums of squares where ``math.hypot`` was —
+at most the last bit of a distance compared with the 1e-3 mm tolerance), the reference the
+tests compare the kernel with (random chains and the peer problems). numba is
 loaded lazily through ``planner.model.jit`` (``cache=True``); without it the reference
 answers. Units: mm and degrees.
 """
