@@ -516,9 +516,9 @@ def _containing_all(wset: WorkspaceSet, pts, active: np.ndarray, rg: RouteGraph
     ``wset.contains`` call for all of them (its rows are the same numbers as one call per
     point), and one ball-filtered test per point above."""
     numbers = wset.numbers
-    boxes = rg._once("packed_boxes", lambda: legality_kernel.pack_boxes(
-        wset.origins, wset.rotations, wset.dims, wset.surface_eps)) if emit_kernel.loaded() else None
-    if boxes is not None:
+    if emit_kernel.loaded():
+        boxes = rg._once("packed_boxes", lambda: legality_kernel.pack_boxes(
+            wset.origins, wset.rotations, wset.dims, wset.surface_eps))
         idx, cnt = emit_kernel.containing(np.array([p[:3] for p in pts], dtype=float), boxes,
                                           active)
         return [tuple(numbers[j] for j in row[:c]) for row, c in zip(idx.tolist(), cnt)]
@@ -1573,7 +1573,7 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
         raise NoRoute("no workspace is active")
     rounded = goal.round(DECIMALS) + 0.0  # what the program will write (as np.round)
     same = rounded[:3].tolist() == goal[:3].tolist()
-    # Start, goal and rounded goal in one containment test (one numpy pass instead of three).
+    # Start, goal and rounded goal in one containment test (``_containing_all``: one call).
     start_ws, exact_goal_ws, *rest = _containing_all(
         wset, (start, goal) if same else (start, goal, rounded), rg.active, rg)
     if not start_ws:
