@@ -135,7 +135,8 @@ def _emit(P, start, goal, ypr, seg, known, E, moves, pos_of, lo, used):  # pragm
 
 def _contains(pts, box, active, idx):  # pragma: no cover - compiled
     """idx[i, :c_i]: positions of the active boxes holding point i (packed boxes, grown by
-    their eps: ``legality_kernel.pack_boxes``), in position order; only the first
+    their eps: ``legality_kernel.pack_boxes``, whose rows are read by number — AXES 0, OFF 9,
+    HI 12, LO 15, CENTRE 16, RADIUS 19, pinned by a test), in position order; only the first
     idx.shape[1] are written. Returns c (n,) int64, all of them counted."""
     n = pts.shape[0]
     m = box.shape[1]

@@ -116,6 +116,14 @@ def test_peer_routes_are_the_same_with_the_reference(n, orientation, monkeypatch
         assert a == b and [r.path_nodes for r in a] == [r.path_nodes for r in b]
 
 
+def test_containing_reads_the_packed_layout_it_was_written_for():
+    # ``_contains`` indexes ``legality_kernel.pack_boxes``'s rows by number (compiled code, and
+    # numba's cache would not see a change of those constants): a new layout must fail here.
+    from planner.rules import legality_kernel as lk
+
+    assert (lk.AXES, lk.OFF, lk.HI, lk.LO, lk.CENTRE, lk.RADIUS) == (0, 9, 12, 15, 16, 19)
+
+
 @pytest.mark.parametrize("n", [30, 300])
 def test_containing_is_the_model_test(n):
     """The compiled containment of a query's points names the same boxes as
