@@ -133,6 +133,7 @@ class QueryGraph:
         self._end_pos[0], self._end_pos[1] = start, goal
         self._end_t = tuple(map(tuple, self._end_pos.tolist()))
         self._pt = _pos_tuples(A)
+        self._pt_memo = self._pt._memo
         self.s_tr = dict(s_tr or {})
         self.g_tr = dict(g_tr or {})
         self.direct = direct
@@ -180,14 +181,14 @@ class QueryGraph:
 
     # -- names, nodes ------------------------------------------------------------------------
     def id(self, name) -> int:
+        i = self._ids.get(name)  # (graph nodes first: most look-ups; never "start"/"goal")
+        if i is not None:
+            return i
         if name == "start":
             return self.n
         if name == "goal":
             return self.n + 1
-        try:
-            return self._ids[name]
-        except KeyError:
-            raise KeyError(f"node {name!r} is not in the graph") from None
+        raise KeyError(f"node {name!r} is not in the graph")
 
     def name(self, i: int):
         return "start" if i == self.n else "goal" if i == self.n + 1 else self.A.names[i]
@@ -217,7 +218,8 @@ class QueryGraph:
             m = self.moved.get(i)
             if m is not None:
                 return m[0]
-        return self._pt[i]
+        hit = self._pt_memo.get(i)  # (``LazyRows`` without its method call when made already)
+        return hit if hit is not None else self._pt[i]
 
     def move(self, node, pos, workspaces) -> None:
         """Put crossing point ``node`` at ``pos`` (mm) for the rest of this query; it stays in
