@@ -27,9 +27,9 @@ import math
 import networkx as nx
 import numpy as np
 
-from planner.routing import fastsearch
+from planner.routing import emit_kernel, fastsearch
 
-__all__ = ["LazyRows", "QueryGraph", "inside_shrunk"]
+__all__ = ["LazyRows", "QueryGraph", "inside_shrunk", "inside_shrunk_many"]
 
 
 class LazyRows:
@@ -57,6 +57,22 @@ def _pos_tuples(A) -> LazyRows:
     if hit is None:
         pos = A.pos
         hit = A._cache["pos_tuples"] = LazyRows(lambda i: tuple(pos[i].tolist()))
+    return hit
+
+
+def _members(A):
+    """``A.members`` by a dict of each workspace's slice of ``A.ws_nodes`` (made once per
+    arrays and cached on them): the same arrays, without a numpy search per call."""
+    hit = A._cache.get("member_slices")
+    if hit is None:
+        nodes, ptr = A.ws_nodes, A.ws_ptr.tolist()
+        spans = dict(zip(A.ws_keys.tolist(), zip(ptr[:-1], ptr[1:])))
+        none = (0, 0)
+
+        def members(w):
+            a, b = spans.get(w, none)
+            return nodes[a:b]
+        hit = A._cache["member_slices"] = members
     return hit
 
 
@@ -113,23 +129,34 @@ class QueryGraph:
         self._ids = A.index
         self.start_ws = tuple(start_ws)
         self.goal_ws = tuple(goal_ws)
-        self._end_pos = np.array([start, goal], dtype=float).reshape(2, 3)
+        self._end_pos = np.empty((2, 3))
+        self._end_pos[0], self._end_pos[1] = start, goal
         self._end_t = tuple(map(tuple, self._end_pos.tolist()))
         self._pt = _pos_tuples(A)
+        self._pt_memo = self._pt._memo
         self.s_tr = dict(s_tr or {})
         self.g_tr = dict(g_tr or {})
         self.direct = direct
-        s_in = [A.members(w) for w in self.start_ws]
-        self.s_inside = np.unique(np.concatenate(s_in)) if s_in else np.zeros(0, np.int64)
+        # Each workspace's members are sorted and distinct (``graphs.arrays``): one start
+        # workspace's are the start's neighbours as they are.
+        members = _members(A)
+        s_in = [members(w) for w in self.start_ws]
+        if len(s_in) == 1:
+            self.s_inside = s_in[0]
+            s_set = set(self.s_inside.tolist())
+        else:  # (np.unique sorts too, at ten times the cost on these few nodes)
+            s_set = set().union(*(a.tolist() for a in s_in))
+            self.s_inside = np.array(sorted(s_set), dtype=np.int64)
         g_in = np.zeros(n, dtype=bool)
         for w in self.goal_ws:
-            g_in[A.members(w)] = True
-        self.g_inside = g_in.copy()
-        s_set = set(self.s_inside.tolist())
+            g_in[members(w)] = True
         self.s_tr = {v: ws for v, ws in self.s_tr.items() if v not in s_set}
         self.g_tr = {u: ws for u, ws in self.g_tr.items() if not g_in[u]}
         self._s_set = s_set | set(self.s_tr)
-        self.s_nbr = np.array(sorted(self._s_set), dtype=np.int64)
+        self.s_nbr = np.array(sorted(self._s_set), dtype=np.int64) if self.s_tr else \
+            self.s_inside
+        # (the searches only read g_in: without transfers into the goal it is g_inside too)
+        self.g_inside = g_in.copy() if self.g_tr else g_in
         for u in self.g_tr:
             g_in[u] = True
         self.g_in = g_in
@@ -141,6 +168,8 @@ class QueryGraph:
         self._h_cache: dict = {}
         #: the router's per-path results (labels) for this query, cleared when a point moves
         self.memo: dict = {}
+        #: (u id, v id) -> the edge's (kind, workspaces) as built (``path_kind_ws``)
+        self._built_kw: dict = {}
         #: the search's (x, y, z) columns (n + 2,) mm at the current positions, made on first use
         self._xyz = None
         #: the searches' work arrays (``fastsearch.work_arrays``), made on first use
@@ -152,14 +181,14 @@ class QueryGraph:
 
     # -- names, nodes ------------------------------------------------------------------------
     def id(self, name) -> int:
+        i = self._ids.get(name)  # (graph nodes first: most look-ups; never "start"/"goal")
+        if i is not None:
+            return i
         if name == "start":
             return self.n
         if name == "goal":
             return self.n + 1
-        try:
-            return self._ids[name]
-        except KeyError:
-            raise KeyError(f"node {name!r} is not in the graph") from None
+        raise KeyError(f"node {name!r} is not in the graph")
 
     def name(self, i: int):
         return "start" if i == self.n else "goal" if i == self.n + 1 else self.A.names[i]
@@ -189,7 +218,8 @@ class QueryGraph:
             m = self.moved.get(i)
             if m is not None:
                 return m[0]
-        return self._pt[i]
+        hit = self._pt_memo.get(i)  # (``LazyRows`` without its method call when made already)
+        return hit if hit is not None else self._pt[i]
 
     def move(self, node, pos, workspaces) -> None:
         """Put crossing point ``node`` at ``pos`` (mm) for the rest of this query; it stays in
@@ -264,17 +294,28 @@ class QueryGraph:
         return "inside", ws
 
     def path_kind_ws(self, path) -> list:
-        """``kind_ws`` of every edge of a path of names (each name looked up once)."""
-        ids = [self.id(a) for a in path]
+        """``kind_ws`` of every edge of a path of names (each name looked up once). The edges'
+        (kind, workspaces) as built are memoised for the query (the alternatives share most
+        of their edges; an edge's as-built kind and workspaces are the same in the pruned and
+        unpruned arrays, and a move changes only what ``moved`` filters below)."""
+        n, index = self.n, self._ids
+        try:  # (``id`` inlined: a path of a large graph names dozens of nodes)
+            ids = [n if a == "start" else n + 1 if a == "goal" else index[a] for a in path]
+        except KeyError:
+            ids = [self.id(a) for a in path]  # raises, naming the node
         moved, out = self.moved, []
-        for k in range(len(ids) - 1):
-            iu, iv = ids[k], ids[k + 1]
-            kw = self._kind_ws(iu, iv)
+        built = self._built_kw
+        get = built.get
+        for k, uv in enumerate(zip(ids, ids[1:])):
+            kw = get(uv)
             if kw is None:
-                raise KeyError(f"no edge {path[k]!r} -> {path[k + 1]!r}")
-            if moved and kw[0] == "inside" and (iu in moved or iv in moved):
+                kw = self._kind_ws(*uv)
+                if kw is None:
+                    raise KeyError(f"no edge {path[k]!r} -> {path[k + 1]!r}")
+                built[uv] = kw
+            if moved and kw[0] == "inside" and (uv[0] in moved or uv[1] in moved):
                 ws = kw[1]
-                for i in (iu, iv):
+                for i in uv:
                     if i in moved:
                         keep = moved[i][1]
                         ws = tuple(w for w in ws if w in keep)
@@ -497,3 +538,29 @@ def inside_shrunk(wset, point, workspaces, inset: float, tables=None) -> tuple[i
         else:
             out.append(w)
     return tuple(out)
+
+
+#: Box tests from which ``inside_shrunk_many`` makes one compiled call (below, the plain-float
+#: loop is as fast as the call's set-up).
+_MANY_FROM = 6
+
+
+def inside_shrunk_many(wset, points, workspaces, inset: float) -> list[tuple[int, ...]]:
+    """``inside_shrunk`` of each point of ``points`` ((3,) mm each) among its ``workspaces``
+    (a tuple of numbers per point): one compiled call (``emit_kernel.in_shrunk``, the same
+    arithmetic) once the kernel is loaded and there are more than a few boxes to test, else
+    one ``inside_shrunk`` per point (the same answers)."""
+    points, workspaces = list(points), list(workspaces)
+    flat = [int(w) for wl in workspaces for w in wl]
+    if not emit_kernel.loaded() or len(flat) < _MANY_FROM:
+        return [inside_shrunk(wset, p, wl, inset) for p, wl in zip(points, workspaces)]
+    pos = wset.position_of
+    ptr = [0]
+    for wl in workspaces:
+        ptr.append(ptr[-1] + len(wl))
+    X = np.array(points, dtype=float).reshape(len(points), -1)
+    keep = emit_kernel.in_shrunk(np.ascontiguousarray(X[:, :3]),
+                                 np.array(ptr, dtype=np.int64),
+                                 np.array([pos(w) for w in flat], dtype=np.int64),
+                                 wset.origins, wset.rotations, wset.dims, inset).tolist()
+    return [tuple([w for w, k in zip(flat[a:b], keep[a:b]) if k]) for a, b in zip(ptr, ptr[1:])]

@@ -32,9 +32,10 @@ workspace, or an exit -> linked entry transfer (rule 13.2).
    refined candidate wins; a solver failure falls back to the representative points
    (``Route.refined`` False, and ``notes`` says why).
 4. **Emit, verify**: corners are rounded to 3 decimals (what the program writes); collinear
-   crossing corners are dropped (one straight "crossing" move through the intersection);
-   every move of the rounded route is re-checked with ``legality.straight_verdicts``, the
-   controller checker's own test — a refused move is an internal error, never emitted.
+   crossing corners are dropped (one straight "crossing" move through the intersection) —
+   both in one compiled call (``planner.routing.emit_kernel``); every move of the rounded
+   route is then re-checked with ``legality.straight_verdicts``, the controller checker's own
+   test, in one call — a refused move is an internal error, never emitted.
 5. **Veto** (``leg_check(move) -> reason | None``): a move the hook refuses hides its graph
    edge(s) and the search runs again, at most ``max_reroutes`` times; then ``NoRoute``.
 
@@ -77,13 +78,12 @@ from graphs import build as gbuild
 from graphs import search as gsearch
 
 from planner.model import geometry as geo
-from planner.rules import legality
-from planner.routing import fastsearch
-from planner.routing import repair_kernel
+from planner.rules import legality, legality_kernel
+from planner.routing import emit_kernel, fastsearch, repair_kernel
 from planner.routing.crossing import shortest_polyline
 from planner.model.errors import Code, WspcError
-from planner.routing.query import LazyRows, QueryGraph, inside_shrunk
-from planner.routing.route import Move, NoRoute, Route
+from planner.routing.query import LazyRows, QueryGraph, inside_shrunk_many
+from planner.routing.route import Move, NoRoute, Route, make_move, make_route
 from planner.model.workspace import WorkspaceSet
 
 __all__ = ["RouteOptions", "RouteGraph", "plan_route", "plan_routes", "route_graph",
@@ -445,7 +445,7 @@ def _as_pose(p, what: str) -> np.ndarray:
         raise WspcError(Code.BAD_LOCATION, f"{what}: expected 6 numbers x, y, z, yaw, pitch, roll") from None
     if a.shape != (6,):
         raise WspcError(Code.BAD_LOCATION, f"{what}: expected 6 numbers x, y, z, yaw, pitch, roll, got {a.size}")
-    if not np.all(np.isfinite(a)):
+    if not np.isfinite(a).all():
         raise WspcError(Code.LOCATION_NOT_FINITE, f"{what}: the pose holds NaN or infinity")
     return a
 
@@ -469,9 +469,10 @@ def _check_options(wset: WorkspaceSet, o: RouteOptions) -> None:
         if unknown:
             raise WspcError(Code.UNKNOWN_WORKSPACE, f"active workspaces {unknown} do not exist "
                                  f"(the set has {list(wset.numbers)})")
-    mask = legality.active_mask(wset, o.active)
-    if mask.any():
-        rmin = float(wset.tolerances[mask].min())
+    tol = wset.tolerances if o.active is None else \
+        wset.tolerances[legality.active_mask(wset, o.active)]
+    if len(tol):
+        rmin = float(tol.min())
         if o.inset_mm * math.sqrt(3.0) + 2 * _ROUND_ERR >= rmin:
             raise WspcError(Code.BAD_ROUTE_OPTION, f"inset_mm {o.inset_mm} is too large for the smallest tolerance "
                                  f"radius {rmin} mm (needs inset*sqrt(3) + rounding < R)")
@@ -509,13 +510,21 @@ def _containing(wset: WorkspaceSet, p, active: np.ndarray, rg: RouteGraph | None
 
 def _containing_all(wset: WorkspaceSet, pts, active: np.ndarray, rg: RouteGraph
                     ) -> list[tuple[int, ...]]:
-    """``_containing`` of each pose of ``pts`` (a few (6,) or (3,) arrays): below
-    ``_BALLS_FROM`` boxes one ``wset.contains`` call for all of them (its rows are the same
-    numbers as one call per point), else one ball-filtered test per point."""
+    """``_containing`` of each pose of ``pts`` (a few (6,) or (3,) arrays), in one compiled
+    call (``emit_kernel.containing``, the same test as ``wset.contains`` on the set's packed
+    boxes, cached on ``rg``) once the kernel is loaded; else below ``_BALLS_FROM`` boxes one
+    ``wset.contains`` call for all of them (its rows are the same numbers as one call per
+    point), and one ball-filtered test per point above."""
+    numbers = wset.numbers
+    if emit_kernel.loaded():
+        boxes = rg._once("packed_boxes", lambda: legality_kernel.pack_boxes(
+            wset.origins, wset.rotations, wset.dims, wset.surface_eps))
+        idx, cnt = emit_kernel.containing(np.array([p[:3] for p in pts], dtype=float), boxes,
+                                          active)
+        return [tuple(numbers[j] for j in row[:c]) for row, c in zip(idx.tolist(), cnt)]
     if len(wset) >= _BALLS_FROM:
         return [_containing(wset, p, active, rg) for p in pts]
     rows, cols = np.nonzero(wset.contains(np.array([p[:3] for p in pts], dtype=float)) & active)
-    numbers = wset.numbers
     out: list[list[int]] = [[] for _ in pts]
     for i, j in zip(rows.tolist(), cols.tolist()):
         out[i].append(int(numbers[j]))
@@ -644,27 +653,30 @@ def _label(G: nx.DiGraph, path: list) -> tuple[list, tuple[int, ...]]:
 
 def _label_edges(G, path: list) -> tuple[list, tuple[int, ...]]:
     if isinstance(G, QueryGraph):  # (kind, workspaces) without building attribute dicts
-        edges = list(zip(path, path[1:], G.path_kind_ws(path)))
+        kws = G.path_kind_ws(path)
     else:
-        edges = [(u, v, (d["kind"], d["workspaces"]))
-                 for u, v, d in ((u, v, G.edges[u, v]) for u, v in zip(path, path[1:]))]
-    segs, prev = [], None
-    for i, (u, v, (kind, cands)) in enumerate(edges):
+        kws = [(d["kind"], d["workspaces"])
+               for d in (G.edges[u, v] for u, v in zip(path, path[1:]))]
+    segs, prev, last = [], None, len(kws) - 1
+    for i, (kind, cands) in enumerate(kws):
         if kind == "transfer":
             src, dst = cands
-            segs.append(("transfer", (src, dst), u, v))
+            segs.append(("transfer", (src, dst), path[i], path[i + 1]))
             prev = dst
             continue
         if prev in cands:
             lab = prev
         else:
-            nxt = set()
-            if i + 1 < len(edges):
-                kn, wn = edges[i + 1][2]
-                nxt = {wn[0]} if kn == "transfer" else set(wn)
-            common = [w for w in cands if w in nxt]
-            lab = common[0] if common else cands[0]
-        segs.append(("inside", (lab,), u, v))
+            # The first candidate the next edge also allows (a transfer: its source), else
+            # the first candidate.
+            lab = cands[0]
+            if i < last:
+                kn, wn = kws[i + 1]
+                for w in cands:
+                    if (w == wn[0]) if kn == "transfer" else (w in wn):
+                        lab = w
+                        break
+        segs.append(("inside", (lab,), path[i], path[i + 1]))
         prev = lab
     return segs, _sequence(G, path, segs)
 
@@ -1615,85 +1627,82 @@ def _emit(rg: RouteGraph, G: QueryGraph, sol: _Solved, start: np.ndarray, goal: 
           options: RouteOptions, robot: str, origins: bool = True):
     """A solved path -> (verified Route, origins, corners) as ``_realise`` returns them.
     ``origins`` False: origins is None (only a ``leg_check`` veto reads them; the graph
-    look-ups per move cost more than the rest of the move list)."""
+    look-ups per move cost more than the rest of the move list).
+
+    The poses, the moves and the collinear merge are one compiled call
+    (``emit_kernel.emit_moves``); every emitted move is then re-checked by
+    ``legality.straight_verdicts``, the checker's own test, in one call."""
     wset = rg.wset
     path, segs, orig, P, free = sol.chain
-    refined, notes, seq, graph_len = sol.solved, list(sol.notes), sol.seq, sol.graph_len
-    corners = {path[k]: P[k].copy() for k in np.flatnonzero(free)} if refined else {}
-    # Poses, rounded as the program writes them (the start stays exact: the robot is there).
-    if options.orientation == "keep" and len(P) > 1:
-        # Every pose keeps the start's orientation: round it once, and the positions (rows
-        # P[1:], the last one the goal's) in one call — the same numbers as rounding the
-        # stacked poses (np.round is elementwise), without building them.
-        xyz = P[1:].copy()
-        xyz[-1] = goal[:3]
-        xyz = np.round(xyz, DECIMALS)
-        ypr0 = tuple((np.round(start[3:], DECIMALS) + 0.0).tolist())
-        emitted = [tuple(start.tolist())] + [tuple(r) + ypr0 for r in (xyz + 0.0).tolist()]
+    refined, seq, graph_len = sol.solved, sol.seq, sol.graph_len
+    # (plain lists: a corner's (x, y, z) is all ``_alternate`` reads of it)
+    corners = {path[k]: x for k, x, f in zip(range(len(path)), P.tolist(), free.tolist())
+               if f} if refined else {}
+    # Orientations: the start's on every corner ("keep"), else per corner (the kernel writes
+    # the poses and rounds all but the start's: the robot is there).
+    if options.orientation == "keep" or len(P) < 2:
+        ypr = start[None, 3:]
     else:
         ypr = _orientations(options, wset.convention, start, goal, P)
-        poses = np.hstack([P, ypr])
-        poses[-1, :3] = goal[:3]
-        poses[-1, 3:] = goal[3:] if options.orientation == "interpolate" else start[3:]
-        poses[0] = start
-        # (as _fmt_pose, for every pose in one call)
-        emitted = [tuple(float(x) for x in start)] + \
-            list(map(tuple, (np.round(poses[1:], DECIMALS) + 0.0).tolist()))
-    # Moves, with kinds; drop moves that do not move at all.
-    moves, origin = [], []
-    for k, (kind, ws, u, v) in enumerate(segs):
-        if kind == "inside" and k + 1 < len(segs) and segs[k + 1][0] == "inside" \
-                and segs[k + 1][1][0] != ws[0]:
-            kind, ws = "crossing", (ws[0], segs[k + 1][1][0])
-        moves.append([kind, ws, emitted[k], emitted[k + 1]])
+        ypr[-1] = goal[3:]
+    seg = np.array([x for kind, ws, _, _ in segs for x in (_SEG_KIND[kind], ws[0], ws[-1])],
+                   dtype=np.int64).reshape(-1, 3)
+    active = rg.active
+
+    def legal(p0, p1):  # the merge's test: the straight move through the intersection
+        return bool(legality.straight_verdicts(wset, p0[None], p1[None], active).legal[0])
+
+    E, mv, used = emit_kernel.emit_moves(P, start, goal, ypr, seg, legal, *_positions(rg),
+                                         len(wset))
+    emitted = list(map(tuple, E.tolist()))
+    rows = mv.tolist()
+    out = tuple(make_move(_MOVE_KIND[c], (w0,) if c == emit_kernel.INSIDE else (w0, w1),
+                          emitted[i0], emitted[i1])
+                for c, w0, w1, i0, i1 in rows)
+    origin = None
+    if origins:
         # A veto hides the move's own graph edge when the graph has it, else the edges of the
-        # searched path that the repair replaced by this move.
-        if origins:
-            origin.append([(u, v)] if G.has_edge(u, v) else list(orig[k]))
-    # Merge a crossing move with the following inside move when the corner is collinear.
-    i = 0
-    while i + 1 < len(moves):
-        a, b = moves[i], moves[i + 1]
-        if a[0] == "crossing" and b[0] == "inside" and b[1] == (a[1][1],):
-            # (plain floats: the corners are 3-tuples, numpy cost more than the arithmetic)
-            p0, p1, p2 = a[2][:3], a[3][:3], b[3][:3]
-            dvec = [p2[c] - p0[c] for c in range(3)]
-            L = math.hypot(*dvec)
-            if L > 0:
-                t = sum((p1[c] - p0[c]) * dvec[c] for c in range(3)) / L**2
-                t = min(max(t, 0.0), 1.0)
-                off = math.hypot(*(p0[c] + t * dvec[c] - p1[c] for c in range(3)))
-                if off <= 1e-3 and bool(legality.straight_verdicts(
-                        wset, np.array(p0)[None], np.array(p2)[None], rg.active).legal[0]):
-                    moves[i] = ["crossing", a[1], a[2], b[3]]
-                    del moves[i + 1]
-                    if origins:
-                        origin[i] = origin[i] + origin[i + 1]
-                        del origin[i + 1]
-                    continue
-        i += 1
-    keep = [j for j, m in enumerate(moves) if m[2] != m[3]]
-    moves = [moves[j] for j in keep]
-    origin = [origin[j] for j in keep] if origins else None
-    out = tuple(Move(kind, tuple(map(int, ws)), s, e) for kind, ws, s, e in moves)
+        # searched path that the repair replaced by this move (a merged move: both moves').
+        origin = [[e for k in range(i0, i1)
+                   for e in ([(segs[k][2], segs[k][3])] if G.has_edge(segs[k][2], segs[k][3])
+                             else orig[k])]
+                  for _, _, _, i0, i1 in rows]
     if out:
-        p0 = np.array([m[2][:3] for m in moves])
-        p1 = np.array([m[3][:3] for m in moves])
-        # Only the route's own workspaces active: legal then means legal with more active
-        # (inside a subset of the union, a link among fewer links) — a sufficient check that
-        # keeps the link scan small on large sets.
-        used = {w for m in out for w in m.workspaces}
-        verdict = legality.straight_verdicts(wset, p0, p1, sorted(used))
-        if not verdict.legal.all():
-            j = int(np.flatnonzero(~verdict.legal)[0])
+        # Only the route's own workspaces (``used``, and active) active: legal then means legal
+        # with more active (inside a subset of the union, a link among fewer links) — a
+        # sufficient check that keeps the link scan small on large sets. The end points are
+        # those of the emitted moves (rows of E), so what is checked is what is written.
+        kinds = legality.straight_verdicts(wset, E[mv[:, 3], :3], E[mv[:, 4], :3],
+                                           used & rg.active).kind.tolist()
+        if legality.KIND_REFUSED in kinds:
+            j = kinds.index(legality.KIND_REFUSED)
             raise RouteInternalError(f"the router built an illegal move {j + 1} ({out[j].kind} "
                                      f"{out[j].workspaces}: {out[j].start} -> {out[j].end}); "
                                      "this is a bug, the route was not emitted")
-    length = float(sum(m.length for m in out))
+    xyz = E[:, :3].tolist()
+    length = float(sum(math.dist(xyz[i0], xyz[i1]) for _, _, _, i0, i1 in rows))
     end = emitted[-1] if len(emitted) > 1 else _fmt_pose(start)  # (one corner: the start)
-    route = Route(out, seq, length, robot, emitted[0],
-                  end, refined, graph_len, tuple(notes), tuple(path))
+    route = make_route(out, seq, length, robot, emitted[0], end, refined, graph_len,
+                       tuple(sol.notes), tuple(path))
     return route, origin, corners
+
+
+def _positions(rg: RouteGraph) -> tuple[np.ndarray, int]:
+    """(table int64, lo): the position in the set of workspace number w is table[w - lo]
+    (-1: no such workspace), for ``emit_kernel``; once per graph."""
+    def make():
+        nums = np.array(rg.wset.numbers, dtype=np.int64)
+        lo = int(nums.min()) if len(nums) else 0
+        out = np.full(int(nums.max()) - lo + 1 if len(nums) else 1, -1, dtype=np.int64)
+        out[nums - lo] = np.arange(len(nums))
+        return out, lo
+    return rg._once("positions", make)
+
+
+#: Segment kinds as ``emit_kernel`` codes, and its move kinds by code.
+_SEG_KIND = {"inside": emit_kernel.INSIDE, "transfer": emit_kernel.TRANSFER}
+_MOVE_KIND = {emit_kernel.INSIDE: "inside", emit_kernel.TRANSFER: "transfer",
+              emit_kernel.CROSSING: "crossing"}
 
 
 def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions(),
@@ -1712,9 +1721,9 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
     rg = route_graph(wset, options)
     if not rg.active.any():
         raise NoRoute("no workspace is active")
-    rounded = np.round(goal, DECIMALS) + 0.0  # what the program will write
+    rounded = goal.round(DECIMALS) + 0.0  # what the program will write (as np.round)
     same = rounded[:3].tolist() == goal[:3].tolist()
-    # Start, goal and rounded goal in one containment test (one numpy pass instead of three).
+    # Start, goal and rounded goal in one containment test (``_containing_all``: one call).
     start_ws, exact_goal_ws, *rest = _containing_all(
         wset, (start, goal) if same else (start, goal, rounded), rg.active, rg)
     if not start_ws:
@@ -1871,9 +1880,12 @@ def _alternate(rg: RouteGraph, q: QueryGraph, found, vetoed, start, goal,
     for _ in range(MAX_ALTERNATIONS):
         if not corners:
             break
-        for node, x in corners.items():
-            q.move(node, x, inside_shrunk(rg.wset, x, q.A.node_ws[q.id(node)], rg.inset,
-                                          _box_lists(rg)))
+        # (each corner keeps the workspaces whose shrunk boxes still hold it: one call)
+        node_ws = q.A.node_ws
+        kept = inside_shrunk_many(rg.wset, corners.values(),
+                                  [node_ws[q.id(node)] for node in corners], rg.inset)
+        for node, x, ws in zip(corners, corners.values(), kept):
+            q.move(node, x, ws)
         try:
             new_path = q.search(vetoed)
         except nx.NetworkXNoPath:  # pragma: no cover - the old path is still in the graph
