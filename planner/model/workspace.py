@@ -19,6 +19,7 @@ from typing import Iterator, Literal
 import numpy as np
 
 from planner.model import geometry as geo
+from planner.model import pairs_kernel
 
 __all__ = ["LinkPoint", "Workspace", "WorkspaceSet", "Link", "MAX_WORKSPACES"]
 
@@ -261,29 +262,57 @@ class WorkspaceSet:
         m = len(self)
         none = np.zeros(0, dtype=np.int64)
         ia = ib = none
-        if m >= 2:
+        compiled = m >= 2 and pairs_kernel.worth_it(m)
+        if compiled:
+            ia, ib = self._compiled_pairs()
+        elif m >= 2:
             ia, ib = geo.aabb_overlap_pairs(*geo.boxes_aabb(self.origins, self.rotations,
                                                             self.dims))
         if not len(ia):
             out = (none, none.copy())
+        elif compiled:
+            out = self._by_numbers(ia, ib)
         else:
-            # The exact test in blocks: its temporaries are ~1 kB per candidate pair, so a dense
-            # set raised far past 16 workspaces (--max-workspaces) once needed gigabytes at once.
-            block = 8192
-            hit = np.concatenate([
-                geo.boxes_intersect(self.origins[ia[k:k + block]], self.rotations[ia[k:k + block]],
-                                    self.dims[ia[k:k + block]], self.origins[ib[k:k + block]],
-                                    self.rotations[ib[k:k + block]], self.dims[ib[k:k + block]])
-                for k in range(0, len(ia), block)])
-            nums = np.array(self.numbers)
-            ia, ib = ia[hit], ib[hit]
-            swap = nums[ia] > nums[ib]
-            pa, pb = np.where(swap, ib, ia), np.where(swap, ia, ib)
-            order = np.lexsort((nums[pb], nums[pa]))
-            out = (pa[order].astype(np.int64), pb[order].astype(np.int64))
+            hit = self._intersect_blocks(ia, ib)
+            out = self._by_numbers(ia[hit], ib[hit])
         for a in out:
             a.flags.writeable = False
         return out
+
+    def _compiled_pairs(self) -> tuple[np.ndarray, np.ndarray]:
+        """The intersecting pairs (positions, unordered) by ``pairs_kernel``: the same pairs as
+        the numpy path (that module's docstring); its undecided pairs go to ``boxes_intersect``."""
+        o, R, d = self.origins, self.rotations, self.dims
+        lo, hi = geo.boxes_aabb(o, R, d)
+        if len(self) <= pairs_kernel.SMALL_SET:
+            ia, ib, verdict = pairs_kernel.small_set_pairs(o, R, d, lo, hi)
+        else:
+            ia, ib = geo.aabb_overlap_pairs(lo, hi)
+            verdict = pairs_kernel.pair_verdicts(o, R, d, ia, ib)
+        hit = verdict == 1
+        ask = np.flatnonzero(verdict == 2)
+        if len(ask):
+            hit[ask] = self._intersect_blocks(ia[ask], ib[ask])
+        return ia[hit], ib[hit]
+
+    def _intersect_blocks(self, ia: np.ndarray, ib: np.ndarray) -> np.ndarray:
+        """``geo.boxes_intersect`` of the pairs of positions ia, ib (k,), bool (k,)."""
+        # In blocks: its temporaries are ~1 kB per candidate pair, so a dense set raised far
+        # past 16 workspaces (--max-workspaces) once needed gigabytes at once.
+        block = 8192
+        o, R, d = self.origins, self.rotations, self.dims
+        return np.concatenate([
+            geo.boxes_intersect(o[ia[k:k + block]], R[ia[k:k + block]], d[ia[k:k + block]],
+                                o[ib[k:k + block]], R[ib[k:k + block]], d[ib[k:k + block]])
+            for k in range(0, len(ia), block)])
+
+    def _by_numbers(self, ia: np.ndarray, ib: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pairs of positions as (smaller number first), sorted by (number, number); int64."""
+        nums = np.array(self.numbers)
+        swap = nums[ia] > nums[ib]
+        pa, pb = np.where(swap, ib, ia), np.where(swap, ia, ib)
+        order = np.lexsort((nums[pb], nums[pa]))
+        return pa[order].astype(np.int64), pb[order].astype(np.int64)
 
     def with_workspace(self, ws: Workspace) -> "WorkspaceSet":
         """A new set with ``ws`` replacing the workspace of the same number (or added)."""

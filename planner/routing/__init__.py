@@ -7,18 +7,22 @@ __all__ = ["warm"]
 
 def warm() -> bool:
     """Load (or compile, once after an install) every compiled kernel a route query uses: the
-    search (``fastsearch``), the legality re-check of emitted moves (``rules.legality_kernel``)
-    and the corner solver (``chain_socp``, which loads on the first solve anyway). For
+    search (``fastsearch``), the legality re-check of emitted moves (``rules.legality_kernel``),
+    the graph build (``model.pairs_kernel``, ``build_kernel``) and the corner solver
+    (``chain_socp``, which loads on the first solve anyway). For
     long-running processes (benchmarks, batch workers) that answer many queries: the search
     and legality kernels are otherwise loaded only by a call large enough to pay numba's
     start-up, so small queries would run the interpreted or numpy versions (same answers,
     slower). Also imports what the local repair needs (scipy.optimize). True if all
-    three kernels loaded."""
+    the kernels loaded."""
     import scipy.optimize  # noqa: F401 - the repair's dual test (nnls): ~0.2 s to import once
 
-    from planner.routing import chain_socp, fastsearch
+    from planner.model import pairs_kernel
+    from planner.routing import build_kernel, chain_socp, fastsearch
     from planner.rules import legality_kernel
 
     ok = fastsearch.warm()
     ok = legality_kernel.warm() and ok
+    # The graph build's geometry (a fresh set's intersecting pairs, crossing points, memberships).
+    ok = pairs_kernel.warm() and build_kernel.warm() and ok
     return chain_socp.warm() and ok

@@ -78,7 +78,7 @@ from graphs import search as gsearch
 
 from planner.model import geometry as geo
 from planner.rules import legality
-from planner.routing import fastsearch
+from planner.routing import build_kernel, fastsearch
 from planner.routing.crossing import shortest_polyline
 from planner.model.errors import Code, WspcError
 from planner.routing.query import LazyRows, QueryGraph, inside_shrunk
@@ -359,6 +359,9 @@ def _memberships(n: int, own_rows, own_ws, rows, ws):
 
 def _build_route_graph(wset: WorkspaceSet, active: np.ndarray, inset: float) -> RouteGraph:
     nums = np.array(wset.numbers)
+    # The compiled geometry once loaded (or for a set that pays numba's start-up); the numpy
+    # functions above are its reference and give the same graph (test_build_kernel.py).
+    compiled = build_kernel.worth_it(len(wset))
     src_p, dst_p, ex_w, en_w = legality._all_link_arrays(wset)
     on = active[src_p] & active[dst_p] if len(src_p) else np.zeros(0, dtype=bool)
     ls, ld = src_p[on], dst_p[on]
@@ -368,13 +371,22 @@ def _build_route_graph(wset: WorkspaceSet, active: np.ndarray, inset: float) -> 
     # Each node's own workspaces (its box; both boxes of a crossing), as (row, number) pairs.
     own_r = [np.arange(2 * len(ls), dtype=np.int64)]
     own_w = [np.stack([nums[ls], nums[ld]], axis=1).reshape(-1)]
-    pts = [np.stack([_nudge_many(wset, ls, ex_w[on], inset),
-                     _nudge_many(wset, ld, en_w[on], inset)], axis=1).reshape(-1, 3)]
+    if compiled:
+        o, R, d = wset.origins, wset.rotations, wset.dims
+        pts = [np.stack([build_kernel.nudge(o, R, d, ls, ex_w[on], inset),
+                         build_kernel.nudge(o, R, d, ld, en_w[on], inset)],
+                        axis=1).reshape(-1, 3)]
+    else:
+        pts = [np.stack([_nudge_many(wset, ls, ex_w[on], inset),
+                         _nudge_many(wset, ld, en_w[on], inset)], axis=1).reshape(-1, 3)]
     # One crossing point per intersecting pair of active boxes whose shrunk boxes meet.
     pa, pb = wset.intersecting_positions
     both = active[pa] & active[pb]
     pa, pb = pa[both], pb[both]
-    xs, ok = _intersection_points(wset, pa, pb, inset)
+    if compiled:
+        xs, ok = build_kernel.crossing_points(o, R, d, pa, pb, inset)
+    else:
+        xs, ok = _intersection_points(wset, pa, pb, inset)
     ga, gb = nums[pa[ok]], nums[pb[ok]]
     names += [f"x:{a}&{b}" for a, b in zip(ga.tolist(), gb.tolist())]
     kinds += ["crossing"] * len(ga)
@@ -384,9 +396,20 @@ def _build_route_graph(wset: WorkspaceSet, active: np.ndarray, inset: float) -> 
     pts.append(xs[ok].reshape(-1, 3))
     P = np.concatenate(pts).reshape(-1, 3)
     anchor = np.concatenate([np.stack([ls, ld], axis=1).reshape(-1), pa[ok]])
-    rows, cols = _in_shrunk_pairs(wset, P, anchor, inset, pa, pb)
-    node_ws, counts, flat_ws = _memberships(len(names), np.concatenate(own_r),
-                                            np.concatenate(own_w), rows, nums[cols])
+    if compiled:
+        # Own numbers as (n, 2) rows: one for an exit/entry (its box), two for a crossing.
+        own = np.concatenate([np.repeat(own_w[0][:, None], 2, axis=1),
+                              own_w[1].reshape(-1, 2)]).reshape(-1, 2)
+        n_own = np.r_[np.ones(first, dtype=np.int64), np.full(len(ga), 2, dtype=np.int64)]
+        counts, flat_ws = build_kernel.memberships(o, R, d, nums, pa, pb, P, anchor, own,
+                                                   n_own, inset)
+        bounds = np.r_[0, np.cumsum(counts)].tolist()
+        wl = flat_ws.tolist()
+        node_ws = [tuple(wl[a:b]) for a, b in zip(bounds[:-1], bounds[1:])]
+    else:
+        rows, cols = _in_shrunk_pairs(wset, P, anchor, inset, pa, pb)
+        node_ws, counts, flat_ws = _memberships(len(names), np.concatenate(own_r),
+                                                np.concatenate(own_w), rows, nums[cols])
     k = np.arange(len(ls))
     transfers = list(zip((2 * k).tolist(), (2 * k + 1).tolist(),
                          zip(nums[ls].tolist(), nums[ld].tolist())))

@@ -1,0 +1,178 @@
+"""The intersecting pairs of a set's boxes in compiled code (numba, ``planner.model.jit``).
+
+``WorkspaceSet.intersecting_positions`` = the pairs whose world bounding boxes overlap (closed)
+and that ``geometry.boxes_intersect`` (the separating-axis test) says intersect. Here, one
+kernel runs both tests pair by pair, without the ~1 kB of numpy temporaries per pair:
+
+* the bounding boxes are ``geometry.boxes_aabb``'s (computed by numpy and passed in, so the
+  overlap test compares the same numbers); small sets test every pair i < j, large ones the
+  k-d tree's candidates (``geometry.aabb_overlap_pairs``);
+* the separating-axis test is ``boxes_intersect``'s, in box A's frame, but it decides a pair
+  only when every axis is far from every threshold of that test: a margin beyond twice its
+  rounding band, an axis norm outside [0.4e-9, 2.1e-9] (its "not an axis" and "near the
+  threshold" limits are 1e-9, 0.5e-9 and 2e-9). Its rounding differs from numpy's by ~1e-16 of
+  the coordinates, far inside those bands, so a decided pair gets ``boxes_intersect``'s answer;
+  every other pair (touching faces, parallel-edge axes at the threshold) is answered by
+  ``boxes_intersect`` itself. The pairs are therefore the numpy path's, exactly
+  (tests/routing/test_build_kernel.py compares them on random, touching and peer sets).
+
+numba is loaded only when asked (``warm``) or when a set is large enough to pay its start-up
+(``MIN_BOXES_TO_LOAD``), so a one-off CLI call on a small cell keeps the numpy path.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from planner.model import jit
+
+__all__ = ["MIN_BOXES_TO_LOAD", "SMALL_SET", "loaded", "pair_verdicts", "small_set_pairs",
+           "warm", "worth_it"]
+
+_KERNEL = None
+
+#: Sets of at most this many boxes test every pair's bounding boxes in the kernel (m^2 / 2
+#: comparisons, ~30 us at 256); larger sets ask the k-d tree for candidates first.
+SMALL_SET = 256
+
+#: Boxes from which a fresh process loads numba for the pairs (its start-up, ~0.5–1 s, is more
+#: than the numpy pairs cost below this: ~0.1 s at 10,000 sparse boxes).
+MIN_BOXES_TO_LOAD = 50_000
+
+
+def _sat_verdict(oa, Ra, da, ob, Rb, db, eps):
+    """0: separated, 1: intersecting, 2: too close to a threshold of ``boxes_intersect`` to
+    decide here. One pair: o (3,), R (3, 3), d (3,) mm; eps mm."""
+    ha0, ha1, ha2 = da[0] / 2.0, da[1] / 2.0, da[2] / 2.0
+    hb0, hb1, hb2 = db[0] / 2.0, db[1] / 2.0, db[2] / 2.0
+    w = np.empty(3)
+    for i in range(3):
+        w[i] = (ob[i] + (Rb[i, 0] * hb0 + Rb[i, 1] * hb1 + Rb[i, 2] * hb2)
+                - oa[i] - (Ra[i, 0] * ha0 + Ra[i, 1] * ha1 + Ra[i, 2] * ha2))
+    C = np.empty((3, 3))  # column j: B's axis j in A's frame
+    t = np.empty(3)       # centre offset in A's frame
+    for i in range(3):
+        t[i] = Ra[0, i] * w[0] + Ra[1, i] * w[1] + Ra[2, i] * w[2]
+        for j in range(3):
+            C[i, j] = Ra[0, i] * Rb[0, j] + Ra[1, i] * Rb[1, j] + Ra[2, i] * Rb[2, j]
+    scale = (abs(t[0]) + abs(t[1]) + abs(t[2]) + ha0 + ha1 + ha2 + hb0 + hb1 + hb2
+             + abs(eps) + 1.0)
+    L = np.empty(3)
+    unsure = False
+    for a in range(15):
+        if a < 3:
+            L[0] = 1.0 if a == 0 else 0.0
+            L[1] = 1.0 if a == 1 else 0.0
+            L[2] = 1.0 if a == 2 else 0.0
+        elif a < 6:
+            L[0], L[1], L[2] = C[0, a - 3], C[1, a - 3], C[2, a - 3]
+        else:
+            j = (a - 6) % 3
+            i = (a - 6) // 3
+            c0, c1, c2 = C[0, j], C[1, j], C[2, j]
+            if i == 0:
+                L[0], L[1], L[2] = 0.0, -c2, c1
+            elif i == 1:
+                L[0], L[1], L[2] = c2, 0.0, -c0
+            else:
+                L[0], L[1], L[2] = -c1, c0, 0.0
+        norm = math.sqrt(L[0] * L[0] + L[1] * L[1] + L[2] * L[2])
+        if norm < 0.4e-9:
+            continue  # not an axis for numpy either (parallel edges)
+        if norm <= 2.1e-9:
+            unsure = True  # numpy's validity / near-threshold limits: let numpy decide
+            continue
+        l0, l1, l2 = L[0] / norm, L[1] / norm, L[2] / norm
+        ra = abs(l0) * ha0 + abs(l1) * ha1 + abs(l2) * ha2
+        rb = (abs(l0 * C[0, 0] + l1 * C[1, 0] + l2 * C[2, 0]) * hb0
+              + abs(l0 * C[0, 1] + l1 * C[1, 1] + l2 * C[2, 1]) * hb1
+              + abs(l0 * C[0, 2] + l1 * C[1, 2] + l2 * C[2, 2]) * hb2)
+        margin = abs(l0 * t[0] + l1 * t[1] + l2 * t[2]) - (ra + rb + 2.0 * eps)
+        band = 2e-9 * scale * (1.0 + 1e-6 / norm)  # twice numpy's band
+        if margin > band:
+            return 0  # numpy's "clearly separated" holds on this axis too
+        if margin >= -band:
+            unsure = True
+    return 2 if unsure else 1
+
+
+def _verdicts(o, R, d, ia, ib, eps, out):
+    """out[k] = ``_sat_verdict`` of pair (ia[k], ib[k]) (positions)."""
+    for k in range(ia.shape[0]):
+        a, b = ia[k], ib[k]
+        out[k] = _sat_verdict(o[a], R[a], d[a], o[b], R[b], d[b], eps)
+    return True
+
+
+def _small_pairs(o, R, d, lo, hi, eps, ia, ib, verdict):
+    """Every pair i < j whose bounding boxes overlap (closed, as ``aabb_overlap_pairs``) and
+    whose verdict is not 0, in (i, j) order, into ia, ib, verdict (room for m (m - 1) / 2).
+    Returns how many."""
+    m = lo.shape[0]
+    n = 0
+    for i in range(m):
+        for j in range(i + 1, m):
+            if (lo[j, 0] <= hi[i, 0] + 2.0 * eps and lo[i, 0] <= hi[j, 0] + 2.0 * eps
+                    and lo[j, 1] <= hi[i, 1] + 2.0 * eps and lo[i, 1] <= hi[j, 1] + 2.0 * eps
+                    and lo[j, 2] <= hi[i, 2] + 2.0 * eps and lo[i, 2] <= hi[j, 2] + 2.0 * eps):
+                v = _sat_verdict(o[i], R[i], d[i], o[j], R[j], d[j], eps)
+                if v != 0:
+                    ia[n], ib[n], verdict[n] = i, j, v
+                    n += 1
+    return n
+
+
+def _build():
+    global _KERNEL
+    if _KERNEL is None and jit.compile_globals(globals(), ("_sat_verdict", "_verdicts",
+                                                           "_small_pairs")):
+        # Two tiny calls load the cached machine code (or compile it once after an install).
+        o, R, d = np.zeros((2, 3)), np.stack([np.eye(3)] * 2), np.ones((2, 3))
+        small_set_pairs(o, R, d, o, d)
+        pair_verdicts(o, R, d, np.zeros(1, np.int64), np.ones(1, np.int64))
+        _KERNEL = _verdicts
+    return _KERNEL
+
+
+def loaded() -> bool:
+    """Is the kernel loaded in this process (no import, no compile)?"""
+    return _KERNEL is not None
+
+
+def worth_it(m: int) -> bool:
+    """Use the kernel for a set of m boxes? When loaded, or when m pays for loading it."""
+    if _KERNEL is not None:
+        return True
+    return m >= MIN_BOXES_TO_LOAD and _build() is not None
+
+
+def warm() -> bool:
+    """Load (or compile, once after an install) the kernel now; True if available."""
+    return _build() is not None
+
+
+def _contiguous(*arrays):
+    return tuple(np.ascontiguousarray(a, dtype=np.float64) for a in arrays)
+
+
+def pair_verdicts(o, R, d, ia, ib, eps: float = 0.0) -> np.ndarray:
+    """int8 (k,): 0 separated, 1 intersecting, 2 undecided (ask ``boxes_intersect``) for the
+    pairs of positions ia, ib (k,) of boxes o (m, 3), R (m, 3, 3), d (m, 3) mm."""
+    o, R, d = _contiguous(o, R, d)
+    out = np.empty(len(ia), dtype=np.int8)
+    _verdicts(o, R, d, np.ascontiguousarray(ia, dtype=np.int64),
+              np.ascontiguousarray(ib, dtype=np.int64), float(eps), out)
+    return out
+
+
+def small_set_pairs(o, R, d, lo, hi, eps: float = 0.0):
+    """(ia, ib, verdict (int8, 1 or 2)) of every pair i < j, sorted, whose bounding boxes
+    lo, hi (m, 3) overlap and which is not clearly separated; positions int64."""
+    o, R, d, lo, hi = _contiguous(o, R, d, lo, hi)
+    m = len(o)
+    cap = m * (m - 1) // 2
+    ia, ib = np.empty(cap, dtype=np.int64), np.empty(cap, dtype=np.int64)
+    verdict = np.empty(cap, dtype=np.int8)
+    n = _small_pairs(o, R, d, lo, hi, float(eps), ia, ib, verdict)
+    return ia[:n], ib[:n], verdict[:n]
