@@ -31,8 +31,8 @@ import numpy as np
 
 from planner.model import jit
 
-__all__ = ["MIN_BOXES_TO_LOAD", "crossing_points", "loaded", "memberships", "nudge", "warm",
-           "worth_it"]
+__all__ = ["MIN_BOXES_TO_LOAD", "crossing_points", "loaded", "memberships", "nudge", "reach_csr",
+           "warm", "worth_it"]
 
 _KERNEL = None
 #: LLVM's fused multiply-add, set by ``_build`` before the loops compile (``_fma_intrinsic``)
@@ -242,6 +242,43 @@ def _memberships(o, R, d, nums, pa, pb, P, anchor, own, n_own, inset, counts, fl
     return used
 
 
+def _reach_csr(src, dst, m, indptr, indices, data):
+    """The CSR arrays of the (m, m) matrix with a 1 per (src[k], dst[k]), repeats summed,
+    columns sorted per row: what scipy's COO -> CSR conversion gives. indptr (m + 1,),
+    indices and data (>= k,) are written; returns the number of stored entries."""
+    k = src.shape[0]
+    start = np.zeros(m + 1, dtype=np.int64)
+    for e in range(k):
+        start[src[e] + 1] += 1
+    for i in range(m):
+        start[i + 1] += start[i]
+    fill = start[:m].copy()
+    col = np.empty(max(k, 1), dtype=np.int64)
+    for e in range(k):  # counting sort by row
+        col[fill[src[e]]] = dst[e]
+        fill[src[e]] += 1
+    nnz = 0
+    indptr[0] = 0
+    for i in range(m):
+        a, b = start[i], start[i + 1]
+        for p in range(a + 1, b):  # insertion sort of the row's columns (a few)
+            w = col[p]
+            q = p - 1
+            while q >= a and col[q] > w:
+                col[q + 1] = col[q]
+                q -= 1
+            col[q + 1] = w
+        for p in range(a, b):
+            if p > a and col[p] == col[p - 1]:
+                data[nnz - 1] += 1
+            else:
+                indices[nnz] = col[p]
+                data[nnz] = 1
+                nnz += 1
+        indptr[i + 1] = nnz
+    return nnz
+
+
 def _fma_intrinsic(numba) -> dict:
     """LLVM's fused multiply-add (one rounding: what BLAS's kernels do in a dot product), as
     the ``_fma`` the loops call (the same intrinsic as ``planner.robot.collision_kernel``'s)."""
@@ -262,7 +299,8 @@ def _build():
     global _KERNEL
     if _KERNEL is None and jit.compile_globals(
             globals(), ("_local_row", "_world_row", "_shrunk", "_slab", "_inside", "_nudge_rows",
-                        "_clipped", "_crossing_points", "_memberships"), prepare=_fma_intrinsic):
+                        "_clipped", "_crossing_points", "_memberships", "_reach_csr"),
+            prepare=_fma_intrinsic):
         # Tiny calls load the cached machine code (or compile it once after an install).
         o, R, d = np.zeros((2, 3)), np.stack([np.eye(3)] * 2), np.ones((2, 3))
         one, zero = np.ones(1, np.int64), np.zeros(1, np.int64)
@@ -270,6 +308,7 @@ def _build():
         crossing_points(o, R, d, zero, one, 0.01)
         memberships(o, R, d, np.arange(2), zero, one, o[:1], zero, np.zeros((1, 2), np.int64),
                     one, 0.01)
+        reach_csr(zero, one, 2)
         _KERNEL = _crossing_points
     return _KERNEL
 
@@ -331,3 +370,16 @@ def memberships(o, R, d, nums, pa, pb, P, anchor, own, n_own, inset: float):
     used = _memberships(_f64(o), _f64(R), _f64(d), _i64(nums), pa, pb, _f64(P), anchor,
                         _i64(own), _i64(n_own), float(inset), counts, flat)
     return counts, flat[:used]
+
+
+def reach_csr(src, dst, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(data int8, indices, indptr) of the (m, m) matrix with a 1 per pair of positions
+    (src[k], dst[k]) (int (k,)), repeats summed, as ``scipy.sparse.csr_matrix((ones, (src,
+    dst)))`` stores it (its index dtype: int32 while it fits)."""
+    src, dst = _i64(src), _i64(dst)
+    k = len(src)
+    indptr = np.empty(m + 1, dtype=np.int64)
+    indices, data = np.empty(max(k, 1), dtype=np.int64), np.empty(max(k, 1), dtype=np.int8)
+    nnz = _reach_csr(src, dst, m, indptr, indices, data)
+    idx = np.int32 if max(m, k) < 2**31 - 1 else np.int64
+    return data[:nnz], indices[:nnz].astype(idx), indptr.astype(idx)

@@ -415,9 +415,11 @@ def _build_route_graph(wset: WorkspaceSet, active: np.ndarray, inset: float) -> 
                          zip(nums[ls].tolist(), nums[ld].tolist())))
     A = garrays.point_arrays(names, P, node_ws, kinds, transfers, flat=(counts, flat_ws))
     # The workspace graph (links + intersections both ways) as a sparse matrix over positions.
-    src, dst = np.concatenate([ls, pa, pb]), np.concatenate([ld, pb, pa])
-    m = len(wset)
-    W = sp.csr_matrix((np.ones(len(src), dtype=np.int8), (src, dst)), shape=(m, m))
+    src, dst, m = np.concatenate([ls, pa, pb]), np.concatenate([ld, pb, pa]), len(wset)
+    if compiled:  # scipy's COO -> CSR costs ~0.1 ms at 16 boxes, most of a small build
+        W = sp.csr_matrix(build_kernel.reach_csr(src, dst, m), shape=(m, m))
+    else:
+        W = sp.csr_matrix((np.ones(len(src), dtype=np.int8), (src, dst)), shape=(m, m))
     return RouteGraph(wset, active, inset, A, link_src=nums[ls], link_dst=nums[ld],
                       link_exit=ex_w[on], link_entry=en_w[on],
                       link_r_src=wset.tolerances[ls], link_r_dst=wset.tolerances[ld],

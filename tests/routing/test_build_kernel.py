@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 
 from benchmarks import peer_problems as pp
 from planner.model import geometry as geo
@@ -174,3 +175,14 @@ def test_small_sets_stay_numpy_in_a_fresh_process():
                          env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "False"
+
+
+@pytest.mark.parametrize("m,k", [(1, 0), (2, 1), (16, 80), (300, 5000)])
+def test_reach_csr_is_scipys_coo_conversion(kernels, m, k):
+    rng = np.random.default_rng(m)
+    src, dst = rng.integers(0, m, k), rng.integers(0, m, k)
+    ref = sp.csr_matrix((np.ones(k, dtype=np.int8), (src, dst)), shape=(m, m))
+    got = sp.csr_matrix(build_kernel.reach_csr(src, dst, m), shape=(m, m))
+    for a in ("data", "indices", "indptr"):
+        x, y = getattr(ref, a), getattr(got, a)
+        assert x.dtype == y.dtype and np.array_equal(x, y), a
