@@ -141,9 +141,26 @@ def _sorted_unique(a: np.ndarray) -> np.ndarray:
     return a[np.r_[True, a[1:] != a[:-1]]] if len(a) else a
 
 
+def _membership_index(n: int, counts: np.ndarray, flat_ws: np.ndarray) -> tuple:
+    """(nw_ptr, nw_slot, nw_pos, ws_keys, ws_ptr, ws_nodes) of the node-major memberships
+    counts (n,), flat_ws (M,) (``PointArrays``' fields)."""
+    nw_ptr = np.r_[0, np.cumsum(counts)].astype(np.int64)
+    flat_n = np.repeat(np.arange(n, dtype=np.int64), counts)
+    perm = np.argsort(flat_ws, kind="stable")  # workspace-major order of the entries
+    sorted_ws = flat_ws[perm]
+    first = np.r_[True, sorted_ws[1:] != sorted_ws[:-1]] if len(sorted_ws) else np.zeros(0, bool)
+    ws_keys = sorted_ws[first]
+    ws_ptr = np.r_[np.flatnonzero(first), len(sorted_ws)].astype(np.int64)
+    ws_nodes = flat_n[perm]
+    nw_pos = np.empty(len(perm), dtype=np.int64)
+    nw_pos[perm] = np.arange(len(perm), dtype=np.int64)
+    nw_slot = np.searchsorted(ws_keys, flat_ws).astype(np.int64)
+    return nw_ptr, nw_slot, nw_pos, ws_keys, ws_ptr, ws_nodes
+
+
 def point_arrays(names: Sequence, pos, node_ws: Sequence[tuple], kinds: Sequence[str],
                  transfers: Sequence[tuple] = (), *, prune: bool = True,
-                 flat: tuple | None = None) -> PointArrays:
+                 flat: tuple | None = None, index: tuple | None = None) -> PointArrays:
     """Build the point graph's arrays.
 
     Parameters
@@ -156,6 +173,10 @@ def point_arrays(names: Sequence, pos, node_ws: Sequence[tuple], kinds: Sequence
     flat : optional (counts (n,) int64, workspaces (sum counts,) int64): ``node_ws`` already
         flattened node by node (a caller that built the tuples from arrays passes these, so
         they are not rebuilt from 47k tuples at 10,000 boxes).
+    index : optional (nw_ptr, nw_slot, nw_pos, ws_keys, ws_ptr, ws_nodes, leave, arrive), the
+        arrays this function derives from ``flat`` and ``kinds`` (``prune`` True), computed by
+        the caller already (a compiled build); taken as given, not checked here — the caller's
+        tests compare them with the ones computed here.
 
     Examples
     --------
@@ -177,24 +198,19 @@ def point_arrays(names: Sequence, pos, node_ws: Sequence[tuple], kinds: Sequence
                               count=int(counts.sum()))
     else:
         counts, flat_ws = (np.asarray(a, dtype=np.int64) for a in flat)
-    nw_ptr = np.r_[0, np.cumsum(counts)].astype(np.int64)
-    flat_n = np.repeat(np.arange(n, dtype=np.int64), counts)
-    perm = np.argsort(flat_ws, kind="stable")  # workspace-major order of the entries
-    sorted_ws = flat_ws[perm]
-    first = np.r_[True, sorted_ws[1:] != sorted_ws[:-1]] if len(sorted_ws) else np.zeros(0, bool)
-    ws_keys = sorted_ws[first]
-    ws_ptr = np.r_[np.flatnonzero(first), len(sorted_ws)].astype(np.int64)
-    ws_nodes = flat_n[perm]
-    nw_pos = np.empty(len(perm), dtype=np.int64)
-    nw_pos[perm] = np.arange(len(perm), dtype=np.int64)
-    nw_slot = np.searchsorted(ws_keys, flat_ws).astype(np.int64)
-    if prune and n:
-        single = counts == 1
-        kind_arr = np.asarray(kinds, dtype=str)  # fixed-width text: compared in C, not per object
-        leave = ~(single & (kind_arr == "exit"))
-        arrive = ~(single & (kind_arr == "entry"))
+    if index is not None:
+        if not prune:
+            raise ValueError("index holds the pruned masks: prune must be True")
+        nw_ptr, nw_slot, nw_pos, ws_keys, ws_ptr, ws_nodes, leave, arrive = index
     else:
-        leave = arrive = np.ones(n, dtype=bool)
+        nw_ptr, nw_slot, nw_pos, ws_keys, ws_ptr, ws_nodes = _membership_index(n, counts, flat_ws)
+        if prune and n:
+            single = counts == 1
+            kind_arr = np.asarray(kinds, dtype=str)  # fixed-width text: compared in C
+            leave = ~(single & (kind_arr == "exit"))
+            arrive = ~(single & (kind_arr == "entry"))
+        else:
+            leave = arrive = np.ones(n, dtype=bool)
     tws = {}
     for u, v, ws in transfers:
         if set(node_ws[u]).isdisjoint(node_ws[v]):  # else an inside edge (maybe pruned)

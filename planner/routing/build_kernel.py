@@ -27,11 +27,13 @@ keeps the numpy build.
 """
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from planner.model import jit
 
-__all__ = ["MIN_BOXES_TO_LOAD", "crossing_points", "loaded", "memberships", "nudge", "reach_csr",
+__all__ = ["MIN_BOXES_TO_LOAD", "Geometry", "crossing_points", "graph", "loaded", "reach_csr",
            "warm", "worth_it"]
 
 _KERNEL = None
@@ -279,6 +281,104 @@ def _reach_csr(src, dst, m, indptr, indices, data):
     return nnz
 
 
+def _index(counts, flat, sorted_nums, n_links):
+    """``graphs.arrays.point_arrays``' membership index and pruning masks from the node-major
+    memberships (counts (n,), flat (M,) numbers; sorted_nums (m,) every number, ascending;
+    nodes 2k / 2k + 1 (k < n_links) are exits / entries): (nw_ptr, nw_slot, nw_pos, ws_keys,
+    ws_ptr, ws_nodes, leave, arrive), the same arrays as its stable argsort gives."""
+    n, M, m = counts.shape[0], flat.shape[0], sorted_nums.shape[0]
+    nw_ptr = np.zeros(n + 1, dtype=np.int64)
+    for j in range(n):
+        nw_ptr[j + 1] = nw_ptr[j] + counts[j]
+    rank = np.empty(M, dtype=np.int64)
+    per = np.zeros(m, dtype=np.int64)
+    for e in range(M):
+        rank[e] = np.searchsorted(sorted_nums, flat[e])
+        per[rank[e]] += 1
+    slot_of = np.full(m, -1, dtype=np.int64)
+    W = 0
+    for r in range(m):
+        if per[r] > 0:
+            slot_of[r] = W
+            W += 1
+    ws_keys = np.empty(W, dtype=np.int64)
+    ws_ptr = np.zeros(W + 1, dtype=np.int64)
+    for r in range(m):
+        s = slot_of[r]
+        if s >= 0:
+            ws_keys[s] = sorted_nums[r]
+            ws_ptr[s + 1] = ws_ptr[s] + per[r]
+    fill = ws_ptr[:W].copy()
+    nw_slot = np.empty(M, dtype=np.int64)
+    nw_pos = np.empty(M, dtype=np.int64)
+    ws_nodes = np.empty(M, dtype=np.int64)
+    for j in range(n):  # node-major order: each workspace's members come out in node order
+        for e in range(nw_ptr[j], nw_ptr[j + 1]):
+            s = slot_of[rank[e]]
+            nw_slot[e] = s
+            nw_pos[e] = fill[s]
+            ws_nodes[fill[s]] = j
+            fill[s] += 1
+    leave = np.ones(n, dtype=np.bool_)
+    arrive = np.ones(n, dtype=np.bool_)
+    for k in range(n_links):  # a sealed exit / entry: only its box (``point_graph`` Notes)
+        if counts[2 * k] == 1:
+            leave[2 * k] = False
+        if counts[2 * k + 1] == 1:
+            arrive[2 * k + 1] = False
+    return nw_ptr, nw_slot, nw_pos, ws_keys, ws_ptr, ws_nodes, leave, arrive
+
+
+def _graph(o, R, d, nums, sorted_nums, ls, ld, ex, en, pa, pb, inset):
+    """The whole geometry of a route graph in one call (``graph``'s docstring)."""
+    L, K, m = ls.shape[0], pa.shape[0], o.shape[0]
+    # Exits and entries, nudged into their boxes, then the crossing points that exist.
+    P = np.empty((2 * L + K, 3))
+    _nudge_rows(o, R, d, ls, ex, inset, P[0:2 * L:2])
+    _nudge_rows(o, R, d, ld, en, inset, P[1:2 * L:2])
+    x = np.empty((K, 3))
+    ok = np.empty(K, dtype=np.bool_)
+    _crossing_points(o, R, d, pa, pb, inset, x, ok)
+    n = 2 * L
+    for k in range(K):
+        if ok[k]:
+            P[n] = x[k]
+            n += 1
+    P = P[:n]
+    own = np.empty((n, 2), dtype=np.int64)
+    n_own = np.empty(n, dtype=np.int64)
+    anchor = np.empty(n, dtype=np.int64)
+    for k in range(L):
+        own[2 * k, 0], anchor[2 * k] = nums[ls[k]], ls[k]
+        own[2 * k + 1, 0], anchor[2 * k + 1] = nums[ld[k]], ld[k]
+        n_own[2 * k] = n_own[2 * k + 1] = 1
+    j = 2 * L
+    for k in range(K):
+        if ok[k]:
+            own[j, 0], own[j, 1], n_own[j], anchor[j] = nums[pa[k]], nums[pb[k]], 2, pa[k]
+            j += 1
+    deg = np.zeros(m, dtype=np.int64)
+    for k in range(K):
+        deg[pa[k]] += 1
+        deg[pb[k]] += 1
+    bound = 0
+    for j in range(n):
+        bound += n_own[j] + deg[anchor[j]]
+    counts = np.empty(n, dtype=np.int64)
+    flat = np.empty(max(bound, 1), dtype=np.int64)
+    flat = flat[:_memberships(o, R, d, nums, pa, pb, P, anchor, own, n_own, inset, counts,
+                              flat)]
+    # The workspace graph: links and both directions of every intersecting pair.
+    src = np.concatenate((ls, pa, pb))
+    dst = np.concatenate((ld, pb, pa))
+    indptr = np.empty(m + 1, dtype=np.int64)
+    indices = np.empty(max(src.shape[0], 1), dtype=np.int64)
+    data = np.empty(max(src.shape[0], 1), dtype=np.int8)
+    nnz = _reach_csr(src, dst, m, indptr, indices, data)
+    return (P, ok, counts, flat, _index(counts, flat, sorted_nums, L),
+            (data[:nnz], indices[:nnz], indptr))
+
+
 def _fma_intrinsic(numba) -> dict:
     """LLVM's fused multiply-add (one rounding: what BLAS's kernels do in a dot product), as
     the ``_fma`` the loops call (the same intrinsic as ``planner.robot.collision_kernel``'s)."""
@@ -299,17 +399,16 @@ def _build():
     global _KERNEL
     if _KERNEL is None and jit.compile_globals(
             globals(), ("_local_row", "_world_row", "_shrunk", "_slab", "_inside", "_nudge_rows",
-                        "_clipped", "_crossing_points", "_memberships", "_reach_csr"),
+                        "_clipped", "_crossing_points", "_memberships", "_reach_csr", "_index",
+                        "_graph"),
             prepare=_fma_intrinsic):
         # Tiny calls load the cached machine code (or compile it once after an install).
         o, R, d = np.zeros((2, 3)), np.stack([np.eye(3)] * 2), np.ones((2, 3))
         one, zero = np.ones(1, np.int64), np.zeros(1, np.int64)
-        nudge(o, R, d, zero, o[:1], 0.01)
         crossing_points(o, R, d, zero, one, 0.01)
-        memberships(o, R, d, np.arange(2), zero, one, o[:1], zero, np.zeros((1, 2), np.int64),
-                    one, 0.01)
         reach_csr(zero, one, 2)
-        _KERNEL = _crossing_points
+        graph(o, R, d, np.arange(2), zero, one, o[:1], o[:1], zero, one, 0.01)
+        _KERNEL = _graph
     return _KERNEL
 
 
@@ -338,14 +437,6 @@ def _i64(a):
     return np.ascontiguousarray(a, dtype=np.int64)
 
 
-def nudge(o, R, d, idx, world, inset: float) -> np.ndarray:
-    """(k, 3) world mm: points world (k, 3) of boxes idx (k,) (positions in o (m, 3),
-    R (m, 3, 3), d (m, 3)), each clamped into its box shrunk by inset mm."""
-    out = np.empty((len(idx), 3))
-    _nudge_rows(_f64(o), _f64(R), _f64(d), _i64(idx), _f64(world), float(inset), out)
-    return out
-
-
 def crossing_points(o, R, d, pa, pb, inset: float) -> tuple[np.ndarray, np.ndarray]:
     """(x (k, 3) world mm, ok (k,) bool) for the pairs of positions pa, pb (k,) of boxes
     o (m, 3), R (m, 3, 3), d (m, 3): a point in each pair's intersection of the boxes shrunk
@@ -354,22 +445,6 @@ def crossing_points(o, R, d, pa, pb, inset: float) -> tuple[np.ndarray, np.ndarr
     x, ok = np.empty((k, 3)), np.empty(k, dtype=np.bool_)
     _crossing_points(_f64(o), _f64(R), _f64(d), _i64(pa), _i64(pb), float(inset), x, ok)
     return x, ok
-
-
-def memberships(o, R, d, nums, pa, pb, P, anchor, own, n_own, inset: float):
-    """(counts (n,) int64, flat (sum counts,) int64): node by node, the sorted workspace
-    numbers each node of P (n, 3) mm lies in (``_memberships``). nums (m,) the numbers of the
-    positions; own (n, 2), n_own (n,): each node's own numbers (1 or 2)."""
-    pa, pb, anchor = _i64(pa), _i64(pb), _i64(anchor)
-    n = len(P)
-    m = len(o)
-    deg = np.bincount(np.concatenate([pa, pb]), minlength=m) if len(pa) else np.zeros(m, np.int64)
-    bound = int(np.asarray(n_own).sum() + (deg[anchor].sum() if n else 0))
-    counts = np.empty(n, dtype=np.int64)
-    flat = np.empty(max(bound, 1), dtype=np.int64)
-    used = _memberships(_f64(o), _f64(R), _f64(d), _i64(nums), pa, pb, _f64(P), anchor,
-                        _i64(own), _i64(n_own), float(inset), counts, flat)
-    return counts, flat[:used]
 
 
 def reach_csr(src, dst, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -383,3 +458,30 @@ def reach_csr(src, dst, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     nnz = _reach_csr(src, dst, m, indptr, indices, data)
     idx = np.int32 if max(m, k) < 2**31 - 1 else np.int64
     return data[:nnz], indices[:nnz].astype(idx), indptr.astype(idx)
+
+
+class Geometry(NamedTuple):
+    """A route graph's geometry (``graph``); n nodes: exits/entries 2k / 2k + 1 (link k),
+    then one crossing per pair with ``crossing_ok``."""
+
+    P: np.ndarray            # (n, 3) float mm, node positions
+    crossing_ok: np.ndarray  # (K,) bool: the pair has a crossing point (node)
+    counts: np.ndarray       # (n,) int64, memberships per node
+    flat_ws: np.ndarray      # (M,) int64, the numbers node by node, sorted per node
+    index: tuple             # (nw_ptr, nw_slot, nw_pos, ws_keys, ws_ptr, ws_nodes, leave, arrive)
+    reach: tuple             # (data, indices, indptr) of the workspace graph's CSR matrix
+
+
+def graph(o, R, d, nums, ls, ld, ex, en, pa, pb, inset: float) -> Geometry:
+    """Everything numeric of a route graph in one compiled call: the nudged exits/entries of
+    the links ls -> ld (positions (L,); ex, en (L, 3) world mm), the crossing points of the
+    pairs pa, pb (positions (K,)), every node's memberships (shrunk boxes, 1e-9 mm), the
+    membership index of ``graphs.arrays.point_arrays`` and the workspace graph's CSR arrays.
+    o (m, 3), R (m, 3, 3), d (m, 3) mm, nums (m,) the numbers of the positions."""
+    nums = _i64(nums)
+    P, ok, counts, flat, index, (data, indices, indptr) = _graph(
+        _f64(o), _f64(R), _f64(d), nums, np.sort(nums), _i64(ls), _i64(ld),
+        _f64(ex).reshape(-1, 3), _f64(en).reshape(-1, 3), _i64(pa), _i64(pb), float(inset))
+    m = len(nums)
+    idx = np.int32 if max(m, len(indices)) < 2**31 - 1 else np.int64
+    return Geometry(P, ok, counts, flat, index, (data, indices.astype(idx), indptr.astype(idx)))

@@ -343,87 +343,77 @@ def _in_shrunk_pairs(wset: WorkspaceSet, pts: np.ndarray, anchor: np.ndarray, in
 
 
 def _memberships(n: int, own_rows, own_ws, rows, ws):
-    """Per node, the sorted tuple of its workspace numbers (own + containing), vectorised.
-    Returns (tuples (n,), counts (n,) int64, the numbers node by node (sum counts,) int64)."""
+    """Per node, its workspace numbers (own + containing), sorted, vectorised: (counts (n,)
+    int64, the numbers node by node (sum counts,) int64)."""
     r = np.concatenate([np.asarray(own_rows, dtype=np.int64), rows])
     w = np.concatenate([np.asarray(own_ws, dtype=np.int64), ws])
     order = np.lexsort((w, r))
     r, w = r[order], w[order]
     keep = np.r_[True, (r[1:] != r[:-1]) | (w[1:] != w[:-1])] if len(r) else np.zeros(0, bool)
     r, w = r[keep], w[keep]
-    counts = np.bincount(r, minlength=n).astype(np.int64)
-    bounds = np.r_[0, np.cumsum(counts)].tolist()
-    wl = w.tolist()
-    return [tuple(wl[a:b]) for a, b in zip(bounds[:-1], bounds[1:])], counts, w
+    return np.bincount(r, minlength=n).astype(np.int64), w
 
 
 def _build_route_graph(wset: WorkspaceSet, active: np.ndarray, inset: float) -> RouteGraph:
     nums = np.array(wset.numbers)
-    # The compiled geometry once loaded (or for a set that pays numba's start-up); the numpy
-    # functions above are its reference and give the same graph (test_build_kernel.py).
-    compiled = build_kernel.worth_it(len(wset))
     src_p, dst_p, ex_w, en_w = legality._all_link_arrays(wset)
     on = active[src_p] & active[dst_p] if len(src_p) else np.zeros(0, dtype=bool)
     ls, ld = src_p[on], dst_p[on]
-    names = [nm for a, b in zip(nums[ls].tolist(), nums[ld].tolist())
-             for nm in (f"ex:{a}>{b}", f"en:{b}<{a}")]
-    kinds = ["exit", "entry"] * len(ls)
-    # Each node's own workspaces (its box; both boxes of a crossing), as (row, number) pairs.
-    own_r = [np.arange(2 * len(ls), dtype=np.int64)]
-    own_w = [np.stack([nums[ls], nums[ld]], axis=1).reshape(-1)]
-    if compiled:
-        o, R, d = wset.origins, wset.rotations, wset.dims
-        pts = [np.stack([build_kernel.nudge(o, R, d, ls, ex_w[on], inset),
-                         build_kernel.nudge(o, R, d, ld, en_w[on], inset)],
-                        axis=1).reshape(-1, 3)]
-    else:
-        pts = [np.stack([_nudge_many(wset, ls, ex_w[on], inset),
-                         _nudge_many(wset, ld, en_w[on], inset)], axis=1).reshape(-1, 3)]
     # One crossing point per intersecting pair of active boxes whose shrunk boxes meet.
     pa, pb = wset.intersecting_positions
     both = active[pa] & active[pb]
     pa, pb = pa[both], pb[both]
-    if compiled:
-        xs, ok = build_kernel.crossing_points(o, R, d, pa, pb, inset)
+    # The compiled geometry once loaded (or for a set that pays numba's start-up); the numpy
+    # one is its reference and gives the same graph, bit for bit (test_build_kernel.py).
+    if build_kernel.worth_it(len(wset)):
+        g = build_kernel.graph(wset.origins, wset.rotations, wset.dims, nums, ls, ld, ex_w[on],
+                               en_w[on], pa, pb, inset)
+        m = len(wset)
+        W = sp.csr_matrix(g.reach, shape=(m, m))
     else:
-        xs, ok = _intersection_points(wset, pa, pb, inset)
+        g, W = _geometry(wset, nums, ls, ld, ex_w[on], en_w[on], pa, pb, inset)
+    ok = g.crossing_ok
+    names = [nm for a, b in zip(nums[ls].tolist(), nums[ld].tolist())
+             for nm in (f"ex:{a}>{b}", f"en:{b}<{a}")]
+    names += [f"x:{a}&{b}" for a, b in zip(nums[pa[ok]].tolist(), nums[pb[ok]].tolist())]
+    kinds = ["exit", "entry"] * len(ls) + ["crossing"] * (len(names) - 2 * len(ls))
+    bounds = np.cumsum(g.counts).tolist()
+    wl = g.flat_ws.tolist()
+    node_ws = [tuple(wl[a:b]) for a, b in zip([0] + bounds[:-1], bounds)]
+    k = np.arange(len(ls))
+    transfers = list(zip((2 * k).tolist(), (2 * k + 1).tolist(),
+                         zip(nums[ls].tolist(), nums[ld].tolist())))
+    A = garrays.point_arrays(names, g.P, node_ws, kinds, transfers, flat=(g.counts, g.flat_ws),
+                             index=g.index)
+    return RouteGraph(wset, active, inset, A, link_src=nums[ls], link_dst=nums[ld],
+                      link_exit=ex_w[on], link_entry=en_w[on],
+                      link_r_src=wset.tolerances[ls], link_r_dst=wset.tolerances[ld],
+                      reach=W, transfers=transfers)
+
+
+def _geometry(wset: WorkspaceSet, nums, ls, ld, ex, en, pa, pb, inset: float):
+    """``build_kernel.graph`` by numpy (its reference; ``index`` None: ``point_arrays``
+    derives it) and the workspace graph's sparse matrix. ls, ld (L,), pa, pb (K,): positions
+    of the active links and intersecting pairs; ex, en (L, 3) world mm."""
+    own_r = [np.arange(2 * len(ls), dtype=np.int64)]
+    own_w = [np.stack([nums[ls], nums[ld]], axis=1).reshape(-1)]
+    pts = [np.stack([_nudge_many(wset, ls, ex, inset),
+                     _nudge_many(wset, ld, en, inset)], axis=1).reshape(-1, 3)]
+    xs, ok = _intersection_points(wset, pa, pb, inset)
     ga, gb = nums[pa[ok]], nums[pb[ok]]
-    names += [f"x:{a}&{b}" for a, b in zip(ga.tolist(), gb.tolist())]
-    kinds += ["crossing"] * len(ga)
     first = 2 * len(ls)
     own_r.append(np.repeat(np.arange(first, first + len(ga), dtype=np.int64), 2))
     own_w.append(np.stack([ga, gb], axis=1).reshape(-1))
     pts.append(xs[ok].reshape(-1, 3))
     P = np.concatenate(pts).reshape(-1, 3)
     anchor = np.concatenate([np.stack([ls, ld], axis=1).reshape(-1), pa[ok]])
-    if compiled:
-        # Own numbers as (n, 2) rows: one for an exit/entry (its box), two for a crossing.
-        own = np.concatenate([np.repeat(own_w[0][:, None], 2, axis=1),
-                              own_w[1].reshape(-1, 2)]).reshape(-1, 2)
-        n_own = np.r_[np.ones(first, dtype=np.int64), np.full(len(ga), 2, dtype=np.int64)]
-        counts, flat_ws = build_kernel.memberships(o, R, d, nums, pa, pb, P, anchor, own,
-                                                   n_own, inset)
-        bounds = np.r_[0, np.cumsum(counts)].tolist()
-        wl = flat_ws.tolist()
-        node_ws = [tuple(wl[a:b]) for a, b in zip(bounds[:-1], bounds[1:])]
-    else:
-        rows, cols = _in_shrunk_pairs(wset, P, anchor, inset, pa, pb)
-        node_ws, counts, flat_ws = _memberships(len(names), np.concatenate(own_r),
-                                                np.concatenate(own_w), rows, nums[cols])
-    k = np.arange(len(ls))
-    transfers = list(zip((2 * k).tolist(), (2 * k + 1).tolist(),
-                         zip(nums[ls].tolist(), nums[ld].tolist())))
-    A = garrays.point_arrays(names, P, node_ws, kinds, transfers, flat=(counts, flat_ws))
+    rows, cols = _in_shrunk_pairs(wset, P, anchor, inset, pa, pb)
+    counts, flat_ws = _memberships(len(P), np.concatenate(own_r), np.concatenate(own_w),
+                                   rows, nums[cols])
     # The workspace graph (links + intersections both ways) as a sparse matrix over positions.
     src, dst, m = np.concatenate([ls, pa, pb]), np.concatenate([ld, pb, pa]), len(wset)
-    if compiled:  # scipy's COO -> CSR costs ~0.1 ms at 16 boxes, most of a small build
-        W = sp.csr_matrix(build_kernel.reach_csr(src, dst, m), shape=(m, m))
-    else:
-        W = sp.csr_matrix((np.ones(len(src), dtype=np.int8), (src, dst)), shape=(m, m))
-    return RouteGraph(wset, active, inset, A, link_src=nums[ls], link_dst=nums[ld],
-                      link_exit=ex_w[on], link_entry=en_w[on],
-                      link_r_src=wset.tolerances[ls], link_r_dst=wset.tolerances[ld],
-                      reach=W, transfers=transfers)
+    W = sp.csr_matrix((np.ones(len(src), dtype=np.int8), (src, dst)), shape=(m, m))
+    return build_kernel.Geometry(P, ok, counts, flat_ws, None, None), W
 
 
 _CACHE: dict = {}

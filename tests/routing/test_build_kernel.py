@@ -66,17 +66,27 @@ def _assert_same(a: routing.RouteGraph, b: routing.RouteGraph) -> None:
     assert A.names == B.names and A.kinds == B.kinds
     assert A.pos.tobytes() == B.pos.tobytes(), float(np.abs(A.pos - B.pos).max())
     assert A.node_ws == B.node_ws
+    for f in ("nw_ptr", "nw_slot", "nw_pos", "ws_keys", "ws_ptr", "ws_nodes", "leave", "arrive",
+              "t_ptr", "t_dst"):
+        x, y = getattr(A, f), getattr(B, f)
+        assert x.dtype == y.dtype and np.array_equal(x, y), f
+    assert A.transfer_ws == B.transfer_ws and A.index == B.index
     for x, y in zip(A.edges(), B.edges()):
         assert np.array_equal(x, y)
     assert a.transfers == b.transfers
-    assert (a.reach != b.reach).nnz == 0
+    for f in ("data", "indices", "indptr"):
+        x, y = getattr(a.reach, f), getattr(b.reach, f)
+        assert x.dtype == y.dtype and np.array_equal(x, y), f
+    for f in ("link_src", "link_dst", "link_exit", "link_entry", "link_r_src", "link_r_dst"):
+        assert np.array_equal(getattr(a, f), getattr(b, f)), f
 
 
 @pytest.mark.parametrize("seed,n,kw", RANDOM)
 def test_same_graph_on_random_sets(kernels, seed, n, kw):
     w = random_workspace_set(np.random.default_rng(seed), n, **kw)
     ref = _build(w, kernels, False)
-    assert len(ref.wset.intersecting_positions[0]) > 0
+    assert len(ref.wset.intersecting_positions[0]) > 0 and len(ref.transfers) > 0
+    assert (~ref.A.leave).any() and (~ref.A.arrive).any()  # sealed exits/entries pruned
     _assert_same(ref, _build(w, kernels, True))
 
 
