@@ -4,9 +4,9 @@
 and that ``geometry.boxes_intersect`` (the separating-axis test) says intersect. Here, one
 kernel runs both tests pair by pair, without the ~1 kB of numpy temporaries per pair:
 
-* the bounding boxes are ``geometry.boxes_aabb``'s (computed by numpy and passed in, so the
-  overlap test compares the same numbers); small sets test every pair i < j, large ones the
-  k-d tree's candidates (``geometry.aabb_overlap_pairs``);
+* the bounding boxes are ``geometry.boxes_aabb``'s (small sets: computed here with the same
+  sums in the same order, every pair tested and sorted by numbers in the kernel; large sets:
+  numpy's, and the k-d tree's candidates, ``geometry.aabb_overlap_pairs``);
 * the separating-axis test is ``boxes_intersect``'s, in box A's frame, but it decides a pair
   only when every axis is far from every threshold of that test: a margin beyond twice its
   rounding band, an axis norm outside [0.4e-9, 2.1e-9] (its "not an axis" and "near the
@@ -105,11 +105,22 @@ def _verdicts(o, R, d, ia, ib, eps, out):
     return True
 
 
-def _small_pairs(o, R, d, lo, hi, eps, ia, ib, verdict):
-    """Every pair i < j whose bounding boxes overlap (closed, as ``aabb_overlap_pairs``) and
-    whose verdict is not 0, in (i, j) order, into ia, ib, verdict (room for m (m - 1) / 2).
-    Returns how many."""
-    m = lo.shape[0]
+def _small_pairs(o, R, d, nums, eps):
+    """Every pair of boxes whose bounding boxes overlap (closed, ``geometry.boxes_aabb`` and the
+    test of ``aabb_overlap_pairs``, the same sums in the same order) and whose verdict is not
+    0: (pa, pb, verdict), positions with nums[pa] < nums[pb], sorted by (nums[pa], nums[pb])."""
+    m = o.shape[0]
+    lo = np.empty((m, 3))
+    hi = np.empty((m, 3))
+    for i in range(m):
+        for r in range(3):
+            s0, s1, s2 = R[i, r, 0] * d[i, 0], R[i, r, 1] * d[i, 1], R[i, r, 2] * d[i, 2]
+            lo[i, r] = o[i, r] + ((min(s0, 0.0) + min(s1, 0.0)) + min(s2, 0.0))
+            hi[i, r] = o[i, r] + ((max(s0, 0.0) + max(s1, 0.0)) + max(s2, 0.0))
+    cap = m * (m - 1) // 2
+    pa = np.empty(cap, dtype=np.int64)
+    pb = np.empty(cap, dtype=np.int64)
+    verdict = np.empty(cap, dtype=np.int8)
     n = 0
     for i in range(m):
         for j in range(i + 1, m):
@@ -118,9 +129,20 @@ def _small_pairs(o, R, d, lo, hi, eps, ia, ib, verdict):
                     and lo[j, 2] <= hi[i, 2] + 2.0 * eps and lo[i, 2] <= hi[j, 2] + 2.0 * eps):
                 v = _sat_verdict(o[i], R[i], d[i], o[j], R[j], d[j], eps)
                 if v != 0:
-                    ia[n], ib[n], verdict[n] = i, j, v
+                    if nums[i] < nums[j]:
+                        pa[n], pb[n] = i, j
+                    else:
+                        pa[n], pb[n] = j, i
+                    verdict[n] = v
                     n += 1
-    return n
+    # Sort by (number, number): ranks of the numbers make one unique int key per pair.
+    rank = np.empty(m, dtype=np.int64)
+    rank[np.argsort(nums)] = np.arange(m)
+    key = np.empty(n, dtype=np.int64)
+    for k in range(n):
+        key[k] = rank[pa[k]] * m + rank[pb[k]]
+    order = np.argsort(key)
+    return pa[:n][order], pb[:n][order], verdict[:n][order]
 
 
 def _build():
@@ -129,7 +151,7 @@ def _build():
                                                            "_small_pairs")):
         # Two tiny calls load the cached machine code (or compile it once after an install).
         o, R, d = np.zeros((2, 3)), np.stack([np.eye(3)] * 2), np.ones((2, 3))
-        small_set_pairs(o, R, d, o, d)
+        small_set_pairs(o, R, d, np.arange(2))
         pair_verdicts(o, R, d, np.zeros(1, np.int64), np.ones(1, np.int64))
         _KERNEL = _verdicts
     return _KERNEL
@@ -166,13 +188,11 @@ def pair_verdicts(o, R, d, ia, ib, eps: float = 0.0) -> np.ndarray:
     return out
 
 
-def small_set_pairs(o, R, d, lo, hi, eps: float = 0.0):
-    """(ia, ib, verdict (int8, 1 or 2)) of every pair i < j, sorted, whose bounding boxes
-    lo, hi (m, 3) overlap and which is not clearly separated; positions int64."""
-    o, R, d, lo, hi = _contiguous(o, R, d, lo, hi)
-    m = len(o)
-    cap = m * (m - 1) // 2
-    ia, ib = np.empty(cap, dtype=np.int64), np.empty(cap, dtype=np.int64)
-    verdict = np.empty(cap, dtype=np.int8)
-    n = _small_pairs(o, R, d, lo, hi, float(eps), ia, ib, verdict)
-    return ia[:n], ib[:n], verdict[:n]
+def small_set_pairs(o, R, d, nums, eps: float = 0.0):
+    """(pa, pb, verdict) of every pair of boxes o (m, 3), R (m, 3, 3), d (m, 3) mm whose
+    bounding boxes overlap and which is not clearly separated: positions int64 with
+    nums[pa] < nums[pb] (nums (m,) distinct numbers), sorted by (nums[pa], nums[pb]);
+    verdict int8, 1 intersecting, 2 undecided (ask ``boxes_intersect``). Every pair is
+    tested: for small sets (``SMALL_SET``)."""
+    o, R, d = _contiguous(o, R, d)
+    return _small_pairs(o, R, d, np.ascontiguousarray(nums, dtype=np.int64), float(eps))

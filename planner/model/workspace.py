@@ -261,39 +261,39 @@ class WorkspaceSet:
         first of each pair the one with the smaller number). Read-only."""
         m = len(self)
         none = np.zeros(0, dtype=np.int64)
-        ia = ib = none
-        compiled = m >= 2 and pairs_kernel.worth_it(m)
-        if compiled:
-            ia, ib = self._compiled_pairs()
-        elif m >= 2:
-            ia, ib = geo.aabb_overlap_pairs(*geo.boxes_aabb(self.origins, self.rotations,
-                                                            self.dims))
-        if not len(ia):
-            out = (none, none.copy())
-        elif compiled:
-            out = self._by_numbers(ia, ib)
+        if m >= 2 and pairs_kernel.worth_it(m):
+            out = self._compiled_pairs()
         else:
-            hit = self._intersect_blocks(ia, ib)
-            out = self._by_numbers(ia[hit], ib[hit])
+            ia = ib = none
+            if m >= 2:
+                ia, ib = geo.aabb_overlap_pairs(*geo.boxes_aabb(self.origins, self.rotations,
+                                                                self.dims))
+            if not len(ia):
+                out = (none, none.copy())
+            else:
+                hit = self._intersect_blocks(ia, ib)
+                out = self._by_numbers(ia[hit], ib[hit])
         for a in out:
             a.flags.writeable = False
         return out
 
     def _compiled_pairs(self) -> tuple[np.ndarray, np.ndarray]:
-        """The intersecting pairs (positions, unordered) by ``pairs_kernel``: the same pairs as
-        the numpy path (that module's docstring); its undecided pairs go to ``boxes_intersect``."""
+        """``intersecting_positions`` by ``pairs_kernel``: the same pairs as the numpy path
+        (that module's docstring); its undecided pairs are answered by ``boxes_intersect``."""
         o, R, d = self.origins, self.rotations, self.dims
-        lo, hi = geo.boxes_aabb(o, R, d)
-        if len(self) <= pairs_kernel.SMALL_SET:
-            ia, ib, verdict = pairs_kernel.small_set_pairs(o, R, d, lo, hi)
+        small = len(self) <= pairs_kernel.SMALL_SET
+        if small:  # every pair, in the kernel, sorted by numbers there
+            ia, ib, verdict = pairs_kernel.small_set_pairs(o, R, d, self.numbers)
         else:
-            ia, ib = geo.aabb_overlap_pairs(lo, hi)
+            ia, ib = geo.aabb_overlap_pairs(*geo.boxes_aabb(o, R, d))
             verdict = pairs_kernel.pair_verdicts(o, R, d, ia, ib)
-        hit = verdict == 1
         ask = np.flatnonzero(verdict == 2)
+        if small and not len(ask):
+            return ia, ib
+        hit = verdict == 1
         if len(ask):
             hit[ask] = self._intersect_blocks(ia[ask], ib[ask])
-        return ia[hit], ib[hit]
+        return (ia[hit], ib[hit]) if small else self._by_numbers(ia[hit], ib[hit])
 
     def _intersect_blocks(self, ia: np.ndarray, ib: np.ndarray) -> np.ndarray:
         """``geo.boxes_intersect`` of the pairs of positions ia, ib (k,), bool (k,)."""

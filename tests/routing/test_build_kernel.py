@@ -7,6 +7,7 @@ the example cells."""
 import os
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +15,6 @@ import pytest
 import scipy.sparse as sp
 
 from benchmarks import peer_problems as pp
-from planner.model import geometry as geo
 from planner.model import pairs_kernel
 from planner.model.random_sets import random_workspace_set
 from planner.model.workspace import Workspace, WorkspaceSet
@@ -148,8 +148,7 @@ def test_pairs_touching_and_near_threshold(kernels):
     finally:
         pairs_kernel._KERNEL = k
     o, R, d = w.origins, w.rotations, w.dims
-    lo, hi = geo.boxes_aabb(o, R, d)
-    _, _, verdict = pairs_kernel.small_set_pairs(o, R, d, lo, hi)
+    _, _, verdict = pairs_kernel.small_set_pairs(o, R, d, w.numbers)
     assert (verdict == 2).sum() > 0  # the hand-over to numpy is exercised
     for x, y in zip(want, got.intersecting_positions):
         assert np.array_equal(x, y)
@@ -196,3 +195,19 @@ def test_reach_csr_is_scipys_coo_conversion(kernels, m, k):
     for a in ("data", "indices", "indptr"):
         x, y = getattr(ref, a), getattr(got, a)
         assert x.dtype == y.dtype and np.array_equal(x, y), a
+
+
+def test_same_graph_when_numbers_are_not_in_position_order(kernels):
+    """Pairs are ordered by workspace numbers, not positions: a set listed in reverse order
+    and renumbered at random still gets the numpy build's graph."""
+    w = random_workspace_set(np.random.default_rng(21), 50, intersect_prob=0.8)
+    perm = np.random.default_rng(22).permutation(np.arange(100, 150)).tolist()
+    new = dict(zip(w.numbers, perm))
+    boxes = tuple(replace(ws, number=new[ws.number],
+                          entry_points=tuple(replace(p, ws_num=new[p.ws_num]) for p in ws.entry_points),
+                          exit_points=tuple(replace(p, ws_num=new[p.ws_num]) for p in ws.exit_points))
+                  for ws in reversed(w.workspaces))
+    w2 = WorkspaceSet(boxes, w.convention)
+    ref = _build(w2, kernels, False)
+    assert len(ref.transfers) > 0 and len(ref.wset.intersecting_positions[0]) > 0
+    _assert_same(ref, _build(w2, kernels, True))
