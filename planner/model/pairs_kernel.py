@@ -175,7 +175,9 @@ def warm() -> bool:
 
 
 def _contiguous(*arrays):
-    return tuple(np.ascontiguousarray(a, dtype=np.float64) for a in arrays)
+    # Writable too: numba compiles a read-only array as another signature (seconds).
+    out = tuple(np.ascontiguousarray(a, dtype=np.float64) for a in arrays)
+    return tuple(a if a.flags.writeable else a.copy() for a in out)
 
 
 def pair_verdicts(o, R, d, ia, ib, eps: float = 0.0) -> np.ndarray:
@@ -183,8 +185,8 @@ def pair_verdicts(o, R, d, ia, ib, eps: float = 0.0) -> np.ndarray:
     pairs of positions ia, ib (k,) of boxes o (m, 3), R (m, 3, 3), d (m, 3) mm."""
     o, R, d = _contiguous(o, R, d)
     out = np.empty(len(ia), dtype=np.int8)
-    _verdicts(o, R, d, np.ascontiguousarray(ia, dtype=np.int64),
-              np.ascontiguousarray(ib, dtype=np.int64), float(eps), out)
+    ia, ib = (np.array(a, dtype=np.int64) for a in (ia, ib))  # a copy: writable, contiguous
+    _verdicts(o, R, d, ia, ib, float(eps), out)
     return out
 
 
@@ -195,4 +197,4 @@ def small_set_pairs(o, R, d, nums, eps: float = 0.0):
     verdict int8, 1 intersecting, 2 undecided (ask ``boxes_intersect``). Every pair is
     tested: for small sets (``SMALL_SET``)."""
     o, R, d = _contiguous(o, R, d)
-    return _small_pairs(o, R, d, np.ascontiguousarray(nums, dtype=np.int64), float(eps))
+    return _small_pairs(o, R, d, np.array(nums, dtype=np.int64), float(eps))

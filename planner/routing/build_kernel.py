@@ -430,11 +430,17 @@ def warm() -> bool:
 
 
 def _f64(a):
-    return np.ascontiguousarray(a, dtype=np.float64)
+    return _writable(np.ascontiguousarray(a, dtype=np.float64))
 
 
 def _i64(a):
-    return np.ascontiguousarray(a, dtype=np.int64)
+    return _writable(np.ascontiguousarray(a, dtype=np.int64))
+
+
+def _writable(a: np.ndarray) -> np.ndarray:
+    # numba compiles a read-only array as another signature (seconds, in the first call):
+    # the set's cached arrays are flagged read-only, so those are copied (small).
+    return a if a.flags.writeable else a.copy()
 
 
 def crossing_points(o, R, d, pa, pb, inset: float) -> tuple[np.ndarray, np.ndarray]:
