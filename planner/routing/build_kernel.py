@@ -1,16 +1,19 @@
 """The route graph's geometry in compiled code (numba, ``planner.model.jit``).
 
-Three kernels do, pair by pair and point by point, what ``planner.routing.router``'s numpy
-build does with batched arrays (``_nudge_many``, ``_intersection_points`` and
-``_in_shrunk_pairs`` + ``_memberships``), without its temporaries and per-step overhead
-(~1 ms of a 16-box build):
+One call (``graph`` -> ``_graph``) does, pair by pair and point by point, what the numpy build
+(``planner.routing.router._geometry``: ``_nudge_many``, ``_intersection_points``,
+``_in_shrunk_pairs`` + ``_memberships``, then ``graphs.arrays.point_arrays``' index and
+scipy's COO -> CSR) does with batched arrays, without its temporaries and its per-step
+overhead (~1 ms of a 16-box build):
 
 * ``_nudge_rows``: exit/entry points clamped into their box shrunk by the inset;
 * ``_crossing_points``: per intersecting pair, the middle of the centre-to-centre segment's part
   in both shrunk boxes, or where that fails the mean of the end points of the boxes' edges
   clipped to each other (``_clipped``), and whether the point is in both (1e-9 mm slack);
 * ``_memberships``: per node, the sorted workspace numbers of its own boxes and of every box
-  intersecting its anchor box whose shrunk box holds it (1e-9 mm slack).
+  intersecting its anchor box whose shrunk box holds it (1e-9 mm slack);
+* ``_index``: the membership index both ways and the pruning masks of ``point_arrays``;
+* ``_reach_csr``: the workspace graph's CSR arrays (links, both directions of every pair).
 
 Positions must be bit-identical to the numpy build's (a last-bit difference can change a
 route), so the arithmetic repeats numpy's, operation by operation, in numpy's order — including

@@ -211,3 +211,13 @@ def test_same_graph_when_numbers_are_not_in_position_order(kernels):
     ref = _build(w2, kernels, False)
     assert len(ref.transfers) > 0 and len(ref.wset.intersecting_positions[0]) > 0
     _assert_same(ref, _build(w2, kernels, True))
+
+
+@pytest.mark.parametrize("n", [1, 2, 3])
+def test_same_graph_on_tiny_sets_and_none_active(kernels, n):
+    w = random_workspace_set(np.random.default_rng(n), n)
+    _assert_same(_build(w, kernels, False), _build(w, kernels, True))
+    none = np.zeros(n, dtype=bool)
+    a, b = _build(w, kernels, False, none), _build(w, kernels, True, none)
+    assert a.A.n_nodes == 0
+    _assert_same(a, b)
