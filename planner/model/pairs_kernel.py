@@ -41,24 +41,23 @@ SMALL_SET = 256
 MIN_BOXES_TO_LOAD = 50_000
 
 
-def _sat_verdict(oa, Ra, da, ob, Rb, db, eps):
+def _sat_verdict(oa, Ra, da, ob, Rb, db, eps, w, C, t, L):
     """0: separated, 1: intersecting, 2: too close to a threshold of ``boxes_intersect`` to
-    decide here. One pair: o (3,), R (3, 3), d (3,) mm; eps mm."""
+    decide here. One pair: o (3,), R (3, 3), d (3,) mm; eps mm. w, t, L (3,), C (3, 3):
+    scratch (allocated once per call of the loops: an allocation per pair cost more than the
+    test)."""
     ha0, ha1, ha2 = da[0] / 2.0, da[1] / 2.0, da[2] / 2.0
     hb0, hb1, hb2 = db[0] / 2.0, db[1] / 2.0, db[2] / 2.0
-    w = np.empty(3)
     for i in range(3):
         w[i] = (ob[i] + (Rb[i, 0] * hb0 + Rb[i, 1] * hb1 + Rb[i, 2] * hb2)
                 - oa[i] - (Ra[i, 0] * ha0 + Ra[i, 1] * ha1 + Ra[i, 2] * ha2))
-    C = np.empty((3, 3))  # column j: B's axis j in A's frame
-    t = np.empty(3)       # centre offset in A's frame
+    # C column j: B's axis j in A's frame; t: the centre offset in A's frame
     for i in range(3):
         t[i] = Ra[0, i] * w[0] + Ra[1, i] * w[1] + Ra[2, i] * w[2]
         for j in range(3):
             C[i, j] = Ra[0, i] * Rb[0, j] + Ra[1, i] * Rb[1, j] + Ra[2, i] * Rb[2, j]
     scale = (abs(t[0]) + abs(t[1]) + abs(t[2]) + ha0 + ha1 + ha2 + hb0 + hb1 + hb2
              + abs(eps) + 1.0)
-    L = np.empty(3)
     unsure = False
     for a in range(15):
         if a < 3:
@@ -99,9 +98,10 @@ def _sat_verdict(oa, Ra, da, ob, Rb, db, eps):
 
 def _verdicts(o, R, d, ia, ib, eps, out):
     """out[k] = ``_sat_verdict`` of pair (ia[k], ib[k]) (positions)."""
+    w, C, t, L = np.empty(3), np.empty((3, 3)), np.empty(3), np.empty(3)
     for k in range(ia.shape[0]):
         a, b = ia[k], ib[k]
-        out[k] = _sat_verdict(o[a], R[a], d[a], o[b], R[b], d[b], eps)
+        out[k] = _sat_verdict(o[a], R[a], d[a], o[b], R[b], d[b], eps, w, C, t, L)
     return True
 
 
@@ -122,12 +122,13 @@ def _small_pairs(o, R, d, nums, eps):
     pb = np.empty(cap, dtype=np.int64)
     verdict = np.empty(cap, dtype=np.int8)
     n = 0
+    w, C, t, L = np.empty(3), np.empty((3, 3)), np.empty(3), np.empty(3)
     for i in range(m):
         for j in range(i + 1, m):
             if (lo[j, 0] <= hi[i, 0] + 2.0 * eps and lo[i, 0] <= hi[j, 0] + 2.0 * eps
                     and lo[j, 1] <= hi[i, 1] + 2.0 * eps and lo[i, 1] <= hi[j, 1] + 2.0 * eps
                     and lo[j, 2] <= hi[i, 2] + 2.0 * eps and lo[i, 2] <= hi[j, 2] + 2.0 * eps):
-                v = _sat_verdict(o[i], R[i], d[i], o[j], R[j], d[j], eps)
+                v = _sat_verdict(o[i], R[i], d[i], o[j], R[j], d[j], eps, w, C, t, L)
                 if v != 0:
                     if nums[i] < nums[j]:
                         pa[n], pb[n] = i, j

@@ -109,22 +109,21 @@ def _inside(x, o, R, i, lo, hi, u):
     return True
 
 
-def _clipped(o, R, a, lo_a, hi_a, b, lo_b, hi_b, out, M, ob, loc):
+def _clipped(o, R, a, lo_a, hi_a, b, lo_b, hi_b, out, M, ob, loc, ext, s01, w, u0, du):
     """Box a's shrunk box [lo_a, hi_a] has its 12 edges clipped to b's by the slab test:
     out (3,) = the sum of the kept edges' end points (world mm); returns their number. As
     ``router._clipped_edges`` for one pair, numpy's order (M = R_a^T R_b as BLAS's fused
-    multiply-adds, the edge sums in edge order); M (3, 3), ob, loc (3,) are scratch."""
+    multiply-adds, the edge sums in edge order); M (3, 3) and the (3,) ob ... du are scratch
+    (allocated once per call of the loop: an allocation per pair cost more than the work)."""
     for i in range(3):
         for j in range(3):
             M[i, j] = _fma(R[a, 2, i], R[b, 2, j],
                            _fma(R[a, 1, i], R[b, 1, j], R[a, 0, i] * R[b, 0, j]))
     _local_row(o[b, 0], o[b, 1], o[b, 2], o, R, a, ob)  # b's corner in a's frame
-    ext = np.empty(3)
     for c in range(3):
         ext[c] = hi_a[c] - lo_a[c]
         loc[c] = 0.0
-    s01 = np.zeros(3)  # per axis, the sum over its kept edges of (s0 + s1) * its extent
-    w, u0, du = np.empty(3), np.empty(3), np.empty(3)
+        s01[c] = 0.0  # per axis, the sum over its kept edges of (s0 + s1) * its extent
     count = 0
     for e in range(12):
         ax = e // 4
@@ -159,6 +158,7 @@ def _crossing_points(o, R, d, pa, pb, inset, x, ok):
     lo_a, hi_a, lo_b, hi_b = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     ca, cb, v, u, du = np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     sa, sb, M = np.empty(3), np.empty(3), np.empty((3, 3))
+    g1, g2, g3, g4, g5 = np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     for k in range(pa.shape[0]):
         a, b = pa[k], pb[k]
         _shrunk(d, a, inset, lo_a, hi_a)
@@ -186,8 +186,8 @@ def _crossing_points(o, R, d, pa, pb, inset, x, ok):
         ok[k] = found and _inside(x[k], o, R, a, lo_a, hi_a, u) and \
             _inside(x[k], o, R, b, lo_b, hi_b, u)
         if not ok[k]:  # the mean of the intersection's vertices (``_intersection_points``)
-            n = _clipped(o, R, a, lo_a, hi_a, b, lo_b, hi_b, sa, M, u, du)
-            n += _clipped(o, R, b, lo_b, hi_b, a, lo_a, hi_a, sb, M, u, du)
+            n = _clipped(o, R, a, lo_a, hi_a, b, lo_b, hi_b, sa, M, u, du, g1, g2, g3, g4, g5)
+            n += _clipped(o, R, b, lo_b, hi_b, a, lo_a, hi_a, sb, M, u, du, g1, g2, g3, g4, g5)
             for c in range(3):
                 x[k, c] = (sa[c] + sb[c]) / max(n, 1)
             ok[k] = n > 0 and _inside(x[k], o, R, a, lo_a, hi_a, u) and \
