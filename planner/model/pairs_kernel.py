@@ -4,9 +4,10 @@
 and that ``geometry.boxes_intersect`` (the separating-axis test) says intersect. Here, one
 kernel runs both tests pair by pair, without the ~1 kB of numpy temporaries per pair:
 
-* the bounding boxes are ``geometry.boxes_aabb``'s (small sets: computed here with the same
-  sums in the same order, every pair tested and sorted by numbers in the kernel; large sets:
-  numpy's, and the k-d tree's candidates, ``geometry.aabb_overlap_pairs``);
+* the bounding boxes are ``geometry.boxes_aabb``'s (computed here with the same sums in the
+  same order) and overlap as in ``geometry.aabb_overlap_pairs`` (its exact test, closed);
+  the candidates come from a sweep along x (sets up to ``SWEEP_MAX``; larger ones: its k-d
+  tree) — a superset of the overlapping pairs either way, so the same pairs;
 * the separating-axis test is ``boxes_intersect``'s, in box A's frame, but it decides a pair
   only when every axis is far from every threshold of that test: a margin beyond twice its
   rounding band, an axis norm outside [0.4e-9, 2.1e-9] (its "not an axis" and "near the
@@ -27,14 +28,15 @@ import numpy as np
 
 from planner.model import jit
 
-__all__ = ["MIN_BOXES_TO_LOAD", "SMALL_SET", "loaded", "pair_verdicts", "small_set_pairs",
-           "warm", "worth_it"]
+__all__ = ["MIN_BOXES_TO_LOAD", "SWEEP_MAX", "loaded", "pair_verdicts", "set_pairs", "warm",
+           "worth_it"]
 
 _KERNEL = None
 
-#: Sets of at most this many boxes test every pair's bounding boxes in the kernel (m^2 / 2
-#: comparisons, ~30 us at 256); larger sets ask the k-d tree for candidates first.
-SMALL_SET = 256
+#: Sets of at most this many boxes take their candidates from the kernel's sweep along x
+#: (1.2 ms with the exact tests at 1,000 random boxes, against 2.1 ms for the k-d tree alone);
+#: larger ones from the k-d tree (the sweep meets ~m^(5/3) pairs: 45 ms at 10,000, the tree 30).
+SWEEP_MAX = 2_000
 
 #: Boxes from which a fresh process loads numba for the pairs (its start-up, ~0.5–1 s, is more
 #: than the numpy pairs cost below this: ~0.1 s at 10,000 sparse boxes).
@@ -105,10 +107,19 @@ def _verdicts(o, R, d, ia, ib, eps, out):
     return True
 
 
-def _small_pairs(o, R, d, nums, eps):
+def _grown(a, n):
+    """a copy of a (k,) with room for at least n entries (doubling)."""
+    out = np.empty(max(n, 2 * a.shape[0]), dtype=a.dtype)
+    out[:a.shape[0]] = a
+    return out
+
+
+def _set_pairs(o, R, d, nums, eps):
     """Every pair of boxes whose bounding boxes overlap (closed, ``geometry.boxes_aabb`` and the
     test of ``aabb_overlap_pairs``, the same sums in the same order) and whose verdict is not
-    0: (pa, pb, verdict), positions with nums[pa] < nums[pb], sorted by (nums[pa], nums[pb])."""
+    0: (pa, pb, verdict), positions with nums[pa] < nums[pb], sorted by (nums[pa], nums[pb]).
+    Candidates by a sweep along x: after sorting by the boxes' low x, box i meets only the
+    boxes that follow it until one starts beyond its high x (+ 2 eps)."""
     m = o.shape[0]
     lo = np.empty((m, 3))
     hi = np.empty((m, 3))
@@ -117,19 +128,30 @@ def _small_pairs(o, R, d, nums, eps):
             s0, s1, s2 = R[i, r, 0] * d[i, 0], R[i, r, 1] * d[i, 1], R[i, r, 2] * d[i, 2]
             lo[i, r] = o[i, r] + ((min(s0, 0.0) + min(s1, 0.0)) + min(s2, 0.0))
             hi[i, r] = o[i, r] + ((max(s0, 0.0) + max(s1, 0.0)) + max(s2, 0.0))
-    cap = m * (m - 1) // 2
-    pa = np.empty(cap, dtype=np.int64)
-    pb = np.empty(cap, dtype=np.int64)
-    verdict = np.empty(cap, dtype=np.int8)
+    pa = np.empty(4 * m + 16, dtype=np.int64)
+    pb = np.empty(4 * m + 16, dtype=np.int64)
+    verdict = np.empty(4 * m + 16, dtype=np.int8)
     n = 0
     w, C, t, L = np.empty(3), np.empty((3, 3)), np.empty(3), np.empty(3)
-    for i in range(m):
-        for j in range(i + 1, m):
-            if (lo[j, 0] <= hi[i, 0] + 2.0 * eps and lo[i, 0] <= hi[j, 0] + 2.0 * eps
-                    and lo[j, 1] <= hi[i, 1] + 2.0 * eps and lo[i, 1] <= hi[j, 1] + 2.0 * eps
-                    and lo[j, 2] <= hi[i, 2] + 2.0 * eps and lo[i, 2] <= hi[j, 2] + 2.0 * eps):
+    by_x = np.argsort(lo[:, 0])
+    # The bounds in sweep order, contiguous (the inner loop reads them in order).
+    slo, shi = np.empty((m, 3)), np.empty((m, 3))
+    for p in range(m):
+        slo[p], shi[p] = lo[by_x[p]], hi[by_x[p]]
+    for p in range(m):
+        i = by_x[p]
+        for q in range(p + 1, m):
+            if slo[q, 0] > shi[p, 0] + 2.0 * eps:
+                break
+            if (slo[q, 1] <= shi[p, 1] + 2.0 * eps and slo[p, 1] <= shi[q, 1] + 2.0 * eps
+                    and slo[q, 2] <= shi[p, 2] + 2.0 * eps and slo[p, 2] <= shi[q, 2] + 2.0 * eps
+                    and slo[p, 0] <= shi[q, 0] + 2.0 * eps):
+                j = by_x[q]
                 v = _sat_verdict(o[i], R[i], d[i], o[j], R[j], d[j], eps, w, C, t, L)
                 if v != 0:
+                    if n == pa.shape[0]:
+                        pa, pb, verdict = _grown(pa, n + 1), _grown(pb, n + 1), \
+                            _grown(verdict, n + 1)
                     if nums[i] < nums[j]:
                         pa[n], pb[n] = i, j
                     else:
@@ -148,13 +170,13 @@ def _small_pairs(o, R, d, nums, eps):
 
 def _build():
     global _KERNEL
-    if _KERNEL is None and jit.compile_globals(globals(), ("_sat_verdict", "_verdicts",
-                                                           "_small_pairs")):
-        # Two tiny calls load the cached machine code (or compile it once after an install).
+    if _KERNEL is None and jit.compile_globals(globals(), ("_sat_verdict", "_verdicts", "_grown",
+                                                           "_set_pairs")):
+        # Tiny calls load the cached machine code (or compile it once after an install).
         o, R, d = np.zeros((2, 3)), np.stack([np.eye(3)] * 2), np.ones((2, 3))
-        small_set_pairs(o, R, d, np.arange(2))
+        set_pairs(o, R, d, np.arange(2))
         pair_verdicts(o, R, d, np.zeros(1, np.int64), np.ones(1, np.int64))
-        _KERNEL = _verdicts
+        _KERNEL = _set_pairs
     return _KERNEL
 
 
@@ -191,11 +213,10 @@ def pair_verdicts(o, R, d, ia, ib, eps: float = 0.0) -> np.ndarray:
     return out
 
 
-def small_set_pairs(o, R, d, nums, eps: float = 0.0):
+def set_pairs(o, R, d, nums, eps: float = 0.0):
     """(pa, pb, verdict) of every pair of boxes o (m, 3), R (m, 3, 3), d (m, 3) mm whose
     bounding boxes overlap and which is not clearly separated: positions int64 with
     nums[pa] < nums[pb] (nums (m,) distinct numbers), sorted by (nums[pa], nums[pb]);
-    verdict int8, 1 intersecting, 2 undecided (ask ``boxes_intersect``). Every pair is
-    tested: for small sets (``SMALL_SET``)."""
+    verdict int8, 1 intersecting, 2 undecided (ask ``boxes_intersect``)."""
     o, R, d = _contiguous(o, R, d)
-    return _small_pairs(o, R, d, np.array(nums, dtype=np.int64), float(eps))
+    return _set_pairs(o, R, d, np.array(nums, dtype=np.int64), float(eps))

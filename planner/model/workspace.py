@@ -281,19 +281,19 @@ class WorkspaceSet:
         """``intersecting_positions`` by ``pairs_kernel``: the same pairs as the numpy path
         (that module's docstring); its undecided pairs are answered by ``boxes_intersect``."""
         o, R, d = self.origins, self.rotations, self.dims
-        small = len(self) <= pairs_kernel.SMALL_SET
-        if small:  # every pair, in the kernel, sorted by numbers there
-            ia, ib, verdict = pairs_kernel.small_set_pairs(o, R, d, self.numbers)
+        sweep = len(self) <= pairs_kernel.SWEEP_MAX
+        if sweep:  # candidates, tests and the sort by numbers in one compiled call
+            ia, ib, verdict = pairs_kernel.set_pairs(o, R, d, self.numbers)
         else:
             ia, ib = geo.aabb_overlap_pairs(*geo.boxes_aabb(o, R, d))
             verdict = pairs_kernel.pair_verdicts(o, R, d, ia, ib)
         ask = np.flatnonzero(verdict == 2)
-        if small and not len(ask):
+        if sweep and not len(ask):
             return ia, ib
         hit = verdict == 1
         if len(ask):
             hit[ask] = self._intersect_blocks(ia[ask], ib[ask])
-        return (ia[hit], ib[hit]) if small else self._by_numbers(ia[hit], ib[hit])
+        return (ia[hit], ib[hit]) if sweep else self._by_numbers(ia[hit], ib[hit])
 
     def _intersect_blocks(self, ia: np.ndarray, ib: np.ndarray) -> np.ndarray:
         """``geo.boxes_intersect`` of the pairs of positions ia, ib (k,), bool (k,)."""

@@ -31,7 +31,7 @@ RANDOM = [  # (seed, n, generator options)
     (3, 150, {"axis_aligned": True, "intersect_prob": 0.7}),
     (4, 60, {"intersect_prob": 1.0, "size_mm": (5.0, 250.0)}),
     (5, 80, {"rotated": False, "intersect_prob": 0.9, "spacing_mm": 120.0}),
-    (6, 300, {"intersect_prob": 0.6, "spacing_mm": 200.0}),  # > SMALL_SET: the k-d tree path
+    (6, 300, {"intersect_prob": 0.6, "spacing_mm": 200.0}),
     (7, 40, {"axis_aligned": True, "intersect_prob": 1.0, "spacing_mm": 60.0}),
 ]
 
@@ -148,7 +148,7 @@ def test_pairs_touching_and_near_threshold(kernels):
     finally:
         pairs_kernel._KERNEL = k
     o, R, d = w.origins, w.rotations, w.dims
-    _, _, verdict = pairs_kernel.small_set_pairs(o, R, d, w.numbers)
+    _, _, verdict = pairs_kernel.set_pairs(o, R, d, w.numbers)
     assert (verdict == 2).sum() > 0  # the hand-over to numpy is exercised
     for x, y in zip(want, got.intersecting_positions):
         assert np.array_equal(x, y)
@@ -221,3 +221,18 @@ def test_same_graph_on_tiny_sets_and_none_active(kernels, n):
     a, b = _build(w, kernels, False, none), _build(w, kernels, True, none)
     assert a.A.n_nodes == 0
     _assert_same(a, b)
+
+
+@pytest.mark.parametrize("n,kw", [(1500, {}), (2500, {"intersect_prob": 0.5})])
+def test_same_pairs_both_candidate_paths(kernels, n, kw):
+    """Below SWEEP_MAX the kernel's sweep gives the candidates, above it the k-d tree: the
+    pairs are numpy's either way."""
+    w = random_workspace_set(np.random.default_rng(n), n, **kw)
+    pairs_kernel._KERNEL = None
+    try:
+        want = _fresh(w).intersecting_positions
+    finally:
+        pairs_kernel._KERNEL = kernels[0]
+    assert (n <= pairs_kernel.SWEEP_MAX) == (n == 1500) and len(want[0]) > n / 4
+    for x, y in zip(want, _fresh(w).intersecting_positions):
+        assert np.array_equal(x, y)
