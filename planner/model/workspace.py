@@ -291,8 +291,9 @@ class WorkspaceSet:
         if sweep and not len(ask):
             return ia, ib
         hit = verdict == 1
-        if len(ask):
-            hit[ask] = self._intersect_blocks(ia[ask], ib[ask])
+        if len(ask):  # the smaller position first, as the numpy path asks (box A's frame)
+            a, b = ia[ask], ib[ask]
+            hit[ask] = self._intersect_blocks(np.minimum(a, b), np.maximum(a, b))
         return (ia[hit], ib[hit]) if sweep else self._by_numbers(ia[hit], ib[hit])
 
     def _intersect_blocks(self, ia: np.ndarray, ib: np.ndarray) -> np.ndarray:

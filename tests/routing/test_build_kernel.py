@@ -129,16 +129,21 @@ def test_fallback_points_exercised(kernels):
     assert x[ok].tobytes() == x_ref[ok].tobytes()
 
 
-def test_pairs_touching_and_near_threshold(kernels):
+@pytest.mark.parametrize("numbering", ["in order", "shuffled"])
+def test_pairs_touching_and_near_threshold(kernels, numbering):
     """Boxes that touch (faces, edges, corners; rotated copies) and are a hair apart: the
-    kernel's undecided pairs go to boxes_intersect, so the pairs are the numpy path's."""
+    kernel's undecided pairs go to boxes_intersect, so the pairs are the numpy path's (also
+    when numbers and positions are in different orders: boxes_intersect is asked in the
+    numpy path's order)."""
     rng = np.random.default_rng(3)
+    num = np.arange(1, 61) if numbering == "in order" else rng.permutation(np.arange(1, 61))
     boxes = []
     for i in range(60):
         x, y, z = (rng.integers(0, 4, 3) * 100.0).tolist()
         gap = float(rng.choice([0.0, 0.0, 1e-12, 1e-7, -1e-12]))
-        yaw = float(rng.choice([0.0, 90.0, 45.0, 1e-10]))
-        boxes.append(Workspace(i + 1, (x + gap, y, z, yaw, 0.0, 0.0), (100.0, 100.0, 100.0), 5.0))
+        yaw = float(rng.choice([0.0, 90.0, 45.0, 1e-10, 30.0]))
+        boxes.append(Workspace(int(num[i]), (x + gap, y, z, yaw, 0.0, 0.0), (100.0, 100.0, 100.0),
+                               5.0))
     w = WorkspaceSet(tuple(boxes))
     ref, got = _fresh(w), _fresh(w)
     k = pairs_kernel._KERNEL
