@@ -376,7 +376,7 @@ def _graph(o, R, d, nums, sorted_nums, ls, ld, ex, en, pa, pb, inset):
     dst = np.concatenate((ld, pb, pa))
     indptr = np.empty(m + 1, dtype=np.int64)
     indices = np.empty(max(src.shape[0], 1), dtype=np.int64)
-    data = np.empty(max(src.shape[0], 1), dtype=np.int8)
+    data = np.empty(max(src.shape[0], 1), dtype=np.float64)
     nnz = _reach_csr(src, dst, m, indptr, indices, data)
     return (P, ok, counts, flat, _index(counts, flat, sorted_nums, L),
             (data[:nnz], indices[:nnz], indptr))
@@ -457,13 +457,13 @@ def crossing_points(o, R, d, pa, pb, inset: float) -> tuple[np.ndarray, np.ndarr
 
 
 def reach_csr(src, dst, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(data int8, indices, indptr) of the (m, m) matrix with a 1 per pair of positions
+    """(data float64, indices, indptr) of the (m, m) matrix with a 1 per pair of positions
     (src[k], dst[k]) (int (k,)), repeats summed, as ``scipy.sparse.csr_matrix((ones, (src,
     dst)))`` stores it (its index dtype: int32 while it fits)."""
     src, dst = _i64(src), _i64(dst)
     k = len(src)
     indptr = np.empty(m + 1, dtype=np.int64)
-    indices, data = np.empty(max(k, 1), dtype=np.int64), np.empty(max(k, 1), dtype=np.int8)
+    indices, data = np.empty(max(k, 1), dtype=np.int64), np.empty(max(k, 1), dtype=np.float64)
     nnz = _reach_csr(src, dst, m, indptr, indices, data)
     idx = np.int32 if max(m, k) < 2**31 - 1 else np.int64
     return data[:nnz], indices[:nnz].astype(idx), indptr.astype(idx)

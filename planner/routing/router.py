@@ -150,7 +150,8 @@ class RouteGraph:
     #: The workspace graph (links + intersections) as a sparse (m, m) matrix over positions in
     #: the set: a query whose goal workspaces are unreachable from its start workspaces there
     #: has no route in the point graph either (every point-graph edge stays in one workspace or
-    #: follows a link), so it fails at once instead of exhausting the point graph.
+    #: follows a link), so it fails at once instead of exhausting the point graph. float64
+    #: data: what scipy's graph searches take without converting a copy first.
     reach: "sp.csr_matrix" = field(default=None, repr=False)
     #: (src node id, dst node id, (src, dst) numbers) of every active link's transfer
     transfers: list = field(default_factory=list, repr=False)
@@ -412,7 +413,9 @@ def _geometry(wset: WorkspaceSet, nums, ls, ld, ex, en, pa, pb, inset: float):
                                    rows, nums[cols])
     # The workspace graph (links + intersections both ways) as a sparse matrix over positions.
     src, dst, m = np.concatenate([ls, pa, pb]), np.concatenate([ld, pb, pa]), len(wset)
-    W = sp.csr_matrix((np.ones(len(src), dtype=np.int8), (src, dst)), shape=(m, m))
+    # float64: scipy's graph searches convert any other dtype first (a copy per search: ~50
+    # us of a 16-box query's reachability test, more than the search itself).
+    W = sp.csr_matrix((np.ones(len(src)), (src, dst)), shape=(m, m))
     return build_kernel.Geometry(P, ok, counts, flat_ws, None, None), W
 
 

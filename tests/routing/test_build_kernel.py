@@ -195,7 +195,7 @@ def test_small_sets_stay_numpy_in_a_fresh_process():
 def test_reach_csr_is_scipys_coo_conversion(kernels, m, k):
     rng = np.random.default_rng(m)
     src, dst = rng.integers(0, m, k), rng.integers(0, m, k)
-    ref = sp.csr_matrix((np.ones(k, dtype=np.int8), (src, dst)), shape=(m, m))
+    ref = sp.csr_matrix((np.ones(k, dtype=np.float64), (src, dst)), shape=(m, m))
     got = sp.csr_matrix(build_kernel.reach_csr(src, dst, m), shape=(m, m))
     for a in ("data", "indices", "indptr"):
         x, y = getattr(ref, a), getattr(got, a)
