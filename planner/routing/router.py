@@ -370,7 +370,7 @@ def _build_route_graph(wset: WorkspaceSet, active: np.ndarray, inset: float) -> 
         g = build_kernel.graph(wset.origins, wset.rotations, wset.dims, nums, ls, ld, ex_w[on],
                                en_w[on], pa, pb, inset)
         m = len(wset)
-        W = sp.csr_matrix(g.reach, shape=(m, m))
+        W = sp.csr_matrix(g.reach, shape=(m, m), copy=False)  # fresh arrays: no copy
     else:
         g, W = _geometry(wset, nums, ls, ld, ex_w[on], en_w[on], pa, pb, inset)
     ok = g.crossing_ok
