@@ -1,7 +1,7 @@
 """Route search on random workspace sets (16 and 1,000 boxes), and the point-graph build.
 
 * **Search**: the router's search (A*, straight-distance heuristic, over the pruned point graph
-  as CSR arrays plus the query's start and goal, compiled by numba — ``fastsearch.warm()`` is
+  as CSR arrays plus the query's start and goal, compiled by numba — ``planner.routing.warm()`` is
   called first, as a long-running process would; ``route_attach_ms_*`` is attaching the start
   and goal, timed apart) vs the baseline: networkx's plain Dijkstra (``nx.dijkstra_path``) on
   the unpruned point graph (every pair of points in a workspace joined) with the same start
@@ -33,7 +33,7 @@ import numpy as np
 from planner.model import geometry as geo
 from planner.model.random_sets import random_point_inside, random_workspace_set
 from planner.model.workspace import WorkspaceSet
-from planner.routing import fastsearch
+from planner.routing import warm as routing_warm
 from planner.routing import router as routing
 
 from .baselines import build_s3
@@ -253,7 +253,11 @@ def _plan_ms(n: int, n_queries: int, seed: int = 11) -> float:
 
 
 def run(quick: bool) -> dict:
-    fastsearch.warm()
+    # Every routing kernel loaded first, as a long-running process would (``planner.routing.warm``):
+    # the search, and since session 6 the build's (pairs, crossing points, memberships). The
+    # session-3 baseline reads the set's intersecting pairs from today's ``WorkspaceSet``, so it
+    # gets the compiled pair test too: its ratio compares the rest of the build.
+    routing_warm()
     q = 30 if quick else 200
     small = measure(16, q, build_repeat=3 if quick else 10)
     large = measure(1000, q, build_repeat=3 if quick else 5)
