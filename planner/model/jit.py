@@ -25,7 +25,7 @@ from __future__ import annotations
 import threading
 from typing import Callable, Iterable
 
-__all__ = ["compile_globals", "numba_or_none"]
+__all__ = ["compile_globals", "fma_intrinsic", "numba_or_none"]
 
 _LOCK = threading.RLock()
 #: the imported numba module, False when it cannot be imported, None before the first try
@@ -70,3 +70,20 @@ def compile_globals(g: dict, names: Iterable[str], *, inline: Iterable[str] = ()
             g[name] = numba.njit(cache=True, nogil=True, **opts)(g[name])
         _DONE.add(id(g))
     return True
+
+
+def fma_intrinsic(numba) -> dict:
+    """``prepare`` for ``compile_globals``: ``{"_fma": fma}``, LLVM's fused multiply-add (one
+    rounding: what the BLAS kernels do in a dot product) for the loops that must reproduce
+    numpy's matrix products bit for bit (``robot.collision_kernel``, ``routing.build_kernel``)."""
+    from numba.core import types
+    from numba.extending import intrinsic
+
+    @intrinsic
+    def fma(typingctx, a, b, c):  # pragma: no cover - compiled
+        def codegen(context, builder, signature, args):
+            return builder.fma(*args)
+
+        return types.float64(types.float64, types.float64, types.float64), codegen
+
+    return {"_fma": fma}

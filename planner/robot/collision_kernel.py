@@ -159,28 +159,12 @@ def _motion(dq, rho, reach, i0, i1, pa, pb, per):  # pragma: no cover - compiled
                 per[p, k, q] = d[pa[k], q] + d[pb[k], q]
 
 
-def _fma_intrinsic(numba) -> dict:
-    """LLVM's fused multiply-add (one rounding: what the BLAS kernels do in a dot product), as
-    the ``_fma`` the loops call."""
-    from numba.core import types
-    from numba.extending import intrinsic
-
-    @intrinsic
-    def fma(typingctx, a, b, c):  # pragma: no cover - compiled
-        def codegen(context, builder, signature, args):
-            return builder.fma(*args)
-
-        return types.float64(types.float64, types.float64, types.float64), codegen
-
-    return {"_fma": fma}
-
-
 def _build():
     """Compile (or load from the cache) the loop (``planner.model.jit``); None without numba."""
     global _KERNEL
     if _KERNEL is None and jit.compile_globals(
             globals(), ("_side", "_separation", "_axis_distance", "_motion"), inline=("_side",),
-            prepare=_fma_intrinsic):
+            prepare=jit.fma_intrinsic):
         _KERNEL = _separation
     return _KERNEL
 

@@ -40,7 +40,7 @@ __all__ = ["MIN_BOXES_TO_LOAD", "Geometry", "crossing_points", "graph", "loaded"
            "warm", "worth_it"]
 
 _KERNEL = None
-#: LLVM's fused multiply-add, set by ``_build`` before the loops compile (``_fma_intrinsic``)
+#: LLVM's fused multiply-add, set by ``_build`` before the loops compile (``jit.fma_intrinsic``)
 _fma = None
 
 #: Boxes from which a fresh process loads numba for the build: its start-up (~0.5–1 s) is more
@@ -382,21 +382,6 @@ def _graph(o, R, d, nums, sorted_nums, ls, ld, ex, en, pa, pb, inset):
             (data[:nnz], indices[:nnz], indptr))
 
 
-def _fma_intrinsic(numba) -> dict:
-    """LLVM's fused multiply-add (one rounding: what BLAS's kernels do in a dot product), as
-    the ``_fma`` the loops call (the same intrinsic as ``planner.robot.collision_kernel``'s)."""
-    from numba.core import types
-    from numba.extending import intrinsic
-
-    @intrinsic
-    def fma(typingctx, a, b, c):  # pragma: no cover - compiled
-        def codegen(context, builder, signature, args):
-            return builder.fma(*args)
-
-        return types.float64(types.float64, types.float64, types.float64), codegen
-
-    return {"_fma": fma}
-
 
 def _build():
     global _KERNEL
@@ -404,7 +389,7 @@ def _build():
             globals(), ("_local_row", "_world_row", "_shrunk", "_slab", "_inside", "_nudge_rows",
                         "_clipped", "_crossing_points", "_memberships", "_reach_csr", "_index",
                         "_graph"),
-            prepare=_fma_intrinsic):
+            prepare=jit.fma_intrinsic):
         # Tiny calls load the cached machine code (or compile it once after an install).
         o, R, d = np.zeros((2, 3)), np.stack([np.eye(3)] * 2), np.ones((2, 3))
         one, zero = np.ones(1, np.int64), np.zeros(1, np.int64)
