@@ -30,6 +30,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from planner.routing import chain_socp
+
 __all__ = ["PolylineResult", "box_halfspaces", "shortest_polyline"]
 
 #: How far (mm) the solver's half-spaces are moved inwards: far above Clarabel's feasibility
@@ -237,6 +239,10 @@ def shortest_polyline(points, free, halfspaces, *, max_iter: int = 100,
     -------
     PolylineResult
     """
+    if solver == "auto" and type(halfspaces) is tuple:
+        got = _compiled_fast(points, free, halfspaces, start_feasible)
+        if got is not None:
+            return got
     P0 = np.asarray(points, dtype=float).reshape(-1, 3)
     free = np.asarray(free, dtype=bool).reshape(-1)
     n = len(P0)
@@ -250,8 +256,6 @@ def shortest_polyline(points, free, halfspaces, *, max_iter: int = 100,
     HA, Hb = _stacked(halfspaces, fk)
     status = ""
     if solver != "clarabel":
-        from planner.routing import chain_socp
-
         # One compiled call: the centring, the solve (half-spaces tightened by TIGHTEN_MM), the
         # corners put back, the lengths and the feasibility check against the UNtightened
         # half-spaces; the same decisions as the Clarabel branch below.
@@ -294,6 +298,38 @@ def shortest_polyline(points, free, halfspaces, *, max_iter: int = 100,
         return PolylineResult(P0.copy(), start_len, False,
                               f"fallback: solver point {k} infeasible ({status})")
     return _judged(P0, out, _length(out), start_len, len(fk), start_feasible, status)
+
+
+def _compiled_fast(P0, free, halfspaces, start_feasible: bool):
+    """``shortest_polyline(P0, free, (HA, Hb))`` with ``solver="auto"`` when the arguments are
+    already the router's arrays (P0 (n, 3) float64, n >= 2, free (n,) bool, HA (nf, h, 3), Hb
+    (nf, h) float64, nf = free corners >= 1) and the compiled solver answers with a feasible
+    optimum: the same result without the general path's conversions and checks (~15 us a
+    solve, several solves a query). None otherwise: the general path then decides everything
+    (it solves again; the kernel is deterministic, so the answer is the one it would give)."""
+    if len(halfspaces) != 2:
+        return None
+    HA, Hb = halfspaces
+    f64 = _F64
+    if not (type(P0) is np.ndarray and type(free) is np.ndarray and type(HA) is np.ndarray
+            and type(Hb) is np.ndarray and P0.dtype == f64 and free.dtype == _BOOL
+            and HA.dtype == f64 and Hb.dtype == f64 and P0.ndim == 2 and HA.ndim == 3
+            and Hb.ndim == 2):
+        return None
+    n = P0.shape[0]
+    nf = HA.shape[0]
+    if (n < 2 or P0.shape[1] != 3 or free.shape != (n,) or HA.shape[2] != 3
+            or Hb.shape != HA.shape[:2] or nf < 1 or int(np.count_nonzero(free)) != nf):
+        return None
+    got = chain_socp.solve_polyline(P0, free, HA, Hb, SOLVER_TOL, TIGHTEN_MM)
+    if got is None or got[1] != chain_socp.SOLVED or got[4] > 0.0:
+        return None
+    out, _, start_len, length, _, _ = got
+    return _judged(P0, out, length, start_len, nf, start_feasible, "Solved")
+
+
+_F64 = np.dtype(np.float64)
+_BOOL = np.dtype(np.bool_)
 
 
 def _judged(P0, out, length: float, start_len: float, nf: int, start_feasible: bool,

@@ -1423,7 +1423,10 @@ def _solve(rg: RouteGraph, G: QueryGraph, path: list, options: RouteOptions,
     else:
         P = np.array([G.nodes[n]["pos"] for n in path], dtype=float)
         free = np.array([G.nodes[n]["kind"] == "crossing" for n in path])
-    graph_len = float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum()) if len(P) > 1 else 0.0
+    # (``np.linalg.norm(np.diff(P, axis=0), axis=1).sum()`` as norm computes it, without its
+    # wrappers: the same floats, a third of the cost)
+    d = P[1:] - P[:-1]
+    graph_len = float(np.sqrt(np.add.reduce(d * d, axis=1)).sum()) if len(P) > 1 else 0.0
     notes: list[str] = []
     orig = [[(u, v)] for _, _, u, v in segs]
     out = _Solved((list(path), segs, orig, P, free), graph_len, False, False, graph_len, seq, notes)
@@ -1436,14 +1439,13 @@ def _solve(rg: RouteGraph, G: QueryGraph, path: list, options: RouteOptions,
         res = shortest_polyline(P, free, _regions(rg, segs, free))
         if res.refined:
             out = _Solved((list(path), list(segs), orig, res.points, free), res.length, True,
-                          False, graph_len, _sequence(G, path, segs), notes)
+                          False, graph_len, seq, notes)
             if repair:
                 out = _repaired(rg, G, out, vetoed)
         else:
             if res.status != "no free corner":
                 notes.append(f"crossing points not optimised ({res.status}); "
                              "representative points used")
-            out.seq = _sequence(G, path, segs)
             out.chain = (list(path), segs, orig, P, free)
     return out
 
