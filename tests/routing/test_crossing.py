@@ -196,3 +196,44 @@ def test_stacked_halfspaces_and_infeasible_starts_give_the_same_optimum(seed):
     assert shortest_polyline(P, free, short).length <= ref.length * (1.0 + 1e-10)
     with pytest.raises(ValueError):
         shortest_polyline(P, free, (stacked[0][:-1], stacked[1][:-1]))
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_router_fast_path_gives_the_general_paths_results(seed):
+    """``shortest_polyline`` with the router's arrays takes ``_compiled_fast``; the general
+    path (the same half-spaces as a per-corner list) gives exactly the same result: points,
+    length, refined and status — a solved start, a start already optimal (refused as longer
+    by a hair or kept), and an infeasible start with and without ``start_feasible``."""
+    from planner.routing import chain_socp, crossing
+
+    if not chain_socp.kernel_available():
+        pytest.skip("numba is not installed: no compiled solver, no fast path")
+    rng = np.random.default_rng([17, seed])
+    P, free, hs = _chain(rng, 1 + seed % 6)
+    fk = np.flatnonzero(free)
+    stacked = (np.stack([hs[k][0] for k in fk]), np.stack([hs[k][1] for k in fk]))
+    opt = shortest_polyline(P, free, hs).points
+    far = P.copy()
+    far[fk] += 300.0
+    # The regions moved 300 mm away: the (infeasible) start P is shorter than their optimum.
+    t = np.full(3, 300.0)
+    moved = (stacked[0], stacked[1] + stacked[0] @ t)
+    moved_hs = [None if h is None else (h[0], h[1] + h[0] @ t) for h in hs]
+    statuses = set()
+    for start, feasible, st, per in ((P, True, stacked, hs), (opt, True, stacked, hs),
+                                     (far, False, stacked, hs), (far, True, stacked, hs),
+                                     (P, True, moved, moved_hs)):
+        start = np.ascontiguousarray(start)
+        fast = crossing._compiled_fast(start, free, st, feasible)
+        assert fast is not None  # the fast path answered (else this test would test nothing)
+        got = shortest_polyline(start, free, st, start_feasible=feasible)
+        ref = shortest_polyline(start, free, list(per), start_feasible=feasible)
+        for r in (fast, got):
+            assert np.array_equal(r.points, ref.points)
+            assert (r.length, r.refined, r.status) == (ref.length, ref.refined, ref.status)
+        statuses.add(ref.status)
+    assert "fallback: solver result not shorter (Solved)" in statuses
+    # Arguments the fast path does not take go the general way (same answers).
+    assert crossing._compiled_fast(P.astype(np.float32), free, stacked, True) is None
+    assert crossing._compiled_fast(P, free, (stacked[0][:-1], stacked[1][:-1]), True) is None
+    assert crossing._compiled_fast(P, np.zeros(len(P), bool), stacked, True) is None
