@@ -657,11 +657,17 @@ def _label_edges(G, path: list) -> tuple[list, tuple[int, ...]]:
     else:
         kws = [(d["kind"], d["workspaces"])
                for d in (G.edges[u, v] for u, v in zip(path, path[1:]))]
-    segs, prev, last = [], None, len(kws) - 1
+    # The sequence (``_sequence``) is built in the same pass: each segment's workspaces,
+    # repeats dropped.
+    segs, seq, prev, last = [], [], None, len(kws) - 1
     for i, (kind, cands) in enumerate(kws):
         if kind == "transfer":
             src, dst = cands
             segs.append(("transfer", (src, dst), path[i], path[i + 1]))
+            if not seq or seq[-1] != src:
+                seq.append(src)
+            if seq[-1] != dst:
+                seq.append(dst)
             prev = dst
             continue
         if prev in cands:
@@ -677,8 +683,10 @@ def _label_edges(G, path: list) -> tuple[list, tuple[int, ...]]:
                         lab = w
                         break
         segs.append(("inside", (lab,), path[i], path[i + 1]))
+        if not seq or seq[-1] != lab:
+            seq.append(lab)
         prev = lab
-    return segs, _sequence(G, path, segs)
+    return segs, (tuple(seq) if segs else _sequence(G, path, segs))
 
 
 def _sequence(G, path: list, segs: list) -> tuple[int, ...]:
@@ -769,9 +777,9 @@ def _regions(rg: RouteGraph, segs: list, free: np.ndarray) -> tuple[np.ndarray, 
     12, 3), (nf, 12), or 6 rows when every pair shares its axes). A free corner between
     segments labelled a and b lies in a ∩ b (both shrunk; a twice when a = b)."""
     pos = rg.wset.position_of
-    fk = np.flatnonzero(free).tolist()
-    idx = np.array([[pos(segs[k - 1][1][-1]), pos(segs[k][1][0])] for k in fk],
-                   dtype=np.int64).reshape(-1, 2)
+    # (one pass over plain bools: flatnonzero and its list cost as much as the rest)
+    idx = np.array([(pos(segs[k - 1][1][-1]), pos(segs[k][1][0]))
+                    for k, f in enumerate(free.tolist()) if f], dtype=np.int64).reshape(-1, 2)
     return _pair_regions(rg, idx)
 
 

@@ -137,6 +137,9 @@ def test_label_memo_follows_moved_points():
         path = q.search()
         assert routing._label(q, path) == routing._label_edges(q, path)
         assert routing._label(q, path) == routing._label_edges(q, path)  # from the memo
+        segs, seq = routing._label_edges(q, path)
+        assert seq == routing._sequence(q, path, segs)  # (built in the labelling's pass)
+        assert routing._label_edges(q.materialise(), path) == (segs, seq)  # networkx's view
         for name in path:
             if q.nodes[name]["kind"] != "crossing":
                 continue
@@ -214,3 +217,35 @@ def test_memoised_detours_are_the_crossing_pairs_of_common_neighbours(seed):
         assert routing._detours(rg, a, b) is routing._detours(rg, a, b)  # memoised
         found += len(ref)
     assert found  # some pairs have detours
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_label_sequence_on_oriented_sets_with_links(seed):
+    """The labelling builds the workspace sequence in its own pass: the same as
+    ``_sequence`` of its segments on every path routed on random sets with exit/entry links
+    (transfer segments included), for the query's graph and networkx's view of it."""
+    rng = np.random.default_rng(seed)
+    wset = random_workspace_set(rng, 30)
+    queries, _ = _queries(wset, rng, 8)
+    opts = routing.RouteOptions(k=3, max_workspaces=None)
+    seen = {"transfer": 0, "paths": 0}
+    real = routing._label_edges
+
+    def check(G, path):
+        segs, seq = real(G, path)
+        assert seq == routing._sequence(G, path, segs)
+        seen["paths"] += 1
+        seen["transfer"] += sum(kind == "transfer" for kind, _, _, _ in segs)
+        return segs, seq
+
+    routing._label_edges = check
+    try:
+        for s, g in queries:
+            try:
+                routing.plan_routes(wset, s, g, opts)
+            except NoRoute:
+                continue
+    finally:
+        routing._label_edges = real
+    assert seen["paths"] >= 10
+    assert seen["transfer"] >= 1
