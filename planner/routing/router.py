@@ -1425,9 +1425,11 @@ def _solve(rg: RouteGraph, G: QueryGraph, path: list, options: RouteOptions,
     """The corner solve of a graph path, then (``repair``) the local repair (``_repair``)."""
     segs, seq = _label(G, path)
     if isinstance(G, QueryGraph):  # without an attribute dict per node
-        ids = [G.id(n) for n in path]
-        P = np.array([G.pos(i) for i in ids], dtype=float)
-        free = np.array([G.kind(i) == "crossing" for i in ids])
+        gid, pos, kinds, n = G.id, G.pos, G.A.kinds, G.n
+        ids = [gid(x) for x in path]
+        P = np.array([pos(i) for i in ids], dtype=float)
+        # (``G.kind(i) == "crossing"``: ids n, n + 1 are the start and the goal)
+        free = np.array([i < n and kinds[i] == "crossing" for i in ids])
     else:
         P = np.array([G.nodes[n]["pos"] for n in path], dtype=float)
         free = np.array([G.nodes[n]["kind"] == "crossing" for n in path])
