@@ -32,7 +32,7 @@ import scipy.sparse as sp
 
 from planner.routing import chain_socp
 
-__all__ = ["PolylineResult", "box_halfspaces", "shortest_polyline"]
+__all__ = ["PolylineResult", "box_halfspaces", "shortest_polyline", "shortest_polyline_and_start"]
 
 #: How far (mm) the solver's half-spaces are moved inwards: far above Clarabel's feasibility
 #: noise (~1e-10 mm at ``tol_feas = 1e-10``), far below the router's inset (0.01 mm) and the
@@ -242,7 +242,7 @@ def shortest_polyline(points, free, halfspaces, *, max_iter: int = 100,
     if solver == "auto" and type(halfspaces) is tuple:
         got = _compiled_fast(points, free, halfspaces, start_feasible)
         if got is not None:
-            return got
+            return got[0]
     P0 = np.asarray(points, dtype=float).reshape(-1, 3)
     free = np.asarray(free, dtype=bool).reshape(-1)
     n = len(P0)
@@ -304,9 +304,10 @@ def _compiled_fast(P0, free, halfspaces, start_feasible: bool):
     """``shortest_polyline(P0, free, (HA, Hb))`` with ``solver="auto"`` when the arguments are
     already the router's arrays (P0 (n, 3) float64, n >= 2, free (n,) bool, HA (nf, h, 3), Hb
     (nf, h) float64, nf = free corners >= 1) and the compiled solver answers with a feasible
-    optimum: the same result without the general path's conversions and checks (~15 us a
-    solve, several solves a query). None otherwise: the general path then decides everything
-    (it solves again; the kernel is deterministic, so the answer is the one it would give)."""
+    optimum: (the same result, the length of P0 mm as the kernel sums it), without the
+    general path's conversions and checks (~15 us a solve, several solves a query). None
+    otherwise: the general path then decides everything (it solves again; the kernel is
+    deterministic, so the answer is the one it would give)."""
     if len(halfspaces) != 2:
         return None
     HA, Hb = halfspaces
@@ -325,7 +326,19 @@ def _compiled_fast(P0, free, halfspaces, start_feasible: bool):
     if got is None or got[1] != chain_socp.SOLVED or got[4] > 0.0:
         return None
     out, _, start_len, length, _, _ = got
-    return _judged(P0, out, length, start_len, nf, start_feasible, "Solved")
+    return _judged(P0, out, length, start_len, nf, start_feasible, "Solved"), start_len
+
+
+def shortest_polyline_and_start(points, free, halfspaces) -> tuple[PolylineResult, float | None]:
+    """``shortest_polyline(points, free, halfspaces)`` (solver "auto", feasible start) and,
+    when the compiled solver answered through the router's fast path, the length mm of
+    ``points`` it summed (as ``np.linalg.norm(np.diff(points, axis=0), axis=1).sum()`` does
+    up to 129 corners: the same float, tests/routing/test_chain_socp.py); else None."""
+    if type(halfspaces) is tuple:
+        got = _compiled_fast(points, free, halfspaces, True)
+        if got is not None:
+            return got
+    return shortest_polyline(points, free, halfspaces), None
 
 
 _F64 = np.dtype(np.float64)

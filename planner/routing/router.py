@@ -80,7 +80,7 @@ from graphs import search as gsearch
 from planner.model import geometry as geo
 from planner.rules import legality, legality_kernel
 from planner.routing import emit_kernel, fastsearch, repair_kernel
-from planner.routing.crossing import shortest_polyline
+from planner.routing.crossing import shortest_polyline, shortest_polyline_and_start
 from planner.model.errors import Code, WspcError
 from planner.routing.query import LazyRows, QueryGraph, inside_shrunk_many
 from planner.routing.route import Move, NoRoute, Route, make_move, make_route
@@ -1433,20 +1433,28 @@ def _solve(rg: RouteGraph, G: QueryGraph, path: list, options: RouteOptions,
     else:
         P = np.array([G.nodes[n]["pos"] for n in path], dtype=float)
         free = np.array([G.nodes[n]["kind"] == "crossing" for n in path])
-    # (``np.linalg.norm(np.diff(P, axis=0), axis=1).sum()`` as norm computes it, without its
-    # wrappers: the same floats, a third of the cost)
-    d = P[1:] - P[:-1]
-    graph_len = float(np.sqrt(np.add.reduce(d * d, axis=1)).sum()) if len(P) > 1 else 0.0
-    notes: list[str] = []
-    orig = [[(u, v)] for _, _, u, v in segs]
-    out = _Solved((list(path), segs, orig, P, free), graph_len, False, False, graph_len, seq, notes)
-    if free.any() and options.refine:
+    solve = options.refine and bool(free.any())
+    res = start_len = None
+    if solve:
         # One solve with the greedy labelling (``_label``). Trying other labellings of an
         # inside edge that lies in several workspaces (which intersection its free corner
         # uses) cost a whole solve each and, since the local repair, found nothing shorter on
         # the peer problems or the exhaustive oriented reference (test_optimal_routes.py seed
         # 12 included): the repair's box insertion reaches those corners.
-        res = shortest_polyline(P, free, _regions(rg, segs, free))
+        res, start_len = shortest_polyline_and_start(P, free, _regions(rg, segs, free))
+    if start_len is not None and len(P) <= 129:
+        graph_len = start_len  # (the solver's sum of P's segments: numpy's float up to 129)
+    elif len(P) > 1:
+        # (``np.linalg.norm(np.diff(P, axis=0), axis=1).sum()`` as norm computes it, without
+        # its wrappers: the same float)
+        d = P[1:] - P[:-1]
+        graph_len = float(np.sqrt(np.add.reduce(d * d, axis=1)).sum())
+    else:
+        graph_len = 0.0
+    notes: list[str] = []
+    orig = [[(u, v)] for _, _, u, v in segs]
+    out = _Solved((list(path), segs, orig, P, free), graph_len, False, False, graph_len, seq, notes)
+    if solve:
         if res.refined:
             out = _Solved((list(path), list(segs), orig, res.points, free), res.length, True,
                           False, graph_len, seq, notes)

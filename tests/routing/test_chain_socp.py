@@ -279,3 +279,26 @@ def test_solve_polyline_matches_numpy_around_solve_chain():
         viol = np.einsum("fhc,fc->fh", HA, want[fk]) - Hb
         assert abs(worst - viol.max()) <= 1e-9 and kw == fk[np.argmax(viol.max(axis=1))]
         assert worst < 0.0  # the tightened solve keeps every corner strictly inside
+
+
+def test_start_length_is_numpys_graph_length_up_to_129_corners():
+    """The router takes a path's graph length from the kernel's start length
+    (``crossing.shortest_polyline_and_start``) up to 129 corners: it must be the float
+    ``np.linalg.norm(np.diff(P, axis=0), axis=1).sum()`` gives (numpy's pairwise sum: 8
+    partial sums up to 128 terms), bit for bit, at every length and scale."""
+    if not chain_socp.kernel_available():
+        pytest.skip("numba is not installed")
+    from planner.routing.crossing import shortest_polyline_and_start
+
+    rng = np.random.default_rng(129)
+    A = np.vstack([np.eye(3), -np.eye(3)])[None].copy()
+    for n in list(range(2, 130)) * 6:
+        P = np.ascontiguousarray(rng.normal(0.0, rng.uniform(1.0, 500.0), (n, 3))
+                                 * rng.uniform(0.01, 10.0))
+        free = np.zeros(n, dtype=bool)
+        free[n // 2] = True
+        b = np.abs(P[n // 2]).max() * 10.0 + np.ones((1, 6))  # a box well around the corner
+        res, start_len = shortest_polyline_and_start(P, free, (A, b))
+        assert start_len is not None, res.status
+        assert start_len == _length(P), n
+        assert res.length <= start_len

@@ -226,6 +226,8 @@ def test_router_fast_path_gives_the_general_paths_results(seed):
         start = np.ascontiguousarray(start)
         fast = crossing._compiled_fast(start, free, st, feasible)
         assert fast is not None  # the fast path answered (else this test would test nothing)
+        assert fast[1] == _length(start)  # (the router's graph length, bit for bit)
+        fast = fast[0]
         got = shortest_polyline(start, free, st, start_feasible=feasible)
         ref = shortest_polyline(start, free, list(per), start_feasible=feasible)
         for r in (fast, got):
