@@ -80,7 +80,7 @@ from graphs import search as gsearch
 from planner.model import geometry as geo
 from planner.rules import legality, legality_kernel
 from planner.routing import build_kernel, emit_kernel, fastsearch, repair_kernel
-from planner.routing.crossing import shortest_polyline
+from planner.routing.crossing import shortest_polyline, shortest_polyline_and_start
 from planner.model.errors import Code, WspcError
 from planner.routing.query import LazyRows, QueryGraph, inside_shrunk_many
 from planner.routing.route import Move, NoRoute, Route, make_move, make_route
@@ -675,11 +675,17 @@ def _label_edges(G, path: list) -> tuple[list, tuple[int, ...]]:
     else:
         kws = [(d["kind"], d["workspaces"])
                for d in (G.edges[u, v] for u, v in zip(path, path[1:]))]
-    segs, prev, last = [], None, len(kws) - 1
+    # The sequence (``_sequence``) is built in the same pass: each segment's workspaces,
+    # repeats dropped.
+    segs, seq, prev, last = [], [], None, len(kws) - 1
     for i, (kind, cands) in enumerate(kws):
         if kind == "transfer":
             src, dst = cands
             segs.append(("transfer", (src, dst), path[i], path[i + 1]))
+            if not seq or seq[-1] != src:
+                seq.append(src)
+            if seq[-1] != dst:
+                seq.append(dst)
             prev = dst
             continue
         if prev in cands:
@@ -695,8 +701,10 @@ def _label_edges(G, path: list) -> tuple[list, tuple[int, ...]]:
                         lab = w
                         break
         segs.append(("inside", (lab,), path[i], path[i + 1]))
+        if not seq or seq[-1] != lab:
+            seq.append(lab)
         prev = lab
-    return segs, _sequence(G, path, segs)
+    return segs, (tuple(seq) if segs else _sequence(G, path, segs))
 
 
 def _sequence(G, path: list, segs: list) -> tuple[int, ...]:
@@ -787,9 +795,9 @@ def _regions(rg: RouteGraph, segs: list, free: np.ndarray) -> tuple[np.ndarray, 
     12, 3), (nf, 12), or 6 rows when every pair shares its axes). A free corner between
     segments labelled a and b lies in a ∩ b (both shrunk; a twice when a = b)."""
     pos = rg.wset.position_of
-    fk = np.flatnonzero(free).tolist()
-    idx = np.array([[pos(segs[k - 1][1][-1]), pos(segs[k][1][0])] for k in fk],
-                   dtype=np.int64).reshape(-1, 2)
+    # (one pass over plain bools: flatnonzero and its list cost as much as the rest)
+    idx = np.array([(pos(segs[k - 1][1][-1]), pos(segs[k][1][0]))
+                    for k, f in enumerate(free.tolist()) if f], dtype=np.int64).reshape(-1, 2)
     return _pair_regions(rg, idx)
 
 
@@ -1435,33 +1443,45 @@ def _solve(rg: RouteGraph, G: QueryGraph, path: list, options: RouteOptions,
     """The corner solve of a graph path, then (``repair``) the local repair (``_repair``)."""
     segs, seq = _label(G, path)
     if isinstance(G, QueryGraph):  # without an attribute dict per node
-        ids = [G.id(n) for n in path]
-        P = np.array([G.pos(i) for i in ids], dtype=float)
-        free = np.array([G.kind(i) == "crossing" for i in ids])
+        gid, pos, kinds, n = G.id, G.pos, G.A.kinds, G.n
+        ids = [gid(x) for x in path]
+        P = np.array([pos(i) for i in ids], dtype=float)
+        # (``G.kind(i) == "crossing"``: ids n, n + 1 are the start and the goal)
+        free = np.array([i < n and kinds[i] == "crossing" for i in ids])
     else:
         P = np.array([G.nodes[n]["pos"] for n in path], dtype=float)
         free = np.array([G.nodes[n]["kind"] == "crossing" for n in path])
-    graph_len = float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum()) if len(P) > 1 else 0.0
-    notes: list[str] = []
-    orig = [[(u, v)] for _, _, u, v in segs]
-    out = _Solved((list(path), segs, orig, P, free), graph_len, False, False, graph_len, seq, notes)
-    if free.any() and options.refine:
+    solve = options.refine and bool(free.any())
+    res = start_len = None
+    if solve:
         # One solve with the greedy labelling (``_label``). Trying other labellings of an
         # inside edge that lies in several workspaces (which intersection its free corner
         # uses) cost a whole solve each and, since the local repair, found nothing shorter on
         # the peer problems or the exhaustive oriented reference (test_optimal_routes.py seed
         # 12 included): the repair's box insertion reaches those corners.
-        res = shortest_polyline(P, free, _regions(rg, segs, free))
+        res, start_len = shortest_polyline_and_start(P, free, _regions(rg, segs, free))
+    if start_len is not None and len(P) <= 129:
+        graph_len = start_len  # (the solver's sum of P's segments: numpy's float up to 129)
+    elif len(P) > 1:
+        # (``np.linalg.norm(np.diff(P, axis=0), axis=1).sum()`` as norm computes it, without
+        # its wrappers: the same float)
+        d = P[1:] - P[:-1]
+        graph_len = float(np.sqrt(np.add.reduce(d * d, axis=1)).sum())
+    else:
+        graph_len = 0.0
+    notes: list[str] = []
+    orig = [[(u, v)] for _, _, u, v in segs]
+    out = _Solved((list(path), segs, orig, P, free), graph_len, False, False, graph_len, seq, notes)
+    if solve:
         if res.refined:
             out = _Solved((list(path), list(segs), orig, res.points, free), res.length, True,
-                          False, graph_len, _sequence(G, path, segs), notes)
+                          False, graph_len, seq, notes)
             if repair:
                 out = _repaired(rg, G, out, vetoed)
         else:
             if res.status != "no free corner":
                 notes.append(f"crossing points not optimised ({res.status}); "
                              "representative points used")
-            out.seq = _sequence(G, path, segs)
             out.chain = (list(path), segs, orig, P, free)
     return out
 
