@@ -22,12 +22,12 @@ import numpy as np
 
 from planner.model import jit
 
-__all__ = ["COMPILED", "insertion_gains", "loaded", "nnls_rnorm", "pair_regions",
-           "warm", "window_bounds", "windows"]
+__all__ = ["COMPILED", "dual_bound", "insertion_gains", "loaded", "nnls_rnorm",
+           "pair_regions", "warm", "window_bounds", "windows"]
 
 #: what ``_build`` compiles, callees first
 COMPILED = ("_lsq", "_nnls", "_split_gain", "_gains", "_frame_along", "_bound_one",
-            "_bounds", "_windows", "_pair_regions")
+            "_bounds", "_dual_value", "_dual_bound", "_windows", "_pair_regions")
 
 #: Relative size below which a column of the least-squares subproblem counts as dependent on
 #: the columns before it (the dual test's columns of one normal differ by ~1e-3 relative).
@@ -369,8 +369,141 @@ def _bounds(p, r, regions, mid, toward, origins, rotations, dims, out):  # pragm
                             dims, E)
 
 
+#: Iterations of the heuristic in ``_dual_bound`` (it stops earlier once the bound proves the
+#: window cannot gain, or the heuristic's own polyline shows that it does; ~8 on average).
+DUAL_ITERS = 50
+
+
+def _dual_value(p, r, m, U, F, lo, hi):  # pragma: no cover - compiled
+    """The dual bound u_m·r - u_0·p + sum_j min over region j of (u_{j-1} - u_j)·y of
+    ``_dual_bound`` for the unit-ball vectors U (m + 1, 3); regions j < m boxes in the frames
+    F (m, 3, 3) (rows the box axes) between lo, hi (m, 3) (frame coordinates, mm)."""
+    D = 0.0
+    for c in range(3):
+        D += U[m, c] * r[c] - U[0, c] * p[c]
+    for j in range(m):
+        for i in range(3):
+            gf = 0.0
+            for c in range(3):
+                gf += F[j, i, c] * (U[j, c] - U[j + 1, c])
+            D += min(gf * lo[j, i], gf * hi[j, i])
+    return D
+
+
+def _dual_bound(p, r, m, labs, x0, HA, Hb, here, tol, iters):  # pragma: no cover - compiled
+    """A lower bound (mm) on the window p -> x_1 .. x_m -> r (m = 1 or 2; x_j in the shrunk
+    intersection of boxes labs[j - 1], labs[j] (positions in HA, Hb)) when each region's two
+    boxes have the same axes (the region is then a box in their frame); -inf otherwise, or
+    when a region is empty.
+
+    Proof. With x_0 = p, x_{m+1} = r and any u_0 .. u_m with |u_k| <= 1, Cauchy–Schwarz gives
+    |x_{k+1} - x_k| >= u_k·(x_{k+1} - x_k), so for every feasible x the length is
+        >= sum_k u_k·(x_{k+1} - x_k) = u_m·r - u_0·p + sum_j (u_{j-1} - u_j)·x_j
+        >= u_m·r - u_0·p + sum_j min over region j of (u_{j-1} - u_j)·y,
+    and the last minimum over a box is closed form (per frame axis the lower or upper face).
+    This holds for ANY such u: the u only decide how tight it is. They are taken from a
+    heuristic polyline (block-coordinate reweighted least squares: x_j <- the box's clip of
+    the mean of its neighbours weighted by 1 / distance, never longer), u_k its unit segment
+    directions; a zero-length segment's u_k (any unit-ball vector is valid) is the best of 0,
+    its neighbours' u and their normalised mean. At the optimum these u are the conic
+    program's dual (Lagrange duality of the window's SOCP), so the bound is tight there.
+    x0 (m, 3) mm: the heuristic's start (overwritten)."""
+    F = np.empty((2, 3, 3))
+    lo = np.empty((2, 3))
+    hi = np.empty((2, 3))
+    for j in range(m):
+        a, b = labs[j], labs[j + 1]
+        for f in range(6):
+            for c in range(3):
+                if HA[a, f, c] != HA[b, f, c]:
+                    return -np.inf
+        for i in range(3):
+            for c in range(3):
+                F[j, i, c] = HA[a, i, c]
+            hi[j, i] = min(Hb[a, i], Hb[b, i])
+            lo[j, i] = -min(Hb[a, 3 + i], Hb[b, 3 + i])
+            if lo[j, i] > hi[j, i]:
+                return -np.inf
+    U = np.zeros((3, 3))
+    L = np.empty(3)
+    z = np.empty(3)
+    best = -np.inf
+    for _ in range(iters):
+        for j in range(m):
+            da = 0.0
+            db = 0.0
+            for c in range(3):
+                ac = p[c] if j == 0 else x0[j - 1, c]
+                bc = r[c] if j == m - 1 else x0[j + 1, c]
+                da += (x0[j, c] - ac) ** 2
+                db += (x0[j, c] - bc) ** 2
+            wa = 1.0 / max(math.sqrt(da), 1e-9)
+            wb = 1.0 / max(math.sqrt(db), 1e-9)
+            for c in range(3):
+                ac = p[c] if j == 0 else x0[j - 1, c]
+                bc = r[c] if j == m - 1 else x0[j + 1, c]
+                z[c] = (wa * ac + wb * bc) / (wa + wb)
+            # the box's clip in its frame (F's rows orthonormal), back to world coordinates
+            for c in range(3):
+                x0[j, c] = 0.0
+            for i in range(3):
+                t = 0.0
+                for c in range(3):
+                    t += F[j, i, c] * z[c]
+                t = min(max(t, lo[j, i]), hi[j, i])
+                for c in range(3):
+                    x0[j, c] += F[j, i, c] * t
+        f = 0.0
+        for k in range(m + 1):
+            s = 0.0
+            for c in range(3):
+                ac = p[c] if k == 0 else x0[k - 1, c]
+                bc = r[c] if k == m else x0[k, c]
+                U[k, c] = bc - ac
+                s += U[k, c] ** 2
+            L[k] = math.sqrt(s)
+            f += L[k]
+            for c in range(3):
+                U[k, c] = U[k, c] / L[k] if L[k] > 1e-9 else 0.0
+        for k in range(m + 1):
+            if L[k] > 1e-9:
+                continue
+            keep = U[k].copy()
+            top = _dual_value(p, r, m, U, F, lo, hi)
+            for o in range(3):
+                s = 0.0
+                for c in range(3):
+                    if o == 0:
+                        z[c] = U[k - 1, c] if k > 0 else 0.0
+                    elif o == 1:
+                        z[c] = U[k + 1, c] if k < m else 0.0
+                    else:
+                        z[c] = (U[k - 1, c] if k > 0 else 0.0) + (U[k + 1, c] if k < m else 0.0)
+                    s += z[c] * z[c]
+                if o == 2:
+                    s = math.sqrt(s)
+                    if s <= 1e-9:
+                        continue
+                    for c in range(3):
+                        z[c] /= s
+                for c in range(3):
+                    U[k, c] = z[c]
+                v = _dual_value(p, r, m, U, F, lo, hi)
+                if v > top:
+                    top = v
+                    for c in range(3):
+                        keep[c] = z[c]
+            for c in range(3):
+                U[k, c] = keep[c]
+        best = max(best, _dual_value(p, r, m, U, F, lo, hi))
+        if best >= here - tol or f < here - tol:
+            break
+    return best
+
+
 def _windows(P, free, lab, pid, dptr, dc, dac, dcb, drop, node_pos, origins, rotations,
-             dims, kink, o_i0, o_i1, o_ids, o_lab, o_here, o_bound):  # pragma: no cover
+             dims, HA, Hb, kink, tol, o_i0, o_i1, o_ids, o_lab, o_here,
+             o_bound):  # pragma: no cover
     """``router._window_candidates`` (without the vetoes) and their bounds, in its order.
 
     P (n, 3) mm corners, free (n,) bool; lab (n - 1,) the inside segments' box positions (-1:
@@ -380,7 +513,9 @@ def _windows(P, free, lab, pid, dptr, dc, dac, dcb, drop, node_pos, origins, rot
     node_pos (N, 3) mm the graph's node positions. Writes per candidate: corners o_i0 ..
     o_i1 - 1 replaced by the nodes o_ids (2: a detour; 1: a drop, o_ids[., 1] = -1) and
     the segments relabelled o_lab (3 box positions, or 2 and -1); o_here the current window's
-    length, o_bound its lower bound (``_bound_one``). Returns the number of candidates."""
+    length, o_bound its lower bound: ``_bound_one``'s, and where that is below o_here - tol
+    (mm) the better of it and ``_dual_bound``'s (HA, Hb the shrunk boxes' half-space tables).
+    Returns the number of candidates."""
     n = P.shape[0]
     bends = np.zeros(n, dtype=np.bool_)
     for k in range(1, n - 1):
@@ -440,6 +575,7 @@ def _windows(P, free, lab, pid, dptr, dc, dac, dcb, drop, node_pos, origins, rot
     E = np.empty((3, 3))
     reg = np.empty((2, 2), dtype=np.int64)
     toward = np.empty(3)
+    x0 = np.empty((2, 3))
     for j in range(q):
         i0, i1 = o_i0[j], o_i1[j]
         o_here[j] = cum[i1] - cum[i0 - 1]
@@ -451,6 +587,12 @@ def _windows(P, free, lab, pid, dptr, dc, dac, dcb, drop, node_pos, origins, rot
             toward[c] = (node_pos[o_ids[j, 0], c] + node_pos[last, c]) / 2
         o_bound[j] = _bound_one(P[i0 - 1], P[i1], reg, o_lab[j, nl // 2], toward, origins,
                                 rotations, dims, E)
+        if o_bound[j] < o_here[j] - tol:
+            for t in range(nl - 1):
+                for c in range(3):
+                    x0[t, c] = node_pos[o_ids[j, t], c]
+            o_bound[j] = max(o_bound[j], _dual_bound(P[i0 - 1], P[i1], nl - 1, o_lab[j], x0,
+                                                     HA, Hb, o_here[j], tol, DUAL_ITERS))
     return q
 
 
@@ -510,11 +652,13 @@ def _build() -> bool:
     _bounds(P[:1], P[2:], np.zeros((1, 2, 2), dtype=np.int64), z, P[1:2], np.zeros((3, 3)),
             rot, dims, np.empty(1))
     _pair_regions(HA, Hb, np.zeros((1, 2), dtype=np.int64))
+    _dual_bound(P[0], P[2], 1, np.array([0, 1], dtype=np.int64), P[1:].copy(), HA, Hb, 10.0,
+                1e-5, DUAL_ITERS)
     i = np.array([0, 1, 2], dtype=np.int64)
     m = np.empty(4, dtype=np.int64)
     _windows(P, np.array([False, True, False]), i[:2], i, np.zeros(4, dtype=np.int64),
              z[:0], z[:0], z[:0], np.full(3, -1, dtype=np.int64), P, np.zeros((3, 3)), rot,
-             dims, 1e-6, m, m.copy(), np.empty((4, 2), dtype=np.int64),
+             dims, HA, Hb, 1e-6, 1e-5, m, m.copy(), np.empty((4, 2), dtype=np.int64),
              np.empty((4, 3), dtype=np.int64), np.empty(4), np.empty(4))
     _LOADED = True
     return True
@@ -570,18 +714,33 @@ def window_bounds(p, r, regions, mid, toward, wset):
     return out
 
 
-def windows(P, free, lab, pid, dptr, dc, dac, dcb, drop, node_pos, wset, kink: float,
-            i0, i1, ids, labs, here, bound) -> int:
+def windows(P, free, lab, pid, dptr, dc, dac, dcb, drop, node_pos, wset, HA, Hb,
+            kink: float, tol: float, i0, i1, ids, labs, here, bound) -> int:
     """The window candidates of ``router._window_candidates`` (without the vetoes) and their
     bounds (``_windows``: the arguments and outputs are documented there; the outputs must
     have room for len(dc) + len(P) candidates); ``wset``: the WorkspaceSet (origins,
-    rotations, dims). Returns the number of candidates; -1 without numba."""
+    rotations, dims); HA, Hb: ``router._box_tables``. Returns the number of candidates; -1
+    without numba."""
     if not _build():
         return -1
     c = np.ascontiguousarray
     return int(_windows(c(P, dtype=np.float64), c(free, dtype=np.bool_), lab, pid, dptr, dc,
                         dac, dcb, drop, node_pos, wset.origins, wset.rotations, wset.dims,
-                        float(kink), i0, i1, ids, labs, here, bound))
+                        HA, Hb, float(kink), float(tol), i0, i1, ids, labs, here, bound))
+
+
+def dual_bound(p, r, labs, x0, HA, Hb, *, here: float = np.nan, tol: float = 1e-5,
+               iters: int = DUAL_ITERS) -> float | None:
+    """``_dual_bound`` of the window p -> len(x0) corners -> r (mm) through the regions of
+    the box positions labs (len(x0) + 1,), the heuristic started at x0 (m, 3) mm (not
+    changed); -inf where it does not apply; None without numba. ``here`` mm: the current
+    window's length, the target (NaN: none, every iteration is run). (The tests' entry.)"""
+    if not _build():
+        return None
+    x = np.array(x0, dtype=np.float64).reshape(-1, 3)
+    return float(_dual_bound(np.asarray(p, dtype=np.float64), np.asarray(r, dtype=np.float64),
+                             len(x), np.asarray(labs, dtype=np.int64), x, HA, Hb, float(here),
+                             float(tol), int(iters)))
 
 
 def pair_regions(HA, Hb, idx):

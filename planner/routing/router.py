@@ -1074,6 +1074,72 @@ def _window_bound(rg: RouteGraph, p: np.ndarray, r: np.ndarray, regions: np.ndar
     return np.maximum(np.sqrt((tv ** 2).sum(-1)).max(axis=1), np.linalg.norm(r - p, axis=1))
 
 
+#: Iterations of ``_window_dual_bound``'s heuristic (``repair_kernel.DUAL_ITERS``).
+_DUAL_ITERS = 50
+
+
+def _window_dual_bound(rg: RouteGraph, p: np.ndarray, r: np.ndarray, labels: list,
+                       x0: np.ndarray, here: float = np.nan, iters: int = _DUAL_ITERS) -> float:
+    """A lower bound (mm) on the window p -> x_1 .. x_m -> r (3,) mm, x_j in the shrunk
+    intersection of boxes labels[j - 1], labels[j] (numbers; m = len(x0)), when each such
+    pair of boxes has the same axes; -inf otherwise or when a region is empty. The numpy
+    reference of ``repair_kernel._dual_bound`` (whose docstring has the proof): for any
+    |u_k| <= 1 the length is >= u_m·r - u_0·p + sum_j min over region j of (u_{j-1} - u_j)·y;
+    the u are the unit segments of a heuristic polyline (x0 (m, 3) mm its start), refined
+    until the bound reaches here - _WINDOW_TOL or the polyline is shorter than that (here mm,
+    the current window's length; NaN: every iteration)."""
+    HA, Hb = _box_tables(rg)
+    pos = rg.wset.position_of
+    ids = [pos(c) for c in labels]
+    m = len(x0)
+    F, lo, hi = [], [], []
+    for j in range(m):
+        a, b = ids[j], ids[j + 1]
+        if not np.array_equal(HA[a], HA[b]):
+            return -np.inf
+        F.append(HA[a, :3])
+        hi.append(np.minimum(Hb[a, :3], Hb[b, :3]))
+        lo.append(-np.minimum(Hb[a, 3:], Hb[b, 3:]))
+        if np.any(lo[-1] > hi[-1]):
+            return -np.inf
+
+    def value(U):
+        D = U[m] @ r - U[0] @ p
+        for j in range(m):
+            gf = F[j] @ (U[j] - U[j + 1])
+            D += np.minimum(gf * lo[j], gf * hi[j]).sum()
+        return float(D)
+
+    x = np.array(x0, dtype=float)
+    best = -np.inf
+    for _ in range(iters):
+        for j in range(m):  # x_j <- clip of the 1/distance-weighted mean of its neighbours
+            a = p if j == 0 else x[j - 1]
+            b = r if j == m - 1 else x[j + 1]
+            wa = 1.0 / max(float(np.linalg.norm(x[j] - a)), 1e-9)
+            wb = 1.0 / max(float(np.linalg.norm(x[j] - b)), 1e-9)
+            x[j] = F[j].T @ np.clip(F[j] @ ((wa * a + wb * b) / (wa + wb)), lo[j], hi[j])
+        seg = np.diff(np.vstack([p, x, r]), axis=0)
+        L = np.linalg.norm(seg, axis=1)
+        U = np.where(L[:, None] > 1e-9, seg / np.maximum(L, 1e-300)[:, None], 0.0)
+        for k in np.flatnonzero(L <= 1e-9).tolist():
+            # a zero-length segment: any unit-ball u_k is valid; the best of a few
+            nb = [U[k - 1] if k > 0 else np.zeros(3), U[k + 1] if k < m else np.zeros(3)]
+            opts = [U[k].copy(), nb[0].copy(), nb[1].copy()]
+            s = nb[0] + nb[1]
+            if np.linalg.norm(s) > 1e-9:
+                opts.append(s / np.linalg.norm(s))
+            vals = []
+            for o in opts:
+                U[k] = o
+                vals.append(value(U))
+            U[k] = opts[int(np.argmax(vals))]
+        best = max(best, value(U))
+        if best >= here - _WINDOW_TOL or L.sum() < here - _WINDOW_TOL:
+            break
+    return best
+
+
 def _window_candidates(rg: RouteGraph, G, chain, vetoed) -> list:
     """The window moves of a solved chain: [(i0, i1, names, labels)] — corners i0 .. i1-1
     (free, between inside segments) replaced by the crossing points ``names`` and the
@@ -1185,8 +1251,9 @@ def _window_candidates_compiled(rg: RouteGraph, chain, vetoed):
     i0, i1 = np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)
     ids, labs = np.empty((m, 2), dtype=np.int64), np.empty((m, 3), dtype=np.int64)
     here, bound = np.empty(m), np.empty(m)
-    q = repair_kernel.windows(P, free, lab, pid, dptr, dc, dac, dcb, drop, A.pos, w, _KINK_MM,
-                              i0, i1, ids, labs, here, bound)
+    HA, Hb = _box_tables(rg)
+    q = repair_kernel.windows(P, free, lab, pid, dptr, dc, dac, dcb, drop, A.pos, w, HA, Hb,
+                              _KINK_MM, _WINDOW_TOL, i0, i1, ids, labs, here, bound)
     out = []
     for j in np.flatnonzero(bound[:q] < here[:q] - _WINDOW_TOL).tolist():
         k0, k1 = int(i0[j]), int(i1[j])
@@ -1294,7 +1361,14 @@ def _window_candidates_numpy(rg: RouteGraph, G, chain, vetoed) -> list:
     # when the frame along the window was tried only on those the boxes' frames let through.
     F = np.concatenate([np.swapaxes(mid, 1, 2)[:, None],
                         _frames_along(r - p, toward - p)[:, None]], axis=1)   # (q, 2, 3, 3)
-    keep = np.flatnonzero(_window_bound(rg, p, r, regions, F) < here - _WINDOW_TOL).tolist()
+    bound = _window_bound(rg, p, r, regions, F)
+    keep = []
+    for j in np.flatnonzero(bound < here - _WINDOW_TOL).tolist():
+        # the tighter bound of boxes sharing their axes, only where the first one fails
+        x0 = A_pos[[index[nm] for nm in cands[j][2]]]
+        if _window_dual_bound(rg, p[j], r[j], cands[j][3], x0, float(here[j])) \
+                < here[j] - _WINDOW_TOL:
+            keep.append(j)
     return [tuple(cands[j]) + (float(here[j]),) for j in keep]
 
 

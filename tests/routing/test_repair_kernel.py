@@ -169,7 +169,8 @@ def test_every_recorded_call_matches_the_reference(monkeypatch):
     monkeypatch.setattr(routing, "_insertions", check_insertions)
     _routes(_recorded_problems())
     assert calls["gains"] > 40 and calls["dual"] > 40 and calls["inserted"] > 10
-    assert calls["windows"] > 20 and calls["kept"] > 20
+    # (few windows pass: the dual bound proves most cannot gain)
+    assert calls["windows"] > 20 and calls["kept"] > 5
     # The same chains with vetoes (the queries above had none): every other candidate's
     # first or second move vetoed.
     vetoed_some = 0
@@ -180,7 +181,7 @@ def test_every_recorded_call_matches_the_reference(monkeypatch):
         vetoed = frozenset((h[t % 2], h[t % 2 + 1]) for t, h in enumerate(hops) if t % 3)
         out = check_windows(rg, chain, vetoed)
         vetoed_some += len(out) < len(windows(rg, chain, frozenset()))
-    assert vetoed_some > 5
+    assert vetoed_some > 2  # (few chains keep a window past the dual bound: 3 here)
 
 
 def test_unconverged_dual_tests_fall_back_to_scipy(monkeypatch):
