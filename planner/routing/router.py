@@ -1380,20 +1380,28 @@ def _restructure(G, chain, vetoed):
     path, segs, orig, P, free = chain
     lab = [s[1][0] if s[0] == "inside" else None for s in segs]
     last = {w: j for j, w in enumerate(lab)}  # each box's last segment
-    for i, w in enumerate(lab):
-        if w is None:
-            continue
-        j = last[w]
-        if j <= i or (segs[i][2], segs[j][3]) in vetoed:
-            continue
-        return (path[:i + 1] + path[j + 1:],
-                segs[:i] + [("inside", (w,), segs[i][2], segs[j][3])] + segs[j + 1:],
-                orig[:i] + [[e for o in orig[i:j + 1] for e in o]] + orig[j + 1:],
-                np.vstack([P[:i + 1], P[j + 1:]]), np.concatenate((free[:i + 1], free[j + 1:])))
-    gap = np.linalg.norm(np.diff(P, axis=0), axis=1).tolist() if len(P) > 1 else []
-    for k in range(1, len(path) - 2):
-        if not (free[k] and free[k + 1] and lab[k - 1] is not None and lab[k + 1] is not None
-                and gap[k] < _MERGE_MM):
+    # (a box met twice shows as fewer distinct labels than segments: the scan only then)
+    if len(last) < len(lab) - lab.count(None) + (None in last):
+        for i, w in enumerate(lab):
+            if w is None:
+                continue
+            j = last[w]
+            if j <= i or (segs[i][2], segs[j][3]) in vetoed:
+                continue
+            return (path[:i + 1] + path[j + 1:],
+                    segs[:i] + [("inside", (w,), segs[i][2], segs[j][3])] + segs[j + 1:],
+                    orig[:i] + [[e for o in orig[i:j + 1] for e in o]] + orig[j + 1:],
+                    np.vstack([P[:i + 1], P[j + 1:]]),
+                    np.concatenate((free[:i + 1], free[j + 1:])))
+    if len(path) < 4:
+        return None
+    # The candidates of (c), k in 1 .. n - 3: free corners k, k + 1 closer than _MERGE_MM
+    # (one array test instead of a Python loop over every corner)
+    d = P[2:-1] - P[1:-2]
+    near = np.flatnonzero(free[1:-2] & free[2:-1]
+                          & (np.sqrt(np.einsum("ij,ij->i", d, d)) < _MERGE_MM)).tolist()
+    for k in (t + 1 for t in near):
+        if lab[k - 1] is None or lab[k + 1] is None:
             continue
         a, c = lab[k - 1], lab[k + 1]
         mid = (P[k] + P[k + 1]) / 2
