@@ -1198,17 +1198,18 @@ def _splice(chain, i0: int, i1: int, names: list, labels: list, X: np.ndarray):
             np.vstack([P[:i0], X, P[i1:]]), np.concatenate((free[:i0], np.ones(len(names), bool), free[i1:])))
 
 
-def _detour_arrays(rg: RouteGraph, a: int, b: int) -> tuple:
-    """``_detours(rg, a, b)`` as arrays for ``repair_kernel``: (box positions, node ids of the
-    crossing points a∩c, node ids of c∩b), int64, in that order. Memoised per graph."""
+def _detour_arrays(rg: RouteGraph, a: int, b: int) -> np.ndarray:
+    """``_detours(rg, a, b)`` as one (3, k) int64 array for ``repair_kernel``: rows box
+    positions, node ids of the crossing points a∩c, node ids of c∩b, in that order (one
+    array: a round's blocks are joined by one concatenate). Memoised per graph."""
     memo = rg._once("detour_arrays", dict)
     hit = memo.get((a, b))
     if hit is None:
         d = _detours(rg, a, b)
         pos, index = rg.wset.position_of, rg.A.index
-        hit = memo[(a, b)] = (np.array([pos(c) for c, _, _ in d], dtype=np.int64),
-                              np.array([index[n] for _, n, _ in d], dtype=np.int64),
-                              np.array([index[n] for _, _, n in d], dtype=np.int64))
+        hit = memo[(a, b)] = np.array([[pos(c) for c, _, _ in d], [index[n] for _, n, _ in d],
+                                       [index[n] for _, _, n in d]],
+                                      dtype=np.int64).reshape(3, -1)
     return hit
 
 
@@ -1226,34 +1227,37 @@ def _window_candidates_compiled(rg: RouteGraph, chain, vetoed):
     pid = np.array([index.get(nm, -1) for nm in path], dtype=np.int64)
     count, dropl, blocks = [0] * (n + 1), [-1] * n, []
     memo = rg._once("detour_arrays", dict)  # (``_detour_arrays``' memo, read once)
-    for k in np.flatnonzero(free).tolist():
-        if k == 0 or k >= n - 1:
+    fl = free.tolist()
+    for k in range(1, n - 1):
+        if not fl[k]:
             continue
         ia, ib = labl[k - 1], labl[k]
         if ia < 0 or ib < 0 or ia == ib:
             continue
         a, b = nums[ia], nums[ib]
-        blk = memo.get((a, b)) or _detour_arrays(rg, a, b)
-        if len(blk[0]):
+        blk = memo.get((a, b))
+        if blk is None:
+            blk = _detour_arrays(rg, a, b)
+        if blk.shape[1]:
             blocks.append(blk)
-            count[k + 1] = len(blk[0])
+            count[k + 1] = blk.shape[1]
         if k + 1 < n - 1 and labl[k + 1] >= 0:
             c = nums[labl[k + 1]]
             dropl[k] = index.get(f"x:{min(a, c)}&{max(a, c)}", -1)
     lab = np.array(labl, dtype=np.int64)
     dptr = np.array(count, dtype=np.int64).cumsum()
     drop = np.array(dropl, dtype=np.int64)
-    if blocks:
-        dc, dac, dcb = (np.concatenate([blk[t] for blk in blocks]) for t in range(3))
-    else:
-        dc = dac = dcb = np.zeros(0, dtype=np.int64)
-    m = len(dc) + n
+    D = np.concatenate(blocks, axis=1) if blocks else np.zeros((3, 0), dtype=np.int64)
+    dc, dac, dcb = D  # (rows of a C-ordered array: contiguous, the kernel's one signature)
+    m = D.shape[1] + n
     i0, i1 = np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)
     ids, labs = np.empty((m, 2), dtype=np.int64), np.empty((m, 3), dtype=np.int64)
     here, bound = np.empty(m), np.empty(m)
     HA, Hb = _box_tables(rg)
     q = repair_kernel.windows(P, free, lab, pid, dptr, dc, dac, dcb, drop, A.pos, w, HA, Hb,
                               _KINK_MM, _WINDOW_TOL, i0, i1, ids, labs, here, bound)
+    if q == 0:
+        return []
     out = []
     for j in np.flatnonzero(bound[:q] < here[:q] - _WINDOW_TOL).tolist():
         k0, k1 = int(i0[j]), int(i1[j])
