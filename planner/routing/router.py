@@ -844,8 +844,8 @@ def _insertions(rg: RouteGraph, G, path, segs, P, free, vetoed) -> list:
     every corner and candidate are one compiled call (``repair_kernel.insertion_gains``); the
     names (``_via``) are looked up only for the candidates that pass. Without numba,
     ``_insertions_numpy``."""
-    kl = [k for k in np.flatnonzero(free).tolist()
-          if segs[k - 1][0] == "inside" and segs[k][0] == "inside"]
+    kl = [k for k, f in enumerate(free.tolist())
+          if f and segs[k - 1][0] == "inside" and segs[k][0] == "inside"]
     if not kl or not repair_kernel.warm():
         return _insertions_numpy(rg, G, path, segs, P, free, vetoed) if kl else []
     HA, Hb = _box_tables(rg)
@@ -853,11 +853,13 @@ def _insertions(rg: RouteGraph, G, path, segs, P, free, vetoed) -> list:
     ab = [(segs[k - 1][1][0], segs[k][1][0]) for k in kl]
     # A box holding x (in a ∩ b) meets a and b: only their common neighbours are tested.
     memo = rg._once("common_neighbours", dict)  # (``_common_neighbours``' memo, read once)
-    near = [memo.get(p) or _common_neighbours(rg, *p) for p in ab]
-    flat = np.fromiter((i for n in near for i in n), dtype=np.int64)
-    ptr = np.zeros(len(kl) + 1, dtype=np.int64)
-    ptr[1:] = [len(n) for n in near]
-    ptr.cumsum(out=ptr)
+    flat_l, ptr_l = [], [0]  # (one Python pass: a few array calls fewer, ~10 us a call)
+    for p in ab:
+        near = memo.get(p)
+        flat_l.extend(near if near is not None else _common_neighbours(rg, *p))
+        ptr_l.append(len(flat_l))
+    flat = np.array(flat_l, dtype=np.int64)
+    ptr = np.array(ptr_l, dtype=np.int64)
     ia = np.array([pos(a) for a, _ in ab], dtype=np.int64)
     ib = np.array([pos(b) for _, b in ab], dtype=np.int64)
     gains = repair_kernel.insertion_gains(P, np.array(kl, dtype=np.int64), ia, ib, ptr, flat,
@@ -1226,7 +1228,11 @@ def _window_candidates_compiled(rg: RouteGraph, chain, vetoed):
     labl = [pos(s[1][0]) if s[0] == "inside" else -1 for s in segs]
     pid = np.array([index.get(nm, -1) for nm in path], dtype=np.int64)
     count, dropl, blocks = [0] * (n + 1), [-1] * n, []
-    memo = rg._once("detour_arrays", dict)  # (``_detour_arrays``' memo, read once)
+    # Per graph, keyed by box positions (the labels' form here): the detour blocks
+    # (``_detour_arrays``) and the node id of a ∩ c for a drop (-1: none). Deterministic
+    # values, so two threads filling one entry agree.
+    pairs = rg._once("window_detours", dict)
+    drops = rg._once("window_drops", dict)
     fl = free.tolist()
     for k in range(1, n - 1):
         if not fl[k]:
@@ -1234,16 +1240,19 @@ def _window_candidates_compiled(rg: RouteGraph, chain, vetoed):
         ia, ib = labl[k - 1], labl[k]
         if ia < 0 or ib < 0 or ia == ib:
             continue
-        a, b = nums[ia], nums[ib]
-        blk = memo.get((a, b))
+        blk = pairs.get((ia, ib))
         if blk is None:
-            blk = _detour_arrays(rg, a, b)
+            blk = pairs[(ia, ib)] = _detour_arrays(rg, nums[ia], nums[ib])
         if blk.shape[1]:
             blocks.append(blk)
             count[k + 1] = blk.shape[1]
-        if k + 1 < n - 1 and labl[k + 1] >= 0:
-            c = nums[labl[k + 1]]
-            dropl[k] = index.get(f"x:{min(a, c)}&{max(a, c)}", -1)
+        ic = labl[k + 1] if k + 1 < n - 1 else -1
+        if ic >= 0:
+            d = drops.get((ia, ic))
+            if d is None:
+                a, c = nums[ia], nums[ic]
+                d = drops[(ia, ic)] = index.get(f"x:{min(a, c)}&{max(a, c)}", -1)
+            dropl[k] = d
     lab = np.array(labl, dtype=np.int64)
     dptr = np.array(count, dtype=np.int64).cumsum()
     drop = np.array(dropl, dtype=np.int64)
