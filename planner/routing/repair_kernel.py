@@ -405,8 +405,10 @@ def _dual_bound(p, r, m, labs, x0, HA, Hb, here, tol, iters):  # pragma: no cove
     heuristic polyline (block-coordinate reweighted least squares: x_j <- the box's clip of
     the mean of its neighbours weighted by 1 / distance, never longer), u_k its unit segment
     directions; a zero-length segment's u_k (any unit-ball vector is valid) is the best of 0,
-    its neighbours' u and their normalised mean. At the optimum these u are the conic
-    program's dual (Lagrange duality of the window's SOCP), so the bound is tight there.
+    its neighbours' u and their normalised mean. At the optimum, when no segment is of zero
+    length, these u make it exact: the optimality condition says x_j minimises
+    (u_{j-1} - u_j)·y over region j (that vector is the length's gradient in x_j), so every
+    inequality above is an equality.
     x0 (m, 3) mm: the heuristic's start (overwritten)."""
     F = np.empty((2, 3, 3))
     lo = np.empty((2, 3))

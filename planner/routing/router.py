@@ -1076,8 +1076,8 @@ def _window_bound(rg: RouteGraph, p: np.ndarray, r: np.ndarray, regions: np.ndar
     return np.maximum(np.sqrt((tv ** 2).sum(-1)).max(axis=1), np.linalg.norm(r - p, axis=1))
 
 
-#: Iterations of ``_window_dual_bound``'s heuristic (``repair_kernel.DUAL_ITERS``).
-_DUAL_ITERS = 50
+#: Iterations of ``_window_dual_bound``'s heuristic (the kernel's).
+_DUAL_ITERS = repair_kernel.DUAL_ITERS
 
 
 def _window_dual_bound(rg: RouteGraph, p: np.ndarray, r: np.ndarray, labels: list,
