@@ -1406,15 +1406,17 @@ def _restructure(G, chain, vetoed):
                     orig[:i] + [[e for o in orig[i:j + 1] for e in o]] + orig[j + 1:],
                     np.vstack([P[:i + 1], P[j + 1:]]),
                     np.concatenate((free[:i + 1], free[j + 1:])))
-    if len(path) < 4:
-        return None
-    # The candidates of (c), k in 1 .. n - 3: free corners k, k + 1 closer than _MERGE_MM
-    # (one array test instead of a Python loop over every corner)
-    d = P[2:-1] - P[1:-2]
-    near = np.flatnonzero(free[1:-2] & free[2:-1]
-                          & (np.sqrt(np.einsum("ij,ij->i", d, d)) < _MERGE_MM)).tolist()
-    for k in (t + 1 for t in near):
-        if lab[k - 1] is None or lab[k + 1] is None:
+    fl, Pl = free.tolist(), None
+    for k in range(1, len(path) - 2):
+        if not (fl[k] and fl[k + 1] and lab[k - 1] is not None and lab[k + 1] is not None):
+            continue
+        # (the gap in plain floats, only for these pairs: the same products and sum as the
+        # norm of np.diff's row, a few array calls fewer)
+        if Pl is None:
+            Pl = P.tolist()
+        x, y = Pl[k], Pl[k + 1]
+        dx, dy, dz = y[0] - x[0], y[1] - x[1], y[2] - x[2]
+        if not math.sqrt(dx * dx + dy * dy + dz * dz) < _MERGE_MM:
             continue
         a, c = lab[k - 1], lab[k + 1]
         mid = (P[k] + P[k + 1]) / 2
