@@ -870,8 +870,8 @@ def _insertions(rg: RouteGraph, G, path, segs, P, free, vetoed) -> list:
     every corner and candidate are one compiled call (``repair_kernel.insertion_gains``); the
     names (``_via``) are looked up only for the candidates that pass. Without numba,
     ``_insertions_numpy``."""
-    kl = [k for k in np.flatnonzero(free).tolist()
-          if segs[k - 1][0] == "inside" and segs[k][0] == "inside"]
+    kl = [k for k, f in enumerate(free.tolist())
+          if f and segs[k - 1][0] == "inside" and segs[k][0] == "inside"]
     if not kl or not repair_kernel.warm():
         return _insertions_numpy(rg, G, path, segs, P, free, vetoed) if kl else []
     HA, Hb = _box_tables(rg)
@@ -879,11 +879,13 @@ def _insertions(rg: RouteGraph, G, path, segs, P, free, vetoed) -> list:
     ab = [(segs[k - 1][1][0], segs[k][1][0]) for k in kl]
     # A box holding x (in a ∩ b) meets a and b: only their common neighbours are tested.
     memo = rg._once("common_neighbours", dict)  # (``_common_neighbours``' memo, read once)
-    near = [memo.get(p) or _common_neighbours(rg, *p) for p in ab]
-    flat = np.fromiter((i for n in near for i in n), dtype=np.int64)
-    ptr = np.zeros(len(kl) + 1, dtype=np.int64)
-    ptr[1:] = [len(n) for n in near]
-    ptr.cumsum(out=ptr)
+    flat_l, ptr_l = [], [0]  # (one Python pass: a few array calls fewer, ~10 us a call)
+    for p in ab:
+        near = memo.get(p)
+        flat_l.extend(near if near is not None else _common_neighbours(rg, *p))
+        ptr_l.append(len(flat_l))
+    flat = np.array(flat_l, dtype=np.int64)
+    ptr = np.array(ptr_l, dtype=np.int64)
     ia = np.array([pos(a) for a, _ in ab], dtype=np.int64)
     ib = np.array([pos(b) for _, b in ab], dtype=np.int64)
     gains = repair_kernel.insertion_gains(P, np.array(kl, dtype=np.int64), ia, ib, ptr, flat,
@@ -1100,6 +1102,72 @@ def _window_bound(rg: RouteGraph, p: np.ndarray, r: np.ndarray, regions: np.ndar
     return np.maximum(np.sqrt((tv ** 2).sum(-1)).max(axis=1), np.linalg.norm(r - p, axis=1))
 
 
+#: Iterations of ``_window_dual_bound``'s heuristic (the kernel's).
+_DUAL_ITERS = repair_kernel.DUAL_ITERS
+
+
+def _window_dual_bound(rg: RouteGraph, p: np.ndarray, r: np.ndarray, labels: list,
+                       x0: np.ndarray, here: float = np.nan, iters: int = _DUAL_ITERS) -> float:
+    """A lower bound (mm) on the window p -> x_1 .. x_m -> r (3,) mm, x_j in the shrunk
+    intersection of boxes labels[j - 1], labels[j] (numbers; m = len(x0)), when each such
+    pair of boxes has the same axes; -inf otherwise or when a region is empty. The numpy
+    reference of ``repair_kernel._dual_bound`` (whose docstring has the proof): for any
+    |u_k| <= 1 the length is >= u_m·r - u_0·p + sum_j min over region j of (u_{j-1} - u_j)·y;
+    the u are the unit segments of a heuristic polyline (x0 (m, 3) mm its start), refined
+    until the bound reaches here - _WINDOW_TOL or the polyline is shorter than that (here mm,
+    the current window's length; NaN: every iteration)."""
+    HA, Hb = _box_tables(rg)
+    pos = rg.wset.position_of
+    ids = [pos(c) for c in labels]
+    m = len(x0)
+    F, lo, hi = [], [], []
+    for j in range(m):
+        a, b = ids[j], ids[j + 1]
+        if not np.array_equal(HA[a], HA[b]):
+            return -np.inf
+        F.append(HA[a, :3])
+        hi.append(np.minimum(Hb[a, :3], Hb[b, :3]))
+        lo.append(-np.minimum(Hb[a, 3:], Hb[b, 3:]))
+        if np.any(lo[-1] > hi[-1]):
+            return -np.inf
+
+    def value(U):
+        D = U[m] @ r - U[0] @ p
+        for j in range(m):
+            gf = F[j] @ (U[j] - U[j + 1])
+            D += np.minimum(gf * lo[j], gf * hi[j]).sum()
+        return float(D)
+
+    x = np.array(x0, dtype=float)
+    best = -np.inf
+    for _ in range(iters):
+        for j in range(m):  # x_j <- clip of the 1/distance-weighted mean of its neighbours
+            a = p if j == 0 else x[j - 1]
+            b = r if j == m - 1 else x[j + 1]
+            wa = 1.0 / max(float(np.linalg.norm(x[j] - a)), 1e-9)
+            wb = 1.0 / max(float(np.linalg.norm(x[j] - b)), 1e-9)
+            x[j] = F[j].T @ np.clip(F[j] @ ((wa * a + wb * b) / (wa + wb)), lo[j], hi[j])
+        seg = np.diff(np.vstack([p, x, r]), axis=0)
+        L = np.linalg.norm(seg, axis=1)
+        U = np.where(L[:, None] > 1e-9, seg / np.maximum(L, 1e-300)[:, None], 0.0)
+        for k in np.flatnonzero(L <= 1e-9).tolist():
+            # a zero-length segment: any unit-ball u_k is valid; the best of a few
+            nb = [U[k - 1] if k > 0 else np.zeros(3), U[k + 1] if k < m else np.zeros(3)]
+            opts = [U[k].copy(), nb[0].copy(), nb[1].copy()]
+            s = nb[0] + nb[1]
+            if np.linalg.norm(s) > 1e-9:
+                opts.append(s / np.linalg.norm(s))
+            vals = []
+            for o in opts:
+                U[k] = o
+                vals.append(value(U))
+            U[k] = opts[int(np.argmax(vals))]
+        best = max(best, value(U))
+        if best >= here - _WINDOW_TOL or L.sum() < here - _WINDOW_TOL:
+            break
+    return best
+
+
 def _window_candidates(rg: RouteGraph, G, chain, vetoed) -> list:
     """The window moves of a solved chain: [(i0, i1, names, labels)] — corners i0 .. i1-1
     (free, between inside segments) replaced by the crossing points ``names`` and the
@@ -1158,17 +1226,18 @@ def _splice(chain, i0: int, i1: int, names: list, labels: list, X: np.ndarray):
             np.vstack([P[:i0], X, P[i1:]]), np.concatenate((free[:i0], np.ones(len(names), bool), free[i1:])))
 
 
-def _detour_arrays(rg: RouteGraph, a: int, b: int) -> tuple:
-    """``_detours(rg, a, b)`` as arrays for ``repair_kernel``: (box positions, node ids of the
-    crossing points a∩c, node ids of c∩b), int64, in that order. Memoised per graph."""
+def _detour_arrays(rg: RouteGraph, a: int, b: int) -> np.ndarray:
+    """``_detours(rg, a, b)`` as one (3, k) int64 array for ``repair_kernel``: rows box
+    positions, node ids of the crossing points a∩c, node ids of c∩b, in that order (one
+    array: a round's blocks are joined by one concatenate). Memoised per graph."""
     memo = rg._once("detour_arrays", dict)
     hit = memo.get((a, b))
     if hit is None:
         d = _detours(rg, a, b)
         pos, index = rg.wset.position_of, rg.A.index
-        hit = memo[(a, b)] = (np.array([pos(c) for c, _, _ in d], dtype=np.int64),
-                              np.array([index[n] for _, n, _ in d], dtype=np.int64),
-                              np.array([index[n] for _, _, n in d], dtype=np.int64))
+        hit = memo[(a, b)] = np.array([[pos(c) for c, _, _ in d], [index[n] for _, n, _ in d],
+                                       [index[n] for _, _, n in d]],
+                                      dtype=np.int64).reshape(3, -1)
     return hit
 
 
@@ -1185,34 +1254,45 @@ def _window_candidates_compiled(rg: RouteGraph, chain, vetoed):
     labl = [pos(s[1][0]) if s[0] == "inside" else -1 for s in segs]
     pid = np.array([index.get(nm, -1) for nm in path], dtype=np.int64)
     count, dropl, blocks = [0] * (n + 1), [-1] * n, []
-    memo = rg._once("detour_arrays", dict)  # (``_detour_arrays``' memo, read once)
-    for k in np.flatnonzero(free).tolist():
-        if k == 0 or k >= n - 1:
+    # Per graph, keyed by box positions (the labels' form here): the detour blocks
+    # (``_detour_arrays``) and the node id of a ∩ c for a drop (-1: none). Deterministic
+    # values, so two threads filling one entry agree.
+    pairs = rg._once("window_detours", dict)
+    drops = rg._once("window_drops", dict)
+    fl = free.tolist()
+    for k in range(1, n - 1):
+        if not fl[k]:
             continue
         ia, ib = labl[k - 1], labl[k]
         if ia < 0 or ib < 0 or ia == ib:
             continue
-        a, b = nums[ia], nums[ib]
-        blk = memo.get((a, b)) or _detour_arrays(rg, a, b)
-        if len(blk[0]):
+        blk = pairs.get((ia, ib))
+        if blk is None:
+            blk = pairs[(ia, ib)] = _detour_arrays(rg, nums[ia], nums[ib])
+        if blk.shape[1]:
             blocks.append(blk)
-            count[k + 1] = len(blk[0])
-        if k + 1 < n - 1 and labl[k + 1] >= 0:
-            c = nums[labl[k + 1]]
-            dropl[k] = index.get(f"x:{min(a, c)}&{max(a, c)}", -1)
+            count[k + 1] = blk.shape[1]
+        ic = labl[k + 1] if k + 1 < n - 1 else -1
+        if ic >= 0:
+            d = drops.get((ia, ic))
+            if d is None:
+                a, c = nums[ia], nums[ic]
+                d = drops[(ia, ic)] = index.get(f"x:{min(a, c)}&{max(a, c)}", -1)
+            dropl[k] = d
     lab = np.array(labl, dtype=np.int64)
     dptr = np.array(count, dtype=np.int64).cumsum()
     drop = np.array(dropl, dtype=np.int64)
-    if blocks:
-        dc, dac, dcb = (np.concatenate([blk[t] for blk in blocks]) for t in range(3))
-    else:
-        dc = dac = dcb = np.zeros(0, dtype=np.int64)
-    m = len(dc) + n
+    D = np.concatenate(blocks, axis=1) if blocks else np.zeros((3, 0), dtype=np.int64)
+    dc, dac, dcb = D  # (rows of a C-ordered array: contiguous, the kernel's one signature)
+    m = D.shape[1] + n
     i0, i1 = np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)
     ids, labs = np.empty((m, 2), dtype=np.int64), np.empty((m, 3), dtype=np.int64)
     here, bound = np.empty(m), np.empty(m)
-    q = repair_kernel.windows(P, free, lab, pid, dptr, dc, dac, dcb, drop, A.pos, w, _KINK_MM,
-                              i0, i1, ids, labs, here, bound)
+    HA, Hb = _box_tables(rg)
+    q = repair_kernel.windows(P, free, lab, pid, dptr, dc, dac, dcb, drop, A.pos, w, HA, Hb,
+                              _KINK_MM, _WINDOW_TOL, i0, i1, ids, labs, here, bound)
+    if q == 0:
+        return []
     out = []
     for j in np.flatnonzero(bound[:q] < here[:q] - _WINDOW_TOL).tolist():
         k0, k1 = int(i0[j]), int(i1[j])
@@ -1320,7 +1400,14 @@ def _window_candidates_numpy(rg: RouteGraph, G, chain, vetoed) -> list:
     # when the frame along the window was tried only on those the boxes' frames let through.
     F = np.concatenate([np.swapaxes(mid, 1, 2)[:, None],
                         _frames_along(r - p, toward - p)[:, None]], axis=1)   # (q, 2, 3, 3)
-    keep = np.flatnonzero(_window_bound(rg, p, r, regions, F) < here - _WINDOW_TOL).tolist()
+    bound = _window_bound(rg, p, r, regions, F)
+    keep = []
+    for j in np.flatnonzero(bound < here - _WINDOW_TOL).tolist():
+        # the tighter bound of boxes sharing their axes, only where the first one fails
+        x0 = A_pos[[index[nm] for nm in cands[j][2]]]
+        if _window_dual_bound(rg, p[j], r[j], cands[j][3], x0, float(here[j])) \
+                < here[j] - _WINDOW_TOL:
+            keep.append(j)
     return [tuple(cands[j]) + (float(here[j]),) for j in keep]
 
 
@@ -1332,20 +1419,30 @@ def _restructure(G, chain, vetoed):
     path, segs, orig, P, free = chain
     lab = [s[1][0] if s[0] == "inside" else None for s in segs]
     last = {w: j for j, w in enumerate(lab)}  # each box's last segment
-    for i, w in enumerate(lab):
-        if w is None:
-            continue
-        j = last[w]
-        if j <= i or (segs[i][2], segs[j][3]) in vetoed:
-            continue
-        return (path[:i + 1] + path[j + 1:],
-                segs[:i] + [("inside", (w,), segs[i][2], segs[j][3])] + segs[j + 1:],
-                orig[:i] + [[e for o in orig[i:j + 1] for e in o]] + orig[j + 1:],
-                np.vstack([P[:i + 1], P[j + 1:]]), np.concatenate((free[:i + 1], free[j + 1:])))
-    gap = np.linalg.norm(np.diff(P, axis=0), axis=1).tolist() if len(P) > 1 else []
+    # (a box met twice shows as fewer distinct labels than segments: the scan only then)
+    if len(last) < len(lab) - lab.count(None) + (None in last):
+        for i, w in enumerate(lab):
+            if w is None:
+                continue
+            j = last[w]
+            if j <= i or (segs[i][2], segs[j][3]) in vetoed:
+                continue
+            return (path[:i + 1] + path[j + 1:],
+                    segs[:i] + [("inside", (w,), segs[i][2], segs[j][3])] + segs[j + 1:],
+                    orig[:i] + [[e for o in orig[i:j + 1] for e in o]] + orig[j + 1:],
+                    np.vstack([P[:i + 1], P[j + 1:]]),
+                    np.concatenate((free[:i + 1], free[j + 1:])))
+    fl, Pl = free.tolist(), None
     for k in range(1, len(path) - 2):
-        if not (free[k] and free[k + 1] and lab[k - 1] is not None and lab[k + 1] is not None
-                and gap[k] < _MERGE_MM):
+        if not (fl[k] and fl[k + 1] and lab[k - 1] is not None and lab[k + 1] is not None):
+            continue
+        # (the gap in plain floats, only for these pairs: the same products and sum as the
+        # norm of np.diff's row, a few array calls fewer)
+        if Pl is None:
+            Pl = P.tolist()
+        x, y = Pl[k], Pl[k + 1]
+        dx, dy, dz = y[0] - x[0], y[1] - x[1], y[2] - x[2]
+        if not math.sqrt(dx * dx + dy * dy + dz * dz) < _MERGE_MM:
             continue
         a, c = lab[k - 1], lab[k + 1]
         mid = (P[k] + P[k + 1]) / 2
