@@ -29,6 +29,15 @@ first path (parent pointers), so a query with alternatives needs no forward sear
 A search hiding a cut (a node or edge every route needs) tests after some expansions whether
 the goal's side is exhausted backwards (``astar_members_h``, ``cut_after``): "no path" without
 expanding everything the start still reaches.
+
+Parent's workspaces: a workspace is a clique of its members, so expanding a node relaxes every
+member of each of its workspaces — most of a search's work. The workspaces a node u shares with
+its parent p (the node whose relaxation set u's final g) are skipped: p relaxed every v there,
+``g(p) + |pv| <= g(p) + |pu| + |uv| = g(u) + |uv|`` (triangle inequality), so u cannot improve
+any of them (strict ``<``; equality only for collinear p, u, v, where u's relaxation would lose
+the tie anyway up to rounding). Valid for the parent only, whose g is final when it relaxes u;
+not when hidden edges could hide p -> v but not u -> v. The backward search does the same with
+the successor towards the goal. Same paths, about half the member visits.
 """
 from __future__ import annotations
 
@@ -214,10 +223,28 @@ def astar_members_h(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arri
                     heapq.heappush(heap, (nd, goal))
             continue
         if leave[u]:
+            # The workspaces u shares with its parent p (a graph node that leaves, its
+            # membership counting) were relaxed from p already: every v there has
+            # dist[v] <= g(p) + |pv| <= g(p) + |pu| + |uv| = g(u) + |uv| (triangle
+            # inequality), so relaxing them from u cannot improve v (module docstring,
+            # "Parent's workspaces"). Not with hidden edges (p -> v may be hidden, u -> v not).
+            p = parent[u]
+            p_lo = 0
+            p_hi = 0
+            if p >= 0 and p < n and leave[p] and not any_hidden:
+                p_lo = nw_ptr[p]
+                p_hi = nw_ptr[p + 1]
             for j in range(nw_ptr[u], nw_ptr[u + 1]):
                 if not nw_ok[j]:
                     continue
                 k = nw_slot[j]
+                shared = False
+                for jj in range(p_lo, p_hi):
+                    if nw_slot[jj] == k and nw_ok[jj]:
+                        shared = True
+                        break
+                if shared:
+                    continue
                 for i in range(ws_ptr[k], ws_ptr[k + 1]):
                     v = ws_nodes[i]
                     if v == u or not wn_ok[i] or not arrive[v] or blocked_n[v] or closed[v]:
@@ -345,8 +372,23 @@ def dist_to_goal(nw_ptr, nw_slot, ws_ptr, ws_nodes, leave, arrive, r_ptr, r_src,
                 parent[n] = v
                 heapq.heappush(heap, (nd, n))
         if arrive[v]:
+            # (the workspaces v shares with its successor p towards the goal were relaxed
+            # from p: out[u] <= |up| + out[p] <= |uv| + out[v]; as in ``astar_members_h``)
+            p = parent[v]
+            p_lo = 0
+            p_hi = 0
+            if p >= 0 and p < n and arrive[p]:
+                p_lo = nw_ptr[p]
+                p_hi = nw_ptr[p + 1]
             for j in range(nw_ptr[v], nw_ptr[v + 1]):
                 k = nw_slot[j]
+                shared = False
+                for jj in range(p_lo, p_hi):
+                    if nw_slot[jj] == k:
+                        shared = True
+                        break
+                if shared:
+                    continue
                 for i in range(ws_ptr[k], ws_ptr[k + 1]):
                     u = ws_nodes[i]
                     if u != v and leave[u] and not closed[u]:
