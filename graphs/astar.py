@@ -30,6 +30,25 @@ A search hiding a cut (a node or edge every route needs) tests after some expans
 the goal's side is exhausted backwards (``astar_members_h``, ``cut_after``): "no path" without
 expanding everything the start still reaches.
 
+Moved points: after K points moved (the corners of a solved route; a moved point keeps only
+the workspaces still holding it), ``hg`` of the graph G before the moves (nothing hidden) is
+repaired instead of recomputed (``repair_h``). Edge weights are straight distances; the edges
+between unmoved points are G's (unchanged, or hidden). For a moved point m_q (new position),
+``h'(m_q) = c_q``: the least of ``w(m_q, v) + hg(v)`` over its out-edges to unmoved v (every
+membership still holding it, its transfers, its edge to the goal) and of ``|m_q - m_r| + c_r``
+over the other moved points (a fixpoint, at most K rounds). For an unmoved v,
+``h'(v) = min(hg(v), min_q t_q(v))``, ``t_q(v) = max(|v - m_q| + c_q, hg(v) - s_q)``, where
+``s_q`` is the largest ``hg(u) - |u - m_q| - c_q`` over the unmoved in-neighbours u of m_q
+(how much m_q's new place can shorten a route of G). Consistent, ``h'(u) <= w(u, v) + h'(v)``
+on every edge of the moved graph: u, v unmoved — ``hg``, ``hg - s_q`` and ``|. - m_q| + c_q``
+each are (G's edge; triangle inequality), so are their max and min; u -> m_q —
+``h'(u) <= t_q(u) <= |u - m_q| + c_q`` (both terms of the max, by ``s_q``'s definition);
+m_q -> unmoved v — ``c_q <= w + hg(v)`` and ``c_q <= |m_q - m_r| + c_r <= w + |v - m_r| + c_r
+<= w + t_r(v)``; m_q -> m_r — ``c_q <= |m_q - m_r| + c_r``. With ``h'(goal) = 0``, consistent
+implies admissible (inf only where no route is left). Hiding edges keeps it consistent. The
+``hg - s_q`` term keeps the bound tight away from the moved points, where the cone
+``|v - m_q| + c_q`` alone would fall to about the straight distance.
+
 Parent's workspaces: a workspace is a clique of its members, so expanding a node relaxes every
 member of each of its workspaces — most of a search's work. The workspaces a node u shares with
 its parent p (the node whose relaxation set u's final g) are skipped: p relaxed every v there,
@@ -44,7 +63,7 @@ from __future__ import annotations
 import heapq
 import math
 
-__all__ = ["astar_members", "astar_members_h", "dist_to_goal"]
+__all__ = ["astar_members", "astar_members_h", "dist_to_goal", "repair_h"]
 
 
 def astar_members(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arrive, t_ptr, t_dst,
@@ -53,12 +72,14 @@ def astar_members(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arrive
     """``astar_members_h`` with the straight distance to the goal as heuristic (interpreted)."""
     return astar_members_h(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arrive, t_ptr,
                            t_dst, px, py, pz, hidden_keys, blocked_n, s_nbr, g_in, direct, n,
-                           dist, parent, closed, px, False, t_ptr, t_dst, 0, closed, t_dst)
+                           dist, parent, closed, px, False, t_ptr, t_dst, 0, closed, t_dst,
+                           px[:0], px[:0], px[:0], px[:0], px[:0])
 
 
 def astar_members_h(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arrive, t_ptr, t_dst,
                     px, py, pz, hidden_keys, blocked_n, s_nbr, g_in, direct, n,
-                    dist, parent, closed, hg, use_hg, r_ptr, r_src, cut_after, seen, stack):
+                    dist, parent, closed, hg, use_hg, r_ptr, r_src, cut_after, seen, stack,
+                    mv_x, mv_y, mv_z, mv_c, mv_s):
     """Shortest path start -> goal; returns the number of nodes on it (0: none).
 
     Parameters
@@ -82,6 +103,10 @@ def astar_members_h(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arri
         path changes: the test proves "no path" or gives up, it never changes a path.
     seen, stack : (n + 2,) bool / int work arrays of the cut test (any contents; read only
         when ``cut_after`` > 0)
+    mv_x, mv_y, mv_z, mv_c, mv_s : (K,) float mm, with ``use_hg`` only: the heuristic of node
+        v is ``min(hg[v], min_q max(|v - mv_q| + mv_c[q], hg[v] - mv_s[q]))`` (K = 0:
+        ``hg[v]``) — ``hg`` of the graph before K points moved to ``mv_q``, repaired for the
+        moves (``repair_h``; module docstring, "Moved points").
     """
     start = n
     goal = n + 1
@@ -112,11 +137,23 @@ def astar_members_h(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arri
                 hi = mid
         return lo < nh and hidden_keys[lo] == key
 
+    n_mv = len(mv_x)
+
     def relax(u, v, du, ux, uy, uz):
         nd = du + math.sqrt((px[v] - ux) ** 2 + (py[v] - uy) ** 2 + (pz[v] - uz) ** 2)
         if nd < dist[v]:
             if use_hg:
                 h = hg[v]
+                h0v = h
+                for q in range(n_mv):
+                    hq = math.sqrt((px[v] - mv_x[q]) ** 2 + (py[v] - mv_y[q]) ** 2
+                                   + (pz[v] - mv_z[q]) ** 2) + mv_c[q]
+                    if hq < h and h0v < math.inf and mv_s[q] < math.inf:
+                        b = h0v - mv_s[q]
+                        if b > hq:
+                            hq = b
+                    if hq < h:
+                        h = hq
                 if h == math.inf:  # no way to the goal even in the full graph
                     return
             else:
@@ -398,3 +435,102 @@ def dist_to_goal(nw_ptr, nw_slot, ws_ptr, ws_nodes, leave, arrive, r_ptr, r_src,
             if not closed[u]:
                 relax(u, v, dv, vx, vy, vz)
     return reached
+
+
+def repair_h(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arrive, t_ptr, t_dst,
+             r_ptr, r_src, px, py, pz, g_in, n, h, ids, c, sig):
+    """The heuristic of a graph whose points ``ids`` moved (module docstring, "Moved points").
+
+    h : (n + 2,) mm, on entry ``dist_to_goal``'s array of the graph before the moves (nothing
+        hidden); on return the moved points' entries are their c_q.
+    ids : (K,) int, the moved graph nodes (< n), at their new positions in px, py, pz.
+    nw_ok, wn_ok, g_in : the moved graph's memberships and edges into the goal (as
+        ``astar_members_h``); a superset of the edges would do too (smaller c_q, still valid).
+    r_ptr, r_src : the transfers into each node (CSR, as ``dist_to_goal``)
+    c, sig : (K,) float work arrays; on return ``c[q]`` = c_q and ``sig[q]`` = s_q (module
+        docstring).
+    """
+    goal = n + 1
+    K = len(ids)
+    for q in range(K):
+        h[ids[q]] = -1.0  # (marks a moved point: its old bound is void, it comes in through c)
+    for q in range(K):
+        m = ids[q]
+        mx = px[m]
+        my = py[m]
+        mz = pz[m]
+        best = math.inf
+        if g_in[m]:
+            best = math.sqrt((mx - px[goal]) ** 2 + (my - py[goal]) ** 2 + (mz - pz[goal]) ** 2)
+        if leave[m]:
+            for j in range(nw_ptr[m], nw_ptr[m + 1]):
+                if not nw_ok[j]:
+                    continue
+                k = nw_slot[j]
+                for i in range(ws_ptr[k], ws_ptr[k + 1]):
+                    v = ws_nodes[i]
+                    if v == m or not wn_ok[i] or not arrive[v]:
+                        continue
+                    hv = h[v]
+                    if 0.0 <= hv < best:
+                        d = hv + math.sqrt((mx - px[v]) ** 2 + (my - py[v]) ** 2
+                                           + (mz - pz[v]) ** 2)
+                        if d < best:
+                            best = d
+        for e in range(t_ptr[m], t_ptr[m + 1]):
+            v = t_dst[e]
+            hv = h[v]
+            if 0.0 <= hv < best:
+                d = hv + math.sqrt((mx - px[v]) ** 2 + (my - py[v]) ** 2 + (mz - pz[v]) ** 2)
+                if d < best:
+                    best = d
+        c[q] = best
+    # c_q <= |m_q - m_r| + c_r: Bellman-Ford on the K moved points (settled in K - 1 rounds)
+    for _ in range(K):
+        changed = False
+        for q in range(K):
+            a = ids[q]
+            for r in range(K):
+                if r == q or c[r] >= c[q]:
+                    continue
+                b = ids[r]
+                d = c[r] + math.sqrt((px[a] - px[b]) ** 2 + (py[a] - py[b]) ** 2
+                                     + (pz[a] - pz[b]) ** 2)
+                if d < c[q]:
+                    c[q] = d
+                    changed = True
+        if not changed:
+            break
+    # s_q: the most an unmoved in-neighbour u of m_q gains through it, hg(u) - |u - m_q| - c_q
+    for q in range(K):
+        m = ids[q]
+        if c[q] == math.inf:
+            sig[q] = -math.inf  # (no route through m_q: its term is inf)
+            continue
+        mx = px[m]
+        my = py[m]
+        mz = pz[m]
+        worst = -math.inf
+        for j in range(nw_ptr[m], nw_ptr[m + 1]):
+            if not nw_ok[j] or not arrive[m]:
+                continue
+            k = nw_slot[j]
+            for i in range(ws_ptr[k], ws_ptr[k + 1]):
+                u = ws_nodes[i]
+                if u == m or not leave[u] or h[u] < 0.0:
+                    continue
+                d = h[u] - c[q] - math.sqrt((mx - px[u]) ** 2 + (my - py[u]) ** 2
+                                            + (mz - pz[u]) ** 2)
+                if d > worst:
+                    worst = d
+        for e in range(r_ptr[m], r_ptr[m + 1]):
+            u = r_src[e]
+            if h[u] < 0.0:
+                continue
+            d = h[u] - c[q] - math.sqrt((mx - px[u]) ** 2 + (my - py[u]) ** 2
+                                        + (mz - pz[u]) ** 2)
+            if d > worst:
+                worst = d
+        sig[q] = worst
+    for q in range(K):
+        h[ids[q]] = c[q]

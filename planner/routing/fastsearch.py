@@ -15,10 +15,10 @@ import math
 
 import numpy as np
 
-from graphs.astar import astar_members_h, dist_to_goal
+from graphs.astar import astar_members_h, dist_to_goal, repair_h
 
-__all__ = ["CUT_AFTER", "MIN_EDGES_TO_LOAD", "as_lists", "compiled_for", "first_and_h", "search",
-           "to_goal", "warm", "work_arrays"]
+__all__ = ["CUT_AFTER", "MIN_EDGES_TO_LOAD", "as_lists", "compiled_for", "first_and_h",
+           "moved_h", "search", "to_goal", "warm", "work_arrays"]
 
 #: Graph size (memberships) from which a search loads the compiled kernel even in a fresh
 #: process (~10,000 random boxes).
@@ -31,11 +31,12 @@ CUT_AFTER = 64
 
 _KERNEL = None
 _TO_GOAL = None
+_REPAIR = None
 _FAILED = False
 
 
 def _build():
-    global _KERNEL, _TO_GOAL, _FAILED
+    global _KERNEL, _TO_GOAL, _REPAIR, _FAILED
     if _KERNEL is not None or _FAILED:
         return _KERNEL
     try:
@@ -45,6 +46,7 @@ def _build():
         return None
     kern = numba.njit(cache=True, nogil=True)(astar_members_h)
     _TO_GOAL = numba.njit(cache=True, nogil=True)(dist_to_goal)
+    _REPAIR = numba.njit(cache=True, nogil=True)(repair_h)
     _KERNEL = kern
     # Tiny searches load the cached machine code (or compile it, once after an install).
     from graphs.arrays import point_arrays
@@ -53,7 +55,9 @@ def _build():
     args = (A, np.zeros((3, 3)), None, None, np.zeros(3, dtype=bool), np.zeros(1, dtype=np.int64),
             np.ones(1, dtype=bool), False)
     search(*args, compiled=True)
-    search(*args, hg=to_goal(A, args[1], args[6], compiled=True), compiled=True)
+    h = to_goal(A, args[1], args[6], compiled=True)
+    search(*args, hg=h, compiled=True)
+    moved_h(A, args[1], None, None, args[6], h, [0], compiled=True)
     return kern
 
 
@@ -105,6 +109,7 @@ def _columns(P) -> tuple:
 #: signature).
 _NO_HG = np.zeros(1)
 _NO_KEYS = np.zeros(0, dtype=np.int64)
+_NO_MV = np.zeros(0)
 
 
 def _ones(A) -> np.ndarray:
@@ -184,6 +189,43 @@ def _backward(A, P, g_in, radius, s_in, direct, factor, lists, compiled):
     return out, parent, length
 
 
+def moved_h(A, P, nw_ok, wn_ok, g_in, hg, moved_ids, *, lists=None,
+            compiled: bool | None = None) -> tuple:
+    """The heuristic for ``search(hg=, moved=)`` after the points ``moved_ids`` moved
+    (``graphs.astar.repair_h``): (hg' (n + 2,) mm, a repaired copy of ``hg``; (mx, my, mz, c, s)
+    (K,) mm each, the moved points' positions and constants). ``hg``: ``to_goal`` (or
+    ``first_and_h``) of ``A`` before the moves, nothing hidden; P (current positions), nw_ok,
+    wn_ok (None: every membership), g_in: the moved graph's, as in ``search``."""
+    n = A.n_nodes
+    ids = np.asarray(moved_ids, dtype=np.int64)
+    h = np.array(hg, dtype=np.float64)
+    c = np.empty(len(ids))
+    sig = np.empty(len(ids))
+    px, py, pz = _columns(P)
+    r_ptr, r_src = _reverse_transfers(A)
+    M = A.n_memberships
+    nw_ok = _ones(A) if nw_ok is None else nw_ok
+    wn_ok = _ones(A) if wn_ok is None else wn_ok
+    if M == 0:
+        nw_ok = wn_ok = np.ones(0, dtype=np.bool_)
+    if _runtime(A, compiled):
+        _REPAIR(A.nw_ptr, A.nw_slot, np.ascontiguousarray(nw_ok, dtype=np.bool_), A.ws_ptr,
+                A.ws_nodes, np.ascontiguousarray(wn_ok, dtype=np.bool_), A.leave, A.arrive,
+                A.t_ptr, A.t_dst, r_ptr, r_src, px, py, pz,
+                np.ascontiguousarray(g_in, dtype=np.bool_), n, h, ids, c, sig)
+    else:
+        L = lists if lists is not None else as_lists(A)
+        hl, cl, sl = h.tolist(), c.tolist(), sig.tolist()
+        repair_h(L["nw_ptr"], L["nw_slot"], np.asarray(nw_ok).tolist(), L["ws_ptr"],
+                 L["ws_nodes"], np.asarray(wn_ok).tolist(), L["leave"], L["arrive"], L["t_ptr"],
+                 L["t_dst"], r_ptr.tolist(), r_src.tolist(), px.tolist(), py.tolist(),
+                 pz.tolist(), np.asarray(g_in).tolist(), n, hl, ids.tolist(), cl, sl)
+        h = np.asarray(hl, dtype=np.float64)
+        c = np.asarray(cl, dtype=np.float64)
+        sig = np.asarray(sl, dtype=np.float64)
+    return h, (px[ids], py[ids], pz[ids], c, sig)
+
+
 def _no_start(n: int) -> np.ndarray:
     """(n + 2,) False: no start edges (``to_goal``); only read by the kernel."""
     return np.zeros(n + 2, dtype=np.bool_)
@@ -191,7 +233,7 @@ def _no_start(n: int) -> np.ndarray:
 
 def search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct: bool, hidden_keys=None, *,
            lists=None, compiled: bool | None = None, hg=None, work=None,
-           cut_after: int = 0) -> list[int]:
+           cut_after: int = 0, moved=None) -> list[int]:
     """Node ids of the shortest start -> goal path (start = n, goal = n + 1), [] if none.
 
     A : ``graphs.arrays.PointArrays`` (its pruning masks decide the inside edges)
@@ -210,6 +252,9 @@ def search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct: bool, hidden_keys
         same "none", found sooner when hidden nodes or edges leave the goal a small side.
         Worth it for searches expected to be short (``hg`` given): the first search of a
         query would pay the test on its long expansions for nothing.
+    moved : with ``hg`` only: (mx, my, mz, mc, ms) (K,) float64 mm each, from ``moved_h``
+        (which also gives ``hg``): the new positions of K moved points and their constants
+        (``graphs.astar``, "Moved points").
     """
     n = A.n_nodes
     M = A.n_memberships
@@ -221,6 +266,8 @@ def search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct: bool, hidden_keys
     if wn_ok is None:
         wn_ok = _ones(A) if M else np.ones(0, dtype=np.bool_)
     hidden_keys = _NO_KEYS if hidden_keys is None else hidden_keys
+    mx, my, mz, mc, ms = (_NO_MV,) * 5 if moved is None or not use_hg else \
+        tuple(np.ascontiguousarray(a, dtype=np.float64) for a in moved)
     if work is None:
         work = work_arrays(A)
     dist, parent, closed, seen, stack = work
@@ -236,7 +283,7 @@ def search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct: bool, hidden_keys
                      px, py, pz, c(hidden_keys, dtype=np.int64),
                      c(blocked_n, dtype=np.bool_), c(s_nbr, dtype=np.int64),
                      c(g_in, dtype=np.bool_), bool(direct), n, dist, parent, closed, hg, use_hg,
-                     r_ptr, r_src, int(cut_after), seen, stack)
+                     r_ptr, r_src, int(cut_after), seen, stack, mx, my, mz, mc, ms)
         par = parent
     else:
         L = lists if lists is not None else as_lists(A)
@@ -248,7 +295,9 @@ def search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct: bool, hidden_keys
                               np.asarray(blocked_n).tolist(), np.asarray(s_nbr).tolist(),
                               np.asarray(g_in).tolist(), bool(direct), n, dist.tolist(), par,
                               closed.tolist(), hg.tolist(), use_hg, r_ptr.tolist(),
-                              r_src.tolist(), int(cut_after), seen.tolist(), stack.tolist())
+                              r_src.tolist(), int(cut_after), seen.tolist(), stack.tolist(),
+                              mx.tolist(), my.tolist(), mz.tolist(), mc.tolist(),
+                              ms.tolist())
     if not count:
         return []
     # Backwards from the goal; ``count`` nodes. ``.item`` gives Python ints without numpy

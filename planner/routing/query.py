@@ -416,12 +416,21 @@ class QueryGraph:
                     g_in[m] = False
         s_nbr = self.s_nbr if not s_drop else \
             np.array([v for v in self.s_nbr.tolist() if v not in s_drop], dtype=np.int64)
-        hg = self._exact_h(A, P, h_radius) if exact_h and not self.moved else None
+        hg = moved_h = None
+        if exact_h and not self.moved:
+            hg = self._exact_h(A, P, h_radius)
+        elif self.moved and A.pruned in self._h_cache:
+            # The heuristic of the graph before the moves (the first search's, kept), repaired
+            # for the moved points (``graphs.astar``, "Moved points"): the alternation's
+            # re-search then expands little more than the route's neighbourhood.
+            hg, moved_h = fastsearch.moved_h(A, P, nw_ok, wn_ok, g_in, self._h_cache[A.pruned][1],
+                                             list(self.moved), lists=self._lists(A))
         if self._work is None:
             self._work = fastsearch.work_arrays(A)  # the pruned and unpruned arrays: same n
         path = fastsearch.search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct, hidden_keys,
                                  lists=self._lists(A), hg=hg, work=self._work,
-                                 cut_after=fastsearch.CUT_AFTER if hg is not None else 0)
+                                 cut_after=fastsearch.CUT_AFTER if hg is not None else 0,
+                                 moved=moved_h)
         if not path:
             raise nx.NetworkXNoPath("no route from 'start' to 'goal'")
         # path[0] is the start (n), path[-1] the goal (n + 1), the rest graph nodes (< n).

@@ -428,3 +428,87 @@ def test_first_and_h_is_the_search_and_the_bounded_heuristic(seed, n, compiled):
             except nx.NetworkXNoPath:
                 want = None
             assert got == want
+
+
+def _effective_moved_h(P, hg, moved, ids):
+    """The heuristic ``search(hg=, moved=)`` uses, in numpy (graphs.astar, "Moved points")."""
+    mx, my, mz, c, s = moved
+    h = hg.copy()
+    M = np.stack([mx, my, mz], axis=1)
+    for q in range(len(c)):
+        cone = np.linalg.norm(P - M[q], axis=1) + c[q]
+        with np.errstate(invalid="ignore"):
+            shift = np.where(np.isfinite(hg) & (s[q] < math.inf), hg - s[q], -math.inf)
+        h = np.minimum(h, np.maximum(cone, shift))
+    h[ids] = c
+    return h
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+@pytest.mark.parametrize("seed,n", [(7, 60), (3, 120), (5, 300)])
+def test_moved_heuristic_is_consistent_and_keeps_the_lengths(seed, n, compiled):
+    """The heuristic of the graph before the moves, repaired for the moved points
+    (``fastsearch.moved_h``, used by ``QueryGraph.search`` once points moved): a lower bound
+    on networkx's length to the goal in the moved graph, consistent on each of its edges, and
+    the search with it finds networkx's length. Moves in every direction (not only the
+    alternation's shortening ones); the compiled and interpreted repairs agree."""
+    if compiled and not fastsearch.warm():  # pragma: no cover - numba is a dependency
+        pytest.skip("numba not importable")
+    wset, rg, queries = _case(seed, n)
+    rng = np.random.default_rng(seed)
+    crossings = [i for i, k in enumerate(rg.A.kinds) if k == "crossing"]
+    tried = 0
+    for s, g in queries:
+        sw = routing._containing(wset, s, rg.active)
+        gw = routing._containing(wset, g, rg.active)
+        q = routing._attach(rg, s, g, sw, gw)
+        try:
+            path = q.first_search(1.03)
+        except nx.NetworkXNoPath:
+            continue
+        # the route's own points (as the alternation moves them) and some others
+        on_path = [q.id(a) for a in path[1:-1] if q.id(a) < q.n and rg.A.kinds[q.id(a)] == "crossing"]
+        others = rng.choice(crossings, min(6, len(crossings)), replace=False).tolist()
+        for i in dict.fromkeys(on_path + others):
+            x = rg.A.pos[i] + rng.normal(0, 5.0, 3)
+            q.move(rg.A.names[i], x, inside_shrunk(wset, x, rg.A.node_ws[i], rg.inset))
+        U = q.materialise()
+        U.remove_edges_from([(a, b) for a, b, d in U.edges(data=True)
+                             if d["kind"] == "inside" and not d["workspaces"]])
+        ref = nx.single_source_dijkstra_path_length(U.reverse(copy=False), "goal")
+        P = np.stack(q._columns(), axis=1)
+        ids = list(q.moved)
+        hg = q._h_cache[rg.A.pruned][1]
+        # (nw_ok, wn_ok, g_in of the moved graph as the search makes them)
+        nw_ok = np.ones(rg.A.n_memberships, dtype=bool)
+        for m, (_, keep) in q.moved.items():
+            for j, w in zip(range(rg.A.nw_ptr[m], rg.A.nw_ptr[m + 1]), rg.A.node_ws[m]):
+                nw_ok[j] = w in keep
+        wn_ok = np.ones_like(nw_ok)
+        wn_ok[rg.A.nw_pos[~nw_ok]] = False
+        g_in = q.g_in.copy()
+        for m, (_, keep) in q.moved.items():
+            if m not in q.g_tr and set(keep).isdisjoint(q.goal_ws):
+                g_in[m] = False
+        h2, moved = fastsearch.moved_h(rg.A, q._columns(), nw_ok, wn_ok, g_in, hg, ids,
+                                       compiled=compiled)
+        h3, moved3 = fastsearch.moved_h(rg.A, q._columns(), nw_ok, wn_ok, g_in, hg, ids,
+                                        compiled=not compiled)
+        np.testing.assert_array_equal(h2, h3)
+        for a, b in zip(moved, moved3):
+            np.testing.assert_array_equal(a, b)
+        h = _effective_moved_h(P, h2, moved, ids)
+        idx = {name: i for i, name in enumerate(rg.A.names)}
+        idx.update(start=q.n, goal=q.n + 1)
+        assert h[q.n + 1] == 0.0
+        for name, i in idx.items():
+            if name != "start":
+                assert h[i] <= ref.get(name, math.inf) + 1e-9, name
+        for u, v, d in U.edges(data=True):
+            if u != "start":
+                assert h[idx[u]] <= d["weight"] + h[idx[v]] + 1e-9, (u, v)
+        got = q.length(q.search())  # (uses the repaired heuristic: the cache is there)
+        if "start" in ref:
+            assert got == pytest.approx(ref["start"], rel=1e-9)
+            tried += 1
+    assert tried >= 2
