@@ -31,6 +31,12 @@ from planner.routing import emit_kernel, fastsearch
 
 __all__ = ["LazyRows", "QueryGraph", "inside_shrunk", "inside_shrunk_many"]
 
+#: Graph size (nodes) from which a search after moves repairs the first search's heuristic
+#: (``fastsearch.moved_h``) rather than using the straight distance: the repair costs ~25 µs
+#: a search, paid back on the peer problems from ~1,000 boxes (~3,500 nodes), not at 256
+#: (~950 nodes; measured in one process, the same paths either way).
+MOVED_H_MIN_NODES = 2000
+
 
 class LazyRows:
     """Row i of a per-node or per-box table, made by ``make(i)`` when first read and kept:
@@ -419,7 +425,7 @@ class QueryGraph:
         hg = moved_h = None
         if exact_h and not self.moved:
             hg = self._exact_h(A, P, h_radius)
-        elif self.moved and A.pruned in self._h_cache:
+        elif self.moved and n >= MOVED_H_MIN_NODES and A.pruned in self._h_cache:
             # The heuristic of the graph before the moves (the first search's, kept), repaired
             # for the moved points (``graphs.astar``, "Moved points"): the alternation's
             # re-search then expands little more than the route's neighbourhood.

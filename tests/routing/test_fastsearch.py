@@ -12,6 +12,7 @@ from benchmarks.routes import _graph_inputs, _queries, naive_point_graph
 from graphs import search as gsearch
 from planner.model.random_sets import random_workspace_set
 from planner.routing import fastsearch
+from planner.routing import query
 from planner.routing import router as routing
 from planner.routing.query import inside_shrunk
 
@@ -446,7 +447,7 @@ def _effective_moved_h(P, hg, moved, ids):
 
 @pytest.mark.parametrize("compiled", [False, True])
 @pytest.mark.parametrize("seed,n", [(7, 60), (3, 120), (5, 300)])
-def test_moved_heuristic_is_consistent_and_keeps_the_lengths(seed, n, compiled):
+def test_moved_heuristic_is_consistent_and_keeps_the_lengths(seed, n, compiled, monkeypatch):
     """The heuristic of the graph before the moves, repaired for the moved points
     (``fastsearch.moved_h``, used by ``QueryGraph.search`` once points moved): a lower bound
     on networkx's length to the goal in the moved graph, consistent on each of its edges, and
@@ -454,6 +455,10 @@ def test_moved_heuristic_is_consistent_and_keeps_the_lengths(seed, n, compiled):
     alternation's shortening ones); the compiled and interpreted repairs agree."""
     if compiled and not fastsearch.warm():  # pragma: no cover - numba is a dependency
         pytest.skip("numba not importable")
+    monkeypatch.setattr(query, "MOVED_H_MIN_NODES", 0)  # (small graphs: use it here too)
+    calls = []
+    real = fastsearch.moved_h
+    monkeypatch.setattr(fastsearch, "moved_h", lambda *a, **k: calls.append(1) or real(*a, **k))
     wset, rg, queries = _case(seed, n)
     rng = np.random.default_rng(seed)
     crossings = [i for i, k in enumerate(rg.A.kinds) if k == "crossing"]
@@ -490,10 +495,9 @@ def test_moved_heuristic_is_consistent_and_keeps_the_lengths(seed, n, compiled):
         for m, (_, keep) in q.moved.items():
             if m not in q.g_tr and set(keep).isdisjoint(q.goal_ws):
                 g_in[m] = False
-        h2, moved = fastsearch.moved_h(rg.A, q._columns(), nw_ok, wn_ok, g_in, hg, ids,
-                                       compiled=compiled)
-        h3, moved3 = fastsearch.moved_h(rg.A, q._columns(), nw_ok, wn_ok, g_in, hg, ids,
-                                        compiled=not compiled)
+        h2, moved = real(rg.A, q._columns(), nw_ok, wn_ok, g_in, hg, ids, compiled=compiled)
+        h3, moved3 = real(rg.A, q._columns(), nw_ok, wn_ok, g_in, hg, ids,
+                          compiled=not compiled)
         np.testing.assert_array_equal(h2, h3)
         for a, b in zip(moved, moved3):
             np.testing.assert_array_equal(a, b)
@@ -507,7 +511,9 @@ def test_moved_heuristic_is_consistent_and_keeps_the_lengths(seed, n, compiled):
         for u, v, d in U.edges(data=True):
             if u != "start":
                 assert h[idx[u]] <= d["weight"] + h[idx[v]] + 1e-9, (u, v)
-        got = q.length(q.search())  # (uses the repaired heuristic: the cache is there)
+        before = len(calls)
+        got = q.length(q.search())
+        assert len(calls) == before + 1  # (the search used the repaired heuristic)
         if "start" in ref:
             assert got == pytest.approx(ref["start"], rel=1e-9)
             tried += 1
