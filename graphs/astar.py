@@ -73,13 +73,13 @@ def astar_members(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arrive
     return astar_members_h(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arrive, t_ptr,
                            t_dst, px, py, pz, hidden_keys, blocked_n, s_nbr, g_in, direct, n,
                            dist, parent, closed, px, False, t_ptr, t_dst, 0, closed, t_dst,
-                           px[:0], px[:0], px[:0], px[:0], px[:0])
+                           [px[:0]] * 5)
 
 
 def astar_members_h(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arrive, t_ptr, t_dst,
                     px, py, pz, hidden_keys, blocked_n, s_nbr, g_in, direct, n,
                     dist, parent, closed, hg, use_hg, r_ptr, r_src, cut_after, seen, stack,
-                    mv_x, mv_y, mv_z, mv_c, mv_s):
+                    mv):
     """Shortest path start -> goal; returns the number of nodes on it (0: none).
 
     Parameters
@@ -103,8 +103,8 @@ def astar_members_h(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arri
         path changes: the test proves "no path" or gives up, it never changes a path.
     seen, stack : (n + 2,) bool / int work arrays of the cut test (any contents; read only
         when ``cut_after`` > 0)
-    mv_x, mv_y, mv_z, mv_c, mv_s : (K,) float mm, with ``use_hg`` only: the heuristic of node
-        v is ``min(hg[v], min_q max(|v - mv_q| + mv_c[q], hg[v] - mv_s[q]))`` (K = 0:
+    mv : (5, K) float mm, rows mv_x, mv_y, mv_z, mv_c, mv_s (one argument: each costs
+        numba's dispatch on every search); with ``use_hg`` only: the heuristic of node v is ``min(hg[v], min_q max(|v - mv_q| + mv_c[q], hg[v] - mv_s[q]))`` (K = 0:
         ``hg[v]``) — ``hg`` of the graph before K points moved to ``mv_q``, repaired for the
         moves (``repair_h``; module docstring, "Moved points").
     """
@@ -137,6 +137,11 @@ def astar_members_h(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arri
                 hi = mid
         return lo < nh and hidden_keys[lo] == key
 
+    mv_x = mv[0]
+    mv_y = mv[1]
+    mv_z = mv[2]
+    mv_c = mv[3]
+    mv_s = mv[4]
     n_mv = len(mv_x)
 
     def relax(u, v, du, ux, uy, uz):

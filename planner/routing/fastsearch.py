@@ -109,7 +109,7 @@ def _columns(P) -> tuple:
 #: signature).
 _NO_HG = np.zeros(1)
 _NO_KEYS = np.zeros(0, dtype=np.int64)
-_NO_MV = np.zeros(0)
+_NO_MV = np.zeros((5, 0))
 
 
 def _ones(A) -> np.ndarray:
@@ -192,8 +192,8 @@ def _backward(A, P, g_in, radius, s_in, direct, factor, lists, compiled):
 def moved_h(A, P, nw_ok, wn_ok, g_in, hg, moved_ids, *, lists=None,
             compiled: bool | None = None) -> tuple:
     """The heuristic for ``search(hg=, moved=)`` after the points ``moved_ids`` moved
-    (``graphs.astar.repair_h``): (hg' (n + 2,) mm, a repaired copy of ``hg``; (mx, my, mz, c, s)
-    (K,) mm each, the moved points' positions and constants). ``hg``: ``to_goal`` (or
+    (``graphs.astar.repair_h``): (hg' (n + 2,) mm, a repaired copy of ``hg``; (5, K) mm, rows
+    mx, my, mz, c, s: the moved points' positions and constants). ``hg``: ``to_goal`` (or
     ``first_and_h``) of ``A`` before the moves, nothing hidden; P (current positions), nw_ok,
     wn_ok (None: every membership), g_in: the moved graph's, as in ``search``."""
     n = A.n_nodes
@@ -223,7 +223,7 @@ def moved_h(A, P, nw_ok, wn_ok, g_in, hg, moved_ids, *, lists=None,
         h = np.asarray(hl, dtype=np.float64)
         c = np.asarray(cl, dtype=np.float64)
         sig = np.asarray(sl, dtype=np.float64)
-    return h, (px[ids], py[ids], pz[ids], c, sig)
+    return h, np.stack([px[ids], py[ids], pz[ids], c, sig])
 
 
 def _no_start(n: int) -> np.ndarray:
@@ -252,7 +252,7 @@ def search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct: bool, hidden_keys
         same "none", found sooner when hidden nodes or edges leave the goal a small side.
         Worth it for searches expected to be short (``hg`` given): the first search of a
         query would pay the test on its long expansions for nothing.
-    moved : with ``hg`` only: (mx, my, mz, mc, ms) (K,) float64 mm each, from ``moved_h``
+    moved : with ``hg`` only: (5, K) float64 mm, rows mx, my, mz, mc, ms, from ``moved_h``
         (which also gives ``hg``): the new positions of K moved points and their constants
         (``graphs.astar``, "Moved points").
     """
@@ -266,8 +266,7 @@ def search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct: bool, hidden_keys
     if wn_ok is None:
         wn_ok = _ones(A) if M else np.ones(0, dtype=np.bool_)
     hidden_keys = _NO_KEYS if hidden_keys is None else hidden_keys
-    mx, my, mz, mc, ms = (_NO_MV,) * 5 if moved is None or not use_hg else \
-        tuple(np.ascontiguousarray(a, dtype=np.float64) for a in moved)
+    mv = _NO_MV if moved is None or not use_hg else np.ascontiguousarray(moved, dtype=np.float64)
     if work is None:
         work = work_arrays(A)
     dist, parent, closed, seen, stack = work
@@ -283,7 +282,7 @@ def search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct: bool, hidden_keys
                      px, py, pz, c(hidden_keys, dtype=np.int64),
                      c(blocked_n, dtype=np.bool_), c(s_nbr, dtype=np.int64),
                      c(g_in, dtype=np.bool_), bool(direct), n, dist, parent, closed, hg, use_hg,
-                     r_ptr, r_src, int(cut_after), seen, stack, mx, my, mz, mc, ms)
+                     r_ptr, r_src, int(cut_after), seen, stack, mv)
         par = parent
     else:
         L = lists if lists is not None else as_lists(A)
@@ -296,8 +295,7 @@ def search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct: bool, hidden_keys
                               np.asarray(g_in).tolist(), bool(direct), n, dist.tolist(), par,
                               closed.tolist(), hg.tolist(), use_hg, r_ptr.tolist(),
                               r_src.tolist(), int(cut_after), seen.tolist(), stack.tolist(),
-                              mx.tolist(), my.tolist(), mz.tolist(), mc.tolist(),
-                              ms.tolist())
+                              mv.tolist())
     if not count:
         return []
     # Backwards from the goal; ``count`` nodes. ``.item`` gives Python ints without numpy
