@@ -20,13 +20,15 @@ def warm() -> bool:
     import scipy.optimize  # noqa: F401 - the repair's dual test (nnls): ~0.2 s to import once
 
     from planner.model import pairs_kernel
-    from planner.routing import build_kernel, chain_socp, emit_kernel, fastsearch, repair_kernel
+    from planner.routing import (bound_kernel, build_kernel, chain_socp, emit_kernel, fastsearch,
+                                 repair_kernel)
     from planner.rules import legality_kernel
 
     ok = fastsearch.warm()
     ok = emit_kernel.warm() and ok
     ok = legality_kernel.warm() and ok
     ok = repair_kernel.warm() and ok
+    ok = bound_kernel.warm() and ok  # the alternatives' lower bounds and path lengths
     # The graph build's geometry (a fresh set's intersecting pairs, crossing points, memberships).
     ok = pairs_kernel.warm() and build_kernel.warm() and ok
     return chain_socp.warm() and ok

@@ -27,7 +27,7 @@ import math
 import networkx as nx
 import numpy as np
 
-from planner.routing import emit_kernel, fastsearch
+from planner.routing import bound_kernel, emit_kernel, fastsearch
 
 __all__ = ["LazyRows", "QueryGraph", "inside_shrunk", "inside_shrunk_many"]
 
@@ -340,9 +340,37 @@ class QueryGraph:
         return self._end_pos[i - self.n] if i >= self.n else self.A.pos[i]
 
     def length(self, path) -> float:
-        """Length (mm) of a path of names at the current positions."""
+        """Length (mm) of a path of names at the current positions: ``length_reference``'s
+        float, in one compiled call (``bound_kernel.path_length``) once that kernel is loaded."""
+        if bound_kernel.loaded():
+            out = bound_kernel.path_length(self.ids_of(path), *self._columns())
+            if out is not None:
+                return out
+        return self.length_reference(path)
+
+    def length_reference(self, path) -> float:
+        """``length`` in plain Python (the kernel's reference): the sum of ``math.dist``."""
         P = [self.pos(a) for a in path]
         return float(sum(math.dist(a, b) for a, b in zip(P, P[1:])))
+
+    def ids_of(self, path) -> np.ndarray:
+        """(m,) int64 node ids of a path of names (``id`` for each)."""
+        get = self._ids.get
+        out = [get(a) for a in path]
+        if None in out:  # the start and the goal (never graph names), or an unknown name
+            out = [self.id(a) if i is None else i for a, i in zip(path, out)]
+        return np.array(out, dtype=np.int64)
+
+    def crossing_mask(self) -> np.ndarray:
+        """(n + 2,) bool: the crossing (free) nodes; the start and goal (n, n + 1) are not.
+        Cached on the arrays (their kinds never change)."""
+        A = self.A
+        hit = A._cache.get("crossing_mask")
+        if hit is None:
+            hit = np.zeros(self.n + 2, dtype=bool)
+            hit[:self.n] = np.asarray(A.kinds, dtype=object) == "crossing"
+            A._cache["crossing_mask"] = hit
+        return hit
 
     # -- search ------------------------------------------------------------------------------
     def search(self, hidden_edges=(), hidden_nodes=(), exact_h: bool = False,

@@ -79,7 +79,7 @@ from graphs import search as gsearch
 
 from planner.model import geometry as geo
 from planner.rules import legality, legality_kernel
-from planner.routing import build_kernel, emit_kernel, fastsearch, repair_kernel
+from planner.routing import bound_kernel, build_kernel, emit_kernel, fastsearch, repair_kernel
 from planner.routing.crossing import shortest_polyline, shortest_polyline_and_start
 from planner.model.errors import Code, WspcError
 from planner.routing.query import LazyRows, QueryGraph, inside_shrunk_many
@@ -1631,10 +1631,30 @@ def _lower_bound(rg: RouteGraph, G: QueryGraph, path: list) -> float:
         hit = memo.get(("lower_bound", tuple(path)))
         if hit is not None:
             return hit
-    out = _lower_bound_of(rg, G, path, memo)
+    out = _lower_bound_compiled(rg, G, path) if memo is not None and bound_kernel.loaded() \
+        else None
+    if out is None:
+        out = _lower_bound_of(rg, G, path, memo)
     if memo is not None:
         memo[("lower_bound", tuple(path))] = out
     return out
+
+
+def _lower_bound_compiled(rg: RouteGraph, q: QueryGraph, path: list):
+    """``_lower_bound_of`` in one compiled call (``bound_kernel.lower_bound``: the same float),
+    or None when it does not apply (a path not from a fixed corner to a fixed corner, or a
+    distance the kernel does not reproduce): the caller computes it in Python."""
+    ids = q.ids_of(path)
+    cross = q.crossing_mask()
+    if len(ids) < 2 or cross[ids[0]] or cross[ids[-1]]:
+        return None
+    segs, _ = _label(q, path)
+    first = np.array([s[1][0] for s in segs], dtype=np.int64)
+    last = np.array([s[1][-1] for s in segs], dtype=np.int64)
+    pos_of, lo = _positions(rg)
+    rows = rg._once("box_table", lambda: bound_kernel.box_rows(
+        rg.wset.rotations, rg.wset.origins, rg.wset.dims))
+    return bound_kernel.lower_bound(ids, first, last, cross, *q._columns(), rows, pos_of, lo)
 
 
 def _box_lists(rg: RouteGraph):

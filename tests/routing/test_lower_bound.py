@@ -5,10 +5,12 @@ the bound is below the solved length is tested in test_query_shortcuts.py."""
 import bisect
 import math
 
+import numpy as np
 import pytest
 
 from benchmarks import peer_problems as pp
 from graphs import search as gsearch
+from planner.routing import bound_kernel
 from planner.routing import router as R
 
 OPTS = dict(max_workspaces=None, orientation="keep")
@@ -53,8 +55,28 @@ def _reference(rg, G, path):
     return total + float(sum(gain))
 
 
+@pytest.fixture(params=["compiled", "python"])
+def kernel(request, monkeypatch):
+    """The bound (and lengths) by ``bound_kernel`` or by the Python version."""
+    if request.param == "compiled":
+        assert bound_kernel.warm()
+    else:
+        monkeypatch.setattr(bound_kernel, "_KERNEL", None)
+    return request.param
+
+
+def _alternatives(q):
+    first = q.search()
+    paths = gsearch.alternative_paths(lambda e, m: q.search(e, m), q.length, 5,
+                                      pivots=lambda x: R._pivots(q, x),
+                                      key=lambda x: R._label(q, x)[1])
+    return paths + gsearch.detour_paths(lambda e, m: q.search(e, m), first,
+                                        R._corridor_groups(q, first),
+                                        key=lambda x: R._label(q, x)[1])
+
+
 @pytest.mark.parametrize("n", [16, 64, 256, 1000])
-def test_lower_bound_is_the_frozen_per_axis_bound(n):
+def test_lower_bound_is_the_frozen_per_axis_bound(n, kernel):
     checked = 0
     for seed in range(5):
         p = pp.make_problem(n, seed)
@@ -63,14 +85,59 @@ def test_lower_bound_is_the_frozen_per_axis_bound(n):
         start, goal = p.pose(p.start), p.pose(p.goal)
         sw, gw = R._containing_all(p.wset, (start, goal), rg.active, rg)
         q = R._attach(rg, start, goal, sw, gw)
-        first = q.search()
-        paths = gsearch.alternative_paths(lambda e, m: q.search(e, m), q.length, 5,
-                                          pivots=lambda x: R._pivots(q, x),
-                                          key=lambda x: R._label(q, x)[1])
-        paths += gsearch.detour_paths(lambda e, m: q.search(e, m), first,
-                                      R._corridor_groups(q, first),
-                                      key=lambda x: R._label(q, x)[1])
-        for path in paths:
+        for path in _alternatives(q):
             assert R._lower_bound(rg, q, path) == _reference(rg, q, path)
+            assert q.length(path) == q.length_reference(path)
             checked += 1
     assert checked >= 5
+
+
+@pytest.mark.parametrize("n", [16, 256, 1000])
+def test_compiled_bound_after_moved_points(n):
+    """Corners moved as the alternation moves them (``QueryGraph.move``): the kernel reads the
+    moved positions (``_columns``), bit for bit the frozen bound and the Python length."""
+    assert bound_kernel.warm()
+    rng = np.random.default_rng(n)
+    moved = 0
+    for seed in range(5):
+        p = pp.make_problem(n, seed)
+        rg = R.route_graph(p.wset, R.RouteOptions(k=3, **OPTS))
+        start, goal = p.pose(p.start), p.pose(p.goal)
+        sw, gw = R._containing_all(p.wset, (start, goal), rg.active, rg)
+        q = R._attach(rg, start, goal, sw, gw)
+        paths = _alternatives(q)
+        for path in paths[:3]:
+            free = [a for a in path[1:-1] if q.kind(q.id(a)) == "crossing"]
+            if free:
+                a = free[int(rng.integers(len(free)))]
+                q.move(a, np.add(q.pos(a), rng.normal(scale=0.5, size=3)), q.ws(q.id(a)))
+                moved += 1
+            for other in paths:
+                got = R._lower_bound_compiled(rg, q, other)
+                assert got is not None and got == _reference(rg, q, other)
+                assert q.length(other) == q.length_reference(other)
+    assert moved >= 3
+
+
+def test_compiled_distance_is_math_dist():
+    """``bound_kernel._dist`` is CPython's ``math.dist``, bit for bit, over magnitudes and
+    differences from 1e-9 to 1e6 mm (and equal coordinates)."""
+    assert bound_kernel.warm()
+    rng = np.random.default_rng(1)
+    a = rng.normal(size=(20000, 3)) * rng.choice([1e-6, 1.0, 1e3, 1e6], size=(20000, 1))
+    b = a + rng.normal(size=(20000, 3)) * rng.choice([1e-9, 1e-3, 1.0, 1e3], size=(20000, 1))
+    b[::5, 1] = a[::5, 1]
+    b[::11] = a[::11]
+    for x, y in zip(a.tolist(), b.tolist()):
+        assert bound_kernel._dist(*x, *y) == math.dist(x, y)
+
+
+def test_box_table_is_the_box_columns():
+    """``bound_kernel.box_rows`` (numpy, whole set) holds ``router._box_columns``' floats."""
+    p = pp.make_problem(256, 0)
+    rg = R.route_graph(p.wset, R.RouteOptions(k=3, **OPTS))
+    w = p.wset
+    rows = bound_kernel.box_rows(w.rotations, w.origins, w.dims)
+    cols = R._box_columns(rg)
+    for b in range(len(rows)):
+        assert tuple(rows[b].tolist()) == cols[b]
