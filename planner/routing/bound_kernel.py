@@ -130,11 +130,13 @@ def _py_max(a, b):  # pragma: no cover - compiled
     return b if b > a else a
 
 
-def _bound(ids, first, last, cross, px, py, pz, rows, pos_of, lo):  # pragma: no cover - compiled
+def _bound(ids, ends, cross, px, py, pz, rows, pos_of, lo):  # pragma: no cover - compiled
     """``router._lower_bound_of`` (its docstring) for node ids (m,) int64 whose first and last
-    are fixed corners; first/last (m - 1,) int64: each segment's first and last workspace
-    number, pos_of[w - lo] its box's row; cross (n + 2,) bool: the free (crossing) nodes."""
+    are fixed corners; ends (2 (m - 1),) int64: each segment's first workspace number, then each
+    segment's last, pos_of[w - lo] its box's row; cross (n + 2,) bool: the free (crossing) nodes."""
     m = len(ids)
+    if cross[ids[0]] or cross[ids[m - 1]]:
+        return math.nan  # (not a route from a fixed corner to one: the caller's Python answers)
     total = 0.0
     prev = 0
     nfree = 0
@@ -161,8 +163,8 @@ def _bound(ids, first, last, cross, px, py, pz, rows, pos_of, lo):  # pragma: no
             direct = _dist(xp0, xp1, xp2, xr0, xr1, xr2)
             g = 0.0
             for f in range(k, ir):
-                a = pos_of[last[f - 1] - lo]
-                b = pos_of[first[f] - lo]
+                a = pos_of[ends[m - 1 + f - 1] - lo]  # last workspace of the segment before
+                b = pos_of[ends[f] - lo]  # first workspace of the segment after
                 via = _py_max(_to_box(xp0, xp1, xp2, rows, a), _to_box(xp0, xp1, xp2, rows, b)) \
                     + _py_max(_to_box(xr0, xr1, xr2, rows, a), _to_box(xr0, xr1, xr2, rows, b))
                 g = _py_max(g, via - direct)
@@ -180,8 +182,8 @@ def _build():
         z = np.zeros(2)
         ids = np.array([0, 1], dtype=np.int64)
         _length(ids, z, z, z)
-        _bound(ids, ids[:1], ids[:1], np.zeros(2, dtype=np.bool_), z, z, z, np.zeros((1, 15)),
-               np.zeros(2, dtype=np.int64), 0)
+        _bound(ids, np.zeros(2, dtype=np.int64), np.zeros(2, dtype=np.bool_), z, z, z,
+               np.zeros((1, 15)), np.zeros(2, dtype=np.int64), 0)
         _KERNEL = _bound
     return _KERNEL
 
@@ -217,12 +219,13 @@ def path_length(ids: np.ndarray, px, py, pz):
     return None if out != out else out
 
 
-def lower_bound(ids: np.ndarray, first: np.ndarray, last: np.ndarray, cross: np.ndarray,
-                px, py, pz, rows: np.ndarray, pos_of: np.ndarray, lo: int):
-    """``_bound`` (its docstring); None when the kernel is not loaded or a distance is not
-    reproduced (the caller computes it in Python)."""
+def lower_bound(ids: np.ndarray, ends: np.ndarray, cross: np.ndarray, px, py, pz,
+                rows: np.ndarray, pos_of: np.ndarray, lo: int):
+    """``_bound`` (its docstring); None when the kernel is not loaded, the path does not start
+    and end at fixed corners, or a distance is not reproduced (the caller computes it in
+    Python)."""
     kern = _KERNEL
     if kern is None:
         return None
-    out = kern(ids, first, last, cross, px, py, pz, rows, pos_of, lo)
+    out = kern(ids, ends, cross, px, py, pz, rows, pos_of, lo)
     return None if out != out else out

@@ -356,9 +356,14 @@ class QueryGraph:
     def ids_of(self, path) -> np.ndarray:
         """(m,) int64 node ids of a path of names (``id`` for each)."""
         get = self._ids.get
-        out = [get(a) for a in path]
-        if None in out:  # the start and the goal (never graph names), or an unknown name
-            out = [self.id(a) if i is None else i for a, i in zip(path, out)]
+        out = [get(a, -1) for a in path]
+        if out:  # the start and the goal: never graph names, and only at the ends of a path
+            if path[0] == "start":
+                out[0] = self.n
+            if path[-1] == "goal":
+                out[-1] = self.n + 1
+            if min(out) < 0:  # either elsewhere, or an unknown name (``id`` raises)
+                out = [self.id(a) for a in path]
         return np.array(out, dtype=np.int64)
 
     def crossing_mask(self) -> np.ndarray:

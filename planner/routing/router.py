@@ -1644,17 +1644,16 @@ def _lower_bound_compiled(rg: RouteGraph, q: QueryGraph, path: list):
     """``_lower_bound_of`` in one compiled call (``bound_kernel.lower_bound``: the same float),
     or None when it does not apply (a path not from a fixed corner to a fixed corner, or a
     distance the kernel does not reproduce): the caller computes it in Python."""
+    if len(path) < 2:
+        return None
     ids = q.ids_of(path)
     cross = q.crossing_mask()
-    if len(ids) < 2 or cross[ids[0]] or cross[ids[-1]]:
-        return None
     segs, _ = _label(q, path)
-    first = np.array([s[1][0] for s in segs], dtype=np.int64)
-    last = np.array([s[1][-1] for s in segs], dtype=np.int64)
-    pos_of, lo = _positions(rg)
-    rows = rg._once("box_table", lambda: bound_kernel.box_rows(
-        rg.wset.rotations, rg.wset.origins, rg.wset.dims))
-    return bound_kernel.lower_bound(ids, first, last, cross, *q._columns(), rows, pos_of, lo)
+    # (2 (m - 1),) each segment's first workspace, then each segment's last
+    ends = np.array([s[1][0] for s in segs] + [s[1][-1] for s in segs], dtype=np.int64)
+    rows, pos_of, lo = rg._once("bound_tables", lambda: (bound_kernel.box_rows(
+        rg.wset.rotations, rg.wset.origins, rg.wset.dims), *_positions(rg)))
+    return bound_kernel.lower_bound(ids, ends, cross, *q._columns(), rows, pos_of, lo)
 
 
 def _box_lists(rg: RouteGraph):

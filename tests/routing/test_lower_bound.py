@@ -116,6 +116,8 @@ def test_compiled_bound_after_moved_points(n):
                 got = R._lower_bound_compiled(rg, q, other)
                 assert got is not None and got == _reference(rg, q, other)
                 assert q.length(other) == q.length_reference(other)
+                if q.kind(q.id(other[1])) == "crossing":  # not from a fixed corner: Python's
+                    assert R._lower_bound_compiled(rg, q, other[1:]) is None
     assert moved >= 3
 
 
