@@ -621,9 +621,24 @@ def _reaches(rg: RouteGraph, start_ws, goal_ws) -> bool:
 
 
 def _pivots(G: nx.DiGraph, path: list) -> list:
-    """What identifies a route for the k-alternatives: its transfers and crossing points."""
+    """What identifies a route for the k-alternatives: its transfers and crossing points.
+    On a ``QueryGraph`` from the edges' memoised kinds (``path_kind_ws``: the path's label
+    read them already) and the crossing mask, without a look-up per node."""
     out = []
     fast = isinstance(G, QueryGraph)
+    if fast and len(path) > 1:
+        try:
+            kws = G.path_kind_ws(path)
+        except KeyError:  # not a path of the graph: the edge by edge test below says so
+            pass
+        else:
+            cross = G.crossing_mask()[G.ids_of(path)].tolist()
+            for k, kw in enumerate(kws):
+                if kw[0] == "transfer":
+                    out.append((path[k], path[k + 1]))
+                elif cross[k + 1]:
+                    out.append(path[k + 1])
+            return out
     for u, v in zip(path, path[1:]):
         if (G.is_transfer(u, v) if fast else G.edges[u, v]["kind"] == "transfer"):
             out.append((u, v))
@@ -634,8 +649,9 @@ def _pivots(G: nx.DiGraph, path: list) -> list:
 
 def _corridor_groups(q: QueryGraph, path: list) -> list:
     """The k-alternatives' corridor branches (``graphs.search.detour_paths``): per workspace
-    of the route's sequence that holds neither the start nor the goal, every node in it (names),
-    so that the branch's route avoids that workspace altogether.
+    of the route's sequence that holds neither the start nor the goal, every node in it (a
+    frozenset of names, shared by the graph's queries: read only), so that the branch's route
+    avoids that workspace altogether.
 
     Why: the pivot branches (``_pivots``) hide one corner at a time, so their routes mostly
     keep the corridor and move one corner; the representative points can rank another
@@ -644,13 +660,21 @@ def _corridor_groups(q: QueryGraph, path: list) -> list:
     solved), and then no pivot branch among the k reaches it."""
     ends = set(q.start_ws) | set(q.goal_ws)
     A = q.A
+    # Each workspace's member names as a frozenset (what ``detour_paths`` hides: it takes
+    # them as they are), made once per graph: the same for every query.
+    sets = A._cache.get("member_name_sets")
+    if sets is None:
+        sets = A._cache.setdefault("member_name_sets", {})
     names = A.names
     out, done = [], set()
     for w in _label(q, path)[1]:
         if w in ends or w in done:
             continue
         done.add(w)
-        out.append([names[i] for i in A.members(w).tolist()])  # (graph nodes: never start/goal)
+        group = sets.get(w)
+        if group is None:  # (graph nodes: never start/goal)
+            group = sets.setdefault(w, frozenset([names[i] for i in A.members(w).tolist()]))
+        out.append(group)
     return out
 
 

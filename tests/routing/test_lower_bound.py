@@ -9,9 +9,12 @@ import numpy as np
 import pytest
 
 from benchmarks import peer_problems as pp
+from benchmarks.routes import _queries
 from graphs import search as gsearch
+from planner.model.random_sets import random_workspace_set
 from planner.routing import bound_kernel
 from planner.routing import router as R
+from planner.routing.route import NoRoute
 
 OPTS = dict(max_workspaces=None, orientation="keep")
 
@@ -143,3 +146,88 @@ def test_box_table_is_the_box_columns():
     cols = R._box_columns(rg)
     for b in range(len(rows)):
         assert tuple(rows[b].tolist()) == cols[b]
+
+
+def _pivots_reference(G, path):
+    """``router._pivots`` as before the memoised kinds (session 6): an edge test per edge."""
+    out = []
+    for u, v in zip(path, path[1:]):
+        if G.is_transfer(u, v):
+            out.append((u, v))
+        elif G.kind(G.id(v)) == "crossing":
+            out.append(v)
+    return out
+
+
+def _groups_reference(q, path):
+    """``router._corridor_groups`` as before the per-graph frozensets (session 6)."""
+    ends = set(q.start_ws) | set(q.goal_ws)
+    out, done = [], set()
+    for w in R._label(q, path)[1]:
+        if w in ends or w in done:
+            continue
+        done.add(w)
+        out.append([q.A.names[i] for i in q.A.members(w).tolist()])
+    return out
+
+
+@pytest.mark.parametrize("n", [16, 256, 1000])
+def test_pivots_and_groups_are_the_frozen_ones(n):
+    """The pivots (by the memoised edge kinds) and the corridor groups (cached frozensets):
+    the same as the per-edge test and the per-call lists, on every alternative, also after a
+    crossing point moved (the peer problems have crossings, no transfers: those are tested on
+    the sets with links below)."""
+    kinds = set()
+    for seed in range(5):
+        p = pp.make_problem(n, seed)
+        rg = R.route_graph(p.wset, R.RouteOptions(k=3, **OPTS))
+        start, goal = p.pose(p.start), p.pose(p.goal)
+        sw, gw = R._containing_all(p.wset, (start, goal), rg.active, rg)
+        q = R._attach(rg, start, goal, sw, gw)
+        paths = _alternatives(q)
+        for rnd in range(2):
+            for path in paths:
+                got = R._pivots(q, path)
+                assert got == _pivots_reference(q, path)
+                kinds.update(type(x) for x in got)
+                assert [set(g) for g in R._corridor_groups(q, path)] == \
+                    [set(g) for g in _groups_reference(q, path)]
+            free = [a for a in paths[0][1:-1] if q.kind(q.id(a)) == "crossing"]
+            if free:
+                q.move(free[0], np.add(q.pos(free[0]), 0.3), q.ws(q.id(free[0])))
+    assert str in kinds
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_pivots_and_bound_on_sets_with_links(seed, monkeypatch):
+    """Random oriented sets with exit/entry links (transfers, start/goal transfers): every
+    pivot list and every lower bound the router asks for is the frozen one."""
+    assert bound_kernel.warm()
+    rng = np.random.default_rng(seed)
+    wset = random_workspace_set(rng, 30)
+    queries, _ = _queries(wset, rng, 8)
+    opts = R.RouteOptions(k=3, max_workspaces=None)
+    seen = {"transfer": 0, "bounds": 0}
+    pivots, bound = R._pivots, R._lower_bound
+
+    def check_pivots(G, path):
+        out = pivots(G, path)
+        assert out == _pivots_reference(G, path)
+        seen["transfer"] += sum(type(x) is tuple for x in out)
+        return out
+
+    def check_bound(rg, G, path):
+        out = bound(rg, G, path)
+        assert out == _reference(rg, G, path)
+        seen["bounds"] += 1
+        return out
+
+    monkeypatch.setattr(R, "_pivots", check_pivots)
+    monkeypatch.setattr(R, "_lower_bound", check_bound)
+    for s, g in queries:
+        try:
+            R.plan_routes(wset, s, g, opts)
+            R.plan_routes(wset, s, g, opts, best_only=True)
+        except NoRoute:
+            continue
+    assert seen["transfer"] >= 1 and seen["bounds"] >= 1
