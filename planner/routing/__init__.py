@@ -11,7 +11,8 @@ def warm() -> bool:
     emitted route's poses and moves (``emit_kernel``), the legality re-check of emitted moves
     (``rules.legality_kernel``), the corner solver (``chain_socp``, which loads on the first
     solve anyway) and the local repair's candidate tests (``repair_kernel``, loaded on the
-    first repair anyway). For long-running processes (benchmarks, batch workers) that answer
+    first repair anyway), the alternatives' lower bounds and path lengths (``bound_kernel``).
+    For long-running processes (benchmarks, batch workers) that answer
     many queries: the build, search, emit and legality kernels are otherwise loaded only by a
     call large enough to pay numba's
     start-up, so small queries would run the interpreted or numpy versions (same answers,
