@@ -79,7 +79,7 @@ from graphs import search as gsearch
 
 from planner.model import geometry as geo
 from planner.rules import legality, legality_kernel
-from planner.routing import build_kernel, emit_kernel, fastsearch, repair_kernel
+from planner.routing import bound_kernel, build_kernel, emit_kernel, fastsearch, repair_kernel
 from planner.routing.crossing import shortest_polyline, shortest_polyline_and_start
 from planner.model.errors import Code, WspcError
 from planner.routing.query import LazyRows, QueryGraph, inside_shrunk_many
@@ -621,9 +621,24 @@ def _reaches(rg: RouteGraph, start_ws, goal_ws) -> bool:
 
 
 def _pivots(G: nx.DiGraph, path: list) -> list:
-    """What identifies a route for the k-alternatives: its transfers and crossing points."""
+    """What identifies a route for the k-alternatives: its transfers and crossing points.
+    On a ``QueryGraph`` from the edges' memoised kinds (``path_kind_ws``: the path's label
+    read them already) and the crossing mask, without a look-up per node."""
     out = []
     fast = isinstance(G, QueryGraph)
+    if fast and len(path) > 1:
+        try:
+            kws = G.path_kind_ws(path)
+        except KeyError:  # not a path of the graph: the edge by edge test below says so
+            pass
+        else:
+            cross = G.crossing_mask()[G.ids_of(path)].tolist()
+            for k, kw in enumerate(kws):
+                if kw[0] == "transfer":
+                    out.append((path[k], path[k + 1]))
+                elif cross[k + 1]:
+                    out.append(path[k + 1])
+            return out
     for u, v in zip(path, path[1:]):
         if (G.is_transfer(u, v) if fast else G.edges[u, v]["kind"] == "transfer"):
             out.append((u, v))
@@ -634,8 +649,9 @@ def _pivots(G: nx.DiGraph, path: list) -> list:
 
 def _corridor_groups(q: QueryGraph, path: list) -> list:
     """The k-alternatives' corridor branches (``graphs.search.detour_paths``): per workspace
-    of the route's sequence that holds neither the start nor the goal, every node in it (names),
-    so that the branch's route avoids that workspace altogether.
+    of the route's sequence that holds neither the start nor the goal, every node in it (a
+    frozenset of names, shared by the graph's queries: read only), so that the branch's route
+    avoids that workspace altogether.
 
     Why: the pivot branches (``_pivots``) hide one corner at a time, so their routes mostly
     keep the corridor and move one corner; the representative points can rank another
@@ -644,13 +660,21 @@ def _corridor_groups(q: QueryGraph, path: list) -> list:
     solved), and then no pivot branch among the k reaches it."""
     ends = set(q.start_ws) | set(q.goal_ws)
     A = q.A
+    # Each workspace's member names as a frozenset (what ``detour_paths`` hides: it takes
+    # them as they are), made once per graph: the same for every query.
+    sets = A._cache.get("member_name_sets")
+    if sets is None:
+        sets = A._cache.setdefault("member_name_sets", {})
     names = A.names
     out, done = [], set()
     for w in _label(q, path)[1]:
         if w in ends or w in done:
             continue
         done.add(w)
-        out.append([names[i] for i in A.members(w).tolist()])  # (graph nodes: never start/goal)
+        group = sets.get(w)
+        if group is None:  # (graph nodes: never start/goal)
+            group = sets.setdefault(w, frozenset([names[i] for i in A.members(w).tolist()]))
+        out.append(group)
     return out
 
 
@@ -1631,10 +1655,29 @@ def _lower_bound(rg: RouteGraph, G: QueryGraph, path: list) -> float:
         hit = memo.get(("lower_bound", tuple(path)))
         if hit is not None:
             return hit
-    out = _lower_bound_of(rg, G, path, memo)
+    out = _lower_bound_compiled(rg, G, path) if memo is not None and bound_kernel.loaded() \
+        else None
+    if out is None:
+        out = _lower_bound_of(rg, G, path, memo)
     if memo is not None:
         memo[("lower_bound", tuple(path))] = out
     return out
+
+
+def _lower_bound_compiled(rg: RouteGraph, q: QueryGraph, path: list):
+    """``_lower_bound_of`` in one compiled call (``bound_kernel.lower_bound``: the same float),
+    or None when it does not apply (a path not from a fixed corner to a fixed corner, or a
+    distance the kernel does not reproduce): the caller computes it in Python."""
+    if len(path) < 2:
+        return None
+    ids = q.ids_of(path)
+    cross = q.crossing_mask()
+    segs, _ = _label(q, path)
+    # (2 (m - 1),) each segment's first workspace, then each segment's last
+    ends = np.array([s[1][0] for s in segs] + [s[1][-1] for s in segs], dtype=np.int64)
+    rows, pos_of, lo = rg._once("bound_tables", lambda: (bound_kernel.box_rows(
+        rg.wset.rotations, rg.wset.origins, rg.wset.dims), *_positions(rg)))
+    return bound_kernel.lower_bound(ids, ends, cross, *q._columns(), rows, pos_of, lo)
 
 
 def _box_lists(rg: RouteGraph):
