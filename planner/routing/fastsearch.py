@@ -17,8 +17,8 @@ import numpy as np
 
 from graphs.astar import astar_members_h, dist_to_goal, repair_h
 
-__all__ = ["CUT_AFTER", "MIN_EDGES_TO_LOAD", "as_lists", "compiled_for", "first_and_h",
-           "moved_h", "search", "to_goal", "warm", "work_arrays"]
+__all__ = ["CUT_AFTER", "Columns", "MIN_EDGES_TO_LOAD", "as_lists", "columns", "compiled_for",
+           "first_and_h", "moved_h", "search", "to_goal", "warm", "work_arrays"]
 
 #: Graph size (memberships) from which a search loads the compiled kernel even in a fresh
 #: process (~10,000 random boxes).
@@ -39,15 +39,18 @@ def _build():
     global _KERNEL, _TO_GOAL, _REPAIR, _FAILED
     if _KERNEL is not None or _FAILED:
         return _KERNEL
-    try:
-        import numba
-    except ImportError:  # a dependency; without it the interpreted search is used
-        _FAILED = True
+    from planner.model.jit import compile_globals
+
+    # The search and its packed entry point (``_search_packed``, which calls the compiled
+    # ``_astar``): the shared loader, callees first.
+    if not compile_globals(globals(), ("_astar", "_search_packed")):
+        _FAILED = True  # a dependency; without it the interpreted search is used
         return None
-    kern = numba.njit(cache=True, nogil=True)(astar_members_h)
+    import numba
+
     _TO_GOAL = numba.njit(cache=True, nogil=True)(dist_to_goal)
     _REPAIR = numba.njit(cache=True, nogil=True)(repair_h)
-    _KERNEL = kern
+    _KERNEL = kern = _astar
     # Tiny searches load the cached machine code (or compile it, once after an install).
     from graphs.arrays import point_arrays
 
@@ -59,6 +62,76 @@ def _build():
     search(*args, hg=h, compiled=True)
     moved_h(A, args[1], None, None, args[6], h, [0], compiled=True)
     return kern
+
+
+#: The search the packed entry point calls: ``astar_members_h``, replaced by its compiled
+#: version on loading (``_build``).
+_astar = astar_members_h
+
+#: Order of the static int64 arrays of a graph in ``_packed`` (one argument for all).
+_STATIC = ("nw_ptr", "nw_slot", "ws_ptr", "ws_nodes", "t_ptr", "t_dst")
+
+
+def _search_packed(I, off, flags, ok, xyz, hidden_keys, blocked_n, s_nbr, g_in, direct, n,
+                   dist, wi, wb, hg, use_hg, cut_after, mv):
+    """``astar_members_h`` with few arguments (numba's dispatch costs ~0.3 µs per argument on
+    every search, ~30 of them unpacked) and the work arrays reset here (compiled loops rather
+    than three ``fill`` calls): the number of nodes on the path (0: none), whose ids (start ->
+    goal) are then ``wi[2, :count]`` (an array made here would cost its boxing per search).
+
+    I, off : the graph's int64 arrays (``_STATIC``, then r_ptr, r_src) concatenated and the
+        (9,) offsets of each; flags : (2, n) bool, leave and arrive; ok : (2, M) bool, nw_ok
+        and wn_ok; xyz : (3, n + 2) float mm, rows px, py, pz; dist : (n + 2,) float;
+        wi : (3, n + 2) int64, rows parent, stack, path; wb : (2, n + 2) bool, rows closed, seen;
+        the rest as in ``astar_members_h``."""
+    m2 = n + 2
+    parent = wi[0]
+    closed = wb[0]
+    for i in range(m2):
+        dist[i] = np.inf
+        parent[i] = -1
+        closed[i] = False
+    count = _astar(I[off[0]:off[1]], I[off[1]:off[2]], ok[0], I[off[2]:off[3]],
+                   I[off[3]:off[4]], ok[1], flags[0], flags[1], I[off[4]:off[5]],
+                   I[off[5]:off[6]], xyz[0], xyz[1], xyz[2], hidden_keys, blocked_n, s_nbr,
+                   g_in, direct, n, dist, parent, closed, hg, use_hg, I[off[6]:off[7]],
+                   I[off[7]:off[8]], cut_after, wb[1], wi[1], mv)
+    path = wi[2]
+    v = n + 1
+    for i in range(count - 1, -1, -1):
+        path[i] = v
+        v = parent[v]
+    return count
+
+
+def _packed(A) -> tuple:
+    """(I, off, flags, ok): ``A``'s static arrays for ``_search_packed``, made once per graph
+    and cached on it (``ok``: every membership counts)."""
+    hit = A._cache.get("packed")
+    if hit is None:
+        parts = [getattr(A, k) for k in _STATIC] + list(_reverse_transfers(A))
+        off = np.zeros(len(parts) + 1, dtype=np.int64)
+        np.cumsum([len(a) for a in parts], out=off[1:])
+        I = np.concatenate([np.asarray(a, dtype=np.int64) for a in parts]) if off[-1] else \
+            np.zeros(0, dtype=np.int64)
+        flags = np.ascontiguousarray(np.stack([A.leave, A.arrive]), dtype=np.bool_)
+        ok = np.ones((2, A.n_memberships), dtype=np.bool_)
+        hit = (I, off, flags, ok)
+        A._cache["packed"] = hit
+    return hit
+
+
+class Columns(tuple):
+    """(px, py, pz): rows of one (3, n + 2) float64 array ``xyz`` (mm), which the compiled
+    search takes as one argument; what ``columns`` makes and a query keeps between searches."""
+    xyz: np.ndarray
+
+
+def columns(xyz: np.ndarray) -> Columns:
+    """``Columns`` of a C-contiguous (3, n + 2) float64 array (its rows are views)."""
+    out = Columns((xyz[0], xyz[1], xyz[2]))
+    out.xyz = xyz
+    return out
 
 
 def warm() -> bool:
@@ -100,8 +173,16 @@ def _columns(P) -> tuple:
     (a query keeps them between its searches: one copy per query, not three per search)."""
     if isinstance(P, tuple):
         return P
-    P = np.asarray(P, dtype=np.float64)
-    return P[:, 0].copy(), P[:, 1].copy(), P[:, 2].copy()
+    return columns(np.ascontiguousarray(np.asarray(P, dtype=np.float64).T))
+
+
+def _xyz(P) -> np.ndarray:
+    """(3, n + 2) float64 C-contiguous mm: P as in ``search``."""
+    if isinstance(P, Columns):
+        return P.xyz
+    if isinstance(P, tuple):
+        return np.ascontiguousarray(np.stack(P), dtype=np.float64)
+    return np.ascontiguousarray(np.asarray(P, dtype=np.float64).T)
 
 
 #: Stand-ins for "no heuristic array" / "no hidden keys": the kernel only reads them, so one
@@ -261,60 +342,62 @@ def search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct: bool, hidden_keys
     compiled = _runtime(A, compiled)
     use_hg = hg is not None
     hg = _NO_HG if hg is None else np.ascontiguousarray(hg, dtype=np.float64)
-    if nw_ok is None:
-        nw_ok = _ones(A) if M else np.ones(0, dtype=np.bool_)
-    if wn_ok is None:
-        wn_ok = _ones(A) if M else np.ones(0, dtype=np.bool_)
     hidden_keys = _NO_KEYS if hidden_keys is None else hidden_keys
     mv = _NO_MV if moved is None or not use_hg else np.ascontiguousarray(moved, dtype=np.float64)
     if work is None:
         work = work_arrays(A)
-    dist, parent, closed, seen, stack = work
+    c = np.ascontiguousarray
+    if compiled:
+        I, off, flags, ok = _packed(A)
+        if nw_ok is not None or wn_ok is not None:
+            ok = np.stack([ok[0] if nw_ok is None else c(nw_ok, dtype=np.bool_),
+                           ok[1] if wn_ok is None else c(wn_ok, dtype=np.bool_)])
+        count = _search_packed(I, off, flags, ok, _xyz(P), c(hidden_keys, dtype=np.int64),
+                               c(blocked_n, dtype=np.bool_), c(s_nbr, dtype=np.int64),
+                               c(g_in, dtype=np.bool_), bool(direct), n, work[0], work[5],
+                               work[6], hg, use_hg, int(cut_after), mv)
+        return work[5][2, :count].tolist()
+    if nw_ok is None:
+        nw_ok = _ones(A) if M else np.ones(0, dtype=np.bool_)
+    if wn_ok is None:
+        wn_ok = _ones(A) if M else np.ones(0, dtype=np.bool_)
+    dist, parent, closed, seen, stack = work[:5]
     dist.fill(np.inf)
     parent.fill(-1)
     closed.fill(False)
     r_ptr, r_src = _reverse_transfers(A)
     px, py, pz = _columns(P)
-    c = np.ascontiguousarray
-    if compiled:
-        count = _KERNEL(A.nw_ptr, A.nw_slot, c(nw_ok, dtype=np.bool_), A.ws_ptr, A.ws_nodes,
-                     c(wn_ok, dtype=np.bool_), A.leave, A.arrive, A.t_ptr, A.t_dst,
-                     px, py, pz, c(hidden_keys, dtype=np.int64),
-                     c(blocked_n, dtype=np.bool_), c(s_nbr, dtype=np.int64),
-                     c(g_in, dtype=np.bool_), bool(direct), n, dist, parent, closed, hg, use_hg,
-                     r_ptr, r_src, int(cut_after), seen, stack, mv)
-        par = parent
-    else:
-        L = lists if lists is not None else as_lists(A)
-        par = parent.tolist()
-        count = astar_members_h(L["nw_ptr"], L["nw_slot"], np.asarray(nw_ok).tolist(), L["ws_ptr"],
-                              L["ws_nodes"], np.asarray(wn_ok).tolist(), L["leave"], L["arrive"],
-                              L["t_ptr"], L["t_dst"], px.tolist(), py.tolist(),
-                              pz.tolist(), np.asarray(hidden_keys).tolist(),
-                              np.asarray(blocked_n).tolist(), np.asarray(s_nbr).tolist(),
-                              np.asarray(g_in).tolist(), bool(direct), n, dist.tolist(), par,
-                              closed.tolist(), hg.tolist(), use_hg, r_ptr.tolist(),
-                              r_src.tolist(), int(cut_after), seen.tolist(), stack.tolist(),
-                              mv.tolist())
+    L = lists if lists is not None else as_lists(A)
+    par = parent.tolist()
+    count = astar_members_h(L["nw_ptr"], L["nw_slot"], np.asarray(nw_ok).tolist(), L["ws_ptr"],
+                            L["ws_nodes"], np.asarray(wn_ok).tolist(), L["leave"], L["arrive"],
+                            L["t_ptr"], L["t_dst"], px.tolist(), py.tolist(),
+                            pz.tolist(), np.asarray(hidden_keys).tolist(),
+                            np.asarray(blocked_n).tolist(), np.asarray(s_nbr).tolist(),
+                            np.asarray(g_in).tolist(), bool(direct), n, dist.tolist(), par,
+                            closed.tolist(), hg.tolist(), use_hg, r_ptr.tolist(),
+                            r_src.tolist(), int(cut_after), seen.tolist(), stack.tolist(),
+                            mv.tolist())
     if not count:
         return []
-    # Backwards from the goal; ``count`` nodes. ``.item`` gives Python ints without numpy
-    # scalar indexing (the compiled runtime's parent is an array, the interpreted one's a list).
-    get = par.item if compiled else par.__getitem__
+    # Backwards from the goal; ``count`` nodes.
     path = [0] * count
     v = n + 1
     for i in range(count - 1, -1, -1):
         path[i] = v
-        v = get(v)
+        v = par[v]
     return path
 
 
 def work_arrays(A) -> tuple:
-    """(dist, parent, closed, seen, stack): (n + 2,) float64, int64, bool, bool, int64 work
-    arrays for ``search(work=)`` on ``A`` (or any arrays with as many nodes)."""
+    """(dist, parent, closed, seen, stack, wi, wb): (n + 2,) float64, int64, bool, bool, int64
+    work arrays for ``search(work=)`` on ``A`` (or any arrays with as many nodes); parent and
+    stack are rows 0, 1 of wi (3, n + 2) int64 (row 2: the path found), closed and seen those
+    of wb (2, n + 2) bool (the compiled search takes each as one argument)."""
     m = A.n_nodes + 2
-    return (np.empty(m), np.empty(m, dtype=np.int64), np.empty(m, dtype=np.bool_),
-            np.empty(m, dtype=np.bool_), np.empty(m, dtype=np.int64))
+    wi = np.empty((3, m), dtype=np.int64)
+    wb = np.empty((2, m), dtype=np.bool_)
+    return (np.empty(m), wi[0], wb[0], wb[1], wi[1], wi, wb)
 
 
 def as_lists(A) -> dict:

@@ -475,16 +475,12 @@ class QueryGraph:
         start at n, the goal at n + 1), made once per query and again after a move."""
         if self._xyz is None:
             n = self.n
-            cols = []
-            for c in range(3):
-                x = np.empty(n + 2)
-                x[:n] = self.A.pos[:, c]
-                x[n:] = self._end_pos[:, c]
-                cols.append(x)
+            xyz = np.empty((3, n + 2))  # (one array: the compiled search's one argument)
+            xyz[:, :n] = self.A.pos.T
+            xyz[:, n:] = self._end_pos.T
             for m, (p, _) in self.moved.items():
-                for c in range(3):
-                    cols[c][m] = p[c]
-            self._xyz = tuple(cols)
+                xyz[:, m] = p
+            self._xyz = fastsearch.columns(xyz)
         return self._xyz
 
     def _exact_h(self, A, P, radius: float = math.inf) -> np.ndarray:
