@@ -72,7 +72,7 @@ _astar = astar_members_h
 _STATIC = ("nw_ptr", "nw_slot", "ws_ptr", "ws_nodes", "t_ptr", "t_dst")
 
 
-def _search_packed(I, off, flags, ok, xyz, hidden_keys, blocked_n, s_nbr, g_in, direct, n,
+def _search_packed(I, off, flags, nw_ok, wn_ok, xyz, hidden_keys, blocked_n, s_nbr, g_in, direct, n,
                    dist, wi, wb, hg, use_hg, cut_after, mv):
     """``astar_members_h`` with few arguments (numba's dispatch costs ~0.3 µs per argument on
     every search, ~30 of them unpacked) and the work arrays reset here (compiled loops rather
@@ -80,8 +80,8 @@ def _search_packed(I, off, flags, ok, xyz, hidden_keys, blocked_n, s_nbr, g_in, 
     goal) are then ``wi[2, :count]`` (an array made here would cost its boxing per search).
 
     I, off : the graph's int64 arrays (``_STATIC``, then r_ptr, r_src) concatenated and the
-        (9,) offsets of each; flags : (2, n) bool, leave and arrive; ok : (2, M) bool, nw_ok
-        and wn_ok; xyz : (3, n + 2) float mm, rows px, py, pz; dist : (n + 2,) float;
+        (9,) offsets of each; flags : (2, n) bool, leave and arrive; nw_ok, wn_ok : (M,)
+        bool (two arguments: stacking them would copy 2M bools per search); xyz : (3, n + 2) float mm, rows px, py, pz; dist : (n + 2,) float;
         wi : (3, n + 2) int64, rows parent, stack, path; wb : (2, n + 2) bool, rows closed, seen;
         the rest as in ``astar_members_h``."""
     m2 = n + 2
@@ -91,8 +91,8 @@ def _search_packed(I, off, flags, ok, xyz, hidden_keys, blocked_n, s_nbr, g_in, 
         dist[i] = np.inf
         parent[i] = -1
         closed[i] = False
-    count = _astar(I[off[0]:off[1]], I[off[1]:off[2]], ok[0], I[off[2]:off[3]],
-                   I[off[3]:off[4]], ok[1], flags[0], flags[1], I[off[4]:off[5]],
+    count = _astar(I[off[0]:off[1]], I[off[1]:off[2]], nw_ok, I[off[2]:off[3]],
+                   I[off[3]:off[4]], wn_ok, flags[0], flags[1], I[off[4]:off[5]],
                    I[off[5]:off[6]], xyz[0], xyz[1], xyz[2], hidden_keys, blocked_n, s_nbr,
                    g_in, direct, n, dist, parent, closed, hg, use_hg, I[off[6]:off[7]],
                    I[off[7]:off[8]], cut_after, wb[1], wi[1], mv)
@@ -105,8 +105,8 @@ def _search_packed(I, off, flags, ok, xyz, hidden_keys, blocked_n, s_nbr, g_in, 
 
 
 def _packed(A) -> tuple:
-    """(I, off, flags, ok): ``A``'s static arrays for ``_search_packed``, made once per graph
-    and cached on it (``ok``: every membership counts)."""
+    """(I, off, flags): ``A``'s static arrays for ``_search_packed``, made once per graph and
+    cached on it."""
     hit = A._cache.get("packed")
     if hit is None:
         parts = [getattr(A, k) for k in _STATIC] + list(_reverse_transfers(A))
@@ -115,8 +115,7 @@ def _packed(A) -> tuple:
         I = np.concatenate([np.asarray(a, dtype=np.int64) for a in parts]) if off[-1] else \
             np.zeros(0, dtype=np.int64)
         flags = np.ascontiguousarray(np.stack([A.leave, A.arrive]), dtype=np.bool_)
-        ok = np.ones((2, A.n_memberships), dtype=np.bool_)
-        hit = (I, off, flags, ok)
+        hit = (I, off, flags)
         A._cache["packed"] = hit
     return hit
 
@@ -348,11 +347,11 @@ def search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct: bool, hidden_keys
         work = work_arrays(A)
     c = np.ascontiguousarray
     if compiled:
-        I, off, flags, ok = _packed(A)
-        if nw_ok is not None or wn_ok is not None:
-            ok = np.stack([ok[0] if nw_ok is None else c(nw_ok, dtype=np.bool_),
-                           ok[1] if wn_ok is None else c(wn_ok, dtype=np.bool_)])
-        count = _search_packed(I, off, flags, ok, _xyz(P), c(hidden_keys, dtype=np.int64),
+        I, off, flags = _packed(A)
+        ones = _ones(A)
+        count = _search_packed(I, off, flags,
+                               ones if nw_ok is None else c(nw_ok, dtype=np.bool_),
+                               ones if wn_ok is None else c(wn_ok, dtype=np.bool_), _xyz(P), c(hidden_keys, dtype=np.int64),
                                c(blocked_n, dtype=np.bool_), c(s_nbr, dtype=np.int64),
                                c(g_in, dtype=np.bool_), bool(direct), n, work[0], work[5],
                                work[6], hg, use_hg, int(cut_after), mv)

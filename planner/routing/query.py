@@ -368,10 +368,18 @@ class QueryGraph:
 
         Raises nx.NetworkXNoPath when none is left."""
         n = self.n
-        hidden = [(self.id(u), self.id(v)) for u, v in hidden_edges]
-        if not self.unpruned:
-            for iu, iv in hidden:
-                kw = self._kind_ws(iu, iv)
+        if hidden_edges:
+            ids, get = self._ids, self.id
+            hidden = [(ids[u] if u in ids else get(u), ids[v] if v in ids else get(v))
+                      for u, v in hidden_edges]
+        else:
+            hidden = ()
+        if not self.unpruned and hidden:
+            built = self._built_kw  # (the as-built kinds ``path_kind_ws`` memoises)
+            for uv in hidden:
+                kw = built.get(uv)
+                if kw is None:
+                    kw = self._kind_ws(*uv)
                 if kw is not None and kw[0] == "inside":
                     self.unpruned = True
                     self.memo.clear()
@@ -399,7 +407,9 @@ class QueryGraph:
                 g_in[iu] = False
             elif iu < n and iv < n:
                 keys.append(iu * (n + 2) + iv)
-        hidden_keys = np.unique(np.asarray(keys, dtype=np.int64)) if keys else None
+        # (sorted, distinct: what the kernel's binary search needs; np.unique costs ~5x more
+        # on these few keys)
+        hidden_keys = np.array(sorted(set(keys)), dtype=np.int64) if keys else None
         P = self._columns()
         nw_ok = wn_ok = None
         if self.moved:

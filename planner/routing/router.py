@@ -660,13 +660,25 @@ def _label(G: nx.DiGraph, path: list) -> tuple[list, tuple[int, ...]]:
     On a ``QueryGraph`` memoised per path until a point moves (the alternatives' key, their
     lower bound and their solve label the same path)."""
     if isinstance(G, QueryGraph):
-        key = tuple(path)
-        hit = G.memo.get(("label", key))
-        if hit is None:
-            hit = _label_edges(G, path)
-            G.memo[("label", key)] = hit
+        hit = _label_memo(G, path)
         return list(hit[0]), hit[1]
     return _label_edges(G, path)
+
+
+def _label_memo(q: QueryGraph, path: list) -> tuple:
+    """``_label_edges(q, path)`` memoised on the query (``_label``); the segments are shared:
+    a caller that changes them copies them first (``_label`` does)."""
+    key = ("label", tuple(path))
+    hit = q.memo.get(key)
+    if hit is None:
+        hit = q.memo[key] = _label_edges(q, path)
+    return hit
+
+
+def _label_seq(q: QueryGraph, path: list) -> tuple[int, ...]:
+    """``_label(q, path)[1]``, the workspace sequence, without copying the segments: the
+    alternatives' key (``plan_routes``), asked of every path they rank."""
+    return _label_memo(q, path)[1]
 
 
 def _label_edges(G, path: list) -> tuple[list, tuple[int, ...]]:
@@ -1912,7 +1924,7 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
         try:
             paths = gsearch.alternative_paths(
                 search, q.length, options.k, pivots=lambda p: _pivots(q, p),
-                key=lambda p: _label(q, p)[1], max_searches=options.max_candidates,
+                key=lambda p: _label_seq(q, p), max_searches=options.max_candidates,
                 record=record)
         except nx.NetworkXNoPath:
             if last_reason is None:
@@ -1929,7 +1941,7 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
             # ~40 % of the corridors at 256-1,000 boxes).
             corr = gsearch.detour_paths(
                 search, paths[0], _corridor_groups(q, paths[0]),
-                key=lambda p: _label(q, p)[1], seen=[_label(q, p)[1] for p in paths],
+                key=lambda p: _label_seq(q, p), seen=[_label_seq(q, p) for p in paths],
                 known=record)
             if len(corr) > options.k:
                 # Each costs a corner solve: the k with the smallest lower bounds (then graph
