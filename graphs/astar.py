@@ -73,13 +73,13 @@ def astar_members(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arrive
     return astar_members_h(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arrive, t_ptr,
                            t_dst, px, py, pz, hidden_keys, blocked_n, s_nbr, g_in, direct, n,
                            dist, parent, closed, px, False, t_ptr, t_dst, 0, closed, t_dst,
-                           [px[:0]] * 5)
+                           [0] * (n + 3), [px[:0]] * 5)
 
 
 def astar_members_h(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arrive, t_ptr, t_dst,
                     px, py, pz, hidden_keys, blocked_n, s_nbr, g_in, direct, n,
                     dist, parent, closed, hg, use_hg, r_ptr, r_src, cut_after, seen, stack,
-                    mv):
+                    touched, mv):
     """Shortest path start -> goal; returns the number of nodes on it (0: none).
 
     Parameters
@@ -103,6 +103,10 @@ def astar_members_h(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arri
         path changes: the test proves "no path" or gives up, it never changes a path.
     seen, stack : (n + 2,) bool / int work arrays of the cut test (any contents; read only
         when ``cut_after`` > 0)
+    touched : (n + 3,) int work array: ``touched[0]`` is incremented once per node whose
+        ``dist`` this search sets (finite for the first time), listed in ``touched[1:]`` —
+        the only entries of dist, parent, closed it changes, so that a caller reusing them
+        resets those alone (``planner.routing.fastsearch``); the caller sets ``touched[0]``.
     mv : (5, K) float mm, rows mv_x, mv_y, mv_z, mv_c, mv_s (one argument: each costs
         numba's dispatch on every search); with ``use_hg`` only: the heuristic of node v is ``min(hg[v], min_q max(|v - mv_q| + mv_c[q], hg[v] - mv_s[q]))`` (K = 0:
         ``hg[v]``) — ``hg`` of the graph before K points moved to ``mv_q``, repaired for the
@@ -117,6 +121,9 @@ def astar_members_h(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arri
     gy = py[goal]
     gz = pz[goal]
 
+    t = touched[0] + 1
+    touched[t] = start
+    touched[0] = t
     dist[start] = 0.0
     h0 = math.sqrt((px[start] - gx) ** 2 + (py[start] - gy) ** 2 + (pz[start] - gz) ** 2)
     if use_hg:
@@ -163,6 +170,10 @@ def astar_members_h(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arri
                     return
             else:
                 h = math.sqrt((px[v] - gx) ** 2 + (py[v] - gy) ** 2 + (pz[v] - gz) ** 2)
+            if dist[v] == math.inf:
+                t = touched[0] + 1
+                touched[t] = v
+                touched[0] = t
             dist[v] = nd
             parent[v] = u
             heapq.heappush(heap, (nd + h, v))
@@ -260,6 +271,10 @@ def astar_members_h(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arri
             if direct and not blocked_n[goal]:
                 nd = du + math.sqrt((gx - ux) ** 2 + (gy - uy) ** 2 + (gz - uz) ** 2)
                 if nd < dist[goal]:
+                    if dist[goal] == math.inf:
+                        t = touched[0] + 1
+                        touched[t] = goal
+                        touched[0] = t
                     dist[goal] = nd
                     parent[goal] = u
                     heapq.heappush(heap, (nd, goal))
@@ -302,6 +317,10 @@ def astar_members_h(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arri
         if g_in[u] and not blocked_n[goal]:
             nd = du + math.sqrt((gx - ux) ** 2 + (gy - uy) ** 2 + (gz - uz) ** 2)
             if nd < dist[goal]:
+                if dist[goal] == math.inf:
+                    t = touched[0] + 1
+                    touched[t] = goal
+                    touched[0] = t
                 dist[goal] = nd
                 parent[goal] = u
                 heapq.heappush(heap, (nd, goal))

@@ -73,29 +73,37 @@ _STATIC = ("nw_ptr", "nw_slot", "ws_ptr", "ws_nodes", "t_ptr", "t_dst")
 
 
 def _search_packed(I, off, flags, nw_ok, wn_ok, xyz, hidden_keys, blocked_n, s_nbr, g_in, direct, n,
-                   dist, wi, wb, hg, use_hg, cut_after, mv):
+                   dist, wi, wb, touched, hg, use_hg, cut_after, mv):
     """``astar_members_h`` with few arguments (numba's dispatch costs ~0.3 µs per argument on
-    every search, ~30 of them unpacked) and the work arrays reset here (compiled loops rather
-    than three ``fill`` calls): the number of nodes on the path (0: none), whose ids (start ->
+    every search, ~30 of them unpacked) and the work arrays reset here, only the entries the
+    previous search changed (``touched``; all of them when ``touched[0] < 0``): the number of nodes on the path (0: none), whose ids (start ->
     goal) are then ``wi[2, :count]`` (an array made here would cost its boxing per search).
 
     I, off : the graph's int64 arrays (``_STATIC``, then r_ptr, r_src) concatenated and the
         (9,) offsets of each; flags : (2, n) bool, leave and arrive; nw_ok, wn_ok : (M,)
         bool (two arguments: stacking them would copy 2M bools per search); xyz : (3, n + 2) float mm, rows px, py, pz; dist : (n + 2,) float;
         wi : (3, n + 2) int64, rows parent, stack, path; wb : (2, n + 2) bool, rows closed, seen;
-        the rest as in ``astar_members_h``."""
-    m2 = n + 2
+        touched : (n + 3,) int64; the rest as in ``astar_members_h``."""
     parent = wi[0]
     closed = wb[0]
-    for i in range(m2):
-        dist[i] = np.inf
-        parent[i] = -1
-        closed[i] = False
+    nt = touched[0]
+    if nt < 0:  # (fresh work arrays: any contents)
+        for i in range(n + 2):
+            dist[i] = np.inf
+            parent[i] = -1
+            closed[i] = False
+    else:  # (a search with exact h touches a few dozen of thousands of nodes)
+        for j in range(1, nt + 1):
+            i = touched[j]
+            dist[i] = np.inf
+            parent[i] = -1
+            closed[i] = False
+    touched[0] = 0
     count = _astar(I[off[0]:off[1]], I[off[1]:off[2]], nw_ok, I[off[2]:off[3]],
                    I[off[3]:off[4]], wn_ok, flags[0], flags[1], I[off[4]:off[5]],
                    I[off[5]:off[6]], xyz[0], xyz[1], xyz[2], hidden_keys, blocked_n, s_nbr,
                    g_in, direct, n, dist, parent, closed, hg, use_hg, I[off[6]:off[7]],
-                   I[off[7]:off[8]], cut_after, wb[1], wi[1], mv)
+                   I[off[7]:off[8]], cut_after, wb[1], wi[1], touched, mv)
     path = wi[2]
     v = n + 1
     for i in range(count - 1, -1, -1):
@@ -354,13 +362,15 @@ def search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct: bool, hidden_keys
                                ones if wn_ok is None else c(wn_ok, dtype=np.bool_), _xyz(P), c(hidden_keys, dtype=np.int64),
                                c(blocked_n, dtype=np.bool_), c(s_nbr, dtype=np.int64),
                                c(g_in, dtype=np.bool_), bool(direct), n, work[0], work[5],
-                               work[6], hg, use_hg, int(cut_after), mv)
+                               work[6], work[7], hg, use_hg, int(cut_after), mv)
         return work[5][2, :count].tolist()
     if nw_ok is None:
         nw_ok = _ones(A) if M else np.ones(0, dtype=np.bool_)
     if wn_ok is None:
         wn_ok = _ones(A) if M else np.ones(0, dtype=np.bool_)
     dist, parent, closed, seen, stack = work[:5]
+    # (the interpreted search works on lists: the arrays are only reset, which keeps any
+    # ``touched`` list of a compiled search valid)
     dist.fill(np.inf)
     parent.fill(-1)
     closed.fill(False)
@@ -376,7 +386,7 @@ def search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct: bool, hidden_keys
                             np.asarray(g_in).tolist(), bool(direct), n, dist.tolist(), par,
                             closed.tolist(), hg.tolist(), use_hg, r_ptr.tolist(),
                             r_src.tolist(), int(cut_after), seen.tolist(), stack.tolist(),
-                            mv.tolist())
+                            [0] * (n + 3), mv.tolist())
     if not count:
         return []
     # Backwards from the goal; ``count`` nodes.
@@ -389,14 +399,18 @@ def search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct: bool, hidden_keys
 
 
 def work_arrays(A) -> tuple:
-    """(dist, parent, closed, seen, stack, wi, wb): (n + 2,) float64, int64, bool, bool, int64
-    work arrays for ``search(work=)`` on ``A`` (or any arrays with as many nodes); parent and
-    stack are rows 0, 1 of wi (3, n + 2) int64 (row 2: the path found), closed and seen those
-    of wb (2, n + 2) bool (the compiled search takes each as one argument)."""
+    """(dist, parent, closed, seen, stack, wi, wb, touched): (n + 2,) float64, int64, bool,
+    bool, int64 work arrays for ``search(work=)`` on ``A`` (or any arrays with as many nodes);
+    parent and stack are rows 0, 1 of wi (3, n + 2) int64 (row 2: the path found), closed and
+    seen those of wb (2, n + 2) bool (the compiled search takes each as one argument);
+    touched (n + 3,) int64: the nodes the last compiled search changed (``_search_packed``),
+    ``touched[0] = -1`` until the first resets everything."""
     m = A.n_nodes + 2
     wi = np.empty((3, m), dtype=np.int64)
     wb = np.empty((2, m), dtype=np.bool_)
-    return (np.empty(m), wi[0], wb[0], wb[1], wi[1], wi, wb)
+    touched = np.empty(m + 1, dtype=np.int64)
+    touched[0] = -1
+    return (np.empty(m), wi[0], wb[0], wb[1], wi[1], wi, wb, touched)
 
 
 def as_lists(A) -> dict:

@@ -308,6 +308,40 @@ def test_reused_work_arrays_give_the_fresh_search(compiled):
     assert found  # the comparison covered searches that find a path
 
 
+def test_touched_reset_across_runtimes_and_exact_h():
+    """The compiled search resets only the work entries the previous search changed
+    (``work_arrays``' ``touched`` list): compiled and interpreted searches in turn on one set
+    of work arrays, with and without the exact heuristic (few nodes touched / many), each
+    give the path of a search with fresh arrays in the interpreted runtime."""
+    if not fastsearch.warm():  # pragma: no cover - numba is a dependency
+        pytest.skip("numba not importable")
+    wset, rg, queries = _case(5, 120)
+    A = rg.A
+    n = A.n_nodes
+    rng = np.random.default_rng(11)
+    work = fastsearch.work_arrays(A)
+    U, V = A.edges()
+    compared = 0
+    for s, g in queries:
+        sw = routing._containing(wset, s, rg.active)
+        gw = routing._containing(wset, g, rg.active)
+        q = routing._attach(rg, s, g, sw, gw)
+        P = np.vstack([A.pos, [s[:3], g[:3]]])
+        hg = fastsearch.to_goal(A, P, q.g_in)
+        for i, frac in enumerate((0.0, 0.3, 0.02, 0.6, 0.0, 0.1)):
+            pick = rng.random(len(U)) < frac
+            keys = np.unique(U[pick] * (n + 2) + V[pick])
+            blocked = rng.random(n + 2) < frac / 3
+            blocked[n] = blocked[n + 1] = False
+            args = (A, P, None, None, blocked, q.s_nbr, q.g_in, q.direct is not None, keys)
+            h = hg if i % 2 else None
+            ref = fastsearch.search(*args, compiled=False, hg=h)
+            got = fastsearch.search(*args, compiled=i % 3 != 2, hg=h, work=work)
+            assert got == ref
+            compared += bool(ref)
+    assert compared  # some searches found a path
+
+
 def test_query_search_hiding_nodes_and_goal_edges_is_dijkstra():
     """``QueryGraph.search`` builds its hidden-node mask and edges into the goal per search
     (shared all-False / unhidden arrays when nothing is hidden): hiding a path's inner nodes or
