@@ -184,7 +184,7 @@ def test_cli_fifo_as_workspace_set_cell_and_program_is_e112(tmp_path):
     fifo = tmp_path / "set.xml"
     os.mkfifo(fifo)
     cell = tmp_path / "cell.toml"
-    cell.write_text(f'[cell]\nworkspaces = "set.xml"\n')
+    cell.write_text('[cell]\nworkspaces = "set.xml"\n')
     for argv in (["validate", str(fifo)], ["validate", str(cell)], ["check", spec, str(fifo)]):
         code, err = _cli_no_hang(argv)
         assert code == 2 and "E112" in err and "Traceback" not in err, (argv, err)
