@@ -28,15 +28,27 @@ def record(sizes=(16, 64, 256), seeds=(0, 1), k: int = 3) -> list:
     calls = []
     orig = routing.shortest_polyline
 
-    def rec(points, free, halfspaces, **kw):
+    def keep(points, free, halfspaces, kw):
         hs = halfspaces
         if isinstance(hs, tuple) and len(hs) == 2 and np.ndim(hs[0]) == 3:
             hs = (np.array(hs[0]), np.array(hs[1]))
         calls.append((np.array(points, float), np.array(free, bool), hs, dict(kw)))
+
+    def rec(points, free, halfspaces, **kw):
+        keep(points, free, halfspaces, kw)
         return orig(points, free, halfspaces, **kw)
+
+    orig_start = routing.shortest_polyline_and_start
+
+    def rec_start(points, free, halfspaces):
+        # The first solve of each path comes through this entry point (session 6): the same
+        # solve, which also hands back the start length it summed.
+        keep(points, free, halfspaces, {})
+        return orig_start(points, free, halfspaces)
 
     opts = routing.RouteOptions(k=k, max_workspaces=None, orientation="keep")
     routing.shortest_polyline = rec
+    routing.shortest_polyline_and_start = rec_start
     try:
         for n in sizes:
             for s in seeds:
@@ -44,6 +56,7 @@ def record(sizes=(16, 64, 256), seeds=(0, 1), k: int = 3) -> list:
                 routing.plan_route(p.wset, p.pose(p.start), p.pose(p.goal), opts)
     finally:
         routing.shortest_polyline = orig
+        routing.shortest_polyline_and_start = orig_start
     return calls
 
 
