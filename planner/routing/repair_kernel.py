@@ -26,8 +26,8 @@ __all__ = ["COMPILED", "dual_bound", "insertion_gains", "loaded", "nnls_rnorm",
            "pair_regions", "warm", "window_bounds", "windows"]
 
 #: what ``_build`` compiles, callees first
-COMPILED = ("_lsq", "_nnls", "_split_gain", "_gains", "_frame_along", "_bound_one",
-            "_bounds", "_dual_value", "_dual_bound", "_windows", "_pair_regions")
+COMPILED = ("_lsq", "_nnls", "_split_gain", "_bend_lengths", "_gains", "_frame_along",
+            "_bound_one", "_bounds", "_dual_value", "_dual_bound", "_windows", "_pair_regions")
 
 #: Relative size below which a column of the least-squares subproblem counts as dependent on
 #: the columns before it (the dual test's columns of one normal differ by ~1e-3 relative).
@@ -236,6 +236,22 @@ def _split_gain(x, p_prev, p_next, HA, Hb, ia, ic, ib, atol):  # pragma: no cove
     return _nnls(K, rhs, 3 * (nN + nM))
 
 
+def _bend_lengths(P, k):  # pragma: no cover - compiled
+    """|P[k] - P[k-1]|, |P[k+1] - P[k]|, |P[k+1] - P[k-1]| (mm): the bend test's three lengths
+    (the same sums in the same order wherever a bend is tested)."""
+    d0 = 0.0
+    d1 = 0.0
+    d2 = 0.0
+    for c in range(3):
+        u = P[k, c] - P[k - 1, c]
+        v = P[k + 1, c] - P[k, c]
+        w = P[k + 1, c] - P[k - 1, c]
+        d0 += u * u
+        d1 += v * v
+        d2 += w * w
+    return math.sqrt(d0), math.sqrt(d1), math.sqrt(d2)
+
+
 def _gains(P, ks, ia, ib, ptr, cand, HA, Hb, kink, merge, hold_tol, atol, out):  # pragma: no cover
     """For corner ks[j] between boxes ia[j], ib[j] and each candidate box cand[t], t in
     ptr[j] .. ptr[j + 1]: out[t] = the dual test's residual when the corner is a bend (at
@@ -245,18 +261,8 @@ def _gains(P, ks, ia, ib, ptr, cand, HA, Hb, kink, merge, hold_tol, atol, out): 
     for j in range(ks.shape[0]):
         k = ks[j]
         x = P[k]
-        d0 = 0.0
-        d1 = 0.0
-        d2 = 0.0
-        for c in range(3):
-            u = P[k, c] - P[k - 1, c]
-            v = P[k + 1, c] - P[k, c]
-            w = P[k + 1, c] - P[k - 1, c]
-            d0 += u * u
-            d1 += v * v
-            d2 += w * w
-        d0, d1 = math.sqrt(d0), math.sqrt(d1)
-        bend = min(d0, d1) >= merge and d0 + d1 - math.sqrt(d2) > kink
+        d0, d1, d2 = _bend_lengths(P, k)
+        bend = min(d0, d1) >= merge and d0 + d1 - d2 > kink
         for t in range(ptr[j], ptr[j + 1]):
             out[t] = -1.0
             if not bend:
@@ -521,17 +527,8 @@ def _windows(P, free, lab, pid, dptr, dc, dac, dcb, drop, node_pos, origins, rot
     n = P.shape[0]
     bends = np.zeros(n, dtype=np.bool_)
     for k in range(1, n - 1):
-        d0 = 0.0
-        d1 = 0.0
-        d2 = 0.0
-        for c in range(3):
-            u = P[k, c] - P[k - 1, c]
-            v = P[k + 1, c] - P[k, c]
-            w = P[k + 1, c] - P[k - 1, c]
-            d0 += u * u
-            d1 += v * v
-            d2 += w * w
-        bends[k] = math.sqrt(d0) + math.sqrt(d1) - math.sqrt(d2) > kink
+        d0, d1, d2 = _bend_lengths(P, k)
+        bends[k] = d0 + d1 - d2 > kink
     q = 0
     for k in range(n):
         if not free[k]:
