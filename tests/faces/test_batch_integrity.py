@@ -268,8 +268,10 @@ def test_workers_are_capped_by_cores_and_memory(folder):
 # ---- kill -9 and SIGINT at random moments, repeatedly, on both engines -----------------------
 
 def _interrupt_repeatedly(folder: Path, engine: str, rounds: int, seed: int, n_jobs: int = 600):
-    # Enough jobs that no round can finish the file in its random wait (TCP-only routes take a
-    # few ms each): with 60, a fast round sometimes ended before its kill and the test flaked.
+    # Enough jobs that no round can finish the file in its random wait: with 60, a fast round
+    # sometimes ended before its kill and the test flaked; since session 6 a TCP-only route
+    # takes ~0.6 ms, so 600 jobs were ~0.2 s on two local workers — within the wait (the
+    # local engine now gets 4,000: >= 1 s a round; Ray's ~140 jobs/s keep 600 ample).
     jobs = write(folder, route_lines(n_jobs, seed=seed), f"jobs_{engine}.jsonl")
     ref = folder / f"ref_{engine}.jsonl"
     run_batch(jobs, ref, workers=0)
@@ -281,7 +283,7 @@ def _interrupt_repeatedly(folder: Path, engine: str, rounds: int, seed: int, n_j
         have = out.read_bytes().count(b"\n") if out.exists() else 0
         proc = _cli("batch", str(jobs), "--out", str(out), *extra)
         _wait_lines(out, have + 1 + int(rng.integers(0, 4)), proc)  # a random moment mid-batch
-        time.sleep(float(rng.uniform(0, 0.3)))
+        time.sleep(float(rng.uniform(0, 0.1)))  # <= ~350 jobs a round at ~0.6 ms each
         if proc.poll() is None:
             interrupted += 1
             if k % 2 == 0:
@@ -308,7 +310,7 @@ def _interrupt_repeatedly(folder: Path, engine: str, rounds: int, seed: int, n_j
 
 
 def test_kill_9_and_sigint_at_random_moments_local(folder):
-    _interrupt_repeatedly(folder, "local", rounds=4, seed=3)
+    _interrupt_repeatedly(folder, "local", rounds=4, seed=3, n_jobs=4000)
 
 
 @pytest.mark.ray
