@@ -84,6 +84,26 @@ def _cli(*argv, env=None) -> subprocess.Popen:
                             env={**os.environ, "PYTHONPATH": str(ROOT), **(env or {})})
 
 
+def _wait_unlocked(path: Path, timeout: float = 30) -> None:
+    """Until no process holds the batch's flock on ``path`` (or ``timeout`` s)."""
+    import fcntl
+
+    if not path.exists():
+        return
+    deadline = time.monotonic() + timeout
+    with open(path, "rb") as f:
+        while True:
+            try:
+                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                if time.monotonic() > deadline:
+                    pytest.fail(f"{path.name} still locked {timeout} s after the batch was killed")
+                time.sleep(0.02)
+            else:
+                fcntl.flock(f, fcntl.LOCK_UN)
+                return
+
+
 def _wait_lines(path: Path, n: int, proc, timeout: float = 120) -> None:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline and proc.poll() is None:
@@ -278,13 +298,15 @@ def _interrupt_repeatedly(folder: Path, engine: str, rounds: int, seed: int, n_j
     out = folder / f"out_{engine}.jsonl"
     rng = np.random.default_rng(seed)
     extra = ["--engine", "ray", "--workers", "2"] if engine == "ray" else ["--workers", "2"]
-    interrupted = 0
+    interrupted, ended = 0, []
     for k in range(rounds):
         have = out.read_bytes().count(b"\n") if out.exists() else 0
         proc = _cli("batch", str(jobs), "--out", str(out), *extra)
         _wait_lines(out, have + 1 + int(rng.integers(0, 4)), proc)  # a random moment mid-batch
         time.sleep(float(rng.uniform(0, 0.1)))  # <= ~350 jobs a round at ~0.6 ms each
-        if proc.poll() is None:
+        if proc.poll() is not None:  # ended by itself: kept for the message below
+            ended.append((k, proc.returncode))
+        else:
             interrupted += 1
             if k % 2 == 0:
                 os.killpg(proc.pid, signal.SIGKILL)
@@ -300,9 +322,16 @@ def _interrupt_repeatedly(folder: Path, engine: str, rounds: int, seed: int, n_j
             os.killpg(proc.pid, signal.SIGKILL)  # workers left behind by a kill -9 of the driver
         except ProcessLookupError:
             pass
-        assert b"Traceback" not in proc.stderr.read()
+        # The forked workers share the driver's flock on the results file until they are gone;
+        # a batch started before that is refused with E704 (correctly: "another batch holds
+        # the results file") and would end this round on its own. Wait for the lock to free.
+        _wait_unlocked(out)
+        err = proc.stderr.read()
+        assert b"Traceback" not in err
+        if ended and ended[-1][0] == k:
+            ended[-1] += (err.decode(errors="replace")[-200:],)
         assert set(ids(out).values()) <= {1}, f"round {k}: a duplicated result"
-    assert interrupted >= rounds - 1
+    assert interrupted >= rounds - 1, f"rounds that ended before their kill (round, exit, stderr): {ended}"
     final = _cli("batch", str(jobs), "--out", str(out), *extra)
     assert final.wait(timeout=300) == 0
     assert sum(ids(out).values()) == n_jobs and set(ids(out).values()) == {1}
