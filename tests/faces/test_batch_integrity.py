@@ -288,11 +288,13 @@ def test_workers_are_capped_by_cores_and_memory(folder):
 # ---- kill -9 and SIGINT at random moments, repeatedly, on both engines -----------------------
 
 def _interrupt_repeatedly(folder: Path, engine: str, rounds: int, seed: int, n_jobs: int = 600):
-    # Enough jobs that no round can finish the file in its random wait: with 60, a fast round
-    # sometimes ended before its kill and the test flaked; since session 6 a TCP-only route
-    # takes ~0.6 ms, so 600 jobs were ~0.2 s on two local workers — within the wait (the
-    # local engine now gets 4,000: >= 1 s a round; Ray's ~140 jobs/s keep 600 ample).
-    jobs = write(folder, route_lines(n_jobs, seed=seed), f"jobs_{engine}.jsonl")
+    lines = route_lines(n_jobs, seed=seed)
+    jobs = write(folder, lines, f"jobs_{engine}.jsonl")
+    # The last job hangs in the interrupted rounds (``HANG_ENV``), so no round can finish the
+    # file before its kill however fast the rest runs (~6,000 TCP-only jobs/s on two local
+    # workers since session 6: the whole file used to end inside a round's wait); the final
+    # run, without it, completes.
+    hang = {HANG_ENV: json.loads(lines[-1])["id"]}
     ref = folder / f"ref_{engine}.jsonl"
     run_batch(jobs, ref, workers=0)
     out = folder / f"out_{engine}.jsonl"
@@ -301,9 +303,9 @@ def _interrupt_repeatedly(folder: Path, engine: str, rounds: int, seed: int, n_j
     interrupted, ended = 0, []
     for k in range(rounds):
         have = out.read_bytes().count(b"\n") if out.exists() else 0
-        proc = _cli("batch", str(jobs), "--out", str(out), *extra)
+        proc = _cli("batch", str(jobs), "--out", str(out), *extra, env=hang)
         _wait_lines(out, have + 1 + int(rng.integers(0, 4)), proc)  # a random moment mid-batch
-        time.sleep(float(rng.uniform(0, 0.1)))  # <= ~350 jobs a round at ~0.6 ms each
+        time.sleep(float(rng.uniform(0, 0.3)))
         if proc.poll() is not None:  # ended by itself: kept for the message below
             ended.append((k, proc.returncode))
         else:
@@ -339,7 +341,7 @@ def _interrupt_repeatedly(folder: Path, engine: str, rounds: int, seed: int, n_j
 
 
 def test_kill_9_and_sigint_at_random_moments_local(folder):
-    _interrupt_repeatedly(folder, "local", rounds=4, seed=3, n_jobs=4000)
+    _interrupt_repeatedly(folder, "local", rounds=4, seed=3)
 
 
 @pytest.mark.ray
