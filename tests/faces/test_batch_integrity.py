@@ -288,13 +288,12 @@ def test_workers_are_capped_by_cores_and_memory(folder):
 # ---- kill -9 and SIGINT at random moments, repeatedly, on both engines -----------------------
 
 def _interrupt_repeatedly(folder: Path, engine: str, rounds: int, seed: int, n_jobs: int = 600):
-    lines = route_lines(n_jobs, seed=seed)
-    jobs = write(folder, lines, f"jobs_{engine}.jsonl")
-    # The last job hangs in the interrupted rounds (``HANG_ENV``), so no round can finish the
-    # file before its kill however fast the rest runs (~6,000 TCP-only jobs/s on two local
-    # workers since session 6: the whole file used to end inside a round's wait); the final
-    # run, without it, completes.
-    hang = {HANG_ENV: json.loads(lines[-1])["id"]}
+    # Enough jobs that no round can finish the file in its random wait: since session 6 two
+    # local workers run ~6,000 TCP-only jobs a second, and a 600-job file ended inside a
+    # round's wait (exit 0 before the kill; the CI failure), so the local engine gets 8,000
+    # (a round did a few hundred in CI, at most ~2,000 at full speed); Ray's ~140 jobs/s keep 600 ample. (Making the
+    # last job hang instead kept a SIGINT'ed batch waiting for it.)
+    jobs = write(folder, route_lines(n_jobs, seed=seed), f"jobs_{engine}.jsonl")
     ref = folder / f"ref_{engine}.jsonl"
     run_batch(jobs, ref, workers=0)
     out = folder / f"out_{engine}.jsonl"
@@ -303,7 +302,7 @@ def _interrupt_repeatedly(folder: Path, engine: str, rounds: int, seed: int, n_j
     interrupted, ended = 0, []
     for k in range(rounds):
         have = out.read_bytes().count(b"\n") if out.exists() else 0
-        proc = _cli("batch", str(jobs), "--out", str(out), *extra, env=hang)
+        proc = _cli("batch", str(jobs), "--out", str(out), *extra)
         _wait_lines(out, have + 1 + int(rng.integers(0, 4)), proc)  # a random moment mid-batch
         time.sleep(float(rng.uniform(0, 0.3)))
         if proc.poll() is not None:  # ended by itself: kept for the message below
@@ -341,7 +340,7 @@ def _interrupt_repeatedly(folder: Path, engine: str, rounds: int, seed: int, n_j
 
 
 def test_kill_9_and_sigint_at_random_moments_local(folder):
-    _interrupt_repeatedly(folder, "local", rounds=4, seed=3)
+    _interrupt_repeatedly(folder, "local", rounds=4, seed=3, n_jobs=8_000)
 
 
 @pytest.mark.ray
