@@ -234,6 +234,15 @@ class QueryGraph:
         self.memo.clear()  # what was derived from the old positions
         self._xyz = None
 
+    def clear_moves(self) -> None:
+        """Every moved point back at its built position with its built workspaces: the graph
+        the query's searches started from (what was hidden, and the unpruned switch, are the
+        searches' arguments or stay as they were)."""
+        if self.moved:
+            self.moved = {}
+            self.memo.clear()
+            self._xyz = None
+
     # -- edges -------------------------------------------------------------------------------
     def _arrays(self):
         return self.A.unpruned() if self.unpruned else self.A

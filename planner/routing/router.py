@@ -2018,9 +2018,23 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
             found[0] = _emit(rg, q, _repaired(rg, q, sols[i0], vetoed), start, goal, options,
                              robot, want_origins) + (i0,)
         if options.refine:
+            # The first path repaired and alternated too when it is not the pick
+            # (``_first_path_too``: why), before the pick's alternation, so that each starts
+            # from the graph as searched and the pick's leaves the query as it always did.
+            first = None
+            if replace and found[0][3] != 0 and sols[0].solved:
+                first = _first_path_too(rg, q, sols[0], found[0], vetoed, start, goal,
+                                        options, robot, want_origins)
             found[0] = _alternate(rg, q, found[0][:3], vetoed, start, goal, options, robot,
                                   want_origins) \
                 + (found[0][3],)
+            if first is not None and first[0].length_mm < found[0][0].length_mm - _FIRST_MM:
+                # It replaces its own one-solve item; the pick stays as an alternative unless
+                # it ended on the same workspace sequence.
+                rest = [f for f in found if f[3] != 0]
+                if rest[0][0].workspaces == first[0].workspaces:
+                    rest = rest[1:]
+                found = [first] + rest
             if best_only and leg_check is None:
                 # Only what could still be shorter than the best once emitted.
                 done = {f[3] for f in found}
@@ -2087,6 +2101,35 @@ def _alternate(rg: RouteGraph, q: QueryGraph, found, vetoed, start, goal,
             break
         (route, origin, corners), path = cand, new_path
     return route, origin, corners
+
+
+#: mm: the first path's repaired and alternated route replaces the pick's only when shorter
+#: by more than this. Both often end on the same corners, their lengths a few 1e-8 mm apart
+#: (summation order): the pick's route is kept then, as before.
+_FIRST_MM = 1e-6
+
+
+def _first_path_too(rg: RouteGraph, q: QueryGraph, first: _Solved, pick, vetoed, start, goal,
+                    options: RouteOptions, robot: str, origins: bool):
+    """(route, origin, corners, 0): the first path (``plan_routes``' sols[0], ``first``,
+    solved once) repaired and alternated as ``k = 1`` does; the query's moved points are put
+    back afterwards (``QueryGraph.clear_moves``). None when its repair ends on the pick's
+    repaired route (``pick``: (route, origin, corners, index), not yet alternated) — the same
+    nodes, corners and length: its alternation would be the pick's, step for step (both start
+    from the graph as searched, and every step is deterministic).
+
+    Why: the pick is the shortest after one solve, but the repair and the alternation can take
+    another path further (peer problems 256 boxes seed 15, 1,000 seeds 12 and 18: the first
+    path ended 0.4-0.5 % shorter than the pick did). With it, ``k > 1`` is never longer than
+    ``k = 1`` (the same first path, the same repair and alternation), at the cost of one more
+    repair and alternation when the pick is not the first path."""
+    out = _emit(rg, q, _repaired(rg, q, first, vetoed), start, goal, options, robot, origins)
+    if out[0].path_nodes == pick[0].path_nodes and out[2] == pick[2] \
+            and out[0].length_mm == pick[0].length_mm:  # (what ``_alternate`` reads)
+        return None
+    out = _alternate(rg, q, out, vetoed, start, goal, options, robot, origins) + (0,)
+    q.clear_moves()
+    return out
 
 
 def _with_notes(route: Route, notes: Sequence[str], prefix: str = "") -> Route:
