@@ -34,9 +34,13 @@ def _warm():
 
 
 def _lengths(wset, s, g, k: int, **opts) -> tuple[float, list[float]]:
+    """(``plan_route``'s length, ``plan_routes``' lengths) mm; the routes' workspace sequences
+    are distinct (``plan_routes``' promise, which the first path's route must keep)."""
     o = R.RouteOptions(k=k, max_workspaces=None, **opts)
-    return (R.plan_route(wset, s, g, o).length_mm,
-            [r.length_mm for r in R.plan_routes(wset, s, g, o)])
+    routes = R.plan_routes(wset, s, g, o)
+    seqs = [r.workspaces for r in routes]
+    assert len(set(seqs)) == len(seqs), seqs
+    return R.plan_route(wset, s, g, o).length_mm, [r.length_mm for r in routes]
 
 
 def _pick_only(monkeypatch, wset, s, g, **opts) -> float:
