@@ -2122,7 +2122,10 @@ def _first_path_too(rg: RouteGraph, q: QueryGraph, first: _Solved, pick, vetoed,
     another path further (peer problems 256 boxes seed 15, 1,000 seeds 12 and 18: the first
     path ended 0.4-0.5 % shorter than the pick did). With it, ``k > 1`` is never longer than
     ``k = 1`` (the same first path, the same repair and alternation), at the cost of one more
-    repair and alternation when the pick is not the first path."""
+    repair and alternation when the pick is not the first path. (The alternation's searches may
+    differ from ``k = 1``'s in their arrays — unpruned after a pivot hid an inside edge — or
+    heuristic — the repaired exact one: the same lengths, so only a tie between equally long
+    paths can go another way; tests/routing/test_more_alternatives.py checks the lengths.)"""
     out = _emit(rg, q, _repaired(rg, q, first, vetoed), start, goal, options, robot, origins)
     if out[0].path_nodes == pick[0].path_nodes and out[2] == pick[2] \
             and out[0].length_mm == pick[0].length_mm:  # (what ``_alternate`` reads)
