@@ -91,3 +91,19 @@ def test_k3_never_longer_than_k1_oriented(seed, monkeypatch):
         assert all3[0] == k3 and all3 == sorted(all3)
         done += 1
     assert done >= 4
+
+
+@pytest.mark.parametrize("n, seed", [(256, 15), (1000, 12), (1000, 18)])
+def test_a_leg_check_that_vetoes_nothing_changes_nothing(n, seed):
+    """With a ``leg_check`` every alternative is emitted with its graph edges (the re-route
+    path): the same first route as ``plan_route``, and not longer than ``k = 1``."""
+    p = pp.make_problem(n, seed)
+    s, g = p.pose(p.start), p.pose(p.goal)
+    o = R.RouteOptions(k=3, max_workspaces=None, orientation="keep")
+    asked = []
+    checked = R.plan_routes(p.wset, s, g, o, leg_check=lambda m: asked.append(m) or None)
+    plain = R.plan_route(p.wset, s, g, o)
+    assert asked and checked[0].moves == plain.moves and checked[0].length_mm == plain.length_mm
+    k1 = R.plan_route(p.wset, s, g, R.RouteOptions(k=1, max_workspaces=None,
+                                                   orientation="keep")).length_mm
+    assert checked[0].length_mm <= k1 + TOL_MM
