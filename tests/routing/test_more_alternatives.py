@@ -62,6 +62,8 @@ def test_k3_never_longer_than_k1_on_peer_problems(n, monkeypatch):
         pick = _pick_only(monkeypatch, p.wset, s, g, orientation="keep")
         assert k3 <= k1 + TOL_MM, (n, seed, k3, k1)
         assert k3 <= pick + TOL_MM, (n, seed, k3, pick)
+        k2, _ = _lengths(p.wset, s, g, 2, orientation="keep")  # (any k > 1: the same rule)
+        assert k2 <= k1 + TOL_MM, (n, seed, k2, k1)
         # plan_routes: the same first route, shortest first, at most k
         assert all3[0] == k3 and all3 == sorted(all3) and len(all3) <= 3, (n, seed, all3)
         if k3 < pick - TOL_MM:
