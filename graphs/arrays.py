@@ -93,14 +93,20 @@ class PointArrays:
         t = self.transfer_ws.get((u, v))
         if t is not None:
             return "transfer", t
-        flags = self._cache.get("flags")
-        if flags is None:  # Python lists: indexing numpy bools one at a time is slow
-            flags = self._cache["flags"] = (self.leave.tolist(), self.arrive.tolist())
+        flags = self.edge_flags()
         if u == v or not flags[0][u] or not flags[1][v]:
             return None
         b = set(self.node_ws[v])
         ws = tuple(w for w in self.node_ws[u] if w in b)
         return ("inside", ws) if ws else None
+
+    def edge_flags(self) -> tuple[list, list]:
+        """(``leave``, ``arrive``) as Python lists (cached): indexing numpy bools one at a
+        time is slow."""
+        flags = self._cache.get("flags")
+        if flags is None:
+            flags = self._cache["flags"] = (self.leave.tolist(), self.arrive.tolist())
+        return flags
 
     def unpruned(self) -> PointArrays:
         """The same graph with every inside edge (both masks True); cached."""

@@ -82,6 +82,17 @@ def _members(A):
     return hit
 
 
+def _crossing_mask(A) -> np.ndarray:
+    """``QueryGraph.crossing_mask`` of the arrays ``A`` (n + 2,) bool, cached on ``A``."""
+    hit = A._cache.get("crossing_mask")
+    if hit is None:
+        n = A.n_nodes
+        hit = np.zeros(n + 2, dtype=bool)
+        hit[:n] = np.asarray(A.kinds, dtype=object) == "crossing"
+        A._cache["crossing_mask"] = hit
+    return hit
+
+
 class _Nodes:
     def __init__(self, q: QueryGraph):
         self._q = q
@@ -375,13 +386,7 @@ class QueryGraph:
     def crossing_mask(self) -> np.ndarray:
         """(n + 2,) bool: the crossing (free) nodes; the start and goal (n, n + 1) are not.
         Cached on the arrays (their kinds never change)."""
-        A = self.A
-        hit = A._cache.get("crossing_mask")
-        if hit is None:
-            hit = np.zeros(self.n + 2, dtype=bool)
-            hit[:self.n] = np.asarray(A.kinds, dtype=object) == "crossing"
-            A._cache["crossing_mask"] = hit
-        return hit
+        return _crossing_mask(self.A)
 
     # -- search ------------------------------------------------------------------------------
     def search(self, hidden_edges=(), hidden_nodes=(), exact_h: bool = False,
