@@ -171,6 +171,11 @@ class RouteGraph:
         return tuple(n for n, a in zip(self.wset.numbers, self.active) if a)
 
     def _once(self, key, make):
+        # Read without the lock (one dict lookup is atomic): a hit is the common case, once
+        # per table per query call site; only a miss takes it (to keep one winner).
+        hit = self._lazy.get(key)
+        if hit is not None:
+            return hit
         with _CACHE_LOCK:
             hit = self._lazy.get(key)
         if hit is None:
@@ -1150,8 +1155,10 @@ def _common_neighbours(rg: RouteGraph, a: int, b: int) -> tuple:
     hit = memo.get((a, b))
     if hit is None:
         pos = rg.wset.position_of
-        both = _crossing_partners(rg, a) & _crossing_partners(rg, b)
-        hit = memo[(a, b)] = tuple(sorted(both - {pos(a), pos(b)}))
+        ib = pos(b)
+        # (a's partners never hold a itself: no box has a crossing point with itself)
+        pa, pb = _partner_ids(rg, pos(a)), _partner_ids(rg, ib)
+        hit = memo[(a, b)] = tuple(sorted([c for c in pa if c in pb and c != ib]))
     return hit
 
 
@@ -1159,8 +1166,9 @@ def _detour_ids(rg: RouteGraph, a: int, b: int) -> list:
     """[(position c, node id a∩c, node id c∩b)] for the common neighbours c of workspaces a
     and b (``_common_neighbours``, in that order) whose two crossing points differ."""
     pos = rg.wset.position_of
-    pa, pb = _partner_ids(rg, pos(a)), _partner_ids(rg, pos(b))
-    return [(c, pa[c], pb[c]) for c in _common_neighbours(rg, a, b) if pa[c] != pb[c]]
+    ib = pos(b)
+    pa, pb = _partner_ids(rg, pos(a)), _partner_ids(rg, ib)
+    return sorted([(c, u, pb[c]) for c, u in pa.items() if c in pb and c != ib and u != pb[c]])
 
 
 def _detours(rg: RouteGraph, a: int, b: int) -> tuple:
