@@ -472,8 +472,9 @@ def _prepare(rg: RouteGraph) -> None:
     # or without numba, is searched and emitted by the interpreted code, which never reads
     # them); loaded later, the kernel makes them on first use.
     if fastsearch.compiled_for(A):
-        fastsearch._packed(A)  # the search's static arrays (and the reverse transfers)
-        fastsearch._ones(A)
+        fastsearch._packed(A)  # the compiled search's static arrays
+    fastsearch._reverse_transfers(A)  # (either search's)
+    fastsearch._ones(A)
     if emit_kernel.loaded():
         _packed_boxes(rg)  # start/goal containment (``_containing_all``)
     if bound_kernel.loaded():
