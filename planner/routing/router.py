@@ -72,8 +72,8 @@ from typing import Callable, Literal, Sequence
 import networkx as nx
 import numpy as np
 import scipy.sparse as sp
-# At import, not in a query: its first import lands in whichever call reaches it first (a
-# fresh graph's first query, ``_reaches``).
+# With the module, not inside ``_reaches``: imported there (~50 ms), it landed in a process's
+# first query.
 from scipy.sparse.csgraph import breadth_first_order, connected_components
 
 from graphs import arrays as garrays
@@ -171,8 +171,8 @@ class RouteGraph:
         return tuple(n for n, a in zip(self.wset.numbers, self.active) if a)
 
     def _once(self, key, make):
-        # Read without the lock (one dict lookup is atomic): a hit is the common case, once
-        # per table per query call site; only a miss takes it (to keep one winner).
+        # A hit (most calls) is read without the lock (a dict lookup is atomic under the
+        # GIL); only a miss takes it, so that one value wins.
         hit = self._lazy.get(key)
         if hit is not None:
             return hit
@@ -465,8 +465,9 @@ def _prepare(rg: RouteGraph) -> None:
 
     Why: ``make bench-peers`` times one query per fresh graph, and a one-off ``wspc route`` is
     a first query too; made lazily, these tables cost a first query at 1,000 boxes ~60 % more
-    than a later one (10.7 against 6.6 ms, k=3). Each stays lazy as well: a graph made another
-    way still answers, the same."""
+    than a later one (k=3: 11.0 against 6.9 ms CPU; prepared 7.9 against 7.3, for ~2.6 ms more
+    build: what the first query paid). Each stays lazy as well: a graph made another way still
+    answers, the same."""
     A = rg.A
     # A compiled path's tables only when that path will run (a graph below numba's threshold,
     # or without numba, is searched and emitted by the interpreted code, which never reads
@@ -664,7 +665,7 @@ def _query(rg: RouteGraph, start: np.ndarray, goal: np.ndarray, start_ws, goal_w
 
 def _reach_components(rg: RouteGraph) -> list:
     """Per position in the set, the label of its strongly connected component of the workspace
-    graph ``rg.reach`` (int list (m,)); once per graph (``_prepare``: 0.1 ms at 1,000 boxes)."""
+    graph ``rg.reach`` (int list (m,)); once per graph (``_prepare``: ~0.2 ms at 1,000 boxes)."""
     return rg._once("reach_components", lambda: connected_components(
         rg.reach, directed=True, connection="strong", return_labels=True)[1].tolist())
 
