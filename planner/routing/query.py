@@ -37,6 +37,10 @@ __all__ = ["LazyRows", "QueryGraph", "inside_shrunk", "inside_shrunk_many"]
 #: (~950 nodes; measured in one process, the same paths either way).
 MOVED_H_MIN_NODES = 2000
 
+#: Hidden node sets (frozensets) from which a search keeps their ids on the arrays
+#: (``QueryGraph._node_ids``): the corridors' workspaces; a pivot branch hides a few nodes.
+_NODE_SET_MIN = 8
+
 
 class LazyRows:
     """Row i of a per-node or per-box table, made by ``make(i)`` when first read and kept:
@@ -176,6 +180,16 @@ class QueryGraph:
         self.memo: dict = {}
         #: (u id, v id) -> the edge's (kind, workspaces) as built (``path_kind_ws``)
         self._built_kw: dict = {}
+        #: tuple of a path's names -> its (m,) int64 ids (``ids_of``; read only), filled by the
+        #: searches too: names never change their ids, so it is kept for the whole query
+        self._path_ids: dict = {}
+        #: tuple of a path's names -> its length (``length``), cleared when a point moves
+        self._lengths: dict = {}
+        #: tuple of a path's names -> ``path_kind_ws`` (its labels and pivots read it),
+        #: cleared when a point moves
+        self._path_kw: dict = {}
+        #: (n + 2,) bool scratch for the searches' hidden nodes, all False between searches
+        self._block = None
         #: the search's (x, y, z) columns (n + 2,) mm at the current positions, made on first use
         self._xyz = None
         #: the searches' work arrays (``fastsearch.work_arrays``), made on first use
@@ -232,6 +246,8 @@ class QueryGraph:
         ``workspaces`` (those of its own that still contain the new position)."""
         self.moved[self.id(node)] = (tuple(float(c) for c in pos), tuple(workspaces))
         self.memo.clear()  # what was derived from the old positions
+        self._lengths.clear()
+        self._path_kw.clear()
         self._xyz = None
 
     # -- edges -------------------------------------------------------------------------------
@@ -300,15 +316,16 @@ class QueryGraph:
         return "inside", ws
 
     def path_kind_ws(self, path) -> list:
-        """``kind_ws`` of every edge of a path of names (each name looked up once). The edges'
-        (kind, workspaces) as built are memoised for the query (the alternatives share most
-        of their edges; an edge's as-built kind and workspaces are the same in the pruned and
-        unpruned arrays, and a move changes only what ``moved`` filters below)."""
-        n, index = self.n, self._ids
-        try:  # (``id`` inlined: a path of a large graph names dozens of nodes)
-            ids = [n if a == "start" else n + 1 if a == "goal" else index[a] for a in path]
-        except KeyError:
-            ids = [self.id(a) for a in path]  # raises, naming the node
+        """``kind_ws`` of every edge of a path of names. The edges' (kind, workspaces) as built
+        are memoised for the query (the alternatives share most of their edges; an edge's
+        as-built kind and workspaces are the same in the pruned and unpruned arrays, and a move
+        changes only what ``moved`` filters below), and so is each path's list until a point
+        moves (a path's label and its pivots both read it): shared, read only."""
+        key = tuple(path)
+        hit = self._path_kw.get(key)
+        if hit is not None:
+            return hit
+        ids = self.ids_of(path).tolist()
         moved, out = self.moved, []
         built = self._built_kw
         get = built.get
@@ -327,6 +344,7 @@ class QueryGraph:
                         ws = tuple(w for w in ws if w in keep)
                 kw = ("inside", ws)
             out.append(kw)
+        self._path_kw[key] = out
         return out
 
     def is_transfer(self, u, v) -> bool:
@@ -347,12 +365,19 @@ class QueryGraph:
 
     def length(self, path) -> float:
         """Length (mm) of a path of names at the current positions: ``length_reference``'s
-        float, in one compiled call (``bound_kernel.path_length``) once that kernel is loaded."""
+        float, in one compiled call (``bound_kernel.path_length``) once that kernel is loaded;
+        memoised per path until a point moves (the alternatives' ranking asks again)."""
+        key = tuple(path)
+        hit = self._lengths.get(key)
+        if hit is not None:
+            return hit
+        out = None
         if bound_kernel.loaded():
             out = bound_kernel.path_length(self.ids_of(path), *self._columns())
-            if out is not None:
-                return out
-        return self.length_reference(path)
+        if out is None:
+            out = self.length_reference(path)
+        self._lengths[key] = out
+        return out
 
     def length_reference(self, path) -> float:
         """``length`` in plain Python (the kernel's reference): the sum of ``math.dist``."""
@@ -360,7 +385,12 @@ class QueryGraph:
         return float(sum(math.dist(a, b) for a, b in zip(P, P[1:])))
 
     def ids_of(self, path) -> np.ndarray:
-        """(m,) int64 node ids of a path of names (``id`` for each)."""
+        """(m,) int64 node ids of a path of names (``id`` for each); memoised for the query
+        (the searches enter the paths they return): shared, read only."""
+        key = tuple(path)
+        hit = self._path_ids.get(key)
+        if hit is not None:
+            return hit
         get = self._ids.get
         out = [get(a, -1) for a in path]
         if out:  # the start and the goal: never graph names, and only at the ends of a path
@@ -370,7 +400,8 @@ class QueryGraph:
                 out[-1] = self.n + 1
             if min(out) < 0:  # either elsewhere, or an unknown name (``id`` raises)
                 out = [self.id(a) for a in path]
-        return np.array(out, dtype=np.int64)
+        hit = self._path_ids[key] = np.array(out, dtype=np.int64)
+        return hit
 
     def crossing_mask(self) -> np.ndarray:
         """(n + 2,) bool: the crossing (free) nodes; the start and goal (n, n + 1) are not.
@@ -419,11 +450,41 @@ class QueryGraph:
                     break
         A = self._arrays()
         if hidden_nodes:  # (a corridor hides a whole workspace: one assignment, not one each)
-            blocked_n = np.zeros(n + 2, dtype=bool)
-            ids, get = self._ids, self.id
-            blocked_n[[ids[a] if a in ids else get(a) for a in hidden_nodes]] = True
+            hide_ids = self._node_ids(hidden_nodes)
+            if self._block is None:
+                self._block = np.zeros(n + 2, dtype=bool)
+            blocked_n = self._block
+            blocked_n[hide_ids] = True
         else:  # the kernel only reads it: one all-False array serves every such search
             blocked_n = self._no_block
+            hide_ids = None
+        try:
+            return self._search(A, n, hidden, blocked_n, exact_h, h_radius)
+        finally:
+            if hide_ids is not None:
+                blocked_n[hide_ids] = False  # (all False again for the next search)
+
+    def _node_ids(self, nodes):
+        """Node ids of hidden node names (``search``): a list, or for a frozenset of many
+        names (a corridor's workspace, the same object for every query of the graph) an int64
+        array kept on the arrays."""
+        big = type(nodes) is frozenset and len(nodes) >= _NODE_SET_MIN
+        if big:
+            memo = self.A._cache.get("node_set_ids")
+            if memo is None:
+                memo = self.A._cache.setdefault("node_set_ids", {})
+            hit = memo.get(nodes)
+            if hit is not None:
+                return hit
+        ids, get = self._ids, self.id
+        out = [ids[a] if a in ids else get(a) for a in nodes]
+        if big:
+            out = memo.setdefault(nodes, np.array(out, dtype=np.int64))
+        return out
+
+    def _search(self, A, n, hidden, blocked_n, exact_h, h_radius) -> list:
+        """``search`` with the hidden edges as id pairs and the hidden nodes set in
+        ``blocked_n``."""
         # g_in is copied only when this search changes it (a hidden edge into the goal, a
         # moved point); the kernel only reads it.
         s_drop, g_in, direct = set(), self.g_in, self.direct is not None
@@ -484,7 +545,9 @@ class QueryGraph:
             raise nx.NetworkXNoPath("no route from 'start' to 'goal'")
         # path[0] is the start (n), path[-1] the goal (n + 1), the rest graph nodes (< n).
         names = self.A.names
-        return ["start", *[names[i] for i in path[1:-1]], "goal"]
+        out = ["start", *[names[i] for i in path[1:-1]], "goal"]
+        self._path_ids[tuple(out)] = np.array(path, dtype=np.int64)
+        return out
 
     def first_search(self, h_factor: float) -> list:
         """``search()`` — nothing hidden — and, from the same backward search, the exact
@@ -503,6 +566,7 @@ class QueryGraph:
             raise nx.NetworkXNoPath("no route from 'start' to 'goal'")
         names = self.A.names
         out = ["start", *[names[i] for i in path[1:-1]], "goal"]
+        self._path_ids[tuple(out)] = np.array(path, dtype=np.int64)
         # Cached for the radius the router asks for (its factor times ``length``, which
         # sums the same edges in the other order: the two may differ in the last bit).
         self._h_cache[A.pruned] = (max(radius, h_factor * self.length(out)), h)
