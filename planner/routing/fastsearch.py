@@ -18,7 +18,8 @@ import numpy as np
 from graphs.astar import astar_members_h, dist_to_goal, repair_h
 
 __all__ = ["CUT_AFTER", "Columns", "MIN_EDGES_TO_LOAD", "as_lists", "columns", "compiled_for",
-           "first_and_h", "moved_h", "search", "to_goal", "warm", "work_arrays"]
+           "first_and_h", "moved_h", "search", "search_ready", "to_goal", "warm",
+           "work_arrays"]
 
 #: Graph size (memberships) from which a search loads the compiled kernel even in a fresh
 #: process (~10,000 random boxes).
@@ -355,15 +356,12 @@ def search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct: bool, hidden_keys
         work = work_arrays(A)
     c = np.ascontiguousarray
     if compiled:
-        I, off, flags = _packed(A)
-        ones = _ones(A)
-        count = _search_packed(I, off, flags,
-                               ones if nw_ok is None else c(nw_ok, dtype=np.bool_),
-                               ones if wn_ok is None else c(wn_ok, dtype=np.bool_), _xyz(P), c(hidden_keys, dtype=np.int64),
-                               c(blocked_n, dtype=np.bool_), c(s_nbr, dtype=np.int64),
-                               c(g_in, dtype=np.bool_), bool(direct), n, work[0], work[5],
-                               work[6], work[7], hg, use_hg, int(cut_after), mv)
-        return work[5][2, :count].tolist()
+        return search_ready(A, _xyz(P), None if nw_ok is None else c(nw_ok, dtype=np.bool_),
+                            None if wn_ok is None else c(wn_ok, dtype=np.bool_),
+                            c(blocked_n, dtype=np.bool_), c(s_nbr, dtype=np.int64),
+                            c(g_in, dtype=np.bool_), bool(direct),
+                            c(hidden_keys, dtype=np.int64), hg if use_hg else None,
+                            int(cut_after), mv, work).tolist()
     if nw_ok is None:
         nw_ok = _ones(A) if M else np.ones(0, dtype=np.bool_)
     if wn_ok is None:
@@ -396,6 +394,29 @@ def search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct: bool, hidden_keys
         path[i] = v
         v = par[v]
     return path
+
+
+def search_ready(A, xyz, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct: bool, hidden_keys,
+                 hg, cut_after: int, mv, work) -> np.ndarray:
+    """``search`` in the compiled runtime with its arguments converted already (a query's
+    searches make them in these types: the conversions cost more than the call's dispatch):
+    xyz (3, n + 2) float64 C-contiguous mm; nw_ok, wn_ok (M,) bool or None; blocked_n,
+    g_in (n + 2,) bool; s_nbr int64; hidden_keys sorted int64 or None; hg (n + 2,) float64
+    or None; mv (5, K) float64 (``moved_h``) or None; work from ``work_arrays``; all
+    contiguous. The node ids of the path, [] if none: a view of ``work``, valid until its
+    next search. Only once the kernel is loaded (``compiled_for``)."""
+    I, off, flags = _packed(A)
+    if nw_ok is None:
+        nw_ok = _ones(A)
+    if wn_ok is None:
+        wn_ok = _ones(A)
+    use_hg = hg is not None
+    count = _search_packed(I, off, flags, nw_ok, wn_ok, xyz,
+                           _NO_KEYS if hidden_keys is None else hidden_keys, blocked_n, s_nbr,
+                           g_in, direct, A.n_nodes, work[0], work[5], work[6], work[7],
+                           hg if use_hg else _NO_HG, use_hg, cut_after,
+                           mv if mv is not None and use_hg else _NO_MV)
+    return work[5][2, :count]
 
 
 def work_arrays(A) -> tuple:

@@ -454,15 +454,23 @@ class QueryGraph:
             if self._block is None:
                 self._block = np.zeros(n + 2, dtype=bool)
             blocked_n = self._block
-            blocked_n[hide_ids] = True
+            if type(hide_ids) is list:  # (a few: cheaper one by one than by fancy indexing)
+                for i in hide_ids:
+                    blocked_n[i] = True
+            else:
+                blocked_n[hide_ids] = True
         else:  # the kernel only reads it: one all-False array serves every such search
             blocked_n = self._no_block
             hide_ids = None
         try:
             return self._search(A, n, hidden, blocked_n, exact_h, h_radius)
         finally:
-            if hide_ids is not None:
-                blocked_n[hide_ids] = False  # (all False again for the next search)
+            if hide_ids is not None:  # (all False again for the next search)
+                if type(hide_ids) is list:
+                    for i in hide_ids:
+                        blocked_n[i] = False
+                else:
+                    blocked_n[hide_ids] = False
 
     def _node_ids(self, nodes):
         """Node ids of hidden node names (``search``): a list, or for a frozenset of many
@@ -537,16 +545,24 @@ class QueryGraph:
                                              list(self.moved), lists=self._lists(A))
         if self._work is None:
             self._work = fastsearch.work_arrays(A)  # the pruned and unpruned arrays: same n
-        path = fastsearch.search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct, hidden_keys,
-                                 lists=self._lists(A), hg=hg, work=self._work,
-                                 cut_after=fastsearch.CUT_AFTER if hg is not None else 0,
-                                 moved=moved_h)
+        cut_after = fastsearch.CUT_AFTER if hg is not None else 0
+        lists = self._lists(A)
+        if lists is None:  # compiled: the arguments are in the kernel's types already
+            ids = fastsearch.search_ready(A, P.xyz, nw_ok, wn_ok, blocked_n, s_nbr, g_in,
+                                          direct, hidden_keys, hg, cut_after, moved_h,
+                                          self._work)
+            path = ids.tolist()
+        else:
+            path = fastsearch.search(A, P, nw_ok, wn_ok, blocked_n, s_nbr, g_in, direct,
+                                     hidden_keys, lists=lists, hg=hg, work=self._work,
+                                     cut_after=cut_after, moved=moved_h)
+            ids = path
         if not path:
             raise nx.NetworkXNoPath("no route from 'start' to 'goal'")
         # path[0] is the start (n), path[-1] the goal (n + 1), the rest graph nodes (< n).
         names = self.A.names
         out = ["start", *[names[i] for i in path[1:-1]], "goal"]
-        self._path_ids[tuple(out)] = np.array(path, dtype=np.int64)
+        self._path_ids[tuple(out)] = np.array(ids, dtype=np.int64)  # (a copy: ids is a view)
         return out
 
     def first_search(self, h_factor: float) -> list:
