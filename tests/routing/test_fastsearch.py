@@ -552,3 +552,42 @@ def test_moved_heuristic_is_consistent_and_keeps_the_lengths(seed, n, compiled, 
             assert got == pytest.approx(ref["start"], rel=1e-9)
             tried += 1
     assert tried >= 2
+
+
+def test_path_memos_follow_the_moves():
+    """A query memoises each path's ids (entered by its searches), length and edge kinds
+    (``ids_of``, ``length``, ``path_kind_ws``): each must equal its unmemoised form — ``id``
+    name by name, ``length_reference``, ``kind_ws`` edge by edge — before and after points
+    move (a move clears what depends on the positions), also for paths the searches
+    hiding nodes return."""
+    rng = np.random.default_rng(5)
+    n_changed = 0
+    for seed, n in [(1, 16), (3, 120), (7, 60)]:
+        wset, rg, queries = _case(seed, n)
+        for s, g in queries:
+            sw = routing._containing(wset, s, rg.active)
+            gw = routing._containing(wset, g, rg.active)
+            q = routing._attach(rg, s, g, sw, gw)
+            try:
+                first = q.search()
+            except nx.NetworkXNoPath:
+                continue
+            paths = [first]
+            for a in first[1:-1]:
+                try:
+                    paths.append(q.search((), frozenset([a])))
+                except nx.NetworkXNoPath:
+                    pass
+            for rnd in range(2):
+                for p in paths:
+                    assert q.ids_of(p).tolist() == [q.id(a) for a in p]
+                    assert q.length(p) == q.length_reference(p)
+                    assert q.path_kind_ws(p) == [q.kind_ws(a, b) for a, b in zip(p, p[1:])]
+                before = [q.length(p) for p in paths]
+                for a in first[1:-1]:
+                    i = q.id(a)
+                    if q.kind(i) == "crossing":
+                        x = rg.A.pos[i] + rng.normal(0, 5.0, 3)
+                        q.move(a, x, inside_shrunk(wset, x, rg.A.node_ws[i], rg.inset))
+                n_changed += [q.length_reference(p) for p in paths] != before
+    assert n_changed  # some moves changed a memoised length
