@@ -98,8 +98,12 @@ class PointArrays:
             flags = self._cache["flags"] = (self.leave.tolist(), self.arrive.tolist())
         if u == v or not flags[0][u] or not flags[1][v]:
             return None
-        b = set(self.node_ws[v])
-        ws = tuple(w for w in self.node_ws[u] if w in b)
+        wu, wv = self.node_ws[u], self.node_ws[v]
+        # (a node lies in one to a few workspaces: a tuple's ``in`` beats making a set, and a
+        # node in one workspace, most of them, needs no loop)
+        if len(wu) == 1:
+            return ("inside", wu) if wu[0] in wv else None
+        ws = tuple([w for w in wu if w in wv])
         return ("inside", ws) if ws else None
 
     def unpruned(self) -> PointArrays:

@@ -326,9 +326,22 @@ class QueryGraph:
         if hit is not None:
             return hit
         ids = self.ids_of(path).tolist()
-        moved, out = self.moved, []
+        moved = self.moved
         built = self._built_kw
         get = built.get
+        if not moved:  # (most paths: their edges' kinds as memoised, the few new ones made)
+            out = [get(uv) for uv in zip(ids, ids[1:])]
+            if None in out:
+                for k, kw in enumerate(out):
+                    if kw is None:
+                        uv = (ids[k], ids[k + 1])
+                        kw = self._kind_ws(*uv)
+                        if kw is None:
+                            raise KeyError(f"no edge {path[k]!r} -> {path[k + 1]!r}")
+                        out[k] = built[uv] = kw
+            self._path_kw[key] = out
+            return out
+        out = []
         for k, uv in enumerate(zip(ids, ids[1:])):
             kw = get(uv)
             if kw is None:
