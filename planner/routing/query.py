@@ -37,6 +37,11 @@ __all__ = ["LazyRows", "QueryGraph", "inside_shrunk", "inside_shrunk_many"]
 #: (~950 nodes; measured in one process, the same paths either way).
 MOVED_H_MIN_NODES = 2000
 
+#: Graph edges whose (kind, workspaces) (``graphs.arrays.PointArrays.edge_kind_ws``, a
+#: function of the arrays alone) are kept on the arrays for the graph's later queries, which
+#: label the same corridors' edges: ~150 bytes each at most, ~30 MB per arrays.
+EDGE_MEMO_MAX = 200_000
+
 #: Hidden node sets (frozensets) from which a search keeps their ids on the arrays
 #: (``QueryGraph._node_ids``): the corridors' workspaces; a pivot branch hides a few nodes.
 _NODE_SET_MIN = 8
@@ -278,7 +283,16 @@ class QueryGraph:
             return None
         if iu >= n or iv >= n:
             return None
-        return self._arrays().edge_kind_ws(iu, iv)
+        A = self._arrays()
+        memo = A._cache.get("edge_kind_ws")
+        if memo is None:
+            memo = A._cache.setdefault("edge_kind_ws", {})
+        kw = memo.get((iu, iv), False)
+        if kw is False:
+            kw = A.edge_kind_ws(iu, iv)
+            if len(memo) < EDGE_MEMO_MAX:
+                memo[iu, iv] = kw
+        return kw
 
     def raw_edge(self, u, v):
         """The edge's attributes as built (ignoring moves), or None."""
