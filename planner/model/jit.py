@@ -17,7 +17,9 @@ Every compiled kernel of the product follows one pattern, written here once:
   compile it once); without numba (a dependency, but an install may lack it) the caller keeps
   its reference path.
 
-Each module keeps its own switch (``_KERNEL``: the compiled entry point, or None), which the
+The module-level part (the "compile on first use" state, ``loaded()``, ``warm()``,
+``worth_it(work)``) is one ``Kernel`` handle per module. Each module keeps its own switch in its
+globals (``_KERNEL``: the compiled entry point, or None), which its functions read and which the
 tests set to None to force the reference path.
 """
 from __future__ import annotations
@@ -25,7 +27,7 @@ from __future__ import annotations
 import threading
 from typing import Callable, Iterable
 
-__all__ = ["compile_globals", "fma_intrinsic", "numba_or_none"]
+__all__ = ["Kernel", "compile_globals", "fma_intrinsic", "numba_or_none"]
 
 _LOCK = threading.RLock()
 #: the imported numba module, False when it cannot be imported, None before the first try
@@ -87,3 +89,74 @@ def fma_intrinsic(numba) -> dict:
         return types.float64(types.float64, types.float64, types.float64), codegen
 
     return {"_fma": fma}
+
+
+class Kernel:
+    """The "compile on first use" state of one kernel module, kept in the module's globals ``g``.
+
+    ``load()`` compiles the module's loops (``compile_globals``) and usually makes tiny calls
+    that load the machine code now rather than in the first real query; it returns None when
+    numba cannot be imported, else the globals to set: ``_KERNEL`` (the switch: the entry
+    point, or any true value for a module of many entry points) and other compiled handles the
+    module's functions read (``_CONTAINS``, say). The switch is set last: a reader that finds
+    it set finds the others set. ``smoke()``, if given, makes the tiny calls after the globals
+    are set (for tiny calls through the module's public functions, which read the switch).
+
+    The module exports the bound methods under its own names (``loaded = _K.loaded``, ...);
+    ``min_work`` is the work (the unit is the module's: pairs, boxes, memberships) from which
+    ``worth_it`` loads the kernel in a process that has not loaded it. ``sticky``: after a
+    failed load (no numba) ``get`` returns None without trying again, until ``_FAILED`` is
+    reset (tests set it to switch a module's kernels off for good).
+
+    No lock of its own, as before the handle: ``compile_globals``' lock makes concurrent first
+    calls (batch threads) compile once; two threads may both make the tiny calls (harmless).
+    """
+
+    __slots__ = ("_g", "_load", "_smoke", "min_work", "_sticky")
+
+    def __init__(self, g: dict, load: Callable[[], dict | None], *,
+                 smoke: Callable[[], object] | None = None, min_work: int | None = None,
+                 sticky: bool = False):
+        self._g, self._load, self._smoke = g, load, smoke
+        self.min_work, self._sticky = min_work, sticky
+        g.setdefault("_KERNEL", None)
+        if sticky:
+            g.setdefault("_FAILED", False)
+
+    def get(self):
+        """The switch (the compiled entry point), loading the kernel now if need be; None
+        when numba cannot be imported."""
+        g = self._g
+        kernel = g["_KERNEL"]
+        if kernel is not None:
+            return kernel
+        if self._sticky and g["_FAILED"]:
+            return None
+        found = self._load()
+        if found is None:
+            if self._sticky:
+                g["_FAILED"] = True
+            return None
+        found = dict(found)
+        kernel = found.pop("_KERNEL")
+        g.update(found)
+        g["_KERNEL"] = kernel
+        if self._smoke is not None:
+            self._smoke()
+        return kernel
+
+    def loaded(self) -> bool:
+        """Is the kernel loaded in this process already (no import, no compile)?"""
+        return self._g["_KERNEL"] is not None
+
+    def warm(self) -> bool:
+        """Load (or compile, once after an install) the kernel now; True if available. For
+        long-running processes (batch workers, benchmarks) that make many small calls."""
+        return self.get() is not None
+
+    def worth_it(self, work: int) -> bool:
+        """Use the kernel for this much work? True when it is loaded already, or when the work
+        (at least ``min_work``) pays for loading it and numba is importable."""
+        if self._g["_KERNEL"] is not None:
+            return True
+        return work >= self.min_work and self.get() is not None

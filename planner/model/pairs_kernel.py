@@ -168,33 +168,20 @@ def _set_pairs(o, R, d, nums, eps):
     return pa[:n][order], pb[:n][order], verdict[:n][order]
 
 
-def _build():
-    global _KERNEL
-    if _KERNEL is None and jit.compile_globals(globals(), ("_sat_verdict", "_verdicts", "_grown",
-                                                           "_set_pairs")):
-        # Tiny calls load the cached machine code (or compile it once after an install).
-        o, R, d = np.zeros((2, 3)), np.stack([np.eye(3)] * 2), np.ones((2, 3))
-        set_pairs(o, R, d, np.arange(2))
-        pair_verdicts(o, R, d, np.zeros(1, np.int64), np.ones(1, np.int64))
-        _KERNEL = _set_pairs
-    return _KERNEL
+def _load():
+    """Load (numba's cache) or compile the kernels; None when numba cannot be imported."""
+    if not jit.compile_globals(globals(), ("_sat_verdict", "_verdicts", "_grown", "_set_pairs")):
+        return None
+    # Tiny calls load the cached machine code (or compile it once after an install).
+    o, R, d = np.zeros((2, 3)), np.stack([np.eye(3)] * 2), np.ones((2, 3))
+    set_pairs(o, R, d, np.arange(2))
+    pair_verdicts(o, R, d, np.zeros(1, np.int64), np.ones(1, np.int64))
+    return {"_KERNEL": _set_pairs}
 
 
-def loaded() -> bool:
-    """Is the kernel loaded in this process (no import, no compile)?"""
-    return _KERNEL is not None
-
-
-def worth_it(m: int) -> bool:
-    """Use the kernel for a set of m boxes? When loaded, or when m pays for loading it."""
-    if _KERNEL is not None:
-        return True
-    return m >= MIN_BOXES_TO_LOAD and _build() is not None
-
-
-def warm() -> bool:
-    """Load (or compile, once after an install) the kernel now; True if available."""
-    return _build() is not None
+_K = jit.Kernel(globals(), _load, min_work=MIN_BOXES_TO_LOAD)
+#: ``worth_it(m)``: use the kernel for a set of m boxes?
+_build, loaded, warm, worth_it = _K.get, _K.loaded, _K.warm, _K.worth_it
 
 
 def _contiguous(*arrays):

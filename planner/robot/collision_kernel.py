@@ -50,7 +50,7 @@ _PRISMATIC_MM = 1000.0
 MESH, BOX, SPHERE, CYLINDER, CAPSULE = 0, 1, 2, 3, 4
 
 _KERNEL = None
-#: numba's fused multiply-add (an LLVM intrinsic), set by ``_build`` before the loops compile
+#: numba's fused multiply-add (an LLVM intrinsic), set by ``_load`` before the loops compile
 _fma = None
 
 
@@ -159,47 +159,31 @@ def _motion(dq, rho, reach, i0, i1, pa, pb, per):  # pragma: no cover - compiled
                 per[p, k, q] = d[pa[k], q] + d[pb[k], q]
 
 
-def _build():
+def _load():
     """Compile (or load from the cache) the loop (``planner.model.jit``); None without numba."""
-    global _KERNEL
-    if _KERNEL is None and jit.compile_globals(
+    if not jit.compile_globals(
             globals(), ("_side", "_separation", "_axis_distance", "_motion"), inline=("_side",),
             prepare=jit.fma_intrinsic):
-        _KERNEL = _separation
-    return _KERNEL
+        return None
+    return {"_KERNEL": _separation}
 
 
-def loaded() -> bool:
-    """True once the loop is compiled or loaded (``warm()`` or ``get()``)."""
-    return _KERNEL is not None
-
-
-def get():
-    """The compiled loop (compiling or loading it now), or None without numba."""
-    kernel = _build()
-    if kernel is not None and not _SMOKED[0]:
-        _SMOKED[0] = True
-        _smoke(kernel)
-    return kernel
-
-
-_SMOKED = [False]
-
-
-def warm() -> bool:
-    """Load (or compile, once after an install) the loop now; True if available."""
-    return get() is not None
-
-
-def _smoke(kernel) -> None:
+def _smoke() -> None:
     """A tiny call (one pair of spheres): numba compiles or loads on the first call."""
     one = np.zeros(1, np.int64)
-    kernel(np.zeros((1, 2, 3)), np.broadcast_to(np.eye(3), (1, 2, 3, 3)).copy(), np.zeros((1, 2, 3)), one, one,
-           one, np.ones(1, np.int64), np.full(2, 2, np.int64), np.ones((2, 3)), np.zeros((2, 1, 3)),
-           np.zeros(2, np.int64), np.empty(1))
+    _KERNEL(np.zeros((1, 2, 3)), np.broadcast_to(np.eye(3), (1, 2, 3, 3)).copy(),
+            np.zeros((1, 2, 3)), one, one, one, np.ones(1, np.int64), np.full(2, 2, np.int64),
+            np.ones((2, 3)), np.zeros((2, 1, 3)), np.zeros(2, np.int64), np.empty(1))
     axis_distance(np.zeros((1, 2, 3)), np.zeros((1, 1, 3)), np.zeros((1, 1, 3)), np.ones(2), np.zeros(1, np.bool_),
                   one, one)
     motion(np.zeros((1, 1)), np.zeros((2, 2, 1)), np.ones((2, 1)), one, one + 1, one, one)
+
+
+_K = jit.Kernel(globals(), _load, smoke=_smoke)
+#: ``get()``: the compiled loop (compiling or loading it now), or None without numba;
+#: ``loaded()``: True once it is compiled or loaded (``warm()`` or ``get()``)
+_build = get = _K.get
+loaded, warm = _K.loaded, _K.warm
 
 
 def separation(c: np.ndarray, R: np.ndarray, t: np.ndarray, I: np.ndarray, K: np.ndarray, pa: np.ndarray,

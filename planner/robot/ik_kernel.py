@@ -36,7 +36,7 @@ DONE, UNREACHABLE, JUMP, SINGULAR, NEED_PY = 0, 1, 2, 3, 4
 
 _KERNEL = None
 _FK_MANY = None
-#: the module's functions compiled by ``_build``, callees first (numba resolves each callee
+#: the module's functions compiled by ``_load``, callees first (numba resolves each callee
 #: among this module's globals when it compiles the caller)
 _COMPILED = ("_fk", "_log6", "_jacobian", "_absdet", "_gram", "_yoshikawa", "_cholesky_solve", "_samples",
              "_fk_many")
@@ -303,27 +303,12 @@ def _fk_many(Q, parents, Rpl, tpl, axis, prism, iq, R0, t0, R, t):  # pragma: no
         _fk(Q[c], parents, Rpl, tpl, axis, prism, iq, 0, R0, t0, R[c], t[c], Rt, tt, M, R0, t0)
 
 
-def _build():
+def _load():
     """Compile (or load from the cache) the kernel (``planner.model.jit``); None without numba."""
-    global _KERNEL, _FK_MANY
-    if _KERNEL is None and jit.compile_globals(globals(), _COMPILED):
-        _FK_MANY = _fk_many
-        _KERNEL = _samples  # set last: ``loaded()`` (tests switch the compiled loop off by it)
-    return _KERNEL
-
-
-def loaded() -> bool:
-    """True once ``warm()`` has loaded the compiled loop (then ``ik_along_segment`` uses it)."""
-    return _KERNEL is not None
-
-
-def warm() -> bool:
-    """Load (or compile, once after an install) the compiled loop now; True if available. For
-    long-running processes that answer many queries."""
-    if _build() is None:
-        return False
-    _smoke()
-    return True
+    if not jit.compile_globals(globals(), _COMPILED):
+        return None
+    # the switch set last: ``loaded()`` (tests switch the compiled loop off by it)
+    return {"_FK_MANY": _fk_many, "_KERNEL": _samples}
 
 
 def _smoke() -> None:
@@ -336,6 +321,12 @@ def _smoke() -> None:
         np.zeros((2, 3)), np.array([[0.0, 0, 1], [0.0, 0, 1]]), np.zeros(2, np.bool_),
         np.zeros(2, np.int64), np.array([1], np.int64), 1, np.eye(3), np.zeros(3), np.full(1, -1.0),
         np.full(1, 1.0), np.full(1, 1.0), 1e-6, 1e-5, 1e-6, 1, 1e-3, np.inf)
+
+
+_K = jit.Kernel(globals(), _load, smoke=_smoke)
+#: ``loaded()``: True once ``warm()`` has loaded the compiled loop (then ``ik_along_segment``
+#: uses it); ``warm()``: for long-running processes that answer many queries
+_build, loaded, warm = _K.get, _K.loaded, _K.warm
 
 
 def fk_many(Q, parents, Rpl, tpl, axis, prism, iq, R0, t0):

@@ -174,28 +174,21 @@ def _bound(ids, ends, cross, px, py, pz, rows, pos_of, lo):  # pragma: no cover 
     return total + gains
 
 
-def _build():
-    global _KERNEL
-    if _KERNEL is None and jit.compile_globals(
-            globals(), ("_dist", "_to_box", "_py_max", "_length", "_bound"),
-            inline=("_py_max",)):
-        z = np.zeros(2)
-        ids = np.array([0, 1], dtype=np.int64)
-        _length(ids, z, z, z)
-        _bound(ids, np.zeros(2, dtype=np.int64), np.zeros(2, dtype=np.bool_), z, z, z,
-               np.zeros((1, 15)), np.zeros(2, dtype=np.int64), 0)
-        _KERNEL = _bound
-    return _KERNEL
+def _load():
+    """Load (numba's cache) or compile the kernels; None when numba cannot be imported."""
+    if not jit.compile_globals(globals(), ("_dist", "_to_box", "_py_max", "_length", "_bound"),
+                               inline=("_py_max",)):
+        return None
+    z = np.zeros(2)
+    ids = np.array([0, 1], dtype=np.int64)
+    _length(ids, z, z, z)
+    _bound(ids, np.zeros(2, dtype=np.int64), np.zeros(2, dtype=np.bool_), z, z, z,
+           np.zeros((1, 15)), np.zeros(2, dtype=np.int64), 0)
+    return {"_KERNEL": _bound}
 
 
-def loaded() -> bool:
-    """Is the kernel loaded in this process already?"""
-    return _KERNEL is not None
-
-
-def warm() -> bool:
-    """Load (or compile, once after an install) the kernels now; True if available."""
-    return _build() is not None
+_K = jit.Kernel(globals(), _load)
+_build, loaded, warm = _K.get, _K.loaded, _K.warm
 
 
 def box_rows(rotations: np.ndarray, origins: np.ndarray, dims: np.ndarray) -> np.ndarray:

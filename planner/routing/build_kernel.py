@@ -40,7 +40,7 @@ __all__ = ["MIN_BOXES_TO_LOAD", "Geometry", "crossing_points", "graph", "loaded"
            "warm", "worth_it"]
 
 _KERNEL = None
-#: LLVM's fused multiply-add, set by ``_build`` before the loops compile (``jit.fma_intrinsic``)
+#: LLVM's fused multiply-add, set by ``_load`` before the loops compile (``jit.fma_intrinsic``)
 _fma = None
 
 #: Boxes from which a fresh process loads numba for the build: its start-up (~0.5–1 s) is more
@@ -195,6 +195,17 @@ def _crossing_points(o, R, d, pa, pb, inset, x, ok):
     return True
 
 
+def _sort_run(a, lo, hi):
+    """Sort a[lo:hi] (a few int64) in place: an insertion sort."""
+    for p in range(lo + 1, hi):
+        w = a[p]
+        q = p - 1
+        while q >= lo and a[q] > w:
+            a[q + 1] = a[q]
+            q -= 1
+        a[q + 1] = w
+
+
 def _memberships(o, R, d, nums, pa, pb, P, anchor, own, n_own, inset, counts, flat):
     """Per node j (P (n, 3) mm): the sorted distinct workspace numbers of its own boxes
     (own[j, :n_own[j]], numbers) and of every box c intersecting its anchor box (positions
@@ -230,13 +241,7 @@ def _memberships(o, R, d, nums, pa, pb, P, anchor, own, n_own, inset, counts, fl
                 flat[used] = nums[g]
                 used += 1
         # Sort this node's numbers (a few) and drop repeats.
-        for p in range(start + 1, used):
-            w = flat[p]
-            q = p - 1
-            while q >= start and flat[q] > w:
-                flat[q + 1] = flat[q]
-                q -= 1
-            flat[q + 1] = w
+        _sort_run(flat, start, used)
         end = start
         for p in range(start, used):
             if p == start or flat[p] != flat[end - 1]:
@@ -266,13 +271,7 @@ def _reach_csr(src, dst, m, indptr, indices, data):
     indptr[0] = 0
     for i in range(m):
         a, b = start[i], start[i + 1]
-        for p in range(a + 1, b):  # insertion sort of the row's columns (a few)
-            w = col[p]
-            q = p - 1
-            while q >= a and col[q] > w:
-                col[q + 1] = col[q]
-                q -= 1
-            col[q + 1] = w
+        _sort_run(col, a, b)  # the row's columns (a few)
         for p in range(a, b):
             if p > a and col[p] == col[p - 1]:
                 data[nnz - 1] += 1
@@ -383,38 +382,26 @@ def _graph(o, R, d, nums, sorted_nums, ls, ld, ex, en, pa, pb, inset):
 
 
 
-def _build():
-    global _KERNEL
-    if _KERNEL is None and jit.compile_globals(
+def _load():
+    """Load (numba's cache) or compile the kernels; None when numba cannot be imported."""
+    if not jit.compile_globals(
             globals(), ("_local_row", "_world_row", "_shrunk", "_slab", "_inside", "_nudge_rows",
-                        "_clipped", "_crossing_points", "_memberships", "_reach_csr", "_index",
-                        "_graph"),
+                        "_clipped", "_crossing_points", "_sort_run", "_memberships", "_reach_csr",
+                        "_index", "_graph"),
             prepare=jit.fma_intrinsic):
-        # Tiny calls load the cached machine code (or compile it once after an install).
-        o, R, d = np.zeros((2, 3)), np.stack([np.eye(3)] * 2), np.ones((2, 3))
-        one, zero = np.ones(1, np.int64), np.zeros(1, np.int64)
-        crossing_points(o, R, d, zero, one, 0.01)
-        reach_csr(zero, one, 2)
-        graph(o, R, d, np.arange(2), zero, one, o[:1], o[:1], zero, one, 0.01)
-        _KERNEL = _graph
-    return _KERNEL
+        return None
+    # Tiny calls load the cached machine code (or compile it once after an install).
+    o, R, d = np.zeros((2, 3)), np.stack([np.eye(3)] * 2), np.ones((2, 3))
+    one, zero = np.ones(1, np.int64), np.zeros(1, np.int64)
+    crossing_points(o, R, d, zero, one, 0.01)
+    reach_csr(zero, one, 2)
+    graph(o, R, d, np.arange(2), zero, one, o[:1], o[:1], zero, one, 0.01)
+    return {"_KERNEL": _graph}
 
 
-def loaded() -> bool:
-    """Is the kernel loaded in this process (no import, no compile)?"""
-    return _KERNEL is not None
-
-
-def worth_it(m: int) -> bool:
-    """Build a set of m boxes with the kernels? When loaded, or when m pays for loading them."""
-    if _KERNEL is not None:
-        return True
-    return m >= MIN_BOXES_TO_LOAD and _build() is not None
-
-
-def warm() -> bool:
-    """Load (or compile, once after an install) the kernels now; True if available."""
-    return _build() is not None
+_K = jit.Kernel(globals(), _load, min_work=MIN_BOXES_TO_LOAD)
+#: ``worth_it(m)``: build a set of m boxes with the kernels?
+_build, loaded, warm, worth_it = _K.get, _K.loaded, _K.warm, _K.worth_it
 
 
 def _f64(a):

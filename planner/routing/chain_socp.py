@@ -65,12 +65,9 @@ _POLYLINE = None  # the compiled ``_polyline`` (crossing.shortest_polyline's one
 _PARTS: dict = {}  # the compiled pieces, for the tests of the Newton solve
 
 
-def _build():
+def _load():
     """Load (from numba's cache) or compile the kernel (``planner.model.jit``); None when numba
     cannot be imported (crossing.py then uses Clarabel)."""
-    global _KERNEL, _POLYLINE
-    if _KERNEL is not None:
-        return _KERNEL
     from planner.routing import chain_socp_kernel as kern
 
     # error_model="numpy": a division by zero gives inf / NaN (caught by the finiteness test, a
@@ -87,24 +84,13 @@ def _build():
                 np.zeros(4, np.int64), MAX_ITER, 1e-10)
     kern._polyline(P, np.array([False, True, False]), A1, b1, 0.0, np.empty((3, 3)), np.empty(4),
                    MAX_ITER, 1e-10)
-    _POLYLINE = kern._polyline
-    _KERNEL = kern._solve
-    return _KERNEL
+    return {"_POLYLINE": kern._polyline, "_KERNEL": kern._solve}
 
 
-def loaded() -> bool:
-    """Is the kernel loaded in this process already (no import, no compile)?"""
-    return _KERNEL is not None
-
-
-def warm() -> bool:
-    """Load (or compile, once after an install) the kernel now; True if available."""
-    return _build() is not None
-
-
-def kernel_available() -> bool:
-    """Whether the compiled solver can be used (numba importable); loads it on first call."""
-    return _build() is not None
+_K = jit.Kernel(globals(), _load)
+#: ``kernel_available()``: can the compiled solver be used (numba importable; loads it now)?
+_build, loaded, warm = _K.get, _K.loaded, _K.warm
+kernel_available = warm
 
 
 def solve_chain(P, free, HA, Hb, tol: float, max_iter: int = MAX_ITER, *, shift=None,

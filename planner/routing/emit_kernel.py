@@ -188,34 +188,25 @@ def _in_shrunk(X, ptr, pos, o, R, d, inset, keep):  # pragma: no cover - compile
             keep[t] = ok
 
 
-def _build():
+def _load():
     """Load (numba's cache) or compile the kernels; None when numba cannot be imported."""
-    global _KERNEL, _CONTAINS, _IN_SHRUNK
-    if _KERNEL is None and jit.compile_globals(globals(), ("_emit", "_contains", "_in_shrunk")):
-        # One tiny call loads the machine code now rather than in the first query.
-        _emit(np.zeros((2, 3)), np.zeros(6), np.zeros(6), np.zeros((1, 3)),
-              np.zeros((1, 3), dtype=np.int64), np.full((2, 2), -1, dtype=np.int8),
-              np.empty((2, 6)), np.empty((1, 5), dtype=np.int64), np.zeros(1, dtype=np.int64), 0,
-              np.zeros(1, dtype=np.bool_))
-        _contains(np.zeros((1, 3)), np.zeros((21, 1)), np.ones(1, dtype=np.bool_),
-                  np.empty((1, 1), dtype=np.int64))
-        _CONTAINS = _contains
-        one = np.zeros((1, 3))
-        _in_shrunk(one, np.array([0, 1]), np.zeros(1, dtype=np.int64), one, np.eye(3)[None],
-                   np.ones((1, 3)), 0.01, np.zeros(1, dtype=np.bool_))
-        _IN_SHRUNK = _in_shrunk
-        _KERNEL = _emit
-    return _KERNEL
+    if not jit.compile_globals(globals(), ("_emit", "_contains", "_in_shrunk")):
+        return None
+    # One tiny call loads the machine code now rather than in the first query.
+    _emit(np.zeros((2, 3)), np.zeros(6), np.zeros(6), np.zeros((1, 3)),
+          np.zeros((1, 3), dtype=np.int64), np.full((2, 2), -1, dtype=np.int8),
+          np.empty((2, 6)), np.empty((1, 5), dtype=np.int64), np.zeros(1, dtype=np.int64), 0,
+          np.zeros(1, dtype=np.bool_))
+    _contains(np.zeros((1, 3)), np.zeros((21, 1)), np.ones(1, dtype=np.bool_),
+              np.empty((1, 1), dtype=np.int64))
+    one = np.zeros((1, 3))
+    _in_shrunk(one, np.array([0, 1]), np.zeros(1, dtype=np.int64), one, np.eye(3)[None],
+               np.ones((1, 3)), 0.01, np.zeros(1, dtype=np.bool_))
+    return {"_CONTAINS": _contains, "_IN_SHRUNK": _in_shrunk, "_KERNEL": _emit}
 
 
-def loaded() -> bool:
-    """Is the kernel loaded in this process already?"""
-    return _KERNEL is not None
-
-
-def warm() -> bool:
-    """Load (or compile, once after an install) the kernel now; True if available."""
-    return _build() is not None
+_K = jit.Kernel(globals(), _load)
+_build, loaded, warm = _K.get, _K.loaded, _K.warm
 
 
 def containing(pts: np.ndarray, boxes: np.ndarray, active: np.ndarray):

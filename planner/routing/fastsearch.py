@@ -16,6 +16,7 @@ import math
 import numpy as np
 
 from graphs.astar import astar_members_h, dist_to_goal, repair_h
+from planner.model import jit
 
 __all__ = ["CUT_AFTER", "Columns", "MIN_EDGES_TO_LOAD", "as_lists", "columns", "compiled_for",
            "first_and_h", "moved_h", "search", "to_goal", "warm", "work_arrays"]
@@ -35,23 +36,19 @@ _REPAIR = None
 _FAILED = False
 
 
-def _build():
-    global _KERNEL, _TO_GOAL, _REPAIR, _FAILED
-    if _KERNEL is not None or _FAILED:
-        return _KERNEL
-    from planner.model.jit import compile_globals
-
+def _load():
     # The search and its packed entry point (``_search_packed``, which calls the compiled
     # ``_astar``): the shared loader, callees first.
-    if not compile_globals(globals(), ("_astar", "_search_packed")):
-        _FAILED = True  # a dependency; without it the interpreted search is used
-        return None
+    if not jit.compile_globals(globals(), ("_astar", "_search_packed")):
+        return None  # a dependency; without it the interpreted search is used (for good)
     import numba
 
-    _TO_GOAL = numba.njit(cache=True, nogil=True)(dist_to_goal)
-    _REPAIR = numba.njit(cache=True, nogil=True)(repair_h)
-    _KERNEL = kern = _astar
-    # Tiny searches load the cached machine code (or compile it, once after an install).
+    return {"_TO_GOAL": numba.njit(cache=True, nogil=True)(dist_to_goal),
+            "_REPAIR": numba.njit(cache=True, nogil=True)(repair_h), "_KERNEL": _astar}
+
+
+def _smoke():
+    """Tiny searches load the cached machine code (or compile it, once after an install)."""
     from graphs.arrays import point_arrays
 
     A = point_arrays(["a"], [(0.0, 0.0, 0.0)], [(1,)], ["point"])
@@ -61,11 +58,15 @@ def _build():
     h = to_goal(A, args[1], args[6], compiled=True)
     search(*args, hg=h, compiled=True)
     moved_h(A, args[1], None, None, args[6], h, [0], compiled=True)
-    return kern
+
+
+_K = jit.Kernel(globals(), _load, smoke=_smoke, min_work=MIN_EDGES_TO_LOAD, sticky=True)
+#: ``warm()``: for long-running processes (benchmarks, batch workers) that answer many queries
+_build, warm = _K.get, _K.warm
 
 
 #: The search the packed entry point calls: ``astar_members_h``, replaced by its compiled
-#: version on loading (``_build``).
+#: version on loading (``_load``).
 _astar = astar_members_h
 
 #: Order of the static int64 arrays of a graph in ``_packed`` (one argument for all).
@@ -141,15 +142,9 @@ def columns(xyz: np.ndarray) -> Columns:
     return out
 
 
-def warm() -> bool:
-    """Load (or compile, once after an install) the compiled search now; True if available.
-    For long-running processes (benchmarks, batch workers) that answer many queries."""
-    return _build() is not None
-
-
 def _runtime(A, compiled):
     if compiled is None:
-        return _KERNEL is not None or (A.n_memberships >= MIN_EDGES_TO_LOAD and _build() is not None)
+        return _K.worth_it(A.n_memberships)
     if compiled and _build() is None:
         raise RuntimeError("numba is not available")
     return compiled

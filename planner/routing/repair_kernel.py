@@ -25,9 +25,10 @@ from planner.model import jit
 __all__ = ["COMPILED", "dual_bound", "insertion_gains", "loaded", "nnls_rnorm",
            "pair_regions", "warm", "window_bounds", "windows"]
 
-#: what ``_build`` compiles, callees first
-COMPILED = ("_lsq", "_nnls", "_split_gain", "_bend_lengths", "_gains", "_frame_along",
-            "_bound_one", "_bounds", "_dual_value", "_dual_bound", "_windows", "_pair_regions")
+#: what ``_load`` compiles, callees first
+COMPILED = ("_lsq", "_nnls", "_active_faces", "_split_gain", "_bend_lengths", "_gains",
+            "_frame_along", "_bound_one", "_bounds", "_dual_value", "_dual_bound", "_windows",
+            "_pair_regions")
 
 #: Relative size below which a column of the least-squares subproblem counts as dependent on
 #: the columns before it (the dual test's columns of one normal differ by ~1e-3 relative).
@@ -35,7 +36,8 @@ _RANK_TOL = 1e-10
 #: The dual test's weight of the stationarity rows (``router._split_gain``'s W).
 _W = 1e3
 
-_LOADED = False
+#: True once the kernels are loaded (the switch of ``jit.Kernel``; many entry points, no one)
+_KERNEL = None
 _FAILED = False
 
 
@@ -179,6 +181,22 @@ def _nnls(A, b, maxiter):  # pragma: no cover - compiled
     return rnorm
 
 
+def _active_faces(HA, Hb, b0, b1, x, atol, rows, at):  # pragma: no cover - compiled
+    """The faces of box b0 then box b1 (positions in HA (m, 6, 3), Hb (m, 6)) active at x (3,)
+    mm (within atol): their normals written to rows[at:]; returns how many."""
+    k = 0
+    for half in range(2):
+        box = b0 if half == 0 else b1
+        for f in range(6):
+            s = 0.0
+            for c in range(3):
+                s += HA[box, f, c] * x[c]
+            if s - Hb[box, f] > -atol:
+                rows[at + k] = HA[box, f]
+                k += 1
+    return k
+
+
 def _split_gain(x, p_prev, p_next, HA, Hb, ia, ic, ib, atol):  # pragma: no cover - compiled
     """``router._split_gain`` for the insertion of box ic between boxes ia and ib (positions
     in the half-space tables HA (m, 6, 3), Hb (m, 6)): the dual test's residual (> 1: the
@@ -198,26 +216,8 @@ def _split_gain(x, p_prev, p_next, HA, Hb, ia, ic, ib, atol):  # pragma: no cove
         l2[c] /= n2
     # Active faces: of a ∩ c (N, the rows of a then c) and of c ∩ b (M, c then b).
     rows = np.empty((24, 3))
-    nN = 0
-    for half in range(2):
-        box = ia if half == 0 else ic
-        for f in range(6):
-            s = 0.0
-            for c in range(3):
-                s += HA[box, f, c] * x[c]
-            if s - Hb[box, f] > -atol:
-                rows[nN] = HA[box, f]
-                nN += 1
-    nM = 0
-    for half in range(2):
-        box = ic if half == 0 else ib
-        for f in range(6):
-            s = 0.0
-            for c in range(3):
-                s += HA[box, f, c] * x[c]
-            if s - Hb[box, f] > -atol:
-                rows[nN + nM] = HA[box, f]
-                nM += 1
+    nN = _active_faces(HA, Hb, ia, ic, x, atol, rows, 0)
+    nM = _active_faces(HA, Hb, ic, ib, x, atol, rows, nN)
     rhs = np.empty(6)
     for c in range(3):
         rhs[c] = -_W * (l1[c] + l2[c])
@@ -631,14 +631,10 @@ def _pair_regions(HA, Hb, idx):  # pragma: no cover - compiled
     return A, b
 
 
-def _build() -> bool:
-    """Compile (or load from numba's cache) the kernels once; False without numba."""
-    global _LOADED, _FAILED
-    if _LOADED or _FAILED:
-        return _LOADED
+def _load():
+    """Compile (or load from numba's cache) the kernels once; None without numba."""
     if not jit.compile_globals(globals(), COMPILED, error_model="numpy"):
-        _FAILED = True
-        return False
+        return None
     # Tiny calls load the cached machine code (or compile it, once after an install).
     HA = np.ascontiguousarray(np.concatenate([np.eye(3), -np.eye(3)])[None].repeat(3, 0))
     Hb = np.ones((3, 6))
@@ -659,18 +655,12 @@ def _build() -> bool:
              z[:0], z[:0], z[:0], np.full(3, -1, dtype=np.int64), P, np.zeros((3, 3)), rot,
              dims, HA, Hb, 1e-6, 1e-5, m, m.copy(), np.empty((4, 2), dtype=np.int64),
              np.empty((4, 3), dtype=np.int64), np.empty(4), np.empty(4))
-    _LOADED = True
-    return True
+    return {"_KERNEL": True}
 
 
-def loaded() -> bool:
-    """Are the kernels loaded in this process already (no import, no compile)?"""
-    return _LOADED
-
-
-def warm() -> bool:
-    """Load (or compile, once after an install) the kernels now; True if available."""
-    return _build()
+#: ``_build()``: True once loaded (loading now), None without numba (or once that is known)
+_K = jit.Kernel(globals(), _load, sticky=True)
+_build, loaded, warm = _K.get, _K.loaded, _K.warm
 
 
 def nnls_rnorm(A, b) -> float | None:

@@ -227,18 +227,18 @@ def _verdicts(p0, p1, box, active, links, out):  # pragma: no cover - compiled
     return True
 
 
-def _build():
+def _load():
     """Compile (or load from the cache) the kernel (``planner.model.jit``); None when numba
     cannot be imported."""
-    global _KERNEL
-    if _KERNEL is None and jit.compile_globals(globals(), ("_verdicts",)):
-        # One tiny call loads the cached machine code (or compiles it, once after an install),
-        # so the cost lands here and not in the first real query.
-        one = np.zeros((1, 3))
-        _verdicts(one, one, pack_boxes(one, np.eye(3)[None], np.ones((1, 3)), np.zeros(1)),
-                  np.ones(1, dtype=np.bool_), np.zeros((0, LINK_COLS)), np.zeros((2, 1), dtype=np.int64))
-        _KERNEL = _verdicts
-    return _KERNEL
+    if not jit.compile_globals(globals(), ("_verdicts",)):
+        return None
+    # One tiny call loads the cached machine code (or compiles it, once after an install),
+    # so the cost lands here and not in the first real query.
+    one = np.zeros((1, 3))
+    _verdicts(one, one, pack_boxes(one, np.eye(3)[None], np.ones((1, 3)), np.zeros(1)),
+              np.ones(1, dtype=np.bool_), np.zeros((0, LINK_COLS)),
+              np.zeros((2, 1), dtype=np.int64))
+    return {"_KERNEL": _verdicts}
 
 
 #: Segment x box pairs from which a call loads the kernel even in a fresh process. Loading numba
@@ -248,31 +248,11 @@ def _build():
 #: uses the kernel. Either way the verdicts are the same (tests/rules/test_legality.py).
 MIN_WORK_TO_LOAD = 200_000
 
-
-def loaded() -> bool:
-    """Is the kernel loaded in this process already (no import, no compile)?"""
-    return _KERNEL is not None
-
-
-def worth_it(work: int) -> bool:
-    """Use the kernel for ``work`` segment x box pairs? True when it is loaded already, or when
-    the work pays for loading it (and numba is importable)."""
-    if _KERNEL is not None:
-        return True
-    if work < MIN_WORK_TO_LOAD:
-        return False
-    return _build() is not None
-
-
-def warm() -> bool:
-    """Load (or compile, the first time after an install) the kernel now; for long-running
-    processes (batch workers, benchmarks) that will make many small calls. True if loaded."""
-    return _build() is not None
-
-
-def kernel_available() -> bool:
-    """Whether the compiled kernel can be used (numba importable); compiles it on first call."""
-    return _build() is not None
+_K = jit.Kernel(globals(), _load, min_work=MIN_WORK_TO_LOAD)
+#: ``worth_it(work)``: use the kernel for ``work`` segment x box pairs? ``kernel_available()``:
+#: can it be used (numba importable; loads it now)?
+_build, loaded, warm, worth_it = _K.get, _K.loaded, _K.warm, _K.worth_it
+kernel_available = warm
 
 
 _NO_LINKS = np.zeros((0, LINK_COLS))

@@ -49,3 +49,60 @@ def test_kernels_fall_back_without_numba(monkeypatch, kernel):
     monkeypatch.setattr(jit, "_NUMBA", False)
     monkeypatch.setattr(mod, "_KERNEL", None)
     assert mod._build() is None
+
+
+def _handle(results, **kw):
+    """A Kernel over a fresh globals dict whose load returns ``results`` in turn (no numba)."""
+    g = {"_KERNEL": None, "_FAILED": False}
+    calls = []
+
+    def load():
+        calls.append("load")
+        return results[calls.count("load") - 1]
+
+    def smoke():
+        calls.append(("smoke", g["_KERNEL"], g.get("_OTHER")))
+
+    return g, calls, jit.Kernel(g, load, smoke=smoke, **kw)
+
+
+def test_kernel_handle_loads_once_and_sets_the_switch_last():
+    entry = object()
+    g, calls, k = _handle([{"_KERNEL": entry, "_OTHER": 7}], min_work=10)
+    assert not k.loaded()
+    assert not k.worth_it(9) and calls == []  # too little work: no load
+    assert k.worth_it(10) and k.loaded() and g["_KERNEL"] is entry and g["_OTHER"] == 7
+    assert calls == ["load", ("smoke", entry, 7)]  # smoke after the globals are set
+    assert k.get() is entry and k.warm() and k.worth_it(0)
+    assert calls == ["load", ("smoke", entry, 7)]  # loaded once
+
+
+def test_kernel_handle_without_numba_and_the_tests_switch():
+    entry = object()
+    g, calls, k = _handle([None, {"_KERNEL": entry}])
+    assert k.get() is None and not k.loaded() and calls == ["load"] and not g["_FAILED"]
+    assert k.warm() and g["_KERNEL"] is entry  # not sticky: tried again next time
+    g2, calls2, k2 = _handle([None, {"_KERNEL": entry}], sticky=True)
+    assert k2.get() is None and g2["_FAILED"] and k2.get() is None and calls2 == ["load"]
+    # a test switching the kernel off (``_KERNEL = None``): the next get loads it again
+    g3, calls3, k3 = _handle([{"_KERNEL": entry}, {"_KERNEL": entry}])
+    assert k3.warm()
+    g3["_KERNEL"] = None
+    assert not k3.loaded() and k3.get() is entry and calls3.count("load") == 2
+
+
+@pytest.mark.parametrize("kernel", ["planner.model.pairs_kernel", "planner.routing.bound_kernel",
+                                    "planner.routing.build_kernel", "planner.routing.chain_socp",
+                                    "planner.routing.emit_kernel", "planner.routing.fastsearch",
+                                    "planner.routing.repair_kernel"])
+def test_routing_kernels_load_and_fall_back(monkeypatch, kernel):
+    """Every kernel module's handle: loaded by ``warm()`` (numba is a dependency), and without
+    numba a switched-off module stays on its reference path."""
+    import importlib
+
+    mod = importlib.import_module(kernel)
+    assert mod.warm() and mod._K.loaded() and mod._build() is not None
+    monkeypatch.setattr(jit, "_NUMBA", False)
+    monkeypatch.setattr(mod, "_KERNEL", None)
+    monkeypatch.setattr(mod, "_FAILED", False, raising=False)
+    assert mod._build() is None and not mod._K.loaded() and not mod.warm()

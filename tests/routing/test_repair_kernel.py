@@ -239,7 +239,7 @@ def test_pair_regions_are_numpys(monkeypatch, oriented):
     cases = [rng.integers(0, m, size=(q, 2)) for q in (0, 1, 5, 40)]
     cases += [np.repeat(rng.integers(0, m, size=(7, 1)), 2, axis=1)]  # a box with itself
     got = [routing._pair_regions(rg, idx) for idx in cases]
-    monkeypatch.setattr(rk, "_LOADED", False)
+    monkeypatch.setattr(rk, "_KERNEL", None)
     monkeypatch.setattr(rk, "_FAILED", True)
     for idx, (A, b) in zip(cases, got):
         rA, rb = routing._pair_regions(rg, idx)
@@ -253,7 +253,7 @@ def test_routes_are_the_same_without_the_kernels(monkeypatch):
     """The whole query with the kernels and with the numpy / scipy reference: the same moves."""
     problems = _recorded_problems()
     with_kernels = _routes(problems)
-    monkeypatch.setattr(rk, "_LOADED", False)
+    monkeypatch.setattr(rk, "_KERNEL", None)
     monkeypatch.setattr(rk, "_FAILED", True)
     assert rk.insertion_gains(np.zeros((3, 3)), *([np.zeros(0, np.int64)] * 5), None, None,
                               kink=1e-6, merge=1e-4) is None
