@@ -178,6 +178,18 @@ def astar_members_h(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arri
             parent[v] = u
             heapq.heappush(heap, (nd + h, v))
 
+    def relax_goal(u, du, ux, uy, uz):
+        # the edge u -> goal: relax's arithmetic with h = 0 (the goal's key is its length)
+        nd = du + math.sqrt((gx - ux) ** 2 + (gy - uy) ** 2 + (gz - uz) ** 2)
+        if nd < dist[goal]:
+            if dist[goal] == math.inf:
+                t = touched[0] + 1
+                touched[t] = goal
+                touched[0] = t
+            dist[goal] = nd
+            parent[goal] = u
+            heapq.heappush(heap, (nd, goal))
+
     def cut_off(budget):
         # Whether the goal is provably cut off from the start: a search backwards from the
         # goal over (a superset of) this search's edges into each node — every membership
@@ -269,15 +281,7 @@ def astar_members_h(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arri
                 if not (blocked_n[v] or closed[v]):
                     relax(u, v, du, ux, uy, uz)
             if direct and not blocked_n[goal]:
-                nd = du + math.sqrt((gx - ux) ** 2 + (gy - uy) ** 2 + (gz - uz) ** 2)
-                if nd < dist[goal]:
-                    if dist[goal] == math.inf:
-                        t = touched[0] + 1
-                        touched[t] = goal
-                        touched[0] = t
-                    dist[goal] = nd
-                    parent[goal] = u
-                    heapq.heappush(heap, (nd, goal))
+                relax_goal(u, du, ux, uy, uz)
             continue
         if leave[u]:
             # The workspaces u shares with its parent p (a graph node that leaves, its
@@ -315,15 +319,7 @@ def astar_members_h(nw_ptr, nw_slot, nw_ok, ws_ptr, ws_nodes, wn_ok, leave, arri
             if not (any_hidden and hidden(u, v)):
                 relax(u, v, du, ux, uy, uz)
         if g_in[u] and not blocked_n[goal]:
-            nd = du + math.sqrt((gx - ux) ** 2 + (gy - uy) ** 2 + (gz - uz) ** 2)
-            if nd < dist[goal]:
-                if dist[goal] == math.inf:
-                    t = touched[0] + 1
-                    touched[t] = goal
-                    touched[0] = t
-                dist[goal] = nd
-                parent[goal] = u
-                heapq.heappush(heap, (nd, goal))
+            relax_goal(u, du, ux, uy, uz)
     return 0
 
 

@@ -10,9 +10,11 @@ import numpy as np
 
 from planner.routing.chain_socp import REFINE, REFINE_BELOW, STEP
 
-#: what ``chain_socp._build`` compiles, callees first (numba resolves each callee among this
+#: what ``chain_socp._load`` compiles, callees first (numba resolves each callee among this
 #: module's globals when it compiles the caller)
-COMPILED = ("_gt", "_g", "_chol3", "_cholsolve3", "_factor", "_winv", "_kkt", "_kkt_ref", "_soc_step", "_max_step", "_shift_in", "_nt_scaling", "_run", "_solve", "_npsum", "_polyline")
+COMPILED = ("_gt", "_g", "_chol3", "_cholsolve3", "_factor", "_winv", "_kkt", "_kkt_ref",
+            "_soc_step", "_max_step", "_shift_in", "_nt_scaling", "_lin_cone", "_run", "_solve",
+            "_npsum", "_polyline")
 
 
 def _gt(A, yl, yc, off, out_x, out_t):  # pragma: no cover - compiled
@@ -378,6 +380,13 @@ def _nt_scaling(sl, sc, zl, zc, iwl, lam_l, ilam_l, wbar, eta, lam_c, ljl):
                                  + (gam + s0 / sn) * zc[k, c] / zn) / den
     return True
 
+
+def _lin_cone(m, h, nt):  # pragma: no cover - compiled
+    """Uninitialised scratch for one vector of the cone program: its linear part (m, h) (a row
+    of h faces per corner) and its cone part (nt, 4) (one second-order cone per segment)."""
+    return np.empty((m, h)), np.empty((nt, 4))
+
+
 def _run(A, b, pl, pr, has_l, has_r, X, max_iter, tol):  # pragma: no cover - compiled
     """One run of m free corners (A (m, h, 3), b (m, h)) between the fixed corners pl, pr
     (when has_l / has_r). Writes X (m, 3); returns (status, iterations)."""
@@ -400,28 +409,19 @@ def _run(A, b, pl, pr, has_l, has_r, X, max_iter, tol):  # pragma: no cover - co
             hn = max(hn, abs(hc[k, p]))
     x = np.zeros((m, 3))
     t = np.zeros(nt)
-    sl = np.empty((m, h))
-    sc = np.empty((nt, 4))
-    zl = np.empty((m, h))
-    zc = np.empty((nt, 4))
+    sl, sc = _lin_cone(m, h, nt)
+    zl, zc = _lin_cone(m, h, nt)
     dx = np.empty((m, 3))
     dt = np.empty(nt)
-    dsl = np.empty((m, h))
-    dsc = np.empty((nt, 4))
-    dzl = np.empty((m, h))
-    dzc = np.empty((nt, 4))
+    dsl, dsc = _lin_cone(m, h, nt)
+    dzl, dzc = _lin_cone(m, h, nt)
     rxx = np.empty((m, 3))
     rxt = np.empty(nt)
-    rzl = np.empty((m, h))
-    rzc = np.empty((nt, 4))
-    qzl = np.empty((m, h))
-    qzc = np.empty((nt, 4))
-    bzl = np.empty((m, h))
-    bzc = np.empty((nt, 4))
-    ul = np.empty((m, h))
-    uc = np.empty((nt, 4))
-    wl = np.empty((m, h))
-    wc = np.empty((nt, 4))
+    rzl, rzc = _lin_cone(m, h, nt)
+    qzl, qzc = _lin_cone(m, h, nt)
+    bzl, bzc = _lin_cone(m, h, nt)
+    ul, uc = _lin_cone(m, h, nt)
+    wl, wc = _lin_cone(m, h, nt)
     rt = np.empty(nt)
     Hl = np.ones((m, h))
     iwl = np.ones((m, h))
