@@ -1,4 +1,4 @@
-"""The one lazy numba loader behind the compiled kernels (legality, IK, collision).
+"""The one lazy numba loader behind the compiled kernels (legality, routing, IK, collision).
 
 Every compiled kernel of the product follows one pattern, written here once:
 

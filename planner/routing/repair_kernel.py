@@ -36,7 +36,7 @@ _RANK_TOL = 1e-10
 #: The dual test's weight of the stationarity rows (``router._split_gain``'s W).
 _W = 1e3
 
-#: True once the kernels are loaded (the switch of ``jit.Kernel``; many entry points, no one)
+#: True once the kernels are loaded (``jit.Kernel``'s switch: many entry points, so no one)
 _KERNEL = None
 _FAILED = False
 
