@@ -66,6 +66,7 @@ import bisect
 import math
 import threading
 from contextlib import contextmanager
+from itertools import accumulate
 from dataclasses import dataclass, field
 from typing import Callable, Literal, Sequence
 
@@ -830,11 +831,25 @@ def _regions(rg: RouteGraph, segs: list, free: np.ndarray) -> tuple[np.ndarray, 
     """The free corners' regions, stacked for ``shortest_polyline`` (``_pair_regions``: (nf,
     12, 3), (nf, 12), or 6 rows when every pair shares its axes). A free corner between
     segments labelled a and b lies in a ∩ b (both shrunk; a twice when a = b)."""
-    pos = rg.wset.position_of
-    # (one pass over plain bools: flatnonzero and its list cost as much as the rest)
-    idx = np.array([(pos(segs[k - 1][1][-1]), pos(segs[k][1][0]))
-                    for k, f in enumerate(free.tolist()) if f], dtype=np.int64).reshape(-1, 2)
+    fl = free.tolist()
+    if fl and fl[0]:  # (never from the router: corner 0 is the start or a window's end)
+        pos = rg.wset.position_of
+        idx = np.array([(pos(segs[k - 1][1][-1]), pos(segs[k][1][0]))
+                        for k, f in enumerate(fl) if f], dtype=np.int64).reshape(-1, 2)
+        return _pair_regions(rg, idx)
+    # (one pass over plain bools and consecutive segments, one flat list of positions: a
+    # corner k >= 1 lies between segments k - 1 and k; the last corner is never free)
+    pos = _position_index(rg)
+    idx = np.array([pos[w] for s0, s1, f in zip(segs, segs[1:], fl[1:]) if f
+                    for w in (s0[1][-1], s1[1][0])], dtype=np.int64).reshape(-1, 2)
     return _pair_regions(rg, idx)
+
+
+def _position_index(rg: RouteGraph) -> dict:
+    """{workspace number: its position in the set} (``wset.position_of`` as a plain dict,
+    looked up without a method call in the repair's loops), once per graph."""
+    return rg._once("position_index",
+                    lambda: {w: i for i, w in enumerate(rg.wset.numbers)})
 
 
 def _pair_regions(rg: RouteGraph, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -906,31 +921,41 @@ def _insertions(rg: RouteGraph, G, path, segs, P, free, vetoed) -> list:
     every corner and candidate are one compiled call (``repair_kernel.insertion_gains``); the
     names (``_via``) are looked up only for the candidates that pass. Without numba,
     ``_insertions_numpy``."""
-    kl = [k for k, f in enumerate(free.tolist())
-          if f and segs[k - 1][0] == "inside" and segs[k][0] == "inside"]
+    fr = free.tolist()
+    # (one pass over consecutive segments: corner k >= 1 lies between segments k - 1 and k;
+    # corner 0 is the start or a window's end, the last corner is never free)
+    kl = [k for k, s0, s1, f in zip(range(1, len(fr)), segs, segs[1:], fr[1:])
+          if f and s0[0] == "inside" and s1[0] == "inside"]
+    if fr and fr[0] and segs[-1][0] == "inside" and segs[0][0] == "inside":
+        kl.insert(0, 0)
     if not kl or not repair_kernel.warm():
         return _insertions_numpy(rg, G, path, segs, P, free, vetoed) if kl else []
     HA, Hb = _box_tables(rg)
-    nums, pos = rg.wset.numbers, rg.wset.position_of
+    nums, pos = rg.wset.numbers, _position_index(rg)
     ab = [(segs[k - 1][1][0], segs[k][1][0]) for k in kl]
     # A box holding x (in a ∩ b) meets a and b: only their common neighbours are tested.
     memo = rg._once("common_neighbours", dict)  # (``_common_neighbours``' memo, read once)
-    flat_l, ptr_l = [], [0]  # (one Python pass: a few array calls fewer, ~10 us a call)
+    flat_l, ptr_l, ia_l, ib_l = [], [0], [], []  # (one Python pass: fewer array calls)
     for p in ab:
         near = memo.get(p)
         flat_l.extend(near if near is not None else _common_neighbours(rg, *p))
         ptr_l.append(len(flat_l))
-    flat = np.array(flat_l, dtype=np.int64)
-    ptr = np.array(ptr_l, dtype=np.int64)
-    ia = np.array([pos(a) for a, _ in ab], dtype=np.int64)
-    ib = np.array([pos(b) for _, b in ab], dtype=np.int64)
-    gains = repair_kernel.insertion_gains(P, np.array(kl, dtype=np.int64), ia, ib, ptr, flat,
+        ia_l.append(pos[p[0]])
+        ib_l.append(pos[p[1]])
+    if not flat_l:
+        return []  # (no candidate box: the compiled test would return no gain)
+    # (one array, its contiguous slices the kernel's int64 arguments: one conversion)
+    nf, nk = len(flat_l), len(kl)
+    buf = np.array(flat_l + ptr_l + ia_l + ib_l + kl, dtype=np.int64)
+    flat, ptr = buf[:nf], buf[nf:nf + nk + 1]
+    ia, ib = buf[nf + nk + 1:nf + 2 * nk + 1], buf[nf + 2 * nk + 1:nf + 3 * nk + 1]
+    gains = repair_kernel.insertion_gains(P, buf[nf + 3 * nk + 1:], ia, ib, ptr, flat,
                                           HA, Hb, kink=_KINK_MM, merge=_MERGE_MM)
     hits = np.flatnonzero(~(gains <= 1.0 + _GAIN_TOL)).tolist()  # (NaN: scipy's below)
     if not hits:
         return []
     out, used, best, j, j_best = [], set(path), None, 0, -1
-    gl, fl, pl = gains.tolist(), flat.tolist(), ptr.tolist()
+    gl, fl, pl = gains.tolist(), flat_l, ptr_l
 
     def close(j, best):
         if best is not None:
@@ -1285,45 +1310,48 @@ def _window_candidates_compiled(rg: RouteGraph, chain, vetoed):
         return None
     path, segs, _, P, free = chain
     w, A = rg.wset, rg.A
-    pos, nums, index, names = w.position_of, w.numbers, A.index, A.names
+    pos, nums, index, names = _position_index(rg), w.numbers, A.index, A.names
     n = len(P)
-    labl = [pos(s[1][0]) if s[0] == "inside" else -1 for s in segs]
-    pid = np.array([index.get(nm, -1) for nm in path], dtype=np.int64)
+    labl = [pos[s[1][0]] if s[0] == "inside" else -1 for s in segs]
     count, dropl, blocks = [0] * (n + 1), [-1] * n, []
     # Per graph, keyed by box positions (the labels' form here): the detour blocks
     # (``_detour_arrays``) and the node id of a ∩ c for a drop (-1: none). Deterministic
     # values, so two threads filling one entry agree.
     pairs = rg._once("window_detours", dict)
     drops = rg._once("window_drops", dict)
-    fl = free.tolist()
-    for k in range(1, n - 1):
-        if not fl[k]:
-            continue
-        ia, ib = labl[k - 1], labl[k]
-        if ia < 0 or ib < 0 or ia == ib:
+    # (corner k between segments k - 1 and k, ic the label after: -1 past the last corner
+    # but one, as the kernel reads it)
+    for k, f, ia, ib, ic in zip(range(1, n - 1), free.tolist()[1:n - 1], labl, labl[1:],
+                                labl[2:] + [-1]):
+        if not f or ia < 0 or ib < 0 or ia == ib:
             continue
         blk = pairs.get((ia, ib))
         if blk is None:
             blk = pairs[(ia, ib)] = _detour_arrays(rg, nums[ia], nums[ib])
-        if blk.shape[1]:
+        nd = blk.shape[1]
+        if nd:
             blocks.append(blk)
-            count[k + 1] = blk.shape[1]
-        ic = labl[k + 1] if k + 1 < n - 1 else -1
+            count[k + 1] = nd
         if ic >= 0:
             d = drops.get((ia, ic))
             if d is None:
                 a, c = nums[ia], nums[ic]
                 d = drops[(ia, ic)] = index.get(f"x:{min(a, c)}&{max(a, c)}", -1)
             dropl[k] = d
-    lab = np.array(labl, dtype=np.int64)
-    dptr = np.array(count, dtype=np.int64).cumsum()
-    drop = np.array(dropl, dtype=np.int64)
+    # (the int64 inputs as contiguous slices of one array: one conversion; labl has n - 1)
+    buf = np.array(labl + [index.get(nm, -1) for nm in path] + list(accumulate(count))
+                   + dropl, dtype=np.int64)
+    lab, pid = buf[:n - 1], buf[n - 1:2 * n - 1]
+    dptr, drop = buf[2 * n - 1:3 * n], buf[3 * n:]
     D = np.concatenate(blocks, axis=1) if blocks else np.zeros((3, 0), dtype=np.int64)
     dc, dac, dcb = D  # (rows of a C-ordered array: contiguous, the kernel's one signature)
     m = D.shape[1] + n
-    i0, i1 = np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)
-    ids, labs = np.empty((m, 2), dtype=np.int64), np.empty((m, 3), dtype=np.int64)
-    here, bound = np.empty(m), np.empty(m)
+    # (the outputs as contiguous slices of one int and one float array)
+    ob = np.empty(7 * m, dtype=np.int64)
+    i0, i1 = ob[:m], ob[m:2 * m]
+    ids, labs = ob[2 * m:4 * m].reshape(m, 2), ob[4 * m:].reshape(m, 3)
+    fb = np.empty(2 * m)
+    here, bound = fb[:m], fb[m:]
     HA, Hb = _box_tables(rg)
     q = repair_kernel.windows(P, free, lab, pid, dptr, dc, dac, dcb, drop, A.pos, w, HA, Hb,
                               _KINK_MM, _WINDOW_TOL, i0, i1, ids, labs, here, bound)
@@ -1532,15 +1560,23 @@ def _repair(rg: RouteGraph, G, chain, length: float, vetoed):
             chain, length = moved
             changed, tried_windows = True, False
             continue
-        for k, c, n_ac, n_cb in sorted(ins, reverse=True, key=lambda t: t[0]):
-            u, v = segs[k - 1][2], segs[k][3]
-            a, b = segs[k - 1][1][0], segs[k][1][0]
-            path = path[:k] + [n_ac, n_cb] + path[k + 1:]
-            segs = segs[:k - 1] + [("inside", (a,), u, n_ac), ("inside", (c,), n_ac, n_cb),
-                                   ("inside", (b,), n_cb, v)] + segs[k + 1:]
-            orig = orig[:k - 1] + [orig[k - 1], orig[k - 1] + orig[k], orig[k]] + orig[k + 1:]
-            P = np.vstack([P[:k], P[k][None], P[k:]])
-            free = np.concatenate((free[:k], [True], free[k:]))
+        if ins:
+            for k, c, n_ac, n_cb in sorted(ins, reverse=True, key=lambda t: t[0]):
+                u, v = segs[k - 1][2], segs[k][3]
+                a, b = segs[k - 1][1][0], segs[k][1][0]
+                path = path[:k] + [n_ac, n_cb] + path[k + 1:]
+                segs = segs[:k - 1] + [("inside", (a,), u, n_ac), ("inside", (c,), n_ac, n_cb),
+                                       ("inside", (b,), n_cb, v)] + segs[k + 1:]
+                orig = orig[:k - 1] + [orig[k - 1], orig[k - 1] + orig[k], orig[k]] + \
+                    orig[k + 1:]
+            # Each insertion at corner k (free) puts a copy of corner k before it; done from
+            # the last k down, the earlier corners keep their indices: one repeat of the
+            # rows does them all (the same rows, one array call instead of two per box).
+            reps = np.ones(len(P), dtype=np.int64)
+            for k, *_ in ins:
+                reps[k] += 1
+            P = np.repeat(P, reps, axis=0)
+            free = np.repeat(free, reps)
         if not free.any():
             res_len = float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum())
             if res_len > length + 1e-7:
