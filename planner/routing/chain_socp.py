@@ -152,4 +152,5 @@ def solve_polyline(P0, free, HA, Hb, tol: float, tighten: float, max_iter: int =
     fl = np.empty(4)
     status = int(kern(P0, c(free, dtype=np.bool_), c(HA, dtype=np.float64), c(Hb, dtype=np.float64),
                       float(tighten), out, fl, int(max_iter), float(tol)))
-    return out, status, float(fl[0]), float(fl[1]), float(fl[2]), int(fl[3])
+    f0, f1, f2, f3 = fl.tolist()  # (one conversion: the same floats as four float(fl[i]))
+    return out, status, f0, f1, f2, int(f3)

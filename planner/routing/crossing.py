@@ -355,4 +355,16 @@ def _judged(P0, out, length: float, start_len: float, nf: int, start_feasible: b
             return PolylineResult(P0.copy(), start_len, True, f"{status} (starting corners optimal)")
         return PolylineResult(P0.copy(), start_len, False,
                               f"fallback: solver result not shorter ({status})")
-    return PolylineResult(out, length, True, status)
+    return _result(out, length, True, status)
+
+
+_new = object.__new__
+
+
+def _result(points: np.ndarray, length: float, refined: bool, status: str) -> PolylineResult:
+    """``PolylineResult(points, length, refined, status)`` without the frozen dataclass's
+    ``__init__`` (one ``object.__setattr__`` per field, as ``route.make_move`` explains): the
+    same instance, made on every solve's usual path."""
+    r = _new(PolylineResult)
+    r.__dict__.update(points=points, length=length, refined=refined, status=status)
+    return r

@@ -66,7 +66,6 @@ import bisect
 import math
 import threading
 from contextlib import contextmanager
-from itertools import accumulate
 from dataclasses import dataclass, field
 from typing import Callable, Literal, Sequence
 
@@ -921,41 +920,31 @@ def _insertions(rg: RouteGraph, G, path, segs, P, free, vetoed) -> list:
     every corner and candidate are one compiled call (``repair_kernel.insertion_gains``); the
     names (``_via``) are looked up only for the candidates that pass. Without numba,
     ``_insertions_numpy``."""
-    fr = free.tolist()
-    # (one pass over consecutive segments: corner k >= 1 lies between segments k - 1 and k;
-    # corner 0 is the start or a window's end, the last corner is never free)
-    kl = [k for k, s0, s1, f in zip(range(1, len(fr)), segs, segs[1:], fr[1:])
-          if f and s0[0] == "inside" and s1[0] == "inside"]
-    if fr and fr[0] and segs[-1][0] == "inside" and segs[0][0] == "inside":
-        kl.insert(0, 0)
+    kl = [k for k, f in enumerate(free.tolist())
+          if f and segs[k - 1][0] == "inside" and segs[k][0] == "inside"]
     if not kl or not repair_kernel.warm():
         return _insertions_numpy(rg, G, path, segs, P, free, vetoed) if kl else []
     HA, Hb = _box_tables(rg)
-    nums, pos = rg.wset.numbers, _position_index(rg)
+    nums, pos = rg.wset.numbers, rg.wset.position_of
     ab = [(segs[k - 1][1][0], segs[k][1][0]) for k in kl]
     # A box holding x (in a ∩ b) meets a and b: only their common neighbours are tested.
     memo = rg._once("common_neighbours", dict)  # (``_common_neighbours``' memo, read once)
-    flat_l, ptr_l, ia_l, ib_l = [], [0], [], []  # (one Python pass: fewer array calls)
+    flat_l, ptr_l = [], [0]  # (one Python pass: a few array calls fewer, ~10 us a call)
     for p in ab:
         near = memo.get(p)
         flat_l.extend(near if near is not None else _common_neighbours(rg, *p))
         ptr_l.append(len(flat_l))
-        ia_l.append(pos[p[0]])
-        ib_l.append(pos[p[1]])
-    if not flat_l:
-        return []  # (no candidate box: the compiled test would return no gain)
-    # (one array, its contiguous slices the kernel's int64 arguments: one conversion)
-    nf, nk = len(flat_l), len(kl)
-    buf = np.array(flat_l + ptr_l + ia_l + ib_l + kl, dtype=np.int64)
-    flat, ptr = buf[:nf], buf[nf:nf + nk + 1]
-    ia, ib = buf[nf + nk + 1:nf + 2 * nk + 1], buf[nf + 2 * nk + 1:nf + 3 * nk + 1]
-    gains = repair_kernel.insertion_gains(P, buf[nf + 3 * nk + 1:], ia, ib, ptr, flat,
+    flat = np.array(flat_l, dtype=np.int64)
+    ptr = np.array(ptr_l, dtype=np.int64)
+    ia = np.array([pos(a) for a, _ in ab], dtype=np.int64)
+    ib = np.array([pos(b) for _, b in ab], dtype=np.int64)
+    gains = repair_kernel.insertion_gains(P, np.array(kl, dtype=np.int64), ia, ib, ptr, flat,
                                           HA, Hb, kink=_KINK_MM, merge=_MERGE_MM)
     hits = np.flatnonzero(~(gains <= 1.0 + _GAIN_TOL)).tolist()  # (NaN: scipy's below)
     if not hits:
         return []
     out, used, best, j, j_best = [], set(path), None, 0, -1
-    gl, fl, pl = gains.tolist(), flat_l, ptr_l
+    gl, fl, pl = gains.tolist(), flat.tolist(), ptr.tolist()
 
     def close(j, best):
         if best is not None:
@@ -1310,48 +1299,45 @@ def _window_candidates_compiled(rg: RouteGraph, chain, vetoed):
         return None
     path, segs, _, P, free = chain
     w, A = rg.wset, rg.A
-    pos, nums, index, names = _position_index(rg), w.numbers, A.index, A.names
+    pos, nums, index, names = w.position_of, w.numbers, A.index, A.names
     n = len(P)
-    labl = [pos[s[1][0]] if s[0] == "inside" else -1 for s in segs]
+    labl = [pos(s[1][0]) if s[0] == "inside" else -1 for s in segs]
+    pid = np.array([index.get(nm, -1) for nm in path], dtype=np.int64)
     count, dropl, blocks = [0] * (n + 1), [-1] * n, []
     # Per graph, keyed by box positions (the labels' form here): the detour blocks
     # (``_detour_arrays``) and the node id of a ∩ c for a drop (-1: none). Deterministic
     # values, so two threads filling one entry agree.
     pairs = rg._once("window_detours", dict)
     drops = rg._once("window_drops", dict)
-    # (corner k between segments k - 1 and k, ic the label after: -1 past the last corner
-    # but one, as the kernel reads it)
-    for k, f, ia, ib, ic in zip(range(1, n - 1), free.tolist()[1:n - 1], labl, labl[1:],
-                                labl[2:] + [-1]):
-        if not f or ia < 0 or ib < 0 or ia == ib:
+    fl = free.tolist()
+    for k in range(1, n - 1):
+        if not fl[k]:
+            continue
+        ia, ib = labl[k - 1], labl[k]
+        if ia < 0 or ib < 0 or ia == ib:
             continue
         blk = pairs.get((ia, ib))
         if blk is None:
             blk = pairs[(ia, ib)] = _detour_arrays(rg, nums[ia], nums[ib])
-        nd = blk.shape[1]
-        if nd:
+        if blk.shape[1]:
             blocks.append(blk)
-            count[k + 1] = nd
+            count[k + 1] = blk.shape[1]
+        ic = labl[k + 1] if k + 1 < n - 1 else -1
         if ic >= 0:
             d = drops.get((ia, ic))
             if d is None:
                 a, c = nums[ia], nums[ic]
                 d = drops[(ia, ic)] = index.get(f"x:{min(a, c)}&{max(a, c)}", -1)
             dropl[k] = d
-    # (the int64 inputs as contiguous slices of one array: one conversion; labl has n - 1)
-    buf = np.array(labl + [index.get(nm, -1) for nm in path] + list(accumulate(count))
-                   + dropl, dtype=np.int64)
-    lab, pid = buf[:n - 1], buf[n - 1:2 * n - 1]
-    dptr, drop = buf[2 * n - 1:3 * n], buf[3 * n:]
+    lab = np.array(labl, dtype=np.int64)
+    dptr = np.array(count, dtype=np.int64).cumsum()
+    drop = np.array(dropl, dtype=np.int64)
     D = np.concatenate(blocks, axis=1) if blocks else np.zeros((3, 0), dtype=np.int64)
     dc, dac, dcb = D  # (rows of a C-ordered array: contiguous, the kernel's one signature)
     m = D.shape[1] + n
-    # (the outputs as contiguous slices of one int and one float array)
-    ob = np.empty(7 * m, dtype=np.int64)
-    i0, i1 = ob[:m], ob[m:2 * m]
-    ids, labs = ob[2 * m:4 * m].reshape(m, 2), ob[4 * m:].reshape(m, 3)
-    fb = np.empty(2 * m)
-    here, bound = fb[:m], fb[m:]
+    i0, i1 = np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)
+    ids, labs = np.empty((m, 2), dtype=np.int64), np.empty((m, 3), dtype=np.int64)
+    here, bound = np.empty(m), np.empty(m)
     HA, Hb = _box_tables(rg)
     q = repair_kernel.windows(P, free, lab, pid, dptr, dc, dac, dcb, drop, A.pos, w, HA, Hb,
                               _KINK_MM, _WINDOW_TOL, i0, i1, ids, labs, here, bound)
