@@ -925,7 +925,7 @@ def _insertions(rg: RouteGraph, G, path, segs, P, free, vetoed) -> list:
     if not kl or not repair_kernel.warm():
         return _insertions_numpy(rg, G, path, segs, P, free, vetoed) if kl else []
     HA, Hb = _box_tables(rg)
-    nums, pos = rg.wset.numbers, rg.wset.position_of
+    nums, pos = rg.wset.numbers, _position_index(rg)
     ab = [(segs[k - 1][1][0], segs[k][1][0]) for k in kl]
     # A box holding x (in a ∩ b) meets a and b: only their common neighbours are tested.
     memo = rg._once("common_neighbours", dict)  # (``_common_neighbours``' memo, read once)
@@ -936,15 +936,18 @@ def _insertions(rg: RouteGraph, G, path, segs, P, free, vetoed) -> list:
         ptr_l.append(len(flat_l))
     flat = np.array(flat_l, dtype=np.int64)
     ptr = np.array(ptr_l, dtype=np.int64)
-    ia = np.array([pos(a) for a, _ in ab], dtype=np.int64)
-    ib = np.array([pos(b) for _, b in ab], dtype=np.int64)
+    ia = np.array([pos[a] for a, _ in ab], dtype=np.int64)
+    ib = np.array([pos[b] for _, b in ab], dtype=np.int64)
     gains = repair_kernel.insertion_gains(P, np.array(kl, dtype=np.int64), ia, ib, ptr, flat,
                                           HA, Hb, kink=_KINK_MM, merge=_MERGE_MM)
     hits = np.flatnonzero(~(gains <= 1.0 + _GAIN_TOL)).tolist()  # (NaN: scipy's below)
     if not hits:
         return []
     out, used, best, j, j_best = [], set(path), None, 0, -1
-    gl, fl, pl = gains.tolist(), flat.tolist(), ptr.tolist()
+    gl, fl, pl = gains.tolist(), flat_l, ptr_l
+    # Per graph, keyed by the boxes (a, b): {c: (name a∩c, name c∩b)} of their detours (the
+    # query graph's crossing points are the graph's: ``_detours``); another graph: ``_via``.
+    by_box = rg._once("detour_names", dict) if isinstance(G, QueryGraph) else None
 
     def close(j, best):
         if best is not None:
@@ -960,8 +963,23 @@ def _insertions(rg: RouteGraph, G, path, segs, P, free, vetoed) -> list:
         k = kl[j]
         a, b = ab[j]
         c = nums[fl[t]]
-        # (the corner itself is replaced: its name may be reused)
-        names = _via(G, a, c, b, used - {path[k]}, (segs[k - 1][2], segs[k][3]), vetoed)
+        if by_box is None:
+            # (the corner itself is replaced: its name may be reused)
+            names = _via(G, a, c, b, used - {path[k]}, (segs[k - 1][2], segs[k][3]), vetoed)
+        else:
+            # ``_via`` from the graph's detours of (a, b): the same two names when both exist
+            # and differ (None: not a detour), then the query's part — not on the path but
+            # for the corner itself, no edge vetoed — without a copy of ``used`` per box.
+            dm = by_box.get((a, b))
+            if dm is None:
+                dm = by_box[(a, b)] = {d[0]: d[1:] for d in _detours(rg, a, b)}
+            names = dm.get(c)
+            if names is not None:
+                n_ac, n_cb, pk = names[0], names[1], path[k]
+                if (n_ac in used and n_ac != pk) or (n_cb in used and n_cb != pk) or (
+                        vetoed and {(segs[k - 1][2], n_ac), (n_ac, n_cb),
+                                    (n_cb, segs[k][3])} & vetoed):
+                    names = None
         if names is None:
             continue
         gain = gl[t]
@@ -1299,9 +1317,9 @@ def _window_candidates_compiled(rg: RouteGraph, chain, vetoed):
         return None
     path, segs, _, P, free = chain
     w, A = rg.wset, rg.A
-    pos, nums, index, names = w.position_of, w.numbers, A.index, A.names
+    pos, nums, index, names = _position_index(rg), w.numbers, A.index, A.names
     n = len(P)
-    labl = [pos(s[1][0]) if s[0] == "inside" else -1 for s in segs]
+    labl = [pos[s[1][0]] if s[0] == "inside" else -1 for s in segs]
     pid = np.array([index.get(nm, -1) for nm in path], dtype=np.int64)
     count, dropl, blocks = [0] * (n + 1), [-1] * n, []
     # Per graph, keyed by box positions (the labels' form here): the detour blocks
@@ -1369,7 +1387,7 @@ def _window_moves(rg: RouteGraph, G, chain, length: float, vetoed):
     call (``_window_candidates_compiled``); without numba, numpy. Returns (chain, length) or
     None."""
     path, segs, orig, P, free = chain
-    pos = rg.wset.position_of
+    pos = _position_index(rg)
     A_pos, index = rg.A.pos, rg.A.index
     kept = _window_candidates_compiled(rg, chain, vetoed)
     if kept is None:
@@ -1384,7 +1402,7 @@ def _window_moves(rg: RouteGraph, G, chain, length: float, vetoed):
         for t, nm in enumerate(names):
             pts.append(A_pos[index[nm]])
             fr.append(True)
-            reg.append([pos(labels[t]), pos(labels[t + 1])])
+            reg.append([pos[labels[t]], pos[labels[t + 1]]])
         pts.append(P[k1])
         fr.append(False)
         spans.append((n0, len(pts)))
@@ -1482,7 +1500,7 @@ def _restructure(G, chain, vetoed):
                     orig[:i] + [[e for o in orig[i:j + 1] for e in o]] + orig[j + 1:],
                     np.vstack([P[:i + 1], P[j + 1:]]),
                     np.concatenate((free[:i + 1], free[j + 1:])))
-    fl, Pl = free.tolist(), None
+    fl, Pl, dist = free.tolist(), None, math.dist
     for k in range(1, len(path) - 2):
         if not (fl[k] and fl[k + 1] and lab[k - 1] is not None and lab[k + 1] is not None):
             continue
@@ -1491,6 +1509,10 @@ def _restructure(G, chain, vetoed):
         if Pl is None:
             Pl = P.tolist()
         x, y = Pl[k], Pl[k + 1]
+        # (math.dist first, one C call: it may differ from the sum below in the last bit, so
+        # it only drops gaps far above the threshold; the sum decides)
+        if not dist(x, y) < 2.0 * _MERGE_MM:
+            continue
         dx, dy, dz = y[0] - x[0], y[1] - x[1], y[2] - x[2]
         if not math.sqrt(dx * dx + dy * dy + dz * dz) < _MERGE_MM:
             continue
