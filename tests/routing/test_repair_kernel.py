@@ -184,6 +184,31 @@ def test_every_recorded_call_matches_the_reference(monkeypatch):
     assert vetoed_some > 2  # (few chains keep a window past the dual bound: 3 here)
 
 
+def test_insertions_with_vetoes_match_the_reference(monkeypatch):
+    """``_insertions``' check of a candidate against the graph's detour table (its crossing
+    points, the names on the path, the vetoes) gives ``_via``'s answers: in every repair round
+    of the recorded problems, with each chosen detour's first, middle or last edge vetoed in
+    turn, the same insertions as the numpy reference (which asks ``_via``)."""
+    insertions, changed = routing._insertions, [0]
+
+    def check(rg, G, path, segs, P, free, vetoed):
+        out = insertions(rg, G, path, segs, P, free, vetoed)
+        for t in range(3):
+            vet = set(vetoed)
+            for k, c, n_ac, n_cb in out:
+                hops = (segs[k - 1][2], n_ac, n_cb, segs[k][3])
+                vet.add((hops[t], hops[t + 1]))
+            vet = frozenset(vet)
+            got = insertions(rg, G, path, segs, P, free, vet)
+            assert got == routing._insertions_numpy(rg, G, path, segs, P, free, vet)
+            changed[0] += got != out
+        return out
+
+    monkeypatch.setattr(routing, "_insertions", check)
+    _routes(_recorded_problems()[:20])
+    assert changed[0] > 5  # (the vetoes did change the answer: the branch was exercised)
+
+
 def test_unconverged_dual_tests_fall_back_to_scipy(monkeypatch):
     """A NaN from the kernel (its least squares did not converge) is re-done by scipy's
     ``nnls``: with every holding box's residual NaN, the same insertions as in numpy."""
