@@ -900,11 +900,25 @@ def _regions(rg: RouteGraph, segs: list, free: np.ndarray) -> tuple[np.ndarray, 
     """The free corners' regions, stacked for ``shortest_polyline`` (``_pair_regions``: (nf,
     12, 3), (nf, 12), or 6 rows when every pair shares its axes). A free corner between
     segments labelled a and b lies in a ∩ b (both shrunk; a twice when a = b)."""
-    pos = rg.wset.position_of
-    # (one pass over plain bools: flatnonzero and its list cost as much as the rest)
-    idx = np.array([(pos(segs[k - 1][1][-1]), pos(segs[k][1][0]))
-                    for k, f in enumerate(free.tolist()) if f], dtype=np.int64).reshape(-1, 2)
+    fl = free.tolist()
+    if fl and fl[0]:  # (never from the router: corner 0 is the start or a window's end)
+        pos = rg.wset.position_of
+        idx = np.array([(pos(segs[k - 1][1][-1]), pos(segs[k][1][0]))
+                        for k, f in enumerate(fl) if f], dtype=np.int64).reshape(-1, 2)
+        return _pair_regions(rg, idx)
+    # (one pass over plain bools and consecutive segments, one flat list of positions: a
+    # corner k >= 1 lies between segments k - 1 and k; the last corner is never free)
+    pos = _position_index(rg)
+    idx = np.array([pos[w] for s0, s1, f in zip(segs, segs[1:], fl[1:]) if f
+                    for w in (s0[1][-1], s1[1][0])], dtype=np.int64).reshape(-1, 2)
     return _pair_regions(rg, idx)
+
+
+def _position_index(rg: RouteGraph) -> dict:
+    """{workspace number: its position in the set} (``wset.position_of`` as a plain dict,
+    looked up without a method call in the repair's loops), once per graph."""
+    return rg._once("position_index",
+                    lambda: {w: i for i, w in enumerate(rg.wset.numbers)})
 
 
 def _pair_regions(rg: RouteGraph, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -981,7 +995,7 @@ def _insertions(rg: RouteGraph, G, path, segs, P, free, vetoed) -> list:
     if not kl or not repair_kernel.warm():
         return _insertions_numpy(rg, G, path, segs, P, free, vetoed) if kl else []
     HA, Hb = _box_tables(rg)
-    nums, pos = rg.wset.numbers, rg.wset.position_of
+    nums, pos = rg.wset.numbers, _position_index(rg)
     ab = [(segs[k - 1][1][0], segs[k][1][0]) for k in kl]
     # A box holding x (in a ∩ b) meets a and b: only their common neighbours are tested.
     memo = rg._once("common_neighbours", dict)  # (``_common_neighbours``' memo, read once)
@@ -992,15 +1006,18 @@ def _insertions(rg: RouteGraph, G, path, segs, P, free, vetoed) -> list:
         ptr_l.append(len(flat_l))
     flat = np.array(flat_l, dtype=np.int64)
     ptr = np.array(ptr_l, dtype=np.int64)
-    ia = np.array([pos(a) for a, _ in ab], dtype=np.int64)
-    ib = np.array([pos(b) for _, b in ab], dtype=np.int64)
+    ia = np.array([pos[a] for a, _ in ab], dtype=np.int64)
+    ib = np.array([pos[b] for _, b in ab], dtype=np.int64)
     gains = repair_kernel.insertion_gains(P, np.array(kl, dtype=np.int64), ia, ib, ptr, flat,
                                           HA, Hb, kink=_KINK_MM, merge=_MERGE_MM)
     hits = np.flatnonzero(~(gains <= 1.0 + _GAIN_TOL)).tolist()  # (NaN: scipy's below)
     if not hits:
         return []
     out, used, best, j, j_best = [], set(path), None, 0, -1
-    gl, fl, pl = gains.tolist(), flat.tolist(), ptr.tolist()
+    gl, fl, pl = gains.tolist(), flat_l, ptr_l
+    # Per graph, keyed by the boxes (a, b): {c: (name a∩c, name c∩b)} of their detours (the
+    # query graph's crossing points are the graph's: ``_detours``); another graph: ``_via``.
+    by_box = rg._once("detour_names", dict) if isinstance(G, QueryGraph) else None
 
     def close(j, best):
         if best is not None:
@@ -1016,8 +1033,23 @@ def _insertions(rg: RouteGraph, G, path, segs, P, free, vetoed) -> list:
         k = kl[j]
         a, b = ab[j]
         c = nums[fl[t]]
-        # (the corner itself is replaced: its name may be reused)
-        names = _via(G, a, c, b, used - {path[k]}, (segs[k - 1][2], segs[k][3]), vetoed)
+        if by_box is None:
+            # (the corner itself is replaced: its name may be reused)
+            names = _via(G, a, c, b, used - {path[k]}, (segs[k - 1][2], segs[k][3]), vetoed)
+        else:
+            # ``_via`` from the graph's detours of (a, b): the same two names when both exist
+            # and differ (None: not a detour), then the query's part — not on the path but
+            # for the corner itself, no edge vetoed — without a copy of ``used`` per box.
+            dm = by_box.get((a, b))
+            if dm is None:
+                dm = by_box[(a, b)] = {d[0]: d[1:] for d in _detours(rg, a, b)}
+            names = dm.get(c)
+            if names is not None:
+                n_ac, n_cb, pk = names[0], names[1], path[k]
+                if (n_ac in used and n_ac != pk) or (n_cb in used and n_cb != pk) or (
+                        vetoed and {(segs[k - 1][2], n_ac), (n_ac, n_cb),
+                                    (n_cb, segs[k][3])} & vetoed):
+                    names = None
         if names is None:
             continue
         gain = gl[t]
@@ -1398,9 +1430,9 @@ def _window_candidates_compiled(rg: RouteGraph, chain, vetoed):
         return None
     path, segs, _, P, free = chain
     w, A = rg.wset, rg.A
-    pos, nums, index, names = w.position_of, w.numbers, A.index, A.names
+    pos, nums, index, names = _position_index(rg), w.numbers, A.index, A.names
     n = len(P)
-    labl = [pos(s[1][0]) if s[0] == "inside" else -1 for s in segs]
+    labl = [pos[s[1][0]] if s[0] == "inside" else -1 for s in segs]
     pid = np.array([index.get(nm, -1) for nm in path], dtype=np.int64)
     count, dropl, blocks = [0] * (n + 1), [-1] * n, []
     # Per graph, keyed by box positions (the labels' form here): the detour blocks
@@ -1468,7 +1500,7 @@ def _window_moves(rg: RouteGraph, G, chain, length: float, vetoed):
     call (``_window_candidates_compiled``); without numba, numpy. Returns (chain, length) or
     None."""
     path, segs, orig, P, free = chain
-    pos = rg.wset.position_of
+    pos = _position_index(rg)
     A_pos, index = rg.A.pos, rg.A.index
     kept = _window_candidates_compiled(rg, chain, vetoed)
     if kept is None:
@@ -1483,7 +1515,7 @@ def _window_moves(rg: RouteGraph, G, chain, length: float, vetoed):
         for t, nm in enumerate(names):
             pts.append(A_pos[index[nm]])
             fr.append(True)
-            reg.append([pos(labels[t]), pos(labels[t + 1])])
+            reg.append([pos[labels[t]], pos[labels[t + 1]]])
         pts.append(P[k1])
         fr.append(False)
         spans.append((n0, len(pts)))
@@ -1581,7 +1613,7 @@ def _restructure(G, chain, vetoed):
                     orig[:i] + [[e for o in orig[i:j + 1] for e in o]] + orig[j + 1:],
                     np.vstack([P[:i + 1], P[j + 1:]]),
                     np.concatenate((free[:i + 1], free[j + 1:])))
-    fl, Pl = free.tolist(), None
+    fl, Pl, dist = free.tolist(), None, math.dist
     for k in range(1, len(path) - 2):
         if not (fl[k] and fl[k + 1] and lab[k - 1] is not None and lab[k + 1] is not None):
             continue
@@ -1590,6 +1622,10 @@ def _restructure(G, chain, vetoed):
         if Pl is None:
             Pl = P.tolist()
         x, y = Pl[k], Pl[k + 1]
+        # (math.dist first, one C call: it may differ from the sum below in the last bit, so
+        # it only drops gaps far above the threshold; the sum decides)
+        if not dist(x, y) < 2.0 * _MERGE_MM:
+            continue
         dx, dy, dz = y[0] - x[0], y[1] - x[1], y[2] - x[2]
         if not math.sqrt(dx * dx + dy * dy + dz * dz) < _MERGE_MM:
             continue
@@ -1645,15 +1681,23 @@ def _repair(rg: RouteGraph, G, chain, length: float, vetoed):
             chain, length = moved
             changed, tried_windows = True, False
             continue
-        for k, c, n_ac, n_cb in sorted(ins, reverse=True, key=lambda t: t[0]):
-            u, v = segs[k - 1][2], segs[k][3]
-            a, b = segs[k - 1][1][0], segs[k][1][0]
-            path = path[:k] + [n_ac, n_cb] + path[k + 1:]
-            segs = segs[:k - 1] + [("inside", (a,), u, n_ac), ("inside", (c,), n_ac, n_cb),
-                                   ("inside", (b,), n_cb, v)] + segs[k + 1:]
-            orig = orig[:k - 1] + [orig[k - 1], orig[k - 1] + orig[k], orig[k]] + orig[k + 1:]
-            P = np.vstack([P[:k], P[k][None], P[k:]])
-            free = np.concatenate((free[:k], [True], free[k:]))
+        if ins:
+            for k, c, n_ac, n_cb in sorted(ins, reverse=True, key=lambda t: t[0]):
+                u, v = segs[k - 1][2], segs[k][3]
+                a, b = segs[k - 1][1][0], segs[k][1][0]
+                path = path[:k] + [n_ac, n_cb] + path[k + 1:]
+                segs = segs[:k - 1] + [("inside", (a,), u, n_ac), ("inside", (c,), n_ac, n_cb),
+                                       ("inside", (b,), n_cb, v)] + segs[k + 1:]
+                orig = orig[:k - 1] + [orig[k - 1], orig[k - 1] + orig[k], orig[k]] + \
+                    orig[k + 1:]
+            # Each insertion at corner k (free) puts a copy of corner k before it; done from
+            # the last k down, the earlier corners keep their indices: one repeat of the
+            # rows does them all (the same rows, one array call instead of two per box).
+            reps = np.ones(len(P), dtype=np.int64)
+            for k, *_ in ins:
+                reps[k] += 1
+            P = np.repeat(P, reps, axis=0)
+            free = np.repeat(free, reps)
         if not free.any():
             res_len = float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum())
             if res_len > length + 1e-7:
