@@ -26,7 +26,8 @@ workspace, or an exit -> linked entry transfer (rule 13.2).
    (one backward Dijkstra per query) as the A* heuristic. Then the corridor alternatives: the
    first route with one of its workspaces avoided, one search each (``_corridor_groups``,
    ``graphs.search.detour_paths``); the k with the smallest lower bounds are solved too.
-3. **Refine**: the crossing points of each candidate are free corners; ``planner.routing.crossing``
+3. **Refine**: the crossing points of each candidate are free corners (and any exit/entry
+   point it only passes through: ``_free_waypoints``); ``planner.routing.crossing``
    solves the little SOCP for the shortest polyline through them (a compiled interior point,
    ``chain_socp``; Clarabel as its fallback). The shortest
    refined candidate wins; a solver failure falls back to the representative points
@@ -745,6 +746,27 @@ def _corridor_groups(q: QueryGraph, path: list) -> list:
         if group is None:  # (graph nodes: never start/goal)
             group = sets.setdefault(w, frozenset([names[i] for i in A.members(w).tolist()]))
         out.append(group)
+    return out
+
+
+def _rule11_groups(q: QueryGraph, path: list) -> list:
+    """The corridor branches of a route that starts with the start's own transfer (rule 11:
+    start at an exit, ``start -> entry``) or ends with one to the goal (``exit -> goal``): that
+    entry (exit) point alone, so that the branch's route avoids the link altogether.
+
+    Why: the pivot branch hides only the transfer edge, and its route then takes the same link
+    the ordinary way (start -> exit -> entry): the same workspace sequence, dropped as a
+    duplicate and not branched further, so no route through an intersection of those boxes (or
+    other boxes) is solved. Those are often longer in the graph (representative points) and
+    shorter solved: tests/routing/test_exhaustive_links.py seed 14, 219.63 mm by the link
+    against 171.76 mm through workspace 6. The corridor groups cannot reach it either: the
+    start's and goal's workspaces are never avoided."""
+    out = []
+    if len(path) > 2:  # (a direct start -> goal transfer has no point to hide)
+        if q.is_transfer(path[0], path[1]):
+            out.append(frozenset((path[1],)))
+        if q.is_transfer(path[-2], path[-1]):
+            out.append(frozenset((path[-2],)))
     return out
 
 
@@ -1737,10 +1759,18 @@ def _solve(rg: RouteGraph, G: QueryGraph, path: list, options: RouteOptions,
         ids = [gid(x) for x in path]
         P = np.array([pos(i) for i in ids], dtype=float)
         # (``G.kind(i) == "crossing"``: ids n, n + 1 are the start and the goal)
-        free = np.array([i < n and kinds[i] == "crossing" for i in ids])
+        kind = [kinds[i] if i < n else "end" for i in ids]
     else:
         P = np.array([G.nodes[n]["pos"] for n in path], dtype=float)
-        free = np.array([G.nodes[n]["kind"] == "crossing" for n in path])
+        kind = [G.nodes[n]["kind"] for n in path]
+    free = np.array([k == "crossing" for k in kind])
+    orig = [[(u, v)] for _, _, u, v in segs]
+    waypoints = None
+    if options.refine and ("exit" in kind or "entry" in kind):
+        waypoints = _free_waypoints(G, path, segs, orig, P, free, kind, vetoed)
+        if waypoints is not None:
+            P0 = P  # (the graph length is the searched path's)
+            path, segs, orig, P, free = waypoints
     solve = options.refine and bool(free.any())
     res = start_len = None
     if solve:
@@ -1750,7 +1780,9 @@ def _solve(rg: RouteGraph, G: QueryGraph, path: list, options: RouteOptions,
         # the peer problems or the exhaustive oriented reference (test_optimal_routes.py seed
         # 12 included): the repair's box insertion reaches those corners.
         res, start_len = shortest_polyline_and_start(P, free, _regions(rg, segs, free))
-    if start_len is not None and len(P) <= 129:
+    if waypoints is not None:
+        graph_len = float(np.linalg.norm(np.diff(P0, axis=0), axis=1).sum())
+    elif start_len is not None and len(P) <= 129:
         graph_len = start_len  # (the solver's sum of P's segments: numpy's float up to 129)
     elif len(P) > 1:
         # (``np.linalg.norm(np.diff(P, axis=0), axis=1).sum()`` as norm computes it, without
@@ -1760,7 +1792,6 @@ def _solve(rg: RouteGraph, G: QueryGraph, path: list, options: RouteOptions,
     else:
         graph_len = 0.0
     notes: list[str] = []
-    orig = [[(u, v)] for _, _, u, v in segs]
     out = _Solved((list(path), segs, orig, P, free), graph_len, False, False, graph_len, seq, notes)
     if solve:
         if res.refined:
@@ -1774,6 +1805,64 @@ def _solve(rg: RouteGraph, G: QueryGraph, path: list, options: RouteOptions,
                              "representative points used")
             out.chain = (list(path), segs, orig, P, free)
     return out
+
+
+def _passed_through(kind: list, segs: list) -> list:
+    """Positions k of the exit/entry points that a path only passes through: both its edges
+    (segments k - 1 and k) inside edges, not the point's transfer. ``kind``: per node."""
+    return [k for k in range(1, len(kind) - 1) if kind[k] in ("exit", "entry")
+            and segs[k - 1][0] == "inside" and segs[k][0] == "inside"]
+
+
+def _free_waypoints(G, path: list, segs: list, orig: list, P: np.ndarray, free: np.ndarray,
+                    kind: list, vetoed):
+    """The chain (path, segs, orig, P, free) with every exit/entry point that the path only
+    passes through (both its edges inside edges, not its transfer) made a free corner, or None
+    when there is none to change.
+
+    Why: a link point lies in the shrunk boxes of its own workspace and of any box around it,
+    so the search uses it as a stepping stone between two boxes when it is closer to the
+    straight line than their crossing point — but as a fixed corner the solver could not move
+    it (tests/routing/test_exhaustive_links.py: up to 13 % longer than the best sequence on
+    4-7 linked boxes). Between segments labelled a != c it becomes the crossing point of a and
+    c (``_crossing_name``, as the repair's ``_restructure`` does), placed where the link point
+    was (inside both shrunk boxes: a feasible start, so the solve is never longer); for a == c
+    it is dropped (one straight stretch inside a). ``orig`` keeps the searched edges (a veto
+    of the move hides them). A replacement already in the path, or over a vetoed edge, is not
+    made."""
+    out, changed, k = None, False, 1
+    while k < len(path) - 1:
+        if kind[k] not in ("exit", "entry") or segs[k - 1][0] != "inside" \
+                or segs[k][0] != "inside":
+            k += 1
+            continue
+        if out is None:
+            out = [list(path), list(segs), list(orig), list(P), list(free), list(kind)]
+            path, segs, orig, P, free, kind = out
+        a, c = segs[k - 1][1][0], segs[k][1][0]
+        u, v = segs[k - 1][2], segs[k][3]
+        if a == c:
+            if (u, v) in vetoed:
+                k += 1
+                continue
+            segs[k - 1:k + 1] = [("inside", (a,), u, v)]
+            orig[k - 1:k + 1] = [orig[k - 1] + orig[k]]
+            for x in (path, P, free, kind):
+                del x[k]
+            changed = True
+            continue  # (the next node is now at k)
+        name = _crossing_name(G, a, c)
+        if name is None or name in path or {(u, name), (name, v)} & vetoed:
+            k += 1
+            continue
+        path[k], free[k], kind[k] = name, True, "crossing"
+        segs[k - 1] = ("inside", (a,), u, name)
+        segs[k] = ("inside", (c,), name, v)
+        changed = True
+        k += 1
+    if not changed:
+        return None
+    return path, segs, orig, np.array(P, dtype=float).reshape(-1, 3), np.array(free, dtype=bool)
 
 
 def _repaired(rg: RouteGraph, G: QueryGraph, sol: _Solved, vetoed) -> _Solved:
@@ -1842,6 +1931,11 @@ def _lower_bound_compiled(rg: RouteGraph, q: QueryGraph, path: list):
     ids = q.ids_of(path)
     cross = q.crossing_mask()
     segs, _ = _label(q, path)
+    kinds, n = q.A.kinds, q.n
+    passed = _passed_through([kinds[i] if i < n else "end" for i in ids.tolist()], segs)
+    if passed:  # free in the solve (``_free_waypoints``): free in the bound too
+        cross = cross.copy()
+        cross[ids[passed]] = True
     # (2 (m - 1),) each segment's first workspace, then each segment's last
     ends = np.array([s[1][0] for s in segs] + [s[1][-1] for s in segs], dtype=np.int64)
     rows, pos_of, lo = _bound_tables(rg)
@@ -1889,6 +1983,10 @@ def _lower_bound_of(rg: RouteGraph, G, path: list, memo) -> float:
     else:
         P = [tuple(float(c) for c in G.nodes[n]["pos"]) for n in path]
         free = [G.nodes[n]["kind"] == "crossing" for n in path]
+    kind = [G.kind(G.id(n)) for n in path] if isinstance(G, QueryGraph) \
+        else [G.nodes[n]["kind"] for n in path]
+    for k in _passed_through(kind, segs):  # free in the solve (``_free_waypoints``)
+        free[k] = True
     fixed = [i for i, f in enumerate(free) if not f]
     if len(fixed) < 2:
         return 0.0
@@ -2138,6 +2236,7 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
                               f"workspace(s) {list(goal_ws)}: no chain of exit->entry paths "
                               "and intersections joins them") from None
             raise NoRoute(f"every route found was vetoed; last: {last_reason}") from None
+        repair_too: set = set()  # (ids of the paths repaired in their own solve)
         if options.k > 1:
             # Corridor alternatives: one per workspace of the first route, that route with the
             # workspace avoided (``_corridor_groups``: why). Solved after the pivot
@@ -2155,6 +2254,16 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
                 lbs = [(_lower_bound(rg, q, p), q.length(p)) for p in corr]
                 corr = [corr[i] for i in sorted(range(len(corr)), key=lambda i: lbs[i])[:options.k]]
             paths += corr
+            r11 = _rule11_groups(q, paths[0])
+            if r11:
+                # The first route's rule-11 transfer avoided (``_rule11_groups``: why); at most
+                # two, each solved and repaired (below). Keyed by the path: through an
+                # intersection of the link's own two boxes it has the link's workspace
+                # sequence, and is still another route.
+                extra = gsearch.detour_paths(search, paths[0], r11, key=tuple,
+                                             seen=[tuple(p) for p in paths], known=record)
+                repair_too.update(map(id, extra))
+                paths += extra
         # Alternatives are compared after one corner solve each; only the shortest is repaired
         # (and alternated): a repair costs several solves, and repairing every alternative
         # found nothing shorter on the peer problems.
@@ -2165,14 +2274,15 @@ def plan_routes(cell_or_set, start, goal, options: RouteOptions = RouteOptions()
             # change) can be neither the best nor a near tie: it is not solved.
             sols = []
             for p in paths:
-                if sols:
+                if sols and id(p) not in repair_too:  # (a repair may go below the bound)
                     b = min(sols, key=lambda x: x.length)
                     if _lower_bound(rg, q, p) - _EMIT_SLACK_MM * (len(p) + 1) \
                             > b.length + _slack(b) + _LB_MARGIN_MM:
                         continue
-                sols.append(_solve(rg, q, p, options, vetoed, repair=False))
+                sols.append(_solve(rg, q, p, options, vetoed, repair=id(p) in repair_too))
         else:
-            sols = [_solve(rg, q, p, options, vetoed, repair=len(paths) == 1) for p in paths]
+            sols = [_solve(rg, q, p, options, vetoed,
+                           repair=len(paths) == 1 or id(p) in repair_too) for p in paths]
         found = _emit_ranked(rg, q, sols, start, goal, options, robot,
                              everything=not best_only or leg_check is not None, replaced=replace,
                              origins=want_origins)

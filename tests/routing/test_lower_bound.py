@@ -20,11 +20,16 @@ OPTS = dict(max_workspaces=None, orientation="keep")
 
 
 def _reference(rg, G, path):
-    """The bound as computed before the flat per-box rows (session 6), unmemoised."""
+    """The bound as computed before the flat per-box rows (session 6), unmemoised; since
+    session 7 an exit/entry point that the path only passes through (both its edges inside
+    edges) is free, as in the corner solve (``router._free_waypoints``)."""
     segs, _ = R._label(G, path)
     ids = [G.id(n) for n in path]
     P = [G.pos(i) for i in ids]
-    free = [G.kind(i) == "crossing" for i in ids]
+    kinds = [G.kind(i) for i in ids]
+    free = [kd == "crossing" or (kd in ("exit", "entry") and 0 < k < len(path) - 1
+                                 and segs[k - 1][0] == segs[k][0] == "inside")
+            for k, kd in enumerate(kinds)]
     fixed = [i for i, f in enumerate(free) if not f]
     if len(fixed) < 2:
         return 0.0
