@@ -1823,7 +1823,7 @@ def _free_waypoints(G, path: list, segs: list, orig: list, P: np.ndarray, free: 
     Why: a link point lies in the shrunk boxes of its own workspace and of any box around it,
     so the search uses it as a stepping stone between two boxes when it is closer to the
     straight line than their crossing point — but as a fixed corner the solver could not move
-    it (tests/routing/test_exhaustive_links.py: up to 13 % longer than the best sequence on
+    it (tests/routing/test_exhaustive_links.py: up to 66 % longer than the best sequence on
     4-7 linked boxes). Between segments labelled a != c it becomes the crossing point of a and
     c (``_crossing_name``, as the repair's ``_restructure`` does), placed where the link point
     was (inside both shrunk boxes: a feasible start, so the solve is never longer); for a == c

@@ -136,3 +136,27 @@ def test_known_longer_cases(seed, k):
     (row,) = [r for r in check(seed) if r[0] == k]
     _, ours, ref, tol, _, _ = row
     assert ours <= ref + tol, KNOWN_LONGER[(seed, k)]
+
+
+def test_never_longer_than_with_link_points_fixed(monkeypatch):
+    """Session 7's two changes — link points passed through freed (``_free_waypoints``), the
+    rule-11 transfer avoided as an alternative (``_rule11_groups``) — never lengthen a route
+    on these problems (k = 1 and 3), against the router with both switched off."""
+    from planner.routing import router as R
+
+    new, old = {}, {}
+    problems = [(seed, _problem(seed)) for seed in SEEDS]
+    problems = [(seed, p) for seed, p in problems if p is not None]
+    for lengths in (new, old):
+        if lengths is old:
+            monkeypatch.setattr(R, "_free_waypoints", lambda *a: None)
+            monkeypatch.setattr(R, "_passed_through", lambda kind, segs: [])
+            monkeypatch.setattr(R, "_rule11_groups", lambda q, path: [])
+        for seed, (wset, s, g) in problems:
+            for k in (1, 3):
+                lengths[seed, k] = plan_route(wset, np.r_[s, DOWN], np.r_[g, DOWN],
+                                              RouteOptions(k=k, orientation="keep")).length_mm
+    longer = [(key, new[key], old[key]) for key in new if new[key] > old[key] + 1e-6]
+    shorter = sum(new[key] < old[key] - 1e-6 for key in new)
+    assert not longer, longer
+    assert shorter >= 100, shorter  # (114 of 378 on these seeds)
