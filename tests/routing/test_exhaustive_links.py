@@ -9,6 +9,11 @@ and goal in no common box, the goal reachable from the start. One problem in thr
 start near an exit point (within the tolerance radius R, inside its box) and the goal near an
 entry point, so that rule 11's direct transfers are in play.
 
+On SEEDS: 189 problems, 378 routes (k = 1 and 3); 6 longer than the reference, each a
+strict xfail with its cause (``KNOWN_LONGER``). Before session 7's two router changes (link
+points passed through freed; the rule-11 transfer avoided as an alternative) 120 were, up to
+66 % (``test_never_longer_than_with_link_points_fixed`` compares with both switched off).
+
 Tolerance as test_exhaustive_oriented.py (its docstring): 0.002 mm per move + 1e-6 relative,
 both ways (never longer; never shorter, which would mean the reference missed a sequence).
 """
