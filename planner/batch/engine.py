@@ -48,6 +48,7 @@ import errno
 import json
 import math
 import os
+import signal
 import socket
 import sys
 import time
@@ -413,8 +414,6 @@ _READY = "ready"
 
 
 def _worker_main(conn) -> None:  # pragma: no cover - runs in the spawned worker
-    import signal
-
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the driver's to handle
     _warm_up()
     try:
@@ -458,7 +457,12 @@ class _LocalEngine:
     started when the previous result arrived, or when it was sent to an idle worker): over
     ``limits.time_s`` or with the worker's resident memory over ``limits.memory_bytes`` (polled
     every ``POLL_S``), the worker is killed and replaced and the job is a ``failed`` row with
-    E706 / E707. Watching from the driver works even when the job is stuck in native code."""
+    E706 / E707. Watching from the driver works even when the job is stuck in native code.
+
+    Interrupted (Ctrl-C, SIGTERM, an error of the batch: ``close(abort=True)``), the driver
+    kills the workers at once instead of waiting for their jobs: the results of jobs in flight
+    would not be written anyway (they are redone on a rerun), and a hung job would otherwise
+    hold the batch up to its time limit."""
 
     name = "local"
     POLL_S = 0.2
@@ -469,7 +473,13 @@ class _LocalEngine:
         self.mp = mp.get_context(start_method)
         self.n = workers
         self.limits = limits or JobLimits()
-        self.slots = [self._spawn() for _ in range(workers)]
+        self.slots: list = []
+        try:
+            for _ in range(workers):
+                self.slots.append(self._spawn())
+        except BaseException:  # Ctrl-C while the workers start: none is left behind
+            self.close(abort=True)
+            raise
 
     def _spawn(self):
         parent, child = self.mp.Pipe(duplex=True)
@@ -574,14 +584,20 @@ class _LocalEngine:
         s["conn"].close()
         self.slots[i] = self._spawn()
 
-    def close(self) -> None:
+    def close(self, abort: bool = False) -> None:
+        """End the workers: an idle one is asked to exit (and killed if it does not within
+        2 s); one with jobs in flight (``--limit`` reached), or any with ``abort``, is killed at
+        once (see the class docstring)."""
         for s in self.slots:
+            if abort or s["pending"]:
+                s["proc"].kill()
+                continue
             try:
                 s["conn"].send(None)
             except (OSError, ValueError):
                 pass
         for s in self.slots:
-            s["proc"].join(timeout=2)
+            s["proc"].join(timeout=1 if abort else 2)
             if s["proc"].is_alive():
                 s["proc"].kill()
                 s["proc"].join(timeout=1)
@@ -598,7 +614,7 @@ class _InlineEngine:
         while queue and not stop():
             emit(execute(queue.popleft()))
 
-    def close(self) -> None:
+    def close(self, abort: bool = False) -> None:
         pass
 
 
@@ -792,7 +808,8 @@ class _RayEngine:
             emit(_failed_result(job, f"the Ray worker died running this job alone "
                                      f"({type(exc).__name__}), {n} time(s)"))
 
-    def close(self) -> None:
+    def close(self, abort: bool = False) -> None:
+        # ``ray.kill`` ends an actor at once, its call in flight and all: the same either way
         for a in getattr(self, "actors", ()):
             try:
                 self.ray.kill(a)
@@ -1060,6 +1077,7 @@ def run_batch(jobs_path, out_path, *, engine: str = "local", address: str | None
             on_result(res)
         bar.update(n_done, counts.get("failed", 0) + counts.get("error", 0))
 
+    aborted = True  # until the run returns: Ctrl-C, SIGTERM or an error of the batch
     try:
         for b in todo_bad:
             if stop():
@@ -1067,13 +1085,14 @@ def run_batch(jobs_path, out_path, *, engine: str = "local", address: str | None
             emit(_bad_result(b))
         if eng is not None and not stop():
             eng.run(deque(todo), emit, retries, stop)
+        aborted = False
     finally:
         try:
             store.close()
         finally:
             bar.close()
             if eng is not None:
-                eng.close()
+                eng.close(abort=aborted)
     slowest.sort(key=lambda t: -t[1])
     return BatchSummary(total, skipped, n_done, counts, slowest[:5], time.perf_counter() - t0,
                         "local" if eng is None else eng.name, 0 if eng is None else eng.n,

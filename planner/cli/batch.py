@@ -8,11 +8,18 @@ terminal; the summary (counts by status, the slowest jobs, jobs/s) to stdout, as
 ``--json``. Exit 0 when every job has a result (whatever its status: statuses are data), 2 for
 bad input of the batch itself (unreadable jobs file, a Ray cluster that cannot be reached:
 E703, before any work), 130 when interrupted (the results so far are kept).
+
+Ctrl-C (SIGINT) or SIGTERM stops the batch at once: the results written so far are kept, the
+jobs in flight are abandoned (their workers killed, not waited for) and run again by a rerun.
+A batch started in the background of a script inherits SIGINT ignored (POSIX): stop it with
+SIGTERM (``kill PID``).
 """
 from __future__ import annotations
 
 import json
+import signal
 import sys
+import threading
 
 from . import EXIT_OK, add_command, output
 
@@ -48,11 +55,35 @@ def run(args) -> int:
         raise WspcError(Code.BATCH_ENGINE, "--address needs --engine ray")
     if args.retries < 0:
         raise WspcError(Code.BATCH_ENGINE, f"--retries must be >= 0, got {args.retries}")
-    summary = run_batch(args.jobs, args.out, engine=args.engine, address=args.address,
-                        workers=args.workers, retries=args.retries, limit=args.limit,
-                        progress=sys.stderr)
+    with _sigterm_interrupts():
+        summary = run_batch(args.jobs, args.out, engine=args.engine, address=args.address,
+                            workers=args.workers, retries=args.retries, limit=args.limit,
+                            progress=sys.stderr)
     if args.json:
         output.write(json.dumps(summary.to_json(), allow_nan=False) + "\n")
     elif not args.quiet:
         output.write(summary.text() + "\n")
     return EXIT_OK
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt  # the same stop as Ctrl-C: results kept, workers killed, exit 130
+
+
+class _sigterm_interrupts:
+    """While a batch runs, SIGTERM (``kill PID``, a job scheduler, ``timeout``) stops it the
+    way Ctrl-C does. Without this the driver died at once: no fsync, and a worker in a hung job
+    lived on unwatched (nothing was left to enforce its time limit). Only in the main thread,
+    and only when SIGTERM is at its default (an ignored one stays ignored)."""
+
+    def __enter__(self):
+        self.old = None
+        if threading.current_thread() is threading.main_thread() \
+                and signal.getsignal(signal.SIGTERM) == signal.SIG_DFL:
+            self.old = signal.signal(signal.SIGTERM, _interrupt)
+        return self
+
+    def __exit__(self, *exc):
+        if self.old is not None:
+            signal.signal(signal.SIGTERM, self.old)
+        return False

@@ -77,11 +77,31 @@ def _code(fn, *a, **kw) -> int:
     return ei.value.code
 
 
-def _cli(*argv, env=None) -> subprocess.Popen:
-    code = "import sys; from planner.cli import main; sys.exit(main(sys.argv[1:]))"
+def _cli(*argv, env=None, sigint: str = "default") -> subprocess.Popen:
+    """``wspc`` in a new session, with SIGINT set explicitly: ``"default"`` as in a terminal, or
+    ``"ignored"`` as a background job of a script inherits it (POSIX). Left to inheritance, a
+    test run in the background (as CI was) passed SIGINT ignored on to the batch, which then ran
+    to its end: the "rounds that ended by themselves" of session 6."""
+    handler = {"default": "signal.default_int_handler", "ignored": "signal.SIG_IGN"}[sigint]
+    code = (f"import signal, sys; signal.signal(signal.SIGINT, {handler}); "
+            "from planner.cli import main; sys.exit(main(sys.argv[1:]))")
     return subprocess.Popen([sys.executable, "-c", code, *argv], start_new_session=True,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             env={**os.environ, "PYTHONPATH": str(ROOT), **(env or {})})
+
+
+def _alive_in_group(pgid: int) -> list[int]:
+    """Processes of process group ``pgid`` that are still alive (zombies left out: a container
+    whose init does not reap keeps the multiprocessing resource tracker's as one)."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            continue
+        if int(fields[2]) == pgid and fields[0] != "Z":
+            out.append(int(stat.parent.name))
+    return out
 
 
 def _wait_unlocked(path: Path, timeout: float = 30) -> None:
@@ -285,15 +305,90 @@ def test_workers_are_capped_by_cores_and_memory(folder):
         assert any("capped" in w for w in s.warnings)
 
 
+# ---- Ctrl-C and SIGTERM: a prompt stop, nothing left behind ----------------------------------
+
+def test_ctrl_c_does_not_wait_for_a_hung_job_in_flight(folder, monkeypatch):
+    """Ctrl-C while a job hangs: ``run_batch`` ends at once (its workers are killed, not asked
+    to finish: the results of jobs in flight are not written anyway, and the hung one held the
+    batch 2 s per worker, up to the job's time limit before that), what was written is kept, and
+    a rerun completes the file."""
+    monkeypatch.setenv(HANG_ENV, "r001")
+    jobs = write(folder, route_lines(6))
+    out = folder / "out.jsonl"
+    seen, when = [], []
+
+    def ctrl_c(res):  # r000's result is written; r001 is in flight (two jobs per worker)
+        seen.append(res)
+        when.append(time.monotonic())
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_batch(jobs, out, workers=1, on_result=ctrl_c)
+    # the old stop joined the hung worker for 2 s before killing it; a kill and an fsync take
+    # milliseconds, so 1.5 s leaves room for a loaded 2-core machine and still tells them apart
+    assert time.monotonic() - when[0] < 1.5
+    worker = int(seen[0]["worker"].rsplit(":", 1)[1])
+    with pytest.raises(ProcessLookupError):
+        os.kill(worker, 0)  # killed and reaped
+    assert [r["id"] for r in results(out)] == ["r000"]
+    monkeypatch.delenv(HANG_ENV)
+    s = run_batch(jobs, out, workers=1)
+    assert s.complete and s.skipped == 1 and s.done == 5 and set(ids(out).values()) == {1}
+
+
+@pytest.mark.parametrize("how", ["ctrl-c", "sigterm", "sigterm when SIGINT is ignored"])
+def test_cli_batch_stops_on_ctrl_c_or_sigterm_and_leaves_no_process(folder, how):
+    """``wspc batch`` with a hung job in flight: exit 130 ("interrupted") and no process of it
+    left (SIGTERM used to end the driver alone: its worker in the hung job lived on with
+    nothing to enforce the time limit), the result written kept. A batch that inherited SIGINT
+    ignored (a script's background job: POSIX; how CI ran the tests in session 6) goes on
+    through a SIGINT, and stops on SIGTERM."""
+    jobs = write(folder, route_lines(6))
+    out = folder / "out.jsonl"
+    ignored = "ignored" in how
+    proc = _cli("batch", str(jobs), "--out", str(out), "--workers", "1", env={HANG_ENV: "r001"},
+                sigint="ignored" if ignored else "default")
+    try:
+        _wait_lines(out, 1, proc)
+        assert proc.poll() is None, proc.stderr.read()
+        if ignored:
+            os.killpg(proc.pid, signal.SIGINT)
+            with pytest.raises(subprocess.TimeoutExpired):
+                proc.wait(timeout=1)
+        if how == "ctrl-c":
+            os.killpg(proc.pid, signal.SIGINT)  # a terminal's Ctrl-C: the whole group
+        else:
+            os.kill(proc.pid, signal.SIGTERM)  # `kill PID`: the driver alone
+        rc = proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=10)
+        deadline = time.monotonic() + 10
+        while _alive_in_group(proc.pid) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        left = _alive_in_group(proc.pid)
+        for pid in left:  # before reading stderr: a live worker holds it open
+            os.kill(pid, signal.SIGKILL)
+    err = proc.stderr.read()
+    assert rc == 130 and b"interrupted" in err and b"Traceback" not in err, (rc, err[-300:])
+    assert not left, f"processes of the stopped batch still alive: {left}"
+    assert [r["id"] for r in results(out)] == ["r000"]
+    s = run_batch(jobs, out, workers=1)  # HANG_ENV is the stopped batch's only
+    assert s.complete and s.skipped == 1 and s.done == 5 and set(ids(out).values()) == {1}
+
+
 # ---- kill -9 and SIGINT at random moments, repeatedly, on both engines -----------------------
 
-def _interrupt_repeatedly(folder: Path, engine: str, rounds: int, seed: int, n_jobs: int = 600):
-    # Enough jobs that no round can finish the file in its random wait: since session 6 two
-    # local workers run ~6,000 TCP-only jobs a second, and a 600-job file ended inside a
-    # round's wait (exit 0 before the kill; the CI failure), so the local engine gets 8,000
-    # (a round did a few hundred in CI, at most ~2,000 at full speed); Ray's ~140 jobs/s keep 600 ample. (Making the
-    # last job hang instead kept a SIGINT'ed batch waiting for it.)
-    jobs = write(folder, route_lines(n_jobs, seed=seed), f"jobs_{engine}.jsonl")
+def _interrupt_repeatedly(folder: Path, engine: str, rounds: int, seed: int, n_jobs: int = 600,
+                          hang_last: bool = False):
+    # No round may finish the file before its kill. With ``hang_last`` the file's last job hangs
+    # in the interrupted rounds (HANG_ENV), so that holds whatever the speed (two local workers
+    # run up to ~6,000 TCP-only jobs a second); Ctrl-C and kill -9 stop a batch with a hung job
+    # in flight at once. Ray's ~140 jobs/s keep 600 jobs ample without it.
+    lines = route_lines(n_jobs, seed=seed)
+    hang = {HANG_ENV: json.loads(lines[-1])["id"]} if hang_last else {}
+    jobs = write(folder, lines, f"jobs_{engine}.jsonl")
     ref = folder / f"ref_{engine}.jsonl"
     run_batch(jobs, ref, workers=0)
     out = folder / f"out_{engine}.jsonl"
@@ -302,7 +397,7 @@ def _interrupt_repeatedly(folder: Path, engine: str, rounds: int, seed: int, n_j
     interrupted, ended, kinds = 0, [], set()
     for k in range(rounds):
         have = out.read_bytes().count(b"\n") if out.exists() else 0
-        proc = _cli("batch", str(jobs), "--out", str(out), *extra)
+        proc = _cli("batch", str(jobs), "--out", str(out), *extra, env=hang)
         _wait_lines(out, have + 1 + int(rng.integers(0, 4)), proc)  # a random moment mid-batch
         time.sleep(float(rng.uniform(0, 0.3)))
         if proc.poll() is not None:  # ended by itself: kept for the message below
@@ -313,7 +408,7 @@ def _interrupt_repeatedly(folder: Path, engine: str, rounds: int, seed: int, n_j
             if k % 2 == 0:
                 os.killpg(proc.pid, signal.SIGKILL)
             else:
-                os.kill(proc.pid, signal.SIGINT)
+                os.killpg(proc.pid, signal.SIGINT)  # a terminal's Ctrl-C: the whole group
         try:
             proc.wait(timeout=60)
         except subprocess.TimeoutExpired:
@@ -332,12 +427,16 @@ def _interrupt_repeatedly(folder: Path, engine: str, rounds: int, seed: int, n_j
         assert b"Traceback" not in err
         if ended and ended[-1][0] == k:
             ended[-1] += (err.decode(errors="replace")[-200:],)
+        elif k % 2 == 0:
+            assert proc.returncode == -signal.SIGKILL, (k, proc.returncode, err[-200:])
+        else:  # stopped by the Ctrl-C, not run to its end
+            assert proc.returncode == 130 and b"interrupted" in err, \
+                (k, proc.returncode, err[-200:])
         assert set(ids(out).values()) <= {1}, f"round {k}: a duplicated result"
-    # Both kinds of interruption must have hit a running batch. (Later rounds of the local
-    # engine were seen, in CI only, to end by themselves with exit 0 — an open question noted
-    # for the batch's owner; the integrity checks below hold either way.)
-    assert kinds == {"kill -9", "SIGINT"} and interrupted >= min(rounds, 2), \
-        f"interrupted {interrupted}; rounds that ended before their kill (round, exit, stderr): {ended}"
+    # Every round must have hit a running batch, both kinds of interruption.
+    assert kinds == {"kill -9", "SIGINT"} and interrupted == rounds, \
+        f"interrupted {interrupted}; rounds that ended before their kill " \
+        f"(round, exit, stderr): {ended}"
     final = _cli("batch", str(jobs), "--out", str(out), *extra)
     assert final.wait(timeout=300) == 0
     assert sum(ids(out).values()) == n_jobs and set(ids(out).values()) == {1}
@@ -345,7 +444,7 @@ def _interrupt_repeatedly(folder: Path, engine: str, rounds: int, seed: int, n_j
 
 
 def test_kill_9_and_sigint_at_random_moments_local(folder):
-    _interrupt_repeatedly(folder, "local", rounds=4, seed=3, n_jobs=8_000)
+    _interrupt_repeatedly(folder, "local", rounds=4, seed=3, n_jobs=2_000, hang_last=True)
 
 
 @pytest.mark.ray
