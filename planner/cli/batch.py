@@ -10,7 +10,8 @@ bad input of the batch itself (unreadable jobs file, a Ray cluster that cannot b
 E703, before any work), 130 when interrupted (the results so far are kept).
 
 Ctrl-C (SIGINT) or SIGTERM stops the batch at once: the results written so far are kept, the
-jobs in flight are abandoned (their workers killed, not waited for) and run again by a rerun.
+jobs in flight are abandoned (their workers killed, not waited for) and run again by a rerun
+(with ``--engine ray``, ``ray.init`` replaces the SIGTERM handler with Ray's own).
 A batch started in the background of a script inherits SIGINT ignored (POSIX): stop it with
 SIGTERM (``kill PID``).
 """
