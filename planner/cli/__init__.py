@@ -127,8 +127,14 @@ def _render(args, answer) -> int:
 def main(argv: list[str] | None = None) -> int:
     """Run one command in this process; returns the exit code (never raises, but for
     ``WSPC_DEBUG=1`` internal errors)."""
-    from planner.cli import output
-    from planner.requests import error_answer
+    try:
+        # (the request layer's imports take ~1 s: a Ctrl-C in them is an interruption too,
+        # not a traceback)
+        from planner.cli import output
+        from planner.requests import error_answer
+    except KeyboardInterrupt:
+        _print_error_text("interrupted")
+        return EXIT_INTERRUPTED
 
     args = None
     try:

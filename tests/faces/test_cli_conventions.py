@@ -160,3 +160,16 @@ def test_third_party_prints_stay_off_stderr():
     assert "RRTConnect" not in r.stderr and "Warning" not in r.stderr and r.stderr == ""
     r = wspc("route", SPEC, "--from-ws", "1", "--to-ws", "3", "--start", "#{1,2,3,4,5,6,7}")
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and r.stderr.startswith("error E")
+
+
+def test_ctrl_c_during_the_start_up_imports_is_an_interruption_not_a_traceback(capsys, monkeypatch):
+    # main() imports the request layer first (~1 s in a fresh process): a Ctrl-C landing there
+    # must end like any other Ctrl-C (exit 130, one line), never with a traceback.
+    class Interrupting:
+        def __getattr__(self, name):
+            raise KeyboardInterrupt
+
+    monkeypatch.setitem(sys.modules, "planner.requests", Interrupting())
+    assert main(["validate", "configs/ur5_cell.toml"]) == 130
+    err = capsys.readouterr().err
+    assert err.strip() == "interrupted" and "Traceback" not in err
