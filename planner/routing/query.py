@@ -261,7 +261,12 @@ class QueryGraph:
         """Put crossing point ``node`` at ``pos`` (mm) for the rest of this query; it stays in
         ``workspaces`` (those of its own that still contain the new position)."""
         self.moved[self.id(node)] = (tuple(float(c) for c in pos), tuple(workspaces))
-        self.memo.clear()  # what was derived from the old positions
+        self._forget_positions()
+
+    def _forget_positions(self) -> None:
+        """Drop everything derived from the points' positions and workspaces (memos of
+        labels, path lengths and edge kinds, the search's coordinate array)."""
+        self.memo.clear()
         self._lengths.clear()
         self._path_kw.clear()
         self._xyz = None
@@ -272,8 +277,7 @@ class QueryGraph:
         searches' arguments or stay as they were)."""
         if self.moved:
             self.moved = {}
-            self.memo.clear()
-            self._xyz = None
+            self._forget_positions()
 
     # -- edges -------------------------------------------------------------------------------
     def _arrays(self):

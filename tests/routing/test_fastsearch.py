@@ -558,10 +558,10 @@ def test_path_memos_follow_the_moves():
     """A query memoises each path's ids (entered by its searches), length and edge kinds
     (``ids_of``, ``length``, ``path_kind_ws``): each must equal its unmemoised form — ``id``
     name by name, ``length_reference``, ``kind_ws`` edge by edge — before and after points
-    move (a move clears what depends on the positions), also for paths the searches
-    hiding nodes return."""
+    move (a move clears what depends on the positions) and after ``clear_moves``, also for
+    paths the searches hiding nodes return."""
     rng = np.random.default_rng(5)
-    n_changed = 0
+    n_changed = n_cleared = 0
     for seed, n in [(1, 16), (3, 120), (7, 60)]:
         wset, rg, queries = _case(seed, n)
         for s, g in queries:
@@ -590,4 +590,11 @@ def test_path_memos_follow_the_moves():
                         x = rg.A.pos[i] + rng.normal(0, 5.0, 3)
                         q.move(a, x, inside_shrunk(wset, x, rg.A.node_ws[i], rg.inset))
                 n_changed += [q.length_reference(p) for p in paths] != before
+            moved = [q.length(p) for p in paths]  # memoised in the moved state
+            q.clear_moves()  # back to the built points: nothing of the moved state may stay
+            for p in paths:
+                assert q.length(p) == q.length_reference(p)
+                assert q.path_kind_ws(p) == [q.kind_ws(a, b) for a, b in zip(p, p[1:])]
+            n_cleared += [q.length(p) for p in paths] != moved
     assert n_changed  # some moves changed a memoised length
+    assert n_cleared  # and clearing the moves changed some back
