@@ -606,11 +606,10 @@ _BALLS_FROM = 256
 
 
 def _packed_boxes(rg: RouteGraph) -> np.ndarray:
-    """The set's boxes packed for ``emit_kernel.containing`` (``legality_kernel.pack_boxes``
-    without tolerances); once per graph."""
-    w = rg.wset
-    return rg._once("packed_boxes", lambda: legality_kernel.pack_boxes(
-        w.origins, w.rotations, w.dims, w.surface_eps))
+    """The set's boxes packed for ``emit_kernel.containing``: the legality re-check's own
+    packed array (``legality_kernel.pack_boxes``, kept on the set), whose rows the containment
+    test reads but the tolerances, so one packing serves both (~80 us of a 16-box build)."""
+    return legality._cache(rg.wset).boxes
 
 
 def _bounding_balls(wset: WorkspaceSet):

@@ -23,7 +23,7 @@ from planner.model.workspace import WorkspaceSet
 from planner.routing import fastsearch, query
 from planner.routing import router as routing
 from planner.routing.route import NoRoute
-from planner.rules import legality
+from planner.rules import legality, legality_kernel
 
 INSET = 0.01
 
@@ -72,7 +72,12 @@ def test_prepared_tables_are_the_lazy_ones(i):
     rg = routing.route_graph(_fresh(w), opts)
     made = set(rg._lazy) | set(rg.A._cache)
     assert {"packed", "ones_m", "crossing_mask", "flags", "box_halfspaces", "positions",
-            "packed_boxes", "bound_tables", "reach_components", "partner_table"} <= made
+            "bound_tables", "reach_components", "partner_table"} <= made
+    assert "_legality_cache" in rg.wset.__dict__  # the packed boxes (containment + re-check)
+    # The containment's packed boxes are the re-check's: every row it reads (all but the
+    # tolerances) is what packing without tolerances gives.
+    own = legality_kernel.pack_boxes(w.origins, w.rotations, w.dims, w.surface_eps)
+    assert np.array_equal(routing._packed_boxes(rg)[:legality_kernel.TOL], own[:legality_kernel.TOL])
     w2 = _fresh(w)
     lazy = routing._build_route_graph(w2, legality.active_mask(w2, None), opts.inset_mm)
     assert not lazy._lazy and "packed" not in lazy.A._cache  # nothing made yet
