@@ -33,13 +33,18 @@ def _reference_graph(wset, rg, q):
     return U
 
 
+
+def _attach(wset, rg, s, g):
+    """The query's graph for start s and goal g, with their workspaces as the router finds
+    them (``_containing``)."""
+    return routing._attach(rg, s, g, routing._containing(wset, s, rg.active),
+                           routing._containing(wset, g, rg.active))
+
 @pytest.mark.parametrize("seed,n", [(1, 16), (2, 40), (3, 120)])
 def test_search_is_dijkstra_on_the_full_graph(seed, n):
     wset, rg, queries = _case(seed, n)
     for s, g in queries:
-        sw = routing._containing(wset, s, rg.active)
-        gw = routing._containing(wset, g, rg.active)
-        q = routing._attach(rg, s, g, sw, gw)
+        q = _attach(wset, rg, s, g)
         U = _reference_graph(wset, rg, q)
         ref = nx.dijkstra_path_length(U, "start", "goal")
         path = q.search()
@@ -70,9 +75,7 @@ def test_moved_points_search_the_moved_graph():
     wset, rg, queries = _case(7, 60)
     rng = np.random.default_rng(0)
     for s, g in queries:
-        sw = routing._containing(wset, s, rg.active)
-        gw = routing._containing(wset, g, rg.active)
-        q = routing._attach(rg, s, g, sw, gw)
+        q = _attach(wset, rg, s, g)
         crossings = [i for i, k in enumerate(rg.A.kinds) if k == "crossing"]
         for i in rng.choice(crossings, min(15, len(crossings)), replace=False).tolist():
             name = rg.A.names[i]
@@ -102,9 +105,7 @@ def test_compiled_search_equals_interpreted():
     rng = np.random.default_rng(1)
     n = A.n_nodes
     for s, g in queries:
-        sw = routing._containing(wset, s, rg.active)
-        gw = routing._containing(wset, g, rg.active)
-        q = routing._attach(rg, s, g, sw, gw)
+        q = _attach(wset, rg, s, g)
         P = np.vstack([A.pos, [s[:3], g[:3]]])
         for frac in (0.0, 0.3):
             U, V = A.edges()
@@ -133,9 +134,7 @@ def test_exact_heuristic_is_the_length_to_the_goal(seed, n, compiled):
     wset, rg, queries = _case(seed, n)
     rng = np.random.default_rng(seed)
     for s, g in queries:
-        sw = routing._containing(wset, s, rg.active)
-        gw = routing._containing(wset, g, rg.active)
-        q = routing._attach(rg, s, g, sw, gw)
+        q = _attach(wset, rg, s, g)
         U = _reference_graph(wset, rg, q)
         ref = nx.single_source_dijkstra_path_length(q.materialise().reverse(copy=False), "goal")
         P = np.vstack([rg.A.pos, [s[:3], g[:3]]])
@@ -192,9 +191,7 @@ def test_bounded_heuristic_is_consistent_and_keeps_the_paths(seed, n, compiled):
         pytest.skip("numba not importable")
     wset, rg, queries = _case(seed, n)
     for s, g in queries:
-        sw = routing._containing(wset, s, rg.active)
-        gw = routing._containing(wset, g, rg.active)
-        q = routing._attach(rg, s, g, sw, gw)
+        q = _attach(wset, rg, s, g)
         M = q.materialise()
         ref = nx.single_source_dijkstra_path_length(M.reverse(copy=False), "goal")
         P = np.vstack([rg.A.pos, [s[:3], g[:3]]])
@@ -254,9 +251,7 @@ def test_memberships_and_path_edges_after_moves():
         tables = routing._box_lists(rg)
         crossings = [i for i, k in enumerate(rg.A.kinds) if k == "crossing"]
         for s, g in queries:
-            sw = routing._containing(wset, s, rg.active)
-            gw = routing._containing(wset, g, rg.active)
-            q = routing._attach(rg, s, g, sw, gw)
+            q = _attach(wset, rg, s, g)
             path = q.search()
             on_path = [q.id(a) for a in path if q.kind(q.id(a)) == "crossing"]
             others = rng.choice(crossings, min(10, len(crossings)), replace=False).tolist()
@@ -288,9 +283,7 @@ def test_reused_work_arrays_give_the_fresh_search(compiled):
     U, V = A.edges()
     found = 0
     for s, g in queries:
-        sw = routing._containing(wset, s, rg.active)
-        gw = routing._containing(wset, g, rg.active)
-        q = routing._attach(rg, s, g, sw, gw)
+        q = _attach(wset, rg, s, g)
         P = np.vstack([A.pos, [s[:3], g[:3]]])
         for frac in (0.5, 0.0, 0.2, 1.0, 0.05):
             pick = rng.random(len(U)) < frac
@@ -323,9 +316,7 @@ def test_touched_reset_across_runtimes_and_exact_h():
     U, V = A.edges()
     compared = 0
     for s, g in queries:
-        sw = routing._containing(wset, s, rg.active)
-        gw = routing._containing(wset, g, rg.active)
-        q = routing._attach(rg, s, g, sw, gw)
+        q = _attach(wset, rg, s, g)
         P = np.vstack([A.pos, [s[:3], g[:3]]])
         hg = fastsearch.to_goal(A, P, q.g_in)
         for i, frac in enumerate((0.0, 0.3, 0.02, 0.6, 0.0, 0.1)):
@@ -348,9 +339,7 @@ def test_query_search_hiding_nodes_and_goal_edges_is_dijkstra():
     its last edge, then nothing, equals networkx on the same graph each time."""
     wset, rg, queries = _case(2, 40)
     for s, g in queries:
-        sw = routing._containing(wset, s, rg.active)
-        gw = routing._containing(wset, g, rg.active)
-        q = routing._attach(rg, s, g, sw, gw)
+        q = _attach(wset, rg, s, g)
         U = _reference_graph(wset, rg, q)
         first = q.search()
         for hide_e, hide_n in ((((first[-2], "goal"),), ()), ((), tuple(first[1:-1])), ((), ())):
@@ -387,9 +376,7 @@ def test_cut_test_keeps_every_path_and_ends_cut_off_searches(compiled):
     U, V = A.edges()
     found = none = 0
     for s, g in queries:
-        sw = routing._containing(wset, s, rg.active)
-        gw = routing._containing(wset, g, rg.active)
-        q = routing._attach(rg, s, g, sw, gw)
+        q = _attach(wset, rg, s, g)
         P = np.vstack([A.pos, [s[:3], g[:3]]])
         hg = fastsearch.to_goal(A, P, q.g_in, compiled=compiled)
         for frac in (0.0, 0.05, 0.2, 0.5):
@@ -431,9 +418,7 @@ def test_first_and_h_is_the_search_and_the_bounded_heuristic(seed, n, compiled):
     wset, rg, queries = _case(seed, n)
     A = rg.A
     for s, g in queries:
-        sw = routing._containing(wset, s, rg.active)
-        gw = routing._containing(wset, g, rg.active)
-        q = routing._attach(rg, s, g, sw, gw)
+        q = _attach(wset, rg, s, g)
         P = np.vstack([A.pos, [s[:3], g[:3]]])
         fwd = fastsearch.search(A, P, None, None, np.zeros(A.n_nodes + 2, dtype=bool), q.s_nbr,
                                 q.g_in, q.direct is not None, compiled=compiled)
@@ -449,7 +434,7 @@ def test_first_and_h_is_the_search_and_the_bounded_heuristic(seed, n, compiled):
         assert np.array_equal(h, ref)
         U = _reference_graph(wset, rg, q)
         assert L == pytest.approx(nx.dijkstra_path_length(U, "start", "goal"), rel=1e-9)
-        q2 = routing._attach(rg, s, g, sw, gw)
+        q2 = _attach(wset, rg, s, g)
         assert q2.first_search(1.03) == q.search()
         mid = path[len(path) // 2]
         if mid < A.n_nodes:  # an alternative's search with the cached heuristic
@@ -498,9 +483,7 @@ def test_moved_heuristic_is_consistent_and_keeps_the_lengths(seed, n, compiled, 
     crossings = [i for i, k in enumerate(rg.A.kinds) if k == "crossing"]
     tried = 0
     for s, g in queries:
-        sw = routing._containing(wset, s, rg.active)
-        gw = routing._containing(wset, g, rg.active)
-        q = routing._attach(rg, s, g, sw, gw)
+        q = _attach(wset, rg, s, g)
         try:
             path = q.first_search(1.03)
         except nx.NetworkXNoPath:
@@ -565,9 +548,7 @@ def test_path_memos_follow_the_moves():
     for seed, n in [(1, 16), (3, 120), (7, 60)]:
         wset, rg, queries = _case(seed, n)
         for s, g in queries:
-            sw = routing._containing(wset, s, rg.active)
-            gw = routing._containing(wset, g, rg.active)
-            q = routing._attach(rg, s, g, sw, gw)
+            q = _attach(wset, rg, s, g)
             try:
                 first = q.search()
             except nx.NetworkXNoPath:

@@ -83,16 +83,21 @@ def _alternatives(q):
                                         key=lambda x: R._label(q, x)[1])
 
 
+def _peer_query(n: int, seed: int):
+    """(problem, graph, query) of peer problem (n, seed): the router's own start and goal
+    containment and attach, as ``plan_routes`` makes them (k = 3)."""
+    p = pp.make_problem(n, seed)
+    rg = R.route_graph(p.wset, R.RouteOptions(k=3, **OPTS))
+    start, goal = p.pose(p.start), p.pose(p.goal)
+    sw, gw = R._containing_all(p.wset, (start, goal), rg.active, rg)
+    return p, rg, R._attach(rg, start, goal, sw, gw)
+
+
 @pytest.mark.parametrize("n", [16, 64, 256, 1000])
 def test_lower_bound_is_the_frozen_per_axis_bound(n, kernel):
     checked = 0
     for seed in range(5):
-        p = pp.make_problem(n, seed)
-        opts = R.RouteOptions(k=3, **OPTS)
-        rg = R.route_graph(p.wset, opts)
-        start, goal = p.pose(p.start), p.pose(p.goal)
-        sw, gw = R._containing_all(p.wset, (start, goal), rg.active, rg)
-        q = R._attach(rg, start, goal, sw, gw)
+        p, rg, q = _peer_query(n, seed)
         for path in _alternatives(q):
             assert R._lower_bound(rg, q, path) == _reference(rg, q, path)
             assert q.length(path) == q.length_reference(path)
@@ -108,11 +113,7 @@ def test_compiled_bound_after_moved_points(n):
     rng = np.random.default_rng(n)
     moved = 0
     for seed in range(5):
-        p = pp.make_problem(n, seed)
-        rg = R.route_graph(p.wset, R.RouteOptions(k=3, **OPTS))
-        start, goal = p.pose(p.start), p.pose(p.goal)
-        sw, gw = R._containing_all(p.wset, (start, goal), rg.active, rg)
-        q = R._attach(rg, start, goal, sw, gw)
+        p, rg, q = _peer_query(n, seed)
         paths = _alternatives(q)
         for path in paths[:3]:
             free = [a for a in path[1:-1] if q.kind(q.id(a)) == "crossing"]
@@ -184,11 +185,7 @@ def test_pivots_and_groups_are_the_frozen_ones(n):
     the sets with links below)."""
     kinds = set()
     for seed in range(5):
-        p = pp.make_problem(n, seed)
-        rg = R.route_graph(p.wset, R.RouteOptions(k=3, **OPTS))
-        start, goal = p.pose(p.start), p.pose(p.goal)
-        sw, gw = R._containing_all(p.wset, (start, goal), rg.active, rg)
-        q = R._attach(rg, start, goal, sw, gw)
+        p, rg, q = _peer_query(n, seed)
         paths = _alternatives(q)
         for rnd in range(2):
             for path in paths:
