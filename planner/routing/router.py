@@ -1806,11 +1806,18 @@ def _solve(rg: RouteGraph, G: QueryGraph, path: list, options: RouteOptions,
     return out
 
 
+def _passes_through(kind: list, segs: list, k: int) -> bool:
+    """Is node k an exit/entry point that the path only passes through: both its edges
+    (segments k - 1 and k) inside edges, not the point's transfer? ``kind``: per node. One
+    test for the solve (``_free_waypoints``) and the lower bounds (``_passed_through``): a
+    bound must free exactly the corners the solve frees, or it is no bound."""
+    return kind[k] in ("exit", "entry") and segs[k - 1][0] == "inside" \
+        and segs[k][0] == "inside"
+
+
 def _passed_through(kind: list, segs: list) -> list:
-    """Positions k of the exit/entry points that a path only passes through: both its edges
-    (segments k - 1 and k) inside edges, not the point's transfer. ``kind``: per node."""
-    return [k for k in range(1, len(kind) - 1) if kind[k] in ("exit", "entry")
-            and segs[k - 1][0] == "inside" and segs[k][0] == "inside"]
+    """Positions k (``_passes_through``) of the exit/entry points a path only passes through."""
+    return [k for k in range(1, len(kind) - 1) if _passes_through(kind, segs, k)]
 
 
 def _free_waypoints(G, path: list, segs: list, orig: list, P: np.ndarray, free: np.ndarray,
@@ -1831,8 +1838,7 @@ def _free_waypoints(G, path: list, segs: list, orig: list, P: np.ndarray, free: 
     made."""
     out, changed, k = None, False, 1
     while k < len(path) - 1:
-        if kind[k] not in ("exit", "entry") or segs[k - 1][0] != "inside" \
-                or segs[k][0] != "inside":
+        if not _passes_through(kind, segs, k):
             k += 1
             continue
         if out is None:
